@@ -1,0 +1,12 @@
+# Writes OUTPUT, a C++ file holding the kernel sources as raw string literals, so that the binary
+# works from any folder. Run by add_custom_command whenever a kernel file changes.
+file(READ "${KERNEL_DIR}/prelude.cl" prelude)
+file(READ "${KERNEL_DIR}/sparkle_model.h" model)
+file(READ "${KERNEL_DIR}/bake.cl" bake)
+set(delim "SPK_SOURCE")
+file(WRITE "${OUTPUT}" "// Generated from kernels/ by cmake/embed_kernels.cmake; do not edit.\n"
+  "namespace sparkle {\n"
+  "extern const char* const kEmbeddedPrelude = R\"${delim}(${prelude})${delim}\";\n"
+  "extern const char* const kEmbeddedModel = R\"${delim}(${model})${delim}\";\n"
+  "extern const char* const kEmbeddedBake = R\"${delim}(${bake})${delim}\";\n"
+  "}\n")

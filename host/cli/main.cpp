@@ -1,0 +1,316 @@
+// sparkle — the command-line tool: a thin layer over the library (bake, devices, inspect).
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <iostream>
+#include <limits>
+#include <map>
+
+#include "sparkle/baker.hpp"
+#include "sparkle/bake_setup.hpp"
+#include "sparkle/opencl_runtime.hpp"
+#include "sparkle/version.hpp"
+
+namespace {
+
+using namespace sparkle;
+namespace fs = std::filesystem;
+
+std::atomic<bool> interrupted{false};
+extern "C" void on_signal(int) { interrupted = true; }
+
+int fail(const std::string& command, const std::string& message) {
+    std::cerr << "sparkle " << command << ": error: " << message << "\n";
+    return 2;
+}
+
+// The output folder must exist and take a new file; checked before any computation by creating
+// and removing a probe file (permission bits alone do not tell for root or read-only mounts).
+std::string check_output(const std::string& path) {
+    fs::path target(path);
+    if (target.filename().empty()) return "--output = " + path + " names a folder, not a file";
+    fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
+    std::error_code ec;
+    if (!fs::is_directory(folder, ec))
+        return "--output = " + path + ": folder " + folder.string() + " does not exist";
+    if (fs::is_directory(target, ec)) return "--output = " + path + " is a folder";
+    fs::path probe = folder / ("." + target.filename().string() + ".probe-" + std::to_string(getpid()));
+    int fd = ::open(probe.c_str(), O_CREAT | O_EXCL | O_WRONLY, 0644);
+    if (fd < 0) return "--output = " + path + ": folder " + folder.string() + " is not writable";
+    ::close(fd);
+    fs::remove(probe, ec);
+    return "";
+}
+
+class ProgressBar {
+public:
+    explicit ProgressBar(bool enabled) : enabled_(enabled), start_(Clock::now()) {}
+    void update(size_t done, size_t total) {
+        if (!enabled_) return;
+        double t = std::chrono::duration<double>(Clock::now() - start_).count();
+        double frac = double(done) / total, rate = done / std::max(t, 1e-9);
+        int width = 30, filled = int(frac * width);
+        std::fprintf(stderr, "\r[%-*s] %5.1f%%  %.3g texels/s  ETA %.1f s ", width,
+                     std::string(filled, '#').c_str(), 100 * frac, rate,
+                     (total - done) / std::max(rate, 1e-9));
+        if (done == total) std::fputc('\n', stderr);
+    }
+
+private:
+    using Clock = std::chrono::steady_clock;
+    bool enabled_;
+    Clock::time_point start_;
+};
+
+void add_bake_options(CLI::App& cmd, BakeConfig& config,
+                      std::map<std::string, std::vector<double>>& triplets) {
+    for (const ParamSpec& s : param_specs()) {
+        std::string name = std::string("--") + s.key;
+        std::string help = std::string(s.help) + " [" + allowed_range(s) + "]";
+        CLI::Option* opt = nullptr;
+        switch (s.type) {
+        case ParamType::Real: opt = cmd.add_option(name, config.*s.real_field, help); break;
+        case ParamType::Integer: opt = cmd.add_option(name, config.*s.int_field, help); break;
+        case ParamType::Choice: opt = cmd.add_option(name, config.*s.text_field, help); break;
+        case ParamType::Triplet: {
+            auto& v = triplets[s.key];
+            const auto& d = config.*s.triplet_field;
+            v.assign(d.begin(), d.end());
+            opt = cmd.add_option(name, v, help)->expected(3)->type_name("R G B");
+            break;
+        }
+        }
+        opt->capture_default_str()->group(s.group);
+    }
+}
+
+// Parameters from a TOML file under those given on the command line: the file's values replace
+// every parameter whose option was not given.
+std::string merge_config_file(const CLI::App& cmd, const std::string& path, BakeConfig& config,
+                              std::map<std::string, std::vector<double>>& triplets) {
+    std::ifstream in(path);
+    if (!in) return "--config = " + path + ": cannot read the file";
+    std::ostringstream text;
+    text << in.rdbuf();
+    BakeConfig from_file;
+    try {
+        from_file = config_from_toml(text.str());
+    } catch (const std::exception& e) {
+        return "--config = " + path + ": " + e.what() + " (allowed keys: the options of `sparkle bake --help`)";
+    }
+    for (const ParamSpec& s : param_specs()) {
+        if (cmd.get_option(std::string("--") + s.key)->count() > 0) continue;
+        switch (s.type) {
+        case ParamType::Real: config.*s.real_field = from_file.*s.real_field; break;
+        case ParamType::Integer: config.*s.int_field = from_file.*s.int_field; break;
+        case ParamType::Choice: config.*s.text_field = from_file.*s.text_field; break;
+        case ParamType::Triplet: {
+            const auto& v = from_file.*s.triplet_field;
+            triplets[s.key].assign(v.begin(), v.end());
+            break;
+        }
+        }
+    }
+    return "";
+}
+
+int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>& triplets,
+             const std::string& output, BakeOptions options, bool quiet) {
+    for (const ParamSpec& s : param_specs())
+        if (s.type == ParamType::Triplet) {
+            const auto& v = triplets.at(s.key);
+            if (v.size() != 3)
+                return fail("bake", std::string("--") + s.key + " takes exactly 3 values (R G B)");
+            std::copy(v.begin(), v.end(), (config.*s.triplet_field).begin());
+        }
+    auto errors = validate(config);
+    if (!errors.empty()) {
+        for (const auto& e : errors) std::cerr << "sparkle bake: error: " << e << "\n";
+        return 2;
+    }
+    std::string problem = check_output(output);
+    if (!problem.empty()) return fail("bake", problem);
+
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    ProgressBar bar(!quiet && isatty(STDERR_FILENO));
+    options.progress = [&](size_t done, size_t total) { bar.update(done, total); };
+    options.cancel = &interrupted;
+    auto start = std::chrono::steady_clock::now();
+    BakeReport report;
+    Lut lut;
+    try {
+        lut = bake(config, options, &report);
+    } catch (const BakeError& e) {
+        for (const auto& w : report.warnings) std::cerr << "sparkle bake: warning: " << w << "\n";
+        if (interrupted) return fail("bake", "interrupted; nothing was written");
+        return fail("bake", e.what());
+    }
+    for (const auto& w : report.warnings) std::cerr << "sparkle bake: warning: " << w << "\n";
+    if (interrupted) return fail("bake", "interrupted; nothing was written");
+    try {
+        write_lut(output, lut);
+    } catch (const std::exception& e) {
+        return fail("bake", "writing " + output + " failed: " + e.what() + "; nothing was written");
+    }
+    double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (quiet) return 0;
+    float n_max = 0, f_max = 0;
+    size_t plane = lut.texel_count();
+    for (size_t t = 0; t < plane; ++t) {
+        n_max = std::max(n_max, lut.value(SPK_CH_N, t));
+        f_max = std::max(f_max, lut.value(SPK_CH_MEAN + 1, t));
+    }
+    std::printf("wrote %s: %d x %d x %d (theta_h, theta_d, phi_d) x %d levels, %zu texels, %zu channels\n",
+                output.c_str(), config.theta_h_res, config.theta_d_res, config.phi_d_res,
+                config.levels, lut.texel_count(), channel_names().size());
+    std::printf("paint: %s flakes, %s /mm^2, d = %s +- %s um, tilt %s deg, H = %s um, n = %s; "
+                "source %s deg\n",
+                config.flake_kind.c_str(), format_number(config.flake_density).c_str(),
+                format_number(config.diameter_mean).c_str(),
+                format_number(config.diameter_spread).c_str(),
+                format_number(config.tilt_spread).c_str(),
+                format_number(config.layer_thickness).c_str(),
+                format_number(config.resin_index).c_str(),
+                format_number(config.source_diameter).c_str());
+    std::printf("levels: footprint %.4g .. %.4g mm^2 (distance %.4g .. %.4g m at %s arcmin per pixel)\n",
+                level_footprint(config, 0), level_footprint(config, config.levels - 1),
+                level_distance(config, 0), level_distance(config, config.levels - 1),
+                format_number(config.pixel_angle).c_str());
+    std::printf("peak: flake BRDF <L>/E = %.4g /sr (green); max sparkle count N = %.4g\n", f_max, n_max);
+    std::printf("time: %.3f s (setup %.3f, program build %.3f, kernels %.3f)\n", seconds,
+                report.setup_seconds, report.build_seconds, report.compute_seconds);
+    for (const auto& d : report.devices)
+        std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index,
+                    d.name.c_str(), 100.0 * d.texels / plane, d.chunks,
+                    d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0,
+                    d.error.empty() ? "" : " (failed)");
+    return 0;
+}
+
+int run_devices() {
+    std::vector<DeviceInfo> devices;
+    try {
+        devices = list_devices();
+    } catch (const cl::Error& e) {
+        return fail("devices", std::string("OpenCL error ") + std::to_string(e.err()) + " in " + e.what());
+    }
+    if (devices.empty()) {
+        std::printf("no OpenCL platform found (for the CPU install the Debian package pocl-opencl-icd)\n");
+        return 1;
+    }
+    for (const auto& d : devices)
+        std::printf("%d: %s [%s] platform \"%s\", %u compute units, %.1f GiB, max alloc %.1f GiB, "
+                    "fp64 %s, %s, driver %s\n",
+                    d.index, d.name.c_str(), d.type.c_str(), d.platform.c_str(), d.compute_units,
+                    d.global_memory / 1073741824.0, d.max_allocation / 1073741824.0,
+                    d.fp64 ? "yes" : "no", d.version.c_str(), d.driver.c_str());
+    return 0;
+}
+
+int run_inspect(const std::string& path, bool config_only) {
+    Lut lut;
+    try {
+        lut = read_lut(path);
+    } catch (const std::exception& e) {
+        return fail("inspect", e.what());
+    }
+    if (config_only) {
+        std::cout << to_toml(lut.config);
+        return 0;
+    }
+    const BakeConfig& c = lut.config;
+    std::printf("%s: sparkle LUT format %d, written by %s on %s\n", path.c_str(), kLutFormatVersion,
+                lut.software.c_str(), lut.devices.c_str());
+    std::printf("axes: theta_h %d texels, warped theta_h = (pi/2) u^2, u = (i + 0.5)/%d\n", c.theta_h_res,
+                c.theta_h_res);
+    std::printf("      theta_d %d texels on [0, pi/2]; phi_d %d texels on [0, pi] (cell centres)\n",
+                c.theta_d_res, c.phi_d_res);
+    std::printf("      atlas %d x %d: x = i, y = (level * %d + k) * %d + j\n", c.theta_h_res,
+                c.levels * c.phi_d_res * c.theta_d_res, c.phi_d_res, c.theta_d_res);
+    std::printf("levels (footprint x4, distance x2 per level; %s arcmin pixels):\n",
+                format_number(c.pixel_angle).c_str());
+    for (int k = 0; k < c.levels; ++k)
+        std::printf("  %2d: footprint %-10.4g mm^2  side %-8.4g mm  distance %-8.4g m\n", k,
+                    level_footprint(c, k), std::sqrt(level_footprint(c, k)), level_distance(c, k));
+    std::printf("channels (FLOAT):          min            max\n");
+    size_t plane = lut.texel_count();
+    for (size_t ch = 0; ch < channel_names().size(); ++ch) {
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+        for (size_t t = 0; t < plane; ++t) {
+            lo = std::min(lo, lut.value(int(ch), t));
+            hi = std::max(hi, lut.value(int(ch), t));
+        }
+        std::printf("  %-14s %14.6g %14.6g\n", channel_names()[ch].c_str(), lo, hi);
+    }
+    std::printf("configuration:\n%s", to_toml(c).c_str());
+    return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"sparkle: bakes sparkle-statistics LUTs for metallic car paint (OpenCL)", "sparkle"};
+    app.set_version_flag("--version", std::string("sparkle ") + kVersion);
+    app.require_subcommand(1);
+
+    BakeConfig config;
+    std::map<std::string, std::vector<double>> triplets;
+    std::string output = "out/sparkle_lut.exr";
+    BakeOptions options;
+    bool quiet = false;
+    CLI::App* bake_cmd = app.add_subcommand("bake", "bake a sparkle LUT to an OpenEXR file");
+    std::string config_path;
+    bake_cmd->add_option("--config", config_path,
+                         "read parameters from a TOML file, keys spelled as the options "
+                         "(`sparkle inspect --config LUT` prints one); options given on the "
+                         "command line win");
+    add_bake_options(*bake_cmd, config, triplets);
+    bake_cmd->add_option("-o,--output", output, "the LUT file to write (atomically)")
+        ->capture_default_str()->group("Output");
+    bake_cmd->add_option("--devices", options.devices,
+                         "OpenCL devices: all, indices, cpu/gpu/accelerator or name substrings")
+        ->capture_default_str()->group("Devices")->delimiter(',')->configurable(false);
+    bake_cmd->add_option("--kernel-dir", options.kernel_dir,
+                         "read kernel sources from this folder instead of the embedded ones "
+                         "(default: $SPARKLE_KERNEL_DIR if set)")
+        ->group("Devices")->configurable(false)->envname("SPARKLE_KERNEL_DIR");
+    bake_cmd->add_flag("-q,--quiet", quiet, "no progress bar and no summary")->configurable(false);
+
+    std::string inspect_path;
+    bool config_only = false;
+    CLI::App* inspect_cmd = app.add_subcommand("inspect", "describe a LUT: axes, levels, channels, configuration");
+    inspect_cmd->add_option("FILE", inspect_path, "a LUT written by `sparkle bake`")->required();
+    inspect_cmd->add_flag("--config", config_only, "print only the TOML configuration it was baked with");
+
+    CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        return app.exit(e);
+    }
+    if (const char* fault = std::getenv("SPARKLE_INJECT_FAULT")) {
+        // Test hook "DEVICE:CHUNKS": that device fails after completing CHUNKS chunks.
+        std::sscanf(fault, "%d:%d", &options.fail_device, &options.fail_after_chunks);
+    }
+    if (bake_cmd->parsed()) {
+        if (!config_path.empty()) {
+            std::string error = merge_config_file(*bake_cmd, config_path, config, triplets);
+            if (!error.empty()) return fail("bake", error);
+        }
+        return run_bake(config, triplets, output, options, quiet);
+    }
+    if (inspect_cmd->parsed()) return run_inspect(inspect_path, config_only);
+    if (devices_cmd->parsed()) return run_devices();
+    return 0;
+}

@@ -1,0 +1,33 @@
+// Everything a bake computes before the kernels run: the paint's laws in kernel units, the shape
+// table of the sparkle sum, and the kernel parameters in both precisions.
+#pragma once
+#include <cstddef>
+
+#include "sparkle/config.hpp"
+#include "sparkle/model.hpp"
+#include "sparkle/shape_table.hpp"
+
+namespace sparkle {
+
+struct BakeSetup {
+    BakeConfig config;
+    ShapeTable shape;
+    ref_double::SparkleParams params_double;
+    ref_float::SparkleParams params_float;
+    size_t texel_count = 0;
+    size_t texels_per_level = 0;
+};
+
+// Fill kernel parameters of either precision from a configuration and a shape table.
+template <class Params>
+Params make_params(const BakeConfig& config, const ShapeTable& shape);
+
+// Validate-free: callers validate first (sparkle::validate). Builds the shape table.
+BakeSetup prepare_bake(const BakeConfig& config);
+
+// Footprint area Σ_k of a level-k texel, mm², and the viewing distance at which one camera pixel
+// of config.pixel_angle covers that footprint's side at normal view, m.
+double level_footprint(const BakeConfig& config, int level);
+double level_distance(const BakeConfig& config, int level);
+
+}  // namespace sparkle

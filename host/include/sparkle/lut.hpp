@@ -1,0 +1,41 @@
+// A baked sparkle LUT in memory and as one self-describing OpenEXR file (docs/lut-format.md).
+#pragma once
+#include <string>
+#include <vector>
+
+#include "sparkle/config.hpp"
+
+namespace sparkle {
+
+constexpr int kLutFormatVersion = 1;
+
+// The LUT's channel names in kernel channel order: N, P0, mean.{R,G,B}, sparkle.{R,G,B},
+// var.{R,G,B}, quantile.00 … quantile.19.
+const std::vector<std::string>& channel_names();
+
+struct Lut {
+    BakeConfig config;                  // the effective configuration it was baked with
+    std::vector<float> data;            // planar: data[channel * texel_count() + texel]
+    std::string software = "";          // "sparkle x.y.z"
+    std::string devices = "";           // the devices that baked it
+
+    size_t texels_per_level() const {
+        return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;
+    }
+    size_t texel_count() const { return texels_per_level() * config.levels; }
+    // Texel t = ((level·phi_d_res + k)·theta_d_res + j)·theta_h_res + i; the EXR atlas row of
+    // (level, k, j) is t / theta_h_res and its column i.
+    size_t texel_index(int level, int k, int j, int i) const {
+        return ((size_t(level) * config.phi_d_res + k) * config.theta_d_res + j) * config.theta_h_res + i;
+    }
+    float value(int channel, size_t texel) const { return data[channel * texel_count() + texel]; }
+};
+
+// Writes atomically: a temporary file in the target folder, renamed over `path` only once it is
+// complete; on any error the temporary is removed and `path` is untouched. Throws std::exception.
+void write_lut(const std::string& path, const Lut& lut);
+
+// Reads a LUT written by write_lut; throws std::runtime_error naming what is wrong.
+Lut read_lut(const std::string& path);
+
+}  // namespace sparkle

@@ -1,0 +1,42 @@
+// The shape of a texel's sparkle sum. In units of the mean sparkle, one sparkle is Y = s·g with
+// s = S/<S> and g = e^{−zκ}/<e^{−zκ}>, z ~ U[0, H]; the texel's sum is X = Y₁ + … + Y_K with
+// K ~ Poisson(N). Its law depends only on N, the optical depth Hκ and the diameter law (§7), so it
+// is computed once per bake on a (ln N, Hκ) grid, exactly up to discretisation, and the kernels
+// interpolate it per texel.
+#pragma once
+#include <array>
+#include <vector>
+
+#include "sparkle/model.hpp"
+#include "sparkle/paint_laws.hpp"
+
+namespace sparkle {
+
+// Probability levels of the stored quantiles of X given K >= 1 (docs/lut-format.md).
+const std::array<double, kQuantileCount>& quantile_levels();
+
+// One sparkle's law as equal-weight atoms: a product of 128 equal-probability diameters and 128
+// equal-probability depths, each factor rescaled to mean 1.
+std::vector<double> sparkle_atoms(const DiameterLaw& diameters, double optical_depth);
+
+// Quantiles of X | K >= 1 at the given probability levels, by the discrete Fourier transform of
+// the compound Poisson law on a lattice: φ_X = exp(N(φ_Y − 1)); the K = 0 atom is removed in the
+// transform, φ_{X|K≥1} = (e^{Nφ_Y} − 1) e^{−N} / (1 − e^{−N}), with a complex expm1 for small N.
+// The lattice spans all but ~1e-9 of the mass; atoms are split linearly between lattice points,
+// which keeps the mean exact.
+std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms, double count,
+                                               const std::vector<double>& levels);
+
+struct ShapeTable {
+    double log_n_min = 0, log_n_step = 1;
+    int n_count = 0;
+    double depth_min = 0, depth_step = 1;
+    int depth_count = 0;
+    std::vector<float> values;  // [depth][n][quantile], quantiles divided by N / (1 − e^{−N})
+};
+
+// N from 1e-4 to 4096, 8 rows per octave; depth_count columns from depth_min to depth_max.
+ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
+                             int depth_count);
+
+}  // namespace sparkle

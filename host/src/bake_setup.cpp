@@ -1,0 +1,111 @@
+#include "sparkle/bake_setup.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace sparkle {
+namespace {
+
+constexpr double kWavelengths[3] = {650.0, 550.0, 450.0};
+constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
+
+}  // namespace
+
+double level_footprint(const BakeConfig& c, int level) {
+    return c.base_texel * c.base_texel * std::pow(4.0, level);
+}
+
+double level_distance(const BakeConfig& c, int level) {
+    double side_m = c.base_texel * 1e-3 * std::pow(2.0, level);
+    return side_m / (c.pixel_angle / 60.0 * M_PI / 180.0);
+}
+
+template <class Params>
+Params make_params(const BakeConfig& c, const ShapeTable& shape) {
+    using R = decltype(Params{}.resin_index);
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);  // mm
+    double sigma = c.tilt_spread * M_PI / 180.0;
+    Params p{};
+    p.flakes_per_area = R(c.flake_density);
+    p.mean_flake_area = R(diameters.mean_area());
+    p.layer_thickness = R(c.layer_thickness * 1e-3);
+    p.resin_index = R(c.resin_index);
+    p.tilt_density_norm = R(1.0 / tilt_normalisation(sigma));
+    p.inv_two_tilt_var = R(1.0 / (2 * sigma * sigma));
+    bool metal = c.flake_kind == "metal";
+    for (int i = 0; i < 3; ++i) {
+        p.metal_eta[i] = R(c.metal_n[i]);
+        p.metal_kappa[i] = R(c.metal_k[i]);
+        p.wavelength_nm[i] = R(kWavelengths[i]);
+        p.luminance_weight[i] = R(metal ? 1.0 / 3.0 : kRec709Luminance[i]);
+    }
+    p.film_index = R(c.film_index);
+    p.film_thickness_nm = R(c.film_thickness);
+    p.source_solid_angle = R(source_solid_angle(c.source_diameter));
+    for (int k = 0; k <= 4; ++k) p.size_moment[k] = R(diameters.size_moment(k));
+    p.base_footprint = R(level_footprint(c, 0));
+    p.shape_log_n_min = R(shape.log_n_min);
+    p.shape_log_n_step = R(shape.log_n_step);
+    p.shape_depth_min = R(shape.depth_min);
+    p.shape_depth_step = R(shape.depth_step);
+    for (int i = 0; i < kQuantileCount; ++i) p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));
+    p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
+    p.res_theta_h = c.theta_h_res;
+    p.res_theta_d = c.theta_d_res;
+    p.res_phi_d = c.phi_d_res;
+    p.levels = c.levels;
+    p.shape_n_count = shape.n_count;
+    p.shape_depth_count = shape.depth_count;
+    return p;
+}
+
+template ref_double::SparkleParams make_params<ref_double::SparkleParams>(const BakeConfig&,
+                                                                          const ShapeTable&);
+template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const BakeConfig&,
+                                                                        const ShapeTable&);
+
+// The optical depth Hκ that shapes a texel's sum does not depend on the level. Metal flakes give
+// one value for every direction (κ = 2D<S>); interference flakes a range, found by evaluating the
+// level-0 grid with the double reference, over which the shape table gets 12 columns.
+BakeSetup prepare_bake(const BakeConfig& c) {
+    BakeSetup s;
+    s.config = c;
+    s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
+    s.texel_count = s.texels_per_level * c.levels;
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    double coverage = c.flake_density * diameters.mean_area();
+    double depth_min = 2 * coverage, depth_max = 2 * coverage;
+    int depth_count = 1;
+    if (c.flake_kind != "metal") {
+        ShapeTable flat;
+        flat.n_count = 1;
+        flat.depth_count = 1;
+        flat.values.assign(kQuantileCount, 1.0f);
+        auto probe = make_params<ref_double::SparkleParams>(c, flat);
+        depth_min = INFINITY;
+        depth_max = 0;
+        for (size_t t = 0; t < s.texels_per_level; ++t) {
+            int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
+            int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
+            double l[3], v[3], depths[3], moments[kChannelCount];
+            ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
+                                             ref_double::spk_theta_d_of_index(j, c.theta_d_res),
+                                             ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+            auto g = ref_double::spk_geometry(c.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+            if (!g.valid) continue;
+            ref_double::spk_texel_moments(&probe, g, probe.base_footprint, moments, depths);
+            double depth = 0;
+            for (int ch = 0; ch < 3; ++ch) depth += probe.luminance_weight[ch] * depths[ch];
+            depth_min = std::min(depth_min, depth);
+            depth_max = std::max(depth_max, depth);
+        }
+        if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
+        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? 12 : 1;
+    }
+    s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count);
+    s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
+    s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
+    return s;
+}
+
+}  // namespace sparkle

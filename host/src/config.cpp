@@ -1,0 +1,227 @@
+#include "sparkle/config.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+
+namespace sparkle {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+ParamSpec real(const char* key, const char* group, const char* unit, const char* help, double lo,
+               double hi, bool lo_inc, bool hi_inc, double BakeConfig::*field) {
+    ParamSpec s{key, ParamType::Real, group, unit, help, lo, hi, lo_inc, hi_inc, {}};
+    s.real_field = field;
+    return s;
+}
+ParamSpec integer(const char* key, const char* group, const char* help, int lo, int hi,
+                  int BakeConfig::*field) {
+    ParamSpec s{key, ParamType::Integer, group, "", help, double(lo), double(hi), true, true, {}};
+    s.int_field = field;
+    return s;
+}
+ParamSpec choice(const char* key, const char* group, const char* help,
+                 std::vector<std::string> choices, std::string BakeConfig::*field) {
+    ParamSpec s{key, ParamType::Choice, group, "", help, 0, 0, true, true, std::move(choices)};
+    s.text_field = field;
+    return s;
+}
+ParamSpec triplet(const char* key, const char* group, const char* help, double lo, double hi,
+                  std::array<double, 3> BakeConfig::*field) {
+    ParamSpec s{key, ParamType::Triplet, group, "", help, lo, hi, true, true, {}};
+    s.triplet_field = field;
+    return s;
+}
+
+bool in_range(const ParamSpec& s, double x) {
+    if (!std::isfinite(x)) return false;
+    bool lo_ok = s.lo_inclusive ? x >= s.lo : x > s.lo;
+    bool hi_ok = s.hi_inclusive ? x <= s.hi : x < s.hi;
+    return lo_ok && hi_ok;
+}
+
+}  // namespace
+
+const std::vector<ParamSpec>& param_specs() {
+    using C = BakeConfig;
+    static const std::vector<ParamSpec> specs = {
+        real("flake-density", "Paint", "flakes/mm²", "flakes per unit paint surface (D·H)", 0,
+             1e9, false, true, &C::flake_density),
+        real("diameter-mean", "Paint", "µm", "mean flake diameter", 0, 1000, false, true,
+             &C::diameter_mean),
+        real("diameter-spread", "Paint", "µm", "standard deviation of the flake diameter", 0, 1000,
+             true, true, &C::diameter_spread),
+        real("tilt-spread", "Paint", "degrees", "σ of the flake tilt (2-D normal law of normals)", 0,
+             90, false, false, &C::tilt_spread),
+        real("layer-thickness", "Paint", "µm", "thickness H of the flake layer", 0, 10000, false,
+             true, &C::layer_thickness),
+        real("resin-index", "Paint", "", "refractive index n of the resin", 1, 3, false, true,
+             &C::resin_index),
+        choice("flake-kind", "Paint",
+               "metal: opaque flake with a complex index per RGB; interference: lossless thin film",
+               {"metal", "interference"}, &C::flake_kind),
+        triplet("metal-n", "Paint", "real part of the metal's index at 650, 550, 450 nm", 0, 100,
+                &C::metal_n),
+        triplet("metal-k", "Paint", "imaginary part of the metal's index at 650, 550, 450 nm", 0,
+                100, &C::metal_k),
+        real("film-index", "Paint", "", "index of an interference flake's film (> resin-index)", 1,
+             5, false, true, &C::film_index),
+        real("film-thickness", "Paint", "nm", "thickness of an interference flake's film", 0, 5000,
+             false, true, &C::film_thickness),
+        real("source-diameter", "Light", "degrees", "angular diameter of the light source", 0, 180,
+             false, false, &C::source_diameter),
+        integer("theta-h-res", "Grid", "texels along the warped half angle θ_h", 2, 1024,
+                &C::theta_h_res),
+        integer("theta-d-res", "Grid", "texels along the difference angle θ_d", 2, 1024,
+                &C::theta_d_res),
+        integer("phi-d-res", "Grid", "texels along the difference azimuth φ_d", 1, 1024,
+                &C::phi_d_res),
+        integer("levels", "Grid", "distance levels (footprint ×4, distance ×2 per level)", 1, 24,
+                &C::levels),
+        real("base-texel", "Grid", "mm", "side of a level-0 texel's square footprint", 0, 1e4, false,
+             true, &C::base_texel),
+        real("pixel-angle", "Grid", "arcmin",
+             "camera pixel angle used to state each level's distance", 0, 600, false, true,
+             &C::pixel_angle),
+        choice("precision", "Numerics", "kernel arithmetic (double needs cl_khr_fp64)",
+               {"float", "double"}, &C::precision),
+    };
+    return specs;
+}
+
+std::string format_number(double value) {
+    char buf[64];
+    for (int digits = 6; digits <= 17; ++digits) {
+        std::snprintf(buf, sizeof buf, "%.*g", digits, value);
+        if (std::strtod(buf, nullptr) == value) break;
+    }
+    return buf;
+}
+
+std::string allowed_range(const ParamSpec& s) {
+    std::ostringstream out;
+    if (s.type == ParamType::Choice) {
+        out << "one of";
+        for (size_t i = 0; i < s.choices.size(); ++i) out << (i ? ", " : " ") << s.choices[i];
+        return out.str();
+    }
+    if (s.type == ParamType::Integer) {
+        out << "an integer " << format_number(s.lo) << " <= " << s.key << " <= " << format_number(s.hi);
+        return out.str();
+    }
+    if (s.type == ParamType::Triplet) out << "three finite numbers, each ";
+    out << format_number(s.lo) << (s.lo_inclusive ? " <= " : " < ") << s.key;
+    if (std::isfinite(s.hi)) out << (s.hi_inclusive ? " <= " : " < ") << format_number(s.hi);
+    if (*s.unit) out << " (" << s.unit << ")";
+    return out.str();
+}
+
+std::vector<std::string> validate(const BakeConfig& c) {
+    std::vector<std::string> errors;
+    auto fail = [&](const ParamSpec& s, const std::string& value, const std::string& allowed) {
+        errors.push_back("--" + std::string(s.key) + " = " + value + " is not allowed: must be " +
+                         allowed);
+    };
+    for (const ParamSpec& s : param_specs()) {
+        switch (s.type) {
+        case ParamType::Real:
+            if (!in_range(s, c.*s.real_field)) fail(s, format_number(c.*s.real_field), allowed_range(s));
+            break;
+        case ParamType::Integer:
+            if (!in_range(s, c.*s.int_field)) fail(s, std::to_string(c.*s.int_field), allowed_range(s));
+            break;
+        case ParamType::Choice: {
+            bool known = false;
+            for (const auto& option : s.choices) known = known || option == c.*s.text_field;
+            if (!known) fail(s, "\"" + c.*s.text_field + "\"", allowed_range(s));
+            break;
+        }
+        case ParamType::Triplet: {
+            const auto& v = c.*s.triplet_field;
+            if (!in_range(s, v[0]) || !in_range(s, v[1]) || !in_range(s, v[2]))
+                fail(s,
+                     "[" + format_number(v[0]) + ", " + format_number(v[1]) + ", " +
+                         format_number(v[2]) + "]",
+                     allowed_range(s));
+            break;
+        }
+        }
+    }
+    if (c.flake_kind == "interference" && !(c.film_index > c.resin_index))
+        errors.push_back("--film-index = " + format_number(c.film_index) +
+                         " is not allowed: an interference film must be denser than the resin, "
+                         "film-index > resin-index = " + format_number(c.resin_index));
+    double texels = double(c.theta_h_res) * c.theta_d_res * c.phi_d_res * c.levels;
+    if (texels > 1 << 26)
+        errors.push_back("--theta-h-res × --theta-d-res × --phi-d-res × --levels = " +
+                         format_number(texels) + " texels is not allowed: must be <= 67108864");
+    return errors;
+}
+
+std::string to_toml(const BakeConfig& c) {
+    std::ostringstream out;
+    out << "# sparkle bake configuration (every key is also a --key option of `sparkle bake`)\n";
+    const char* group = "";
+    for (const ParamSpec& s : param_specs()) {
+        if (std::string(group) != s.group) {
+            group = s.group;
+            out << "\n# " << group << "\n";
+        }
+        out << s.key << " = ";
+        switch (s.type) {
+        case ParamType::Real: out << format_number(c.*s.real_field); break;
+        case ParamType::Integer: out << c.*s.int_field; break;
+        case ParamType::Choice: out << '"' << c.*s.text_field << '"'; break;
+        case ParamType::Triplet: {
+            const auto& v = c.*s.triplet_field;
+            out << "[" << format_number(v[0]) << ", " << format_number(v[1]) << ", "
+                << format_number(v[2]) << "]";
+            break;
+        }
+        }
+        out << "    # " << s.help;
+        if (*s.unit) out << " (" << s.unit << ")";
+        out << "\n";
+    }
+    return out.str();
+}
+
+BakeConfig config_from_toml(const std::string& text) {
+    BakeConfig config;
+    CLI::ConfigTOML parser;
+    std::istringstream in(text);
+    for (const CLI::ConfigItem& item : parser.from_config(in)) {
+        std::string key = item.name;
+        const ParamSpec* spec = nullptr;
+        for (const ParamSpec& s : param_specs())
+            if (key == s.key) spec = &s;
+        if (!item.parents.empty() || !spec)
+            throw std::invalid_argument("unknown configuration key \"" + item.fullname() + "\"");
+        auto number = [&](const std::string& v) {
+            std::size_t used = 0;
+            double x = std::stod(v, &used);
+            if (used != v.size()) throw std::invalid_argument("");
+            return x;
+        };
+        try {
+            switch (spec->type) {
+            case ParamType::Real: config.*spec->real_field = number(item.inputs.at(0)); break;
+            case ParamType::Integer: config.*spec->int_field = int(number(item.inputs.at(0))); break;
+            case ParamType::Choice: config.*spec->text_field = item.inputs.at(0); break;
+            case ParamType::Triplet:
+                if (item.inputs.size() != 3) throw std::invalid_argument("");
+                for (int i = 0; i < 3; ++i) (config.*spec->triplet_field)[i] = number(item.inputs[i]);
+                break;
+            }
+        } catch (const std::exception&) {
+            throw std::invalid_argument("configuration key " + key + ": malformed value");
+        }
+    }
+    return config;
+}
+
+}  // namespace sparkle

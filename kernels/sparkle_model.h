@@ -1,0 +1,313 @@
+/* sparkle_model.h — the sparkle model (../docs/model.md, after Ershov, Khodulev and Kolchin 1999),
+ * written once in the common subset of C++ and OpenCL C so that the OpenCL kernels and the host's
+ * double-precision reference evaluate the very same formulas (the way pbrt-v4 shares maths).
+ *
+ * OpenCL: `real` is float, or double when SPARKLE_REAL_DOUBLE is defined (fp64 probed by the host).
+ * Host:   include inside a namespace after <cmath>, with `typedef float|double real;`, the std maths
+ *         functions brought in with `using`, and SPARKLE_REAL_DOUBLE defined or not to match.
+ * No vector types, no address-space qualifiers except through SPK_GLOBAL.  Units: lengths in mm,
+ * angles in radians, solid angles in sr; every luminance is per unit irradiance E of the paint.
+ */
+
+#undef RL
+#ifdef SPARKLE_REAL_DOUBLE
+#define RL(x) (x)
+#else
+#define RL(x) (x##f)
+#endif
+
+#ifndef SPARKLE_MODEL_COMMON
+#define SPARKLE_MODEL_COMMON
+#ifdef __OPENCL_VERSION__
+#define SPK_FN
+#define SPK_GLOBAL __global
+#else
+#define SPK_FN inline
+#define SPK_GLOBAL
+#endif
+
+/* Layout of one texel's statistics (planar channels of the LUT, docs/lut-format.md). */
+#define SPK_QUANTILES 20
+#define SPK_CH_N 0
+#define SPK_CH_P0 1
+#define SPK_CH_MEAN 2     /* 3 channels R, G, B */
+#define SPK_CH_SPARKLE 5  /* 3 channels */
+#define SPK_CH_VAR 8      /* 3 channels */
+#define SPK_CH_QUANTILE 11
+#define SPK_CHANNELS (SPK_CH_QUANTILE + SPK_QUANTILES)
+
+#define SPK_FLAKE_METAL 0
+#define SPK_FLAKE_INTERFERENCE 1
+#endif
+
+/* Everything a texel evaluation needs; filled by the host (host/src/kernel_params.cpp).
+ * Only `real` and int members, ints last, so the host and OpenCL layouts agree. */
+typedef struct {
+    real flakes_per_area;     /* D·H, flakes per mm² of paint */
+    real mean_flake_area;     /* <S>, mm² (truncated diameter law) */
+    real layer_thickness;     /* H, mm */
+    real resin_index;         /* n */
+    real tilt_density_norm;   /* 1/Z of p(m) = exp(-β²/2σ²)/Z, sr⁻¹ */
+    real inv_two_tilt_var;    /* 1/(2σ²), rad⁻² */
+    real metal_eta[3];        /* complex index n + ik of the metal, per RGB */
+    real metal_kappa[3];
+    real film_index;          /* interference flake: film index and thickness (nm) */
+    real film_thickness_nm;
+    real wavelength_nm[3];    /* RGB sample wavelengths */
+    real luminance_weight[3]; /* weights of the optical depth that shapes the sum (interference) */
+    real source_solid_angle;  /* A, sr */
+    real size_moment[5];      /* E[s^k], k = 0..4, s = S/<S> */
+    real base_footprint;      /* Σ₀, mm², footprint of a level-0 texel; level k has Σ₀·4^k */
+    real shape_log_n_min;     /* shape table: ln N of its first row, row step in ln N */
+    real shape_log_n_step;
+    real shape_depth_min;     /* shape table: optical depth Hκ of its first column, step */
+    real shape_depth_step;
+    real quantile_z[SPK_QUANTILES]; /* standard normal quantiles of the stored levels */
+    int flake_kind;
+    int res_theta_h, res_theta_d, res_phi_d, levels;
+    int shape_n_count, shape_depth_count;
+    int pad_;
+} SparkleParams;
+
+/* What the geometry of one (light, view) pair gives; also used by tests and the consumer. */
+typedef struct {
+    real cos_l, cos_v;        /* air cosines to the normal */
+    real cos_li, cos_vi;      /* internal cosines, cos θ' = sqrt(1 - sin²θ / n²) */
+    real cos_alpha;           /* incidence on the fortunate flake, l'·h' */
+    real beta;                /* its inclination */
+    int valid;                /* both directions above the horizon */
+} SparkleGeometry;
+
+SPK_FN real spk_sqr(real x) { return x * x; }
+
+/* (1 - e^{-x}) / x without cancellation; the depth factor of §6 and <e^{-zκ}> over z ~ U[0,H]. */
+SPK_FN real spk_depth_mean(real x) { return x > RL(0.0) ? -expm1(-x) / x : RL(1.0); }
+
+/* Unpolarised Fresnel reflectance from a medium into one with relative index eta = n_t / n_i. */
+SPK_FN real spk_fresnel_dielectric(real cos_i, real eta) {
+    real sin2_t = (RL(1.0) - cos_i * cos_i) / (eta * eta);
+    if (sin2_t >= RL(1.0)) return RL(1.0);
+    real cos_t = sqrt(RL(1.0) - sin2_t);
+    real rs = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    real rp = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    return RL(0.5) * (rs * rs + rp * rp);
+}
+
+/* Unpolarised reflectance of a metal with relative complex index eta + i·kappa (metal / resin):
+ * the exact Fresnel equations in their real form, a² + b² = |η̃² − sin²θ|. */
+SPK_FN real spk_fresnel_conductor(real cos_i, real eta, real kappa) {
+    real cos2 = cos_i * cos_i, sin2 = RL(1.0) - cos2;
+    real t0 = eta * eta - kappa * kappa - sin2;
+    real a2b2 = sqrt(t0 * t0 + RL(4.0) * eta * eta * kappa * kappa);
+    real a = sqrt(fmax(RL(0.5) * (a2b2 + t0), RL(0.0)));
+    real t1 = a2b2 + cos2, t2 = RL(2.0) * cos_i * a;
+    real rs = (t1 - t2) / (t1 + t2);
+    real t3 = cos2 * a2b2 + sin2 * sin2, t4 = t2 * sin2;
+    real rp = rs * (t3 - t4) / (t3 + t4);
+    return RL(0.5) * (rs + rp);
+}
+
+/* Reflectance of a lossless interference flake: a film of index n_f and thickness t immersed in
+ * resin (n_r < n_f).  Airy summation with r₂₃ = −r₁₂ = −r: R = 2r²(1 − cos δ)/(1 + r⁴ − 2r² cos δ),
+ * δ = 4π n_f t cos θ_f / λ, averaged over s and p.  What is not reflected is transmitted (§4). */
+SPK_FN real spk_film_reflectance(real cos_i, real resin, real film, real thickness_nm, real lambda_nm) {
+    real sin2_f = (RL(1.0) - cos_i * cos_i) * spk_sqr(resin / film);
+    real cos_f = sqrt(RL(1.0) - sin2_f);
+    real delta = RL(4.0) * RL(3.14159265358979323846) * film * thickness_nm * cos_f / lambda_nm;
+    real cd = cos(delta);
+    real rs = (resin * cos_i - film * cos_f) / (resin * cos_i + film * cos_f);
+    real rp = (film * cos_i - resin * cos_f) / (film * cos_i + resin * cos_f);
+    real s2 = rs * rs, p2 = rp * rp;
+    real Rs = RL(2.0) * s2 * (RL(1.0) - cd) / (RL(1.0) + s2 * s2 - RL(2.0) * s2 * cd);
+    real Rp = RL(2.0) * p2 * (RL(1.0) - cd) / (RL(1.0) + p2 * p2 - RL(2.0) * p2 * cd);
+    return RL(0.5) * (Rs + Rp);
+}
+
+/* Flake reflectance r(α) for channel c at incidence cos α inside the resin. */
+SPK_FN real spk_flake_reflectance(const SparkleParams* P, int c, real cos_a) {
+    if (P->flake_kind == SPK_FLAKE_METAL)
+        return spk_fresnel_conductor(cos_a, P->metal_eta[c] / P->resin_index,
+                                     P->metal_kappa[c] / P->resin_index);
+    return spk_film_reflectance(cos_a, P->resin_index, P->film_index, P->film_thickness_nm,
+                                P->wavelength_nm[c]);
+}
+
+/* Extinction per unit depth over D<S> for a ray with internal cosine cos θ' (§4): opaque flakes
+ * take everything they intercept out of the beam (ε = 1); lossless ones only what they reflect.
+ * Projected area and slanted path cancel for nearly horizontal flakes, so there is no 1/cos θ'. */
+SPK_FN real spk_extinction_factor(const SparkleParams* P, int c, real cos_internal) {
+    if (P->flake_kind == SPK_FLAKE_METAL) return RL(1.0);
+    return spk_film_reflectance(cos_internal, P->resin_index, P->film_index, P->film_thickness_nm,
+                                P->wavelength_nm[c]);
+}
+
+/* Orientation law per steradian: p(m) = exp(−β²/2σ²) / Z, a 2-D normal tilt (§2). */
+SPK_FN real spk_tilt_density(const SparkleParams* P, real beta) {
+    return P->tilt_density_norm * exp(-beta * beta * P->inv_two_tilt_var);
+}
+
+/* Geometry of a (light, view) pair given as air unit vectors with the paint normal along z.
+ * Refraction keeps the azimuth and divides the tangential part by n; the fortunate flake normal
+ * is the internal half vector h' = (l' + v') / |l' + v'|. β from atan2 stays accurate near 0. */
+SPK_FN SparkleGeometry spk_geometry(real n, real lx, real ly, real lz, real vx, real vy, real vz) {
+    SparkleGeometry g;
+    g.valid = (lz > RL(0.0) && vz > RL(0.0)) ? 1 : 0;
+    g.cos_l = lz;
+    g.cos_v = vz;
+    real ilx = lx / n, ily = ly / n, ivx = vx / n, ivy = vy / n;
+    g.cos_li = sqrt(fmax(RL(1.0) - (ilx * ilx + ily * ily), RL(0.0)));
+    g.cos_vi = sqrt(fmax(RL(1.0) - (ivx * ivx + ivy * ivy), RL(0.0)));
+    real hx = ilx + ivx, hy = ily + ivy, hz = g.cos_li + g.cos_vi;
+    real hlen = sqrt(hx * hx + hy * hy + hz * hz);
+    g.cos_alpha = (ilx * hx + ily * hy + g.cos_li * hz) / hlen;
+    g.beta = atan2(sqrt(hx * hx + hy * hy), hz);
+    return g;
+}
+
+/* Directions of a texel's cell centre in the half/difference parameterisation (docs/lut-format.md):
+ * θ_h = (π/2)·u², u = (i + ½)/res (squared warp: fine steps at the specular peak), θ_d and φ_d
+ * linear on [0, π/2] and [0, π].  l is d rotated from the half-vector frame by θ_h about y; v is l
+ * mirrored about h. */
+SPK_FN void spk_texel_directions(real theta_h, real theta_d, real phi_d, real* l, real* v) {
+    real sd = sin(theta_d), cd = cos(theta_d);
+    real dx = sd * cos(phi_d), dy = sd * sin(phi_d), dz = cd;
+    real sh = sin(theta_h), ch = cos(theta_h);
+    l[0] = dx * ch + dz * sh;
+    l[1] = dy;
+    l[2] = -dx * sh + dz * ch;
+    real hx = sh, hz = ch;
+    real ldoth = l[0] * hx + l[2] * hz;
+    v[0] = RL(2.0) * ldoth * hx - l[0];
+    v[1] = -l[1];
+    v[2] = RL(2.0) * ldoth * hz - l[2];
+}
+
+SPK_FN real spk_theta_h_of_index(int i, int res) {
+    real u = ((real)i + RL(0.5)) / (real)res;
+    return RL(1.57079632679489661923) * u * u;
+}
+SPK_FN real spk_theta_d_of_index(int j, int res) {
+    return RL(1.57079632679489661923) * ((real)j + RL(0.5)) / (real)res;
+}
+SPK_FN real spk_phi_d_of_index(int k, int res) {
+    return RL(3.14159265358979323846) * ((real)k + RL(0.5)) / (real)res;
+}
+
+/* The per-texel statistics that do not involve the shape of the distribution (§3–§7).
+ *   Pr        = p(h') A cos θ_l / (4 n² cos α cos θ_l')                  (small source, §3)
+ *   N         = D·H · Σ · Pr
+ *   <L>/E     = D<S> r p T_l T_v / (4 n² cos θ_l' cos θ_v') · H (1 − e^{−Hκ})/(Hκ)      (§6)
+ *   <L_1>/E   = cos α r <S> <e^{−zκ}> T_l T_v / (A Σ cos θ_l cos θ_v')     (§5, mean over S, z)
+ *   Var       = N <L_1>² E[s²] E[g²],  E[g²] = <e^{−2zκ}> / <e^{−zκ}>²                   (§7)
+ * `depth_out` receives Hκ per channel.  Everything is 0 (and P0 = 1) below the horizon. */
+SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real footprint, real* out,
+                              real* depth_out) {
+    int c;
+    for (c = 0; c < SPK_CH_QUANTILE; ++c) out[c] = RL(0.0);
+    out[SPK_CH_P0] = RL(1.0);
+    for (c = 0; c < 3; ++c) depth_out[c] = RL(0.0);
+    if (!g.valid) return;
+    real n = P->resin_index;
+    real n2 = n * n;
+    real t_l = RL(1.0) - spk_fresnel_dielectric(g.cos_l, n);
+    real t_v = RL(1.0) - spk_fresnel_dielectric(g.cos_v, n);
+    real p = spk_tilt_density(P, g.beta);
+    real A = P->source_solid_angle;
+    real prob = p * A * g.cos_l / (RL(4.0) * n2 * g.cos_alpha * g.cos_li);
+    real count = P->flakes_per_area * footprint * prob;
+    real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness; /* D<S> */
+    out[SPK_CH_N] = count;
+    out[SPK_CH_P0] = exp(-count);
+    for (c = 0; c < 3; ++c) {
+        real r = spk_flake_reflectance(P, c, g.cos_alpha);
+        real kappa = density_area * (spk_extinction_factor(P, c, g.cos_li) +
+                                     spk_extinction_factor(P, c, g.cos_vi));
+        real depth = kappa * P->layer_thickness; /* Hκ */
+        real attenuation = spk_depth_mean(depth);   /* <e^{−zκ}> */
+        real mean = P->flakes_per_area * P->mean_flake_area * r * p * t_l * t_v * attenuation /
+                    (RL(4.0) * n2 * g.cos_li * g.cos_vi);
+        real sparkle = g.cos_alpha * r * P->mean_flake_area * attenuation * t_l * t_v /
+                       (A * footprint * g.cos_l * g.cos_vi);
+        real g2 = spk_depth_mean(RL(2.0) * depth) / (attenuation * attenuation);
+        out[SPK_CH_MEAN + c] = mean;
+        out[SPK_CH_SPARKLE + c] = sparkle;
+        out[SPK_CH_VAR + c] = count * sparkle * sparkle * P->size_moment[2] * g2;
+        depth_out[c] = depth;
+    }
+}
+
+/* E[Y^k] of one sparkle in units of the mean sparkle, Y = s·g: size and depth are independent,
+ * and E[g^k] = <e^{−kzκ}> / <e^{−zκ}>^k. */
+SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
+    real a = spk_depth_mean(depth);
+    real gk = spk_depth_mean((real)k * depth);
+    int i;
+    for (i = 0; i < k; ++i) gk /= a;
+    return P->size_moment[k] * gk;
+}
+
+/* Quantiles of the texel's sum X = Σ_{k≤K} Y_k given K ≥ 1, in units of the mean sparkle.
+ * Inside the shape table's N range: bilinear interpolation in (ln N, Hκ) of the table's quantiles
+ * divided by E[X | K≥1] = N / (1 − e^{−N}) (smooth in ln N).  Above it: Cornish–Fisher from the
+ * compound-Poisson cumulants κ_j = N E[Y^j] (e^{−N} is then far below float resolution). */
+SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
+                              real depth, real* q) {
+    int i;
+    real n_max = exp(P->shape_log_n_min + P->shape_log_n_step * (real)(P->shape_n_count - 1));
+    if (count > n_max) {
+        real m2 = spk_sparkle_moment(P, 2, depth), m3 = spk_sparkle_moment(P, 3, depth);
+        real m4 = spk_sparkle_moment(P, 4, depth);
+        real sigma = sqrt(count * m2);
+        real skew = m3 / (m2 * sqrt(m2 * count)), kurt = m4 / (m2 * m2 * count);
+        for (i = 0; i < SPK_QUANTILES; ++i) {
+            real z = P->quantile_z[i], z2 = z * z;
+            real w = z + (z2 - RL(1.0)) * skew / RL(6.0) + (z2 * z - RL(3.0) * z) * kurt / RL(24.0) -
+                     (RL(2.0) * z2 * z - RL(5.0) * z) * skew * skew / RL(36.0);
+            q[i] = fmax(count + sigma * w, RL(0.0));
+        }
+        return;
+    }
+    real x = (log(fmax(count, RL(1e-30))) - P->shape_log_n_min) / P->shape_log_n_step;
+    x = fmin(fmax(x, RL(0.0)), (real)(P->shape_n_count - 1));
+    int i0 = (int)floor(x);
+    if (i0 > P->shape_n_count - 2) i0 = P->shape_n_count - 2;
+    if (i0 < 0) i0 = 0;
+    real fx = P->shape_n_count > 1 ? x - (real)i0 : RL(0.0);
+    int i1 = P->shape_n_count > 1 ? i0 + 1 : i0;
+    real y = P->shape_depth_count > 1 ? (depth - P->shape_depth_min) / P->shape_depth_step : RL(0.0);
+    y = fmin(fmax(y, RL(0.0)), (real)(P->shape_depth_count - 1));
+    int j0 = (int)floor(y);
+    if (j0 > P->shape_depth_count - 2) j0 = P->shape_depth_count - 2;
+    if (j0 < 0) j0 = 0;
+    real fy = P->shape_depth_count > 1 ? y - (real)j0 : RL(0.0);
+    int j1 = P->shape_depth_count > 1 ? j0 + 1 : j0;
+    int stride = SPK_QUANTILES, row = P->shape_n_count * SPK_QUANTILES;
+    real conditional_mean = RL(1.0) / spk_depth_mean(count); /* N / (1 − e^{−N}) */
+    for (i = 0; i < SPK_QUANTILES; ++i) {
+        real a = (real)shape[j0 * row + i0 * stride + i], b = (real)shape[j0 * row + i1 * stride + i];
+        real c = (real)shape[j1 * row + i0 * stride + i], d = (real)shape[j1 * row + i1 * stride + i];
+        real lo = a + (b - a) * fx, hi = c + (d - c) * fx;
+        q[i] = (lo + (hi - lo) * fy) * conditional_mean;
+    }
+}
+
+/* All statistics of one texel, the flattened index t = ((level·res_φ + k)·res_d + j)·res_h + i. */
+SPK_FN void spk_evaluate_texel(const SparkleParams* P, SPK_GLOBAL const float* shape, int t, real* out) {
+    int i = t % P->res_theta_h;
+    int rest = t / P->res_theta_h;
+    int j = rest % P->res_theta_d;
+    rest /= P->res_theta_d;
+    int k = rest % P->res_phi_d;
+    int level = rest / P->res_phi_d;
+    real l[3], v[3], depth[3];
+    spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
+                         spk_phi_d_of_index(k, P->res_phi_d), l, v);
+    SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+    real footprint = P->base_footprint;
+    int lv;
+    for (lv = 0; lv < level; ++lv) footprint *= RL(4.0);
+    spk_texel_moments(P, g, footprint, out, depth);
+    real shaping_depth = P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
+                         P->luminance_weight[2] * depth[2];
+    spk_sum_quantiles(P, shape, out[SPK_CH_N], shaping_depth, out + SPK_CH_QUANTILE);
+}
