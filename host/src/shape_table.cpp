@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <numeric>
@@ -12,7 +13,9 @@
 namespace sparkle {
 namespace {
 
-constexpr int kLatticeSize = 8192;
+constexpr int kMinLatticeSize = 8192;
+constexpr int kMaxLatticeSize = 65536;
+constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at most h²/4 of variance per sparkle
 constexpr double kShapeNMin = 1e-4;
 constexpr double kShapeNMax = 4096;
 constexpr int kRowsPerOctave = 8;
@@ -23,16 +26,17 @@ std::complex<double> expm1_complex(std::complex<double> z) {
     return {std::expm1(a) * std::cos(b) - 2 * s * s, std::exp(a) * std::sin(b)};
 }
 
-// FFTW planning is not thread-safe; plans are made once and executed on any arrays of the size.
+// FFTW planning is not thread-safe: plans are made once per size, under the lock, and kept.
 struct Fft {
+    int size;
     double* real;
     fftw_complex* spectrum;
     fftw_plan forward, backward;
-    Fft() {
-        real = fftw_alloc_real(kLatticeSize);
-        spectrum = fftw_alloc_complex(kLatticeSize / 2 + 1);
-        forward = fftw_plan_dft_r2c_1d(kLatticeSize, real, spectrum, FFTW_ESTIMATE);
-        backward = fftw_plan_dft_c2r_1d(kLatticeSize, spectrum, real, FFTW_ESTIMATE);
+    explicit Fft(int n) : size(n) {
+        real = fftw_alloc_real(n);
+        spectrum = fftw_alloc_complex(n / 2 + 1);
+        forward = fftw_plan_dft_r2c_1d(n, real, spectrum, FFTW_ESTIMATE);
+        backward = fftw_plan_dft_c2r_1d(n, spectrum, real, FFTW_ESTIMATE);
     }
     ~Fft() {
         fftw_destroy_plan(forward);
@@ -44,7 +48,33 @@ struct Fft {
 
 std::mutex fft_mutex;
 
+Fft& fft_of_size(int n) {
+    static std::map<int, std::unique_ptr<Fft>> plans;
+    auto& slot = plans[n];
+    if (!slot) slot = std::make_unique<Fft>(n);
+    return *slot;
+}
+
 }  // namespace
+
+// The window [lo, lo + M h) holds X | K >= 1 but for ~1e-9 of its mass: from 10σ below the mean
+// (or 0) to 12σ above it plus 1.5 of the largest sparkle. The transform is circular, so a window
+// that does not start at 0 is unwrapped afterwards; lo is a whole number of steps.
+LatticePlan plan_lattice(const std::vector<double>& atoms, double count) {
+    double y_max = *std::max_element(atoms.begin(), atoms.end());
+    double m2 = 0;
+    for (double y : atoms) m2 += y * y;
+    m2 /= atoms.size();
+    double sigma = std::sqrt(count * m2);
+    double lo = std::max(0.0, count - 10 * sigma - 1.5 * y_max);
+    double hi = count + 12 * sigma + 1.5 * y_max;
+    LatticePlan plan;
+    plan.size = kMinLatticeSize;
+    while (plan.size < kMaxLatticeSize && (hi - lo) / plan.size > kTargetStep) plan.size *= 2;
+    plan.step = (hi - lo) / plan.size;
+    plan.first = std::floor(lo / plan.step);
+    return plan;
+}
 
 const std::array<double, kQuantileCount>& quantile_levels() {
     static const std::array<double, kQuantileCount> levels = {
@@ -72,24 +102,19 @@ std::vector<double> sparkle_atoms(const DiameterLaw& diameters, double depth) {
 
 std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms, double count,
                                                const std::vector<double>& levels) {
-    double y_max = *std::max_element(atoms.begin(), atoms.end());
-    double m2 = 0;
-    for (double y : atoms) m2 += y * y;
-    m2 /= atoms.size();
-    double range = 1.5 * y_max + count + 12 * std::sqrt(count * m2);
-    const int M = kLatticeSize;
-    double h = range / M;
-
-    static Fft fft;
+    LatticePlan plan = plan_lattice(atoms, count);
+    const int M = plan.size;
+    const double h = plan.step;
     std::lock_guard<std::mutex> lock(fft_mutex);
+    Fft& fft = fft_of_size(M);
     std::fill(fft.real, fft.real + M, 0.0);
     double w = 1.0 / atoms.size();
     for (double y : atoms) {
         double x = y / h;
         int j = int(x);
         double f = x - j;
-        fft.real[j] += w * (1 - f);
-        if (j + 1 < M) fft.real[j + 1] += w * f;
+        fft.real[j % M] += w * (1 - f);
+        fft.real[(j + 1) % M] += w * f;
     }
     fftw_execute(fft.forward);
     for (int k = 0; k <= M / 2; ++k) {
@@ -104,21 +129,23 @@ std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms,
     }
     fftw_execute(fft.backward);
 
-    // Mass m_j spread uniformly over [(j − ½)h, (j + ½)h]; invert the piecewise-linear CDF.
+    // Unwrap: lattice value x = (first + m) h sits at index (first + m) mod M. Its mass is spread
+    // uniformly over [x − h/2, x + h/2]; the quantiles invert that piecewise-linear CDF.
     std::vector<double> cdf(M);
     double total = 0;
-    for (int j = 0; j < M; ++j) {
-        total += std::max(fft.real[j] / M, 0.0);
-        cdf[j] = total;
+    long first = long(plan.first);
+    for (int m = 0; m < M; ++m) {
+        total += std::max(fft.real[(first + m) % M] / M, 0.0);
+        cdf[m] = total;
     }
     std::vector<double> q(levels.size());
     for (size_t i = 0; i < levels.size(); ++i) {
         double p = levels[i] * total;
-        int j = int(std::lower_bound(cdf.begin(), cdf.end(), p) - cdf.begin());
-        j = std::min(j, M - 1);
-        double below = j > 0 ? cdf[j - 1] : 0.0, mass = cdf[j] - below;
+        int m = int(std::lower_bound(cdf.begin(), cdf.end(), p) - cdf.begin());
+        m = std::min(m, M - 1);
+        double below = m > 0 ? cdf[m - 1] : 0.0, mass = cdf[m] - below;
         double frac = mass > 0 ? (p - below) / mass : 0.5;
-        q[i] = std::max(0.0, (j - 0.5 + frac) * h);
+        q[i] = std::max(0.0, (double(first + m) - 0.5 + frac) * h);
     }
     return q;
 }

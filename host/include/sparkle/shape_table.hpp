@@ -19,11 +19,19 @@ const std::array<double, kQuantileCount>& quantile_levels();
 // equal-probability depths, each factor rescaled to mean 1.
 std::vector<double> sparkle_atoms(const DiameterLaw& diameters, double optical_depth);
 
+// The lattice of the exact method: `size` points of spacing `step`, the first at first·step.
+struct LatticePlan {
+    int size = 0;
+    double step = 0, first = 0;
+};
+LatticePlan plan_lattice(const std::vector<double>& atoms, double count);
+
 // Quantiles of X | K >= 1 at the given probability levels, by the discrete Fourier transform of
 // the compound Poisson law on a lattice: φ_X = exp(N(φ_Y − 1)); the K = 0 atom is removed in the
 // transform, φ_{X|K≥1} = (e^{Nφ_Y} − 1) e^{−N} / (1 − e^{−N}), with a complex expm1 for small N.
-// The lattice spans all but ~1e-9 of the mass; atoms are split linearly between lattice points,
-// which keeps the mean exact.
+// The lattice (plan_lattice) spans all but ~1e-9 of the mass with a step of at most 0.02 mean
+// sparkles where 65536 points allow; atoms are split linearly between lattice points, which keeps
+// the mean exact.
 std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms, double count,
                                                const std::vector<double>& levels);
 

@@ -1,0 +1,182 @@
+// The model's closed-form checks (docs/model.md §6, §9) on the host's double-precision reference:
+// the worked numbers, independence of <L> from A and Σ, N ∝ A·Σ, reciprocity, the thin and
+// semi-infinite limits, and the single-scatter albedo 1/2 of perfect horizontal mirrors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "sparkle/bake_setup.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+using Params = ref_double::SparkleParams;
+
+namespace {
+
+Params params_for(const BakeConfig& c) {
+    ShapeTable flat;
+    flat.n_count = 1;
+    flat.depth_count = 1;
+    return make_params<Params>(c, flat);
+}
+
+void direction(double theta_deg, double phi_deg, double out[3]) {
+    double t = theta_deg * M_PI / 180, p = phi_deg * M_PI / 180;
+    out[0] = std::sin(t) * std::cos(p);
+    out[1] = std::sin(t) * std::sin(p);
+    out[2] = std::cos(t);
+}
+
+struct Moments {
+    double values[kChannelCount];
+    double depth[3];
+};
+
+Moments moments(const Params& p, const double l[3], const double v[3], double footprint) {
+    Moments m;
+    auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+    ref_double::spk_texel_moments(&p, g, footprint, m.values, m.depth);
+    return m;
+}
+
+constexpr int G = 1;  // the green channel
+
+}  // namespace
+
+// §9: n = 1.5, θ_l = θ_v = 45° in the specular plane, σ = 12°, the sun, d ~ N(15, 3) µm,
+// 1.6e4 flakes/mm², H = 15 µm, Σ = 0.030 mm².
+TEST(Model, WorkedNumbersOfSection9) {
+    BakeConfig c;
+    Params p = params_for(c);
+    double l[3], v[3];
+    direction(45, 0, l);
+    direction(45, 180, v);
+    Moments m = moments(p, l, v, 0.030);
+    EXPECT_NEAR(p.tilt_density_norm, 3.68, 0.01);                        // p(0) sr⁻¹
+    EXPECT_NEAR(p.source_solid_angle, 6.80e-5, 0.01e-5);                 // A
+    EXPECT_NEAR(p.flakes_per_area * 0.030, 480, 15);                     // ≈ 490 flakes
+    double pr = m.values[SPK_CH_N] / (p.flakes_per_area * 0.030);
+    EXPECT_NEAR(pr, 2.5e-5, 0.1e-5);
+    EXPECT_NEAR(m.values[SPK_CH_N], 0.012, 0.0006);
+    EXPECT_NEAR(m.values[SPK_CH_MEAN + G], 0.21, 0.01);                  // flake BRDF, sr⁻¹
+    // One top-layer sparkle (z = 0, mean area) against a white diffuse surface, L = E/π.
+    double top = m.values[SPK_CH_SPARKLE + G] / ref_double::spk_depth_mean(m.depth[G]);
+    EXPECT_NEAR(top * 7.7e4, 7.9e6, 0.3e6);                              // cd/m² at E = 7.7e4 lx
+    EXPECT_NEAR(top * M_PI, 320, 15);
+}
+
+TEST(Model, MeanLuminanceIndependentOfSourceAndFootprintAndCountProportional) {
+    BakeConfig c;
+    double l[3], v[3];
+    direction(35, 10, l);
+    direction(50, 200, v);
+    Params base = params_for(c);
+    Moments ref = moments(base, l, v, 0.01);
+    for (double diameter : {0.1, 0.533, 2.0}) {
+        c.source_diameter = diameter;
+        Params p = params_for(c);
+        for (double footprint : {1e-3, 0.01, 10.0}) {
+            Moments m = moments(p, l, v, footprint);
+            for (int ch = 0; ch < 3; ++ch)
+                EXPECT_NEAR(m.values[SPK_CH_MEAN + ch] / ref.values[SPK_CH_MEAN + ch], 1.0, 1e-12);
+            double scale = p.source_solid_angle * footprint / (base.source_solid_angle * 0.01);
+            EXPECT_NEAR(m.values[SPK_CH_N] / (ref.values[SPK_CH_N] * scale), 1.0, 1e-12);
+            // N · <L_1> = <L>: the count and the single sparkle carry the same model.
+            EXPECT_NEAR(m.values[SPK_CH_N] * m.values[SPK_CH_SPARKLE + G] / m.values[SPK_CH_MEAN + G],
+                        1.0, 1e-12);
+        }
+    }
+}
+
+TEST(Model, ReciprocityOfMeanLuminance) {
+    test::CounterRng rng(7);
+    for (const char* kind : {"metal", "interference"}) {
+        BakeConfig c;
+        c.flake_kind = kind;
+        Params p = params_for(c);
+        for (uint32_t i = 0; i < 200; ++i) {
+            double l[3], v[3];
+            direction(85 * rng.uniform(1, i, 0), 360 * rng.uniform(1, i, 1), l);
+            direction(85 * rng.uniform(1, i, 2), 360 * rng.uniform(1, i, 3), v);
+            Moments a = moments(p, l, v, 0.01), b = moments(p, v, l, 0.01);
+            for (int ch = 0; ch < 3; ++ch) {
+                double x = a.values[SPK_CH_MEAN + ch], y = b.values[SPK_CH_MEAN + ch];
+                EXPECT_NEAR(x, y, 1e-12 * std::fabs(x) + 1e-300) << kind << " pair " << i;
+            }
+        }
+    }
+}
+
+// Semi-infinite opaque layer: <L>/E → r p T_l T_v / (8 n² cos θ_l' cos θ_v'), density drops out.
+// Thin layer: <L>/E → D<S>H r p T T / (4 n² cos cos), linear in density.
+TEST(Model, SemiInfiniteAndThinLayerLimits) {
+    double l[3], v[3];
+    direction(40, 0, l);
+    direction(30, 170, v);
+    auto limit = [&](const Params& p, double coverage, bool thick) {
+        auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+        double n2 = p.resin_index * p.resin_index;
+        double r = ref_double::spk_flake_reflectance(&p, G, g.cos_alpha);
+        double t = (1 - ref_double::spk_fresnel_dielectric(g.cos_l, p.resin_index)) *
+                   (1 - ref_double::spk_fresnel_dielectric(g.cos_v, p.resin_index));
+        double pm = ref_double::spk_tilt_density(&p, g.beta);
+        double base = r * pm * t / (4 * n2 * g.cos_li * g.cos_vi);
+        return thick ? base / 2 : base * coverage;
+    };
+    for (double density : {1e5, 1e6}) {  // coverage ≈ 18 and 184: e^{−Hκ} negligible
+        BakeConfig c;
+        c.flake_density = density;
+        Params p = params_for(c);
+        EXPECT_NEAR(moments(p, l, v, 0.01).values[SPK_CH_MEAN + G] / limit(p, 0, true), 1.0, 1e-12);
+    }
+    for (double density : {1.0, 10.0}) {  // coverage 1.8e-4, 1.8e-3: first-order correction Hκ/2
+        BakeConfig c;
+        c.flake_density = density;
+        Params p = params_for(c);
+        double coverage = density * p.mean_flake_area;
+        double ratio = moments(p, l, v, 0.01).values[SPK_CH_MEAN + G] / limit(p, coverage, false);
+        EXPECT_NEAR(ratio, 1.0 - coverage, 2 * coverage * coverage) << density;  // 1 − Hκ/2, Hκ = 2·coverage
+    }
+}
+
+// ∫ f cos θ_v dω_v over the view hemisphere, f = <L>/E with r = T = 1, for a semi-infinite layer of
+// nearly horizontal mirrors (σ = 0.5°), is 1/2 for any incidence whose mirror lobe stays inside
+// the escape cone (at 60° the internal angle is 35°, the critical angle 41.8°, 6.5σ away; near
+// grazing light the lobe's edge is totally reflected back and the single-scatter albedo is less). r and T are divided out of the
+// model's mean; the quadrature is a polar grid centred on the mirror direction, fine enough for
+// the ≈ 2° wide peak, plus a coarse grid for the rest (which contributes nothing).
+TEST(Model, SingleScatterAlbedoOfPerfectHorizontalMirrorsIsOneHalf) {
+    BakeConfig c;
+    c.tilt_spread = 0.5;
+    c.flake_density = 1e7;  // coverage ≈ 1800: semi-infinite
+    Params p = params_for(c);
+    for (double theta_l : {0.0, 20.0, 45.0, 60.0}) {
+        double l[3];
+        direction(theta_l, 0, l);
+        double mirror[3] = {-l[0], -l[1], l[2]};
+        // Orthonormal frame around the mirror direction.
+        double a[3] = {mirror[2], 0, -mirror[0]};  // ⟂ mirror in the xz plane
+        double b[3] = {0, 1, 0};
+        double sum = 0;
+        const int nr = 1500, nphi = 720;
+        const double radius = 25 * M_PI / 180;
+        for (int ir = 0; ir < nr; ++ir) {
+            double rho = (ir + 0.5) * radius / nr;
+            for (int ip = 0; ip < nphi; ++ip) {
+                double phi = (ip + 0.5) * 2 * M_PI / nphi;
+                double v[3];
+                for (int k = 0; k < 3; ++k)
+                    v[k] = std::cos(rho) * mirror[k] + std::sin(rho) * (std::cos(phi) * a[k] + std::sin(phi) * b[k]);
+                if (v[2] <= 0) continue;
+                auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+                Moments m = moments(p, l, v, 0.01);
+                double r = ref_double::spk_flake_reflectance(&p, G, g.cos_alpha);
+                double t = (1 - ref_double::spk_fresnel_dielectric(g.cos_l, p.resin_index)) *
+                           (1 - ref_double::spk_fresnel_dielectric(g.cos_v, p.resin_index));
+                double f = m.values[SPK_CH_MEAN + G] / (r * t);
+                sum += f * v[2] * std::sin(rho) * (radius / nr) * (2 * M_PI / nphi);
+            }
+        }
+        EXPECT_NEAR(sum, 0.5, 0.005) << "theta_l = " << theta_l;
+    }
+}

@@ -1,0 +1,133 @@
+// The shape of the sparkle sum X | K >= 1 (host/src/shape_table.cpp) against a direct simulation
+// with the continuous laws: K ~ Poisson(N), diameters from the truncated normal by rejection, depths
+// uniform, Y = (d²/<d²>)(e^{−zκ}/<e^{−zκ}>) with the exact means. At each stored quantile q_i the
+// simulated CDF must equal its level within 4 binomial standard errors plus 0.002 (the lattice and
+// the 128 × 128 atoms). Then the kernels' interpolation in (ln N, Hκ) and the Cornish–Fisher branch
+// against the exact method between the table's rows.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "sparkle/bake_setup.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+std::vector<double> levels_vector() {
+    return std::vector<double>(quantile_levels().begin(), quantile_levels().end());
+}
+
+// Samples of X given K >= 1 (rejecting K = 0 draws), in units of the mean sparkle.
+std::vector<double> simulate_sum(const DiameterLaw& law, double depth, double count, int samples,
+                                 uint64_t seed) {
+    test::CounterRng rng(seed);
+    double mean_d2 = law.raw_moment(2);
+    double mean_g = ref_double::spk_depth_mean(depth);
+    std::vector<double> out;
+    out.reserve(samples);
+    uint32_t draw = 0;
+    while (int(out.size()) < samples) {
+        uint32_t k_index = 0;
+        int k = rng.poisson(count, 0, draw, k_index++);
+        if (k == 0) {
+            ++draw;
+            continue;
+        }
+        double x = 0;
+        for (int s = 0; s < k; ++s) {
+            double d;
+            do {
+                d = law.mean() + law.spread() * rng.normal(1 + s, draw, k_index);
+                k_index += 2;
+            } while (d <= 0);
+            double z = rng.uniform(1 + s, draw, k_index++);
+            x += d * d / mean_d2 * std::exp(-depth * z) / mean_g;
+        }
+        out.push_back(x);
+        ++draw;
+    }
+    return out;
+}
+
+// The simulated CDF must reach the level within tolerance somewhere in [q − 1.5h, q + 1.5h]: a
+// lattice of step h cannot place a quantile more finely (this matters where a deep layer piles up
+// mass near zero: at Hκ = 20 a third of the sparkles are below 1e-3 mean sparkles).
+void expect_quantiles_match(const std::vector<double>& q, double h, std::vector<double> sample,
+                            const char* what) {
+    std::sort(sample.begin(), sample.end());
+    auto cdf = [&](double x) {
+        return double(std::upper_bound(sample.begin(), sample.end(), x) - sample.begin()) / sample.size();
+    };
+    const auto& levels = quantile_levels();
+    for (int i = 0; i < kQuantileCount; ++i) {
+        double tol = 4 * std::sqrt(levels[i] * (1 - levels[i]) / sample.size()) + 0.002;
+        EXPECT_GE(cdf(q[i] + 1.5 * h), levels[i] - tol) << what << ", quantile " << i << " = " << q[i];
+        EXPECT_LE(cdf(q[i] - 1.5 * h), levels[i] + tol) << what << ", quantile " << i << " = " << q[i];
+    }
+}
+
+}  // namespace
+
+TEST(ShapeTable, ExactQuantilesMatchDirectSimulation) {
+    struct Case {
+        double d0, sd, depth, count;
+        int samples;
+    };
+    // Diameters in any unit (only d²/<d²> matters); depths: the default opaque paint (Hκ ≈ 5.9),
+    // a thin layer, a deep interference-like one.
+    const Case cases[] = {{15, 3, 5.88, 1e-3, 100000}, {15, 3, 5.88, 0.05, 100000}, {15, 3, 5.88, 1.0, 100000},
+                          {15, 3, 5.88, 3.0, 100000},  {15, 3, 5.88, 30, 40000},    {15, 3, 5.88, 300, 10000},
+                          {20, 8, 0.01, 2.0, 100000},  {10, 1, 20.0, 0.5, 100000},  {15, 0, 1.0, 8.0, 60000}};
+    uint64_t seed = 1;
+    for (const Case& c : cases) {
+        DiameterLaw law(c.d0, c.sd);
+        auto atoms = sparkle_atoms(law, c.depth);
+        auto q = compound_poisson_quantiles(atoms, c.count, levels_vector());
+        std::string what = "N = " + std::to_string(c.count) + ", Hκ = " + std::to_string(c.depth);
+        double h = plan_lattice(atoms, c.count).step;
+        expect_quantiles_match(q, h, simulate_sum(law, c.depth, c.count, c.samples, seed++), what.c_str());
+    }
+}
+
+TEST(ShapeTable, LatticeKeepsTheConditionalMean) {
+    DiameterLaw law(15, 3);
+    auto atoms = sparkle_atoms(law, 5.88);
+    double mean = 0;
+    for (double y : atoms) mean += y;
+    EXPECT_NEAR(mean / atoms.size(), 1.0, 1e-12);
+}
+
+// The kernels never see the exact method: they interpolate the table between rows (ln N) and
+// columns (Hκ), and use Cornish–Fisher above N = 4096. Both against the exact quantiles, as a
+// fraction of the conditional spread (the distance between the 0.1 and 0.9 quantiles).
+TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
+    BakeConfig c;
+    c.flake_kind = "interference";
+    BakeSetup setup = prepare_bake(c);
+    const auto& p = setup.params_double;
+    ASSERT_GT(setup.shape.depth_count, 1);
+    DiameterLaw law(c.diameter_mean, c.diameter_spread);
+    double worst_interp = 0, worst_cf = 0;
+    for (double count : {2e-4, 3e-3, 0.07, 0.7, 2.3, 13.0, 170.0, 2500.0, 5000.0, 2e4}) {
+        for (double f : {0.13, 0.5, 0.91}) {
+            double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
+            double q[kQuantileCount];
+            ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
+            auto exact = compound_poisson_quantiles(sparkle_atoms(law, depth), count, levels_vector());
+            double spread = exact[14] - exact[5];
+            for (int i = 1; i < kQuantileCount - 1; ++i) {
+                double err = std::fabs(q[i] - exact[i]) / spread;
+                (count > 4096 ? worst_cf : worst_interp) = std::max(count > 4096 ? worst_cf : worst_interp, err);
+                EXPECT_LT(err, count > 4096 ? 0.01 : 0.02)
+                    << "N = " << count << ", Hκ = " << depth << ", quantile " << i;
+            }
+        }
+    }
+    RecordProperty("worst_interpolation_error", std::to_string(worst_interp));
+    RecordProperty("worst_cornish_fisher_error", std::to_string(worst_cf));
+    std::cout << "worst interpolation error " << worst_interp << ", Cornish-Fisher " << worst_cf
+              << " (fraction of the 0.1-0.9 quantile spread)\n";
+}

@@ -1,0 +1,251 @@
+// Independent Monte-Carlo check of the sparkle probability of docs/model.md §3,
+//
+//     Pr = p(h') · A · cos θ_l / (4 n² · cos α · cos θ_l'),
+//
+// against explicit flake normals traced with exact reflection and refraction against a finite
+// source disk.  It shows that the constant is 4 (the slides' OCR reads 8).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <iostream>
+#include <sstream>
+#include <string>
+
+#include "sparkle/model.hpp"
+#include "sparkle/paint_laws.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+using Vec3 = std::array<double, 3>;
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+constexpr uint64_t kSeed = 0x5eed5a1e2024ULL;
+
+double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+Vec3 cross(const Vec3& a, const Vec3& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+
+Vec3 normalised(const Vec3& a) {
+    double len = std::sqrt(dot(a, a));
+    return {a[0] / len, a[1] / len, a[2] / len};
+}
+
+// Angle between two unit vectors, accurate at small angles (atan2 of |a×b| and a·b).
+double angle_between(const Vec3& a, const Vec3& b) {
+    Vec3 c = cross(a, b);
+    return std::atan2(std::sqrt(dot(c, c)), dot(a, b));
+}
+
+// Air unit vector at polar angle theta and azimuth phi (degrees), paint normal +z.
+Vec3 air_direction(double theta_deg, double phi_deg) {
+    double t = theta_deg * kDeg, p = phi_deg * kDeg;
+    return {std::sin(t) * std::cos(p), std::sin(t) * std::sin(p), std::cos(t)};
+}
+
+// Exact Snell refraction of an upward air direction into the resin (azimuth kept, sin θ' = sin θ/n).
+Vec3 refract_into_resin(const Vec3& a, double n) {
+    double tx = a[0] / n, ty = a[1] / n;
+    return {tx, ty, std::sqrt(1.0 - (tx * tx + ty * ty))};
+}
+
+// Exact Snell refraction of an upward internal direction out into air; false on total internal
+// reflection (n sin θ' > 1).
+bool refract_out_of_resin(const Vec3& d, double n, Vec3* air) {
+    double tx = d[0] * n, ty = d[1] * n;
+    double s2 = tx * tx + ty * ty;
+    if (s2 >= 1.0) return false;
+    *air = {tx, ty, std::sqrt(1.0 - s2)};
+    return true;
+}
+
+// Mirror reflection of the direction d about the unit normal m: r = 2(d·m)m − d.
+Vec3 reflect_about(const Vec3& d, const Vec3& m) {
+    double k = 2.0 * dot(d, m);
+    return {k * m[0] - d[0], k * m[1] - d[1], k * m[2] - d[2]};
+}
+
+// Inclination of a normal: β = angle to +z.
+double inclination(const Vec3& m) { return std::atan2(std::hypot(m[0], m[1]), m[2]); }
+
+// Orientation law per steradian, p(m) = exp(−β²/2σ²)/Z (docs/model.md §2).
+double tilt_density(double beta, double sigma, double z_norm) {
+    return std::exp(-beta * beta / (2.0 * sigma * sigma)) / z_norm;
+}
+
+// An orthonormal frame (t, b, w) with w given.
+void frame_around(const Vec3& w, Vec3* t, Vec3* b) {
+    Vec3 helper = std::fabs(w[2]) < 0.9 ? Vec3{0, 0, 1} : Vec3{1, 0, 0};
+    *t = normalised(cross(helper, w));
+    *b = cross(w, *t);
+}
+
+// A unit vector uniform by solid angle in the cone of half-angle c around w, from two uniforms.
+// 1 − cos γ = u1 (1 − cos c), with 1 − cos c = 2 sin²(c/2) to keep precision for tiny cones.
+Vec3 sample_cone(const Vec3& w, const Vec3& t, const Vec3& b, double one_minus_cos_c, double u1,
+                 double u2) {
+    double omc = u1 * one_minus_cos_c;
+    double cos_g = 1.0 - omc, sin_g = std::sqrt(omc * (2.0 - omc));
+    double ca = std::cos(2 * kPi * u2), sa = std::sin(2 * kPi * u2);
+    Vec3 m;
+    for (int i = 0; i < 3; ++i) m[i] = cos_g * w[i] + sin_g * (ca * t[i] + sa * b[i]);
+    return m;
+}
+
+struct Case {
+    std::string name;
+    double theta_l_deg, phi_l_deg, theta_v_deg, phi_v_deg;  // air directions to source and eye
+    double n;                                               // resin index
+    double sigma_deg;                                       // tilt spread
+    double source_diameter_deg;                             // angular diameter δ of the source disk
+};
+
+struct MonteCarloResult {
+    double pr = 0, standard_error = 0;
+    long hits = 0;
+    double max_hit_angle = 0;  // largest angle between a hitting normal and h'
+    double cone_half_angle = 0;
+};
+
+// Does a flake with unit normal m reflect some point of the source disk into the eye?  The eye ray
+// is traced backwards (reciprocity): v refracted into the resin, mirrored about m, refracted out.
+bool flake_hits_source(const Vec3& v_internal, const Vec3& m, double n, const Vec3& l,
+                       double source_radius) {
+    Vec3 r = reflect_about(v_internal, m);
+    if (r[2] <= 0.0) return false;  // reflected down into the paint
+    Vec3 air;
+    if (!refract_out_of_resin(r, n, &air)) return false;  // total internal reflection
+    return angle_between(air, l) < source_radius;
+}
+
+// Why this check is independent of the model's approximations: the model (§3) assumes a source
+// small enough that p is constant over the fortunate normals, and maps the source's solid angle to
+// normals with two linearised Jacobians (refraction A' = A cos θ_l /(n² cos θ_l'), half vector
+// dω_m = dω_l'/(4 cos α)).  Here no Jacobian is used: normals m are drawn uniformly by solid angle
+// in a cone around h' that is several times wider than the fortunate set, each is weighted by the
+// exact p(m), and whether it is fortunate is decided by exact Snell refraction and mirror
+// reflection against the finite disk (angle to l < δ/2).  h' only centres the cone (any centre
+// containing the fortunate set gives the same expectation), and its width is a generous estimate.
+//
+// Pr_MC = Ω_cone · mean(p(m) · hit(m)), with its standard error from the sample variance.
+MonteCarloResult monte_carlo_probability(const Case& c, uint64_t stream, uint32_t samples) {
+    const Vec3 l = air_direction(c.theta_l_deg, c.phi_l_deg);
+    const Vec3 v = air_direction(c.theta_v_deg, c.phi_v_deg);
+    const double sigma = c.sigma_deg * kDeg;
+    const double z_norm = sparkle::tilt_normalisation(sigma);
+    const double source_radius = 0.5 * c.source_diameter_deg * kDeg;
+
+    const Vec3 li = refract_into_resin(l, c.n), vi = refract_into_resin(v, c.n);
+    const Vec3 h = normalised({li[0] + vi[0], li[1] + vi[1], li[2] + vi[2]});
+    // The source's internal angular radius is at most δ/(2n); the half vector moves by at most
+    // 1/(2 cos α) of that.  Take 3× that bound, so fortunate normals stay within about c/3.
+    const double cos_alpha = dot(li, h);
+    const double cone = 3.0 * source_radius / (2.0 * c.n * cos_alpha);
+    const double one_minus_cos_c = 2.0 * std::sin(0.5 * cone) * std::sin(0.5 * cone);
+    const double omega_cone = 2.0 * kPi * one_minus_cos_c;
+    Vec3 t, b;
+    frame_around(h, &t, &b);
+
+    sparkle::test::CounterRng rng(kSeed);
+    MonteCarloResult res;
+    res.cone_half_angle = cone;
+    double sum = 0, sum2 = 0;
+    for (uint32_t i = 0; i < samples; ++i) {
+        Vec3 m = sample_cone(h, t, b, one_minus_cos_c, rng.uniform(stream, i, 0),
+                             rng.uniform(stream, i, 1));
+        if (!flake_hits_source(vi, m, c.n, l, source_radius)) continue;
+        double x = omega_cone * tilt_density(inclination(m), sigma, z_norm);
+        sum += x;
+        sum2 += x * x;
+        ++res.hits;
+        res.max_hit_angle = std::max(res.max_hit_angle, angle_between(m, h));
+    }
+    double mean = sum / samples;
+    double var = std::max(sum2 / samples - mean * mean, 0.0);
+    res.pr = mean;
+    res.standard_error = std::sqrt(var / (samples - 1.0));
+    return res;
+}
+
+// Pr of §3 from the double reference geometry, with the constant as a parameter (4 in the model).
+double formula_probability(const Case& c, double constant) {
+    const Vec3 l = air_direction(c.theta_l_deg, c.phi_l_deg);
+    const Vec3 v = air_direction(c.theta_v_deg, c.phi_v_deg);
+    auto g = sparkle::ref_double::spk_geometry(c.n, l[0], l[1], l[2], v[0], v[1], v[2]);
+    EXPECT_EQ(g.valid, 1);
+    const double sigma = c.sigma_deg * kDeg;
+    const double p = tilt_density(g.beta, sigma, sparkle::tilt_normalisation(sigma));
+    const double A = sparkle::source_solid_angle(c.source_diameter_deg);
+    return p * A * g.cos_l / (constant * c.n * c.n * g.cos_alpha * g.cos_li);
+}
+
+// 2·10⁶ cone samples per case (≈ 10 % of them hit, so the relative standard error is ≈ 0.2–0.3 %);
+// the tolerance on Pr_MC / Pr_formula is max(4 standard errors, 1 %).
+constexpr uint32_t kSamples = 2000000;
+
+double tolerance_of(const MonteCarloResult& mc) {
+    return std::max(4.0 * mc.standard_error / mc.pr, 0.01);
+}
+
+void check_case(const Case& c, uint64_t stream) {
+    MonteCarloResult mc = monte_carlo_probability(c, stream, kSamples);
+    double pr4 = formula_probability(c, 4.0);
+    ASSERT_GT(mc.hits, 1000) << c.name;
+    // The cone really contains every fortunate normal (none near its edge).
+    EXPECT_LT(mc.max_hit_angle, 0.8 * mc.cone_half_angle) << c.name;
+
+    double ratio = mc.pr / pr4, tol = tolerance_of(mc);
+    double implied_constant = 4.0 * pr4 / mc.pr;
+    std::ostringstream msg;
+    msg << c.name << ": Pr_MC = " << mc.pr << " ± " << mc.standard_error << " (" << mc.hits
+        << " hits of " << kSamples << "), Pr_formula = " << pr4 << ", ratio = " << ratio
+        << ", tolerance = " << tol << ", implied constant = " << implied_constant
+        << ", max hit angle / cone = " << mc.max_hit_angle / mc.cone_half_angle;
+    std::cout << msg.str() << std::endl;
+    ::testing::Test::RecordProperty("ratio", std::to_string(ratio));
+    ::testing::Test::RecordProperty("implied_constant", std::to_string(implied_constant));
+    EXPECT_LT(std::fabs(ratio - 1.0), tol) << msg.str();
+}
+
+const Case kSpecular45{"specular 45/45, n 1.5, sun", 45, 0, 45, 180, 1.5, 12, 0.533};
+const Case kOffSpecular{"off-specular 30/60, dphi 150", 30, 0, 60, 150, 1.5, 12, 0.533};
+const Case kNearNormalView{"near-normal view 20/1, dphi 180", 20, 0, 1, 180, 1.5, 12, 0.533};
+const Case kLargeSource{"n 1.6, 2 deg source, 50/35, dphi 170", 50, 0, 35, 170, 1.6, 12, 2.0};
+
+}  // namespace
+
+TEST(SparkleProbability, SpecularPlane45MatchesFormulaAndWorkedNumber) {
+    check_case(kSpecular45, 1);
+    // docs/model.md §9: Pr ≈ 2.5·10⁻⁵ for this configuration.
+    EXPECT_NEAR(formula_probability(kSpecular45, 4.0), 2.5e-5, 0.05 * 2.5e-5);
+}
+
+TEST(SparkleProbability, OffSpecularTiltedFlakesMatchFormula) {
+    const Vec3 l = air_direction(kOffSpecular.theta_l_deg, kOffSpecular.phi_l_deg);
+    const Vec3 v = air_direction(kOffSpecular.theta_v_deg, kOffSpecular.phi_v_deg);
+    auto g = sparkle::ref_double::spk_geometry(kOffSpecular.n, l[0], l[1], l[2], v[0], v[1], v[2]);
+    ASSERT_GT(g.beta, 5 * kDeg);  // the fortunate flake is clearly tilted: p(h') ≠ p(0)
+    check_case(kOffSpecular, 2);
+}
+
+TEST(SparkleProbability, NearNormalViewMatchesFormula) { check_case(kNearNormalView, 3); }
+
+TEST(SparkleProbability, HigherIndexAndLargerSourceMatchFormula) { check_case(kLargeSource, 4); }
+
+// The slides' OCR constant 8 halves Pr; the same Monte-Carlo estimate must reject it clearly,
+// which shows the comparison above can fail.
+TEST(SparkleProbability, ConstantEightIsRejected) {
+    for (const Case* c : {&kSpecular45, &kOffSpecular}) {
+        MonteCarloResult mc = monte_carlo_probability(*c, 10 + (c == &kOffSpecular), kSamples);
+        double ratio8 = mc.pr / formula_probability(*c, 8.0);
+        std::cout << c->name << ": Pr_MC / Pr_formula(8) = " << ratio8 << std::endl;
+        EXPECT_GT(std::fabs(ratio8 - 1.0), 20 * tolerance_of(mc)) << c->name;
+        EXPECT_NEAR(ratio8, 2.0, 0.05) << c->name;
+    }
+}

@@ -1,0 +1,113 @@
+#include "test_support.hpp"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace sparkle::test {
+
+BakeConfig small_config() {
+    BakeConfig c;
+    c.theta_h_res = 16;
+    c.theta_d_res = 8;
+    c.phi_d_res = 4;
+    c.levels = 4;
+    return c;
+}
+
+std::string cli_path() {
+    const char* p = std::getenv("SPARKLE_CLI");
+    if (!p) throw std::runtime_error("SPARKLE_CLI is not set (run the tests through ctest)");
+    return p;
+}
+
+std::string source_dir() {
+    const char* p = std::getenv("SPARKLE_SOURCE_DIR");
+    if (!p) throw std::runtime_error("SPARKLE_SOURCE_DIR is not set (run the tests through ctest)");
+    return p;
+}
+
+static std::string slurp(const std::string& path) {
+    std::ifstream in(path);
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+}
+
+CommandResult run_command(const std::string& command_line) {
+    std::string dir = make_temp_dir("cmd");
+    std::string out = dir + "/out", err = dir + "/err";
+    int status = std::system((command_line + " >" + out + " 2>" + err).c_str());
+    CommandResult r;
+    if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+    else if (WIFSIGNALED(status)) r.exit_code = 128 + WTERMSIG(status);
+    r.out = slurp(out);
+    r.err = slurp(err);
+    std::filesystem::remove_all(dir);
+    return r;
+}
+
+std::string make_temp_dir(const std::string& tag) {
+    std::string pattern = (std::filesystem::temp_directory_path() / ("sparkle-" + tag + "-XXXXXX")).string();
+    std::vector<char> buf(pattern.begin(), pattern.end());
+    buf.push_back('\0');
+    if (!mkdtemp(buf.data())) throw std::runtime_error("mkdtemp failed");
+    return buf.data();
+}
+
+CounterRng::CounterRng(uint64_t seed) {
+    key_ = {{uint32_t(seed), uint32_t(seed >> 32)}};
+}
+
+double CounterRng::uniform(uint64_t stream, uint32_t index, uint32_t k) const {
+    r123::Philox4x32 philox;
+    r123::Philox4x32::ctr_type ctr = {{uint32_t(stream), uint32_t(stream >> 32), index, k / 2}};
+    auto out = philox(ctr, key_);
+    uint64_t bits = (uint64_t(out[(k % 2) * 2]) << 21) ^ (uint64_t(out[(k % 2) * 2 + 1]) >> 11);
+    return (double(bits & ((1ULL << 53) - 1)) + 0.5) / 9007199254740992.0;
+}
+
+double CounterRng::normal(uint64_t stream, uint32_t index, uint32_t k) const {
+    double u1 = uniform(stream, index, k), u2 = uniform(stream, index, k + 1);
+    return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+}
+
+int CounterRng::poisson(double mean, uint64_t stream, uint32_t index, uint32_t k) const {
+    double u = uniform(stream, index, k);
+    double p = std::exp(-mean), cdf = p;
+    int n = 0;
+    while (u > cdf && n < 100000) {
+        ++n;
+        p *= mean / n;
+        cdf += p;
+        if (p == 0 && n > mean) break;
+    }
+    return n;
+}
+
+double ks_statistic(std::vector<double> a, std::vector<double> b) {
+    std::sort(a.begin(), a.end());
+    std::sort(b.begin(), b.end());
+    size_t i = 0, j = 0;
+    double d = 0;
+    while (i < a.size() && j < b.size()) {
+        double x = std::min(a[i], b[j]);
+        while (i < a.size() && a[i] <= x) ++i;
+        while (j < b.size() && b[j] <= x) ++j;
+        d = std::max(d, std::fabs(double(i) / a.size() - double(j) / b.size()));
+    }
+    return d;
+}
+
+double ks_critical_001(size_t n, size_t m) {
+    return 1.949 * std::sqrt(double(n + m) / (double(n) * m));
+}
+
+}  // namespace sparkle::test

@@ -1,0 +1,51 @@
+// Shared test helpers: small configurations, running the CLI, counter-based random numbers,
+// and the two-sample Kolmogorov–Smirnov statistic.
+#pragma once
+#include <Random123/philox.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "sparkle/config.hpp"
+
+namespace sparkle::test {
+
+// A configuration that bakes in well under a second: 16 x 8 x 4 texels, 4 levels.
+BakeConfig small_config();
+
+// The CLI binary built with the tests ($SPARKLE_CLI), and the source tree ($SPARKLE_SOURCE_DIR).
+std::string cli_path();
+std::string source_dir();
+
+struct CommandResult {
+    int exit_code = -1;  // 128 + signal when killed by a signal
+    std::string out, err;
+};
+// Runs a shell command line, capturing stdout and stderr.
+CommandResult run_command(const std::string& command_line);
+
+// A fresh empty folder under the system temp folder, removed by the caller if it wishes.
+std::string make_temp_dir(const std::string& tag);
+
+// Philox4x32-10 keyed by a seed: uniform(stream, index, k) in (0, 1), a pure function of its
+// arguments, as in the kernels' counter-based scheme.
+class CounterRng {
+public:
+    explicit CounterRng(uint64_t seed);
+    double uniform(uint64_t stream, uint32_t index, uint32_t k) const;
+    // Standard normal via Box–Muller from uniform(stream, index, k) and (…, k + 1).
+    double normal(uint64_t stream, uint32_t index, uint32_t k) const;
+    // Poisson(mean) by inversion of its CDF with the uniform (stream, index, k); for mean <= 500.
+    int poisson(double mean, uint64_t stream, uint32_t index, uint32_t k) const;
+
+private:
+    r123::Philox4x32::key_type key_;
+};
+
+// sup |F_a − F_b| of two samples (copied and sorted inside).
+double ks_statistic(std::vector<double> a, std::vector<double> b);
+// The two-sample KS critical value at significance 0.001: 1.949 sqrt((n + m) / (n m)).
+double ks_critical_001(size_t n, size_t m);
+
+}  // namespace sparkle::test
