@@ -1,1 +1,725 @@
+// The `sparkle` command-line tool, run as a real process: parameter validation, configuration
+// files, output checks, the success path, inspect, interrupts and device listing.
 #include <gtest/gtest.h>
+
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfOutputFile.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "sparkle/config.hpp"
+#include "sparkle/lut.hpp"
+#include "sparkle/version.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using sparkle::test::cli_path;
+using sparkle::test::CommandResult;
+using sparkle::test::run_command;
+
+// The small grid every bake here uses (128 texels: well under a second).
+const std::vector<std::pair<std::string, std::string>> kGrid = {
+    {"theta-h-res", "8"}, {"theta-d-res", "4"}, {"phi-d-res", "2"}, {"levels", "2"}};
+
+// The small grid, leaving out the options named in `skip` (so that a test can give them itself:
+// CLI11 refuses an option given twice).
+std::string grid(const std::vector<std::string>& skip = {}) {
+    std::string args;
+    for (const auto& [key, value] : kGrid) {
+        bool skipped = false;
+        for (const auto& s : skip) skipped = skipped || s == key;
+        if (!skipped) args += " --" + key + " " + value;
+    }
+    return args;
+}
+
+// Single-quotes a word for /bin/sh.
+std::string quote(const std::string& word) {
+    std::string q = "'";
+    for (char c : word) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    return q + "'";
+}
+
+std::string cli() { return quote(cli_path()); }
+
+// `sparkle bake` with the small grid (minus `skip`), quiet, writing `output`.
+std::string bake_command(const std::string& extra, const std::string& output,
+                         const std::vector<std::string>& skip = {}) {
+    return cli() + " bake" + grid(skip) + " -q " + extra + " -o " + quote(output);
+}
+
+std::string read_text(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+}
+
+void write_text(const std::string& path, const std::string& text) {
+    std::ofstream out(path, std::ios::binary);
+    out << text;
+    ASSERT_TRUE(out.good()) << "cannot write " << path;
+}
+
+// Every entry of a folder, by name.
+std::vector<std::string> entries(const std::string& dir) {
+    std::vector<std::string> names;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir, ec)) names.push_back(e.path().filename().string());
+    return names;
+}
+
+// The hidden entries (temporary and probe files of the atomic write start with '.').
+std::vector<std::string> hidden_entries(const std::string& dir) {
+    std::vector<std::string> names;
+    for (const auto& n : entries(dir))
+        if (!n.empty() && n[0] == '.') names.push_back(n);
+    return names;
+}
+
+std::string join(const std::vector<std::string>& v) {
+    std::string s;
+    for (const auto& x : v) s += (s.empty() ? "" : ", ") + x;
+    return s;
+}
+
+bool contains(const std::string& text, const std::string& part) {
+    return text.find(part) != std::string::npos;
+}
+
+const sparkle::ParamSpec& spec(const std::string& key) {
+    for (const auto& s : sparkle::param_specs())
+        if (key == s.key) return s;
+    throw std::invalid_argument("no parameter " + key);
+}
+
+// An exit code of a program that refused its input itself (not 0, not killed by a signal).
+bool refused(int exit_code) { return exit_code > 0 && exit_code < 128; }
+
+std::string describe(const CommandResult& r) {
+    return "exit " + std::to_string(r.exit_code) + "\n--- stdout:\n" + r.out + "\n--- stderr:\n" + r.err;
+}
+
+// A fresh temporary folder, removed (with its permissions restored) at the end of the test.
+class TempDir {
+public:
+    explicit TempDir(const std::string& tag) : path_(sparkle::test::make_temp_dir("cli-" + tag)) {}
+    ~TempDir() {
+        std::error_code ec;
+        for (auto it = fs::recursive_directory_iterator(path_, ec); !ec && it != fs::end(it); it.increment(ec))
+            if (it->is_directory(ec)) fs::permissions(it->path(), fs::perms::owner_all, fs::perm_options::add, ec);
+        fs::permissions(path_, fs::perms::owner_all, fs::perm_options::add, ec);
+        fs::remove_all(path_, ec);
+    }
+    TempDir(const TempDir&) = delete;
+    TempDir& operator=(const TempDir&) = delete;
+    const std::string& path() const { return path_; }
+    std::string operator/(const std::string& name) const { return path_ + "/" + name; }
+
+private:
+    std::string path_;
+};
+
+// ------------------------------------------------------------------------------------------------
+// 1. Parameter validation
+// ------------------------------------------------------------------------------------------------
+
+struct BadParameter {
+    std::string name;    // test name
+    std::string args;    // the offending options
+    std::string option;  // the option the message must name, e.g. "--tilt-spread"
+    std::string value;   // the value the message must show ("" for CLI11's own messages)
+    std::string range;   // text the message must contain ("" for CLI11's own messages)
+    std::vector<std::string> skip = {};  // grid options the case gives itself
+};
+
+std::string range_of(const std::string& key) { return sparkle::allowed_range(spec(key)); }
+
+std::vector<BadParameter> bad_parameters() {
+    return {
+        {"FlakeDensityZero", "--flake-density 0", "--flake-density", "0", range_of("flake-density")},
+        {"FlakeDensityNegative", "--flake-density -100", "--flake-density", "-100",
+         range_of("flake-density")},
+        {"DiameterMeanZero", "--diameter-mean 0", "--diameter-mean", "0", range_of("diameter-mean")},
+        {"DiameterMeanNegative", "--diameter-mean -3", "--diameter-mean", "-3",
+         range_of("diameter-mean")},
+        {"ResinIndexOne", "--resin-index 1", "--resin-index", "1", range_of("resin-index")},
+        {"ResinIndexOnePointZero", "--resin-index 1.0", "--resin-index", "1", range_of("resin-index")},
+        {"ResinIndexBelowOne", "--resin-index 0.9", "--resin-index", "0.9", range_of("resin-index")},
+        {"TiltSpreadZero", "--tilt-spread 0", "--tilt-spread", "0", range_of("tilt-spread")},
+        {"TiltSpreadNinety", "--tilt-spread 90", "--tilt-spread", "90", range_of("tilt-spread")},
+        {"TiltSpreadNinetyFive", "--tilt-spread 95", "--tilt-spread", "95", range_of("tilt-spread")},
+        {"TiltSpreadNan", "--tilt-spread nan", "--tilt-spread", "nan", range_of("tilt-spread")},
+        {"ResinIndexNan", "--resin-index NaN", "--resin-index", "nan", range_of("resin-index")},
+        {"LayerThicknessInf", "--layer-thickness inf", "--layer-thickness", "inf",
+         range_of("layer-thickness")},
+        {"SourceDiameterMinusInf", "--source-diameter -inf", "--source-diameter", "inf",
+         range_of("source-diameter")},
+        {"FlakeDensityOverflow", "--flake-density 1e400", "--flake-density", "inf",
+         range_of("flake-density")},
+        {"MetalNNan", "--metal-n 1 nan 2", "--metal-n", "nan", range_of("metal-n")},
+        {"MetalKNegative", "--metal-k 1 -2 3", "--metal-k", "-2", range_of("metal-k")},
+        {"UnknownFlakeKind", "--flake-kind plastic", "--flake-kind", "plastic", range_of("flake-kind")},
+        {"UnknownPrecision", "--precision quad", "--precision", "quad", range_of("precision")},
+        {"LevelsZero", "--levels 0", "--levels", "0", range_of("levels"), {"levels"}},
+        {"LevelsTooMany", "--levels 25", "--levels", "25", range_of("levels"), {"levels"}},
+        {"ThetaHResOne", "--theta-h-res 1", "--theta-h-res", "1", range_of("theta-h-res"),
+         {"theta-h-res"}},
+        {"FilmIndexBelowResin", "--flake-kind interference --film-index 1.4", "--film-index", "1.4",
+         "film-index > resin-index"},
+        {"FilmIndexEqualsResin", "--flake-kind interference --resin-index 1.6 --film-index 1.6",
+         "--film-index", "1.6", "film-index > resin-index"},
+        // CLI11's own parse errors: the option must be named, the exit code non-zero.
+        {"NonNumericReal", "--tilt-spread abc", "--tilt-spread", "abc", ""},
+        {"TrailingGarbage", "--flake-density 5abc", "--flake-density", "5abc", ""},
+        {"FractionalInteger", "--levels 2.5", "--levels", "2.5", "", {"levels"}},
+        {"MetalNTwoValues", "--metal-n 1 2", "--metal-n", "", ""},
+        {"MetalNFourValues", "--metal-n 1 2 3 4", "--metal-n", "", ""},
+    };
+}
+
+class BadParameterTest : public ::testing::TestWithParam<BadParameter> {};
+
+TEST_P(BadParameterTest, RefusedWithAMessageAndNoOutput) {
+    const BadParameter& p = GetParam();
+    TempDir dir("bad-param");
+    std::string output = dir / "lut.exr";
+    CommandResult r = run_command(bake_command(p.args, output, p.skip));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, p.option)) << "the message should name " << p.option << "\n" << describe(r);
+    if (!p.value.empty())
+        EXPECT_TRUE(contains(r.err, p.value)) << "the message should show the value " << p.value << "\n"
+                                              << describe(r);
+    if (!p.range.empty())
+        EXPECT_TRUE(contains(r.err, p.range)) << "the message should state the allowed range \"" << p.range
+                                              << "\"\n" << describe(r);
+    EXPECT_FALSE(fs::exists(output)) << "a refused bake must not write " << output;
+    EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+}
+
+INSTANTIATE_TEST_SUITE_P(Cli, BadParameterTest, ::testing::ValuesIn(bad_parameters()),
+                         [](const ::testing::TestParamInfo<BadParameter>& info) { return info.param.name; });
+
+// Every invalid parameter is reported at once, not only the first one.
+TEST(CliValidation, ReportsEveryInvalidParameter) {
+    TempDir dir("multi");
+    std::string output = dir / "lut.exr";
+    CommandResult r = run_command(bake_command("--tilt-spread 95 --flake-density 0", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--tilt-spread")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--flake-density")) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+// An empty value is not a number: it must not silently become 0 (0 is allowed for
+// diameter-spread, so the bake would go ahead with a value the user never gave).
+TEST(CliValidation, EmptyValueIsRefused) {
+    TempDir dir("empty-value");
+    std::string output = dir / "lut.exr";
+    CommandResult r = run_command(bake_command("--diameter-spread ''", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--diameter-spread")) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+TEST(CliValidation, UnknownDeviceIsRefused) {
+    TempDir dir("devices");
+    std::string output = dir / "lut.exr";
+    CommandResult r = run_command(bake_command("--devices no-such-device", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--devices")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "no-such-device")) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+    EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+}
+
+// A kernel folder without the kernel sources is a user error, reported with the option and the
+// path, not a crash (std::terminate / abort).
+TEST(CliValidation, MissingKernelDirIsReportedNotACrash) {
+    TempDir dir("kernel-dir");
+    std::string output = dir / "lut.exr";
+    std::string kernels = dir / "no-kernels";
+    CommandResult r = run_command(bake_command("--kernel-dir " + quote(kernels), output));
+    EXPECT_TRUE(refused(r.exit_code)) << "expected a clean error exit, not a crash\n" << describe(r);
+    EXPECT_TRUE(contains(r.err, "sparkle bake: error")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--kernel-dir")) << describe(r);
+    EXPECT_TRUE(contains(r.err, kernels)) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+TEST(CliValidation, NoSubcommandIsRefused) {
+    CommandResult r = run_command(cli());
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "subcommand")) << describe(r);
+}
+
+// ------------------------------------------------------------------------------------------------
+// 2. Configuration files
+// ------------------------------------------------------------------------------------------------
+
+TEST(CliConfig, UnknownKeyIsNamed) {
+    TempDir dir("cfg-unknown");
+    std::string config = dir / "paint.toml", output = dir / "lut.exr";
+    write_text(config, "tilt-spread = 20\nbogus-key = 3\n");
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "bogus-key")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--config")) << describe(r);
+    EXPECT_TRUE(contains(r.err, config)) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+TEST(CliConfig, UnderscoreSpellingIsAnUnknownKey) {
+    TempDir dir("cfg-underscore");
+    std::string config = dir / "paint.toml", output = dir / "lut.exr";
+    write_text(config, "tilt_spread = 20\n");
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "tilt_spread")) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+// Keys live at the top level; a [section] is an error whose message names the section or the
+// key, readably (not CLI11's internal "paint.++" marker).
+TEST(CliConfig, SectionIsRefusedReadably) {
+    TempDir dir("cfg-section");
+    std::string config = dir / "paint.toml", output = dir / "lut.exr";
+    write_text(config, "[paint]\ntilt-spread = 20\n");
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "paint")) << describe(r);
+    EXPECT_FALSE(contains(r.err, "++")) << "internal CLI11 marker in the message\n" << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+TEST(CliConfig, MissingFileNamesOptionAndPath) {
+    TempDir dir("cfg-missing");
+    std::string config = dir / "no-such.toml", output = dir / "lut.exr";
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--config")) << describe(r);
+    EXPECT_TRUE(contains(r.err, config)) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+    EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+}
+
+// Permission bits: only meaningful when not root (root reads a mode-0 file).
+TEST(CliConfig, UnreadableFileNamesOptionAndPath) {
+    if (geteuid() == 0)
+        GTEST_SKIP() << "running as root: permission bits do not stop root from reading; "
+                        "CliConfig.FolderIsRefused covers an unreadable --config for root";
+    TempDir dir("cfg-unreadable");
+    std::string output = dir / "lut.exr";
+    std::string config = dir / "secret.toml";
+    write_text(config, "tilt-spread = 20\n");
+    ASSERT_EQ(::chmod(config.c_str(), 0), 0);
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--config")) << describe(r);
+    EXPECT_TRUE(contains(r.err, config)) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+// A folder given as --config must be refused (root or not), not read as an empty file.
+TEST(CliConfig, FolderIsRefused) {
+    TempDir dir("cfg-folder");
+    std::string config = dir / "conf.d", output = dir / "lut.exr";
+    fs::create_directory(config);
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--config")) << describe(r);
+    EXPECT_TRUE(contains(r.err, config)) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+TEST(CliConfig, MalformedValueIsRefused) {
+    TempDir dir("cfg-malformed");
+    std::string output = dir / "lut.exr";
+    struct Case {
+        std::string text, key;
+        bool names_file;  // a malformed value is a file error; an out-of-range one names the option
+    };
+    for (const Case& c : std::vector<Case>{{"tilt-spread = abc\n", "tilt-spread", true},
+                                           {"metal-n = [1, 2]\n", "metal-n", true},
+                                           {"flake-density = 5abc\n", "flake-density", true},
+                                           {"levels = 2.5\n", "levels", true},
+                                           {"levels = 1e20\n", "levels", false}}) {
+        SCOPED_TRACE(c.text);
+        std::string config = dir / "paint.toml";
+        write_text(config, c.text);
+        CommandResult r = run_command(bake_command("--config " + quote(config), output, {"levels"}));
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.key)) << describe(r);
+        if (c.names_file) EXPECT_TRUE(contains(r.err, config)) << describe(r);
+        EXPECT_FALSE(fs::exists(output));
+        fs::remove(output);
+    }
+}
+
+TEST(CliConfig, OutOfRangeValueInFileIsRefused) {
+    TempDir dir("cfg-range");
+    std::string config = dir / "paint.toml", output = dir / "lut.exr";
+    write_text(config, "tilt-spread = 95\n");
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--tilt-spread")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "95")) << describe(r);
+    EXPECT_TRUE(contains(r.err, range_of("tilt-spread"))) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+// A valid file is used; options given on the command line win over it; `inspect --config`
+// prints the effective configuration, which reads back as the same configuration.
+TEST(CliConfig, FileIsUsedAndCommandLineWins) {
+    TempDir dir("cfg-valid");
+    std::string config = dir / "paint.toml", output = dir / "lut.exr";
+    write_text(config,
+               "# a custom paint on the small test grid\n"
+               "flake-density = 5000\n"
+               "tilt-spread = 20\n"
+               "metal-n = [1, 2, 3]\n"
+               "metal-k = [4, 5, 6]\n"
+               "flake-kind = \"interference\"\n"
+               "theta-h-res = 8\ntheta-d-res = 4\nphi-d-res = 2\nlevels = 2\n");
+    std::string cmd = cli() + " bake -q --config " + quote(config) +
+                      " --tilt-spread 33 --metal-n 1.1 1.2 1.3 -o " + quote(output);
+    CommandResult r = run_command(cmd);
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    ASSERT_TRUE(fs::exists(output));
+
+    CommandResult shown = run_command(cli() + " inspect " + quote(output) + " --config");
+    ASSERT_EQ(shown.exit_code, 0) << describe(shown);
+    auto has_line = [&](const std::string& line) {
+        return std::regex_search(shown.out, std::regex("(^|\n)" + line + " "));
+    };
+    EXPECT_TRUE(has_line("flake-density = 5000")) << shown.out;            // from the file
+    EXPECT_TRUE(has_line("flake-kind = \"interference\"")) << shown.out;   // from the file
+    EXPECT_TRUE(has_line("metal-k = \\[4, 5, 6\\]")) << shown.out;          // from the file
+    EXPECT_TRUE(has_line("tilt-spread = 33")) << shown.out;                // command line wins
+    EXPECT_TRUE(has_line("metal-n = \\[1.1, 1.2, 1.3\\]")) << shown.out;    // command line wins
+    EXPECT_TRUE(has_line("theta-h-res = 8")) << shown.out;
+    EXPECT_TRUE(has_line("levels = 2")) << shown.out;
+    EXPECT_TRUE(has_line("diameter-mean = 15")) << shown.out;              // default
+
+    // The printed configuration is itself a valid --config file giving the same bake.
+    std::string again = dir / "again.toml", output2 = dir / "lut2.exr";
+    write_text(again, shown.out);
+    CommandResult r2 = run_command(cli() + " bake -q --config " + quote(again) + " -o " + quote(output2));
+    ASSERT_EQ(r2.exit_code, 0) << describe(r2);
+    CommandResult shown2 = run_command(cli() + " inspect " + quote(output2) + " --config");
+    ASSERT_EQ(shown2.exit_code, 0) << describe(shown2);
+    EXPECT_EQ(shown2.out, shown.out);
+    EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+}
+
+// ------------------------------------------------------------------------------------------------
+// 3. Output checks
+// ------------------------------------------------------------------------------------------------
+
+TEST(CliOutput, NonexistentFolderIsRefused) {
+    TempDir dir("out-missing");
+    std::string folder = dir / "no-such-folder", output = folder + "/lut.exr";
+    CommandResult r = run_command(bake_command("", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+    EXPECT_TRUE(contains(r.err, output)) << describe(r);
+    EXPECT_FALSE(fs::exists(folder)) << "the folder must not be created";
+    EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+}
+
+// Permission bits: only meaningful when not root (root writes into a 0555 folder).
+TEST(CliOutput, ReadOnlyFolderIsRefused) {
+    if (geteuid() == 0)
+        GTEST_SKIP() << "running as root: permission bits do not stop root from writing; "
+                        "CliOutput.ReadOnlyFileSystemIsRefused covers root";
+    TempDir dir("out-readonly");
+    std::string folder = dir / "ro", output = folder + "/lut.exr";
+    fs::create_directory(folder);
+    ASSERT_EQ(::chmod(folder.c_str(), 0555), 0);
+    CommandResult r = run_command(bake_command("", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "not writable")) << describe(r);
+    EXPECT_TRUE(entries(folder).empty()) << "left behind: " << join(entries(folder));
+}
+
+// /proc takes no new files, even from root.
+TEST(CliOutput, ReadOnlyFileSystemIsRefused) {
+    if (!fs::is_directory("/proc/self")) GTEST_SKIP() << "no /proc on this system";
+    std::string output = "/proc/sparkle-test-" + std::to_string(getpid()) + ".exr";
+    CommandResult r = run_command(bake_command("", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+    EXPECT_TRUE(contains(r.err, output)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "not writable")) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
+// A path below a regular file cannot be written by anyone, root included.
+TEST(CliOutput, ParentIsARegularFileIsRefused) {
+    TempDir dir("out-parent-file");
+    std::string file = dir / "plain.txt", output = file + "/lut.exr";
+    write_text(file, "not a folder\n");
+    CommandResult r = run_command(bake_command("", output));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+    EXPECT_TRUE(contains(r.err, output)) << describe(r);
+    EXPECT_EQ(read_text(file), "not a folder\n");
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"plain.txt"});
+}
+
+TEST(CliOutput, OutputThatIsAFolderIsRefused) {
+    TempDir dir("out-is-folder");
+    std::string folder = dir / "lut.exr";
+    fs::create_directory(folder);
+    for (const std::string& output : {folder, folder + "/"}) {
+        SCOPED_TRACE(output);
+        CommandResult r = run_command(bake_command("", output));
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+        EXPECT_TRUE(contains(r.err, "folder")) << describe(r);
+        EXPECT_TRUE(fs::is_directory(folder));
+        EXPECT_TRUE(entries(folder).empty()) << "left behind: " << join(entries(folder));
+        EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"});
+    }
+}
+
+// An existing output file is left byte-identical by every failing bake.
+TEST(CliOutput, ExistingOutputUntouchedWhenBakeFails) {
+    TempDir dir("out-sentinel");
+    std::string output = dir / "lut.exr", config = dir / "bad.toml";
+    write_text(config, "bogus-key = 1\n");
+    const std::string sentinel = std::string("SENTINEL: must survive a failing bake\n\0\xff", 40);
+    struct Case {
+        std::string name, command;
+    };
+    std::vector<Case> cases = {
+        {"out of range", bake_command("--tilt-spread 95", output)},
+        {"not a number", bake_command("--tilt-spread abc", output)},
+        {"wrong count", bake_command("--metal-n 1 2", output)},
+        {"unknown kind", bake_command("--flake-kind plastic", output)},
+        {"bad config", bake_command("--config " + quote(config), output)},
+        {"unknown device", bake_command("--devices no-such-device", output)},
+        {"every device fails", "SPARKLE_INJECT_FAULT=0:0 " + bake_command("", output)},
+    };
+    for (const Case& c : cases) {
+        SCOPED_TRACE(c.name);
+        write_text(output, sentinel);
+        CommandResult r = run_command(c.command);
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_FALSE(r.err.empty()) << describe(r);
+        EXPECT_EQ(read_text(output), sentinel) << "the existing output file was changed";
+        EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+    }
+}
+
+// ------------------------------------------------------------------------------------------------
+// 4. Success path, inspect, version, help
+// ------------------------------------------------------------------------------------------------
+
+TEST(CliBake, SmallBakeWritesTheFileAndNoTemporaries) {
+    TempDir dir("bake");
+    std::string output = dir / "lut.exr";
+    write_text(output, "an older file, replaced by the bake\n");
+    CommandResult r = run_command(cli() + " bake" + grid() + " -o " + quote(output));
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(contains(r.out, "wrote " + output)) << describe(r);
+    ASSERT_TRUE(fs::is_regular_file(output));
+    EXPECT_GT(fs::file_size(output), 1000u);
+    EXPECT_EQ(read_text(output).substr(0, 4), std::string("\x76\x2f\x31\x01", 4)) << "not an OpenEXR file";
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"})
+        << "left behind: " << join(entries(dir.path()));
+}
+
+TEST(CliBake, QuietBakePrintsNothing) {
+    TempDir dir("bake-quiet");
+    std::string output = dir / "lut.exr";
+    CommandResult r = run_command(bake_command("", output));
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(r.out.empty()) << describe(r);
+    EXPECT_TRUE(fs::is_regular_file(output));
+    EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+}
+
+TEST(CliInspect, ListsChannelsAndLevels) {
+    TempDir dir("inspect");
+    std::string output = dir / "lut.exr";
+    CommandResult b = run_command(bake_command("", output));
+    ASSERT_EQ(b.exit_code, 0) << describe(b);
+    CommandResult r = run_command(cli() + " inspect " + quote(output));
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    for (const std::string& name : sparkle::channel_names())
+        EXPECT_TRUE(std::regex_search(r.out, std::regex("\n  " + std::regex_replace(name, std::regex("\\."), "\\.") + " ")))
+            << "channel " << name << " missing\n" << r.out;
+    for (const char* name : {"N", "P0", "mean.R", "sparkle.G", "var.B", "quantile.00"})
+        EXPECT_TRUE(contains(r.out, std::string("  ") + name + " ")) << name << "\n" << r.out;
+    EXPECT_TRUE(contains(r.out, "levels")) << r.out;
+    EXPECT_TRUE(std::regex_search(r.out, std::regex("\n +0: footprint"))) << r.out;
+    EXPECT_TRUE(std::regex_search(r.out, std::regex("\n +1: footprint"))) << r.out;
+    EXPECT_FALSE(std::regex_search(r.out, std::regex("\n +2: footprint"))) << "only 2 levels were baked\n" << r.out;
+    EXPECT_TRUE(contains(r.out, "theta_h 8 texels")) << r.out;
+    EXPECT_TRUE(contains(r.out, std::string("sparkle ") + sparkle::kVersion)) << r.out;
+    EXPECT_TRUE(contains(r.out, "configuration:")) << r.out;
+}
+
+TEST(CliInspect, TextFileIsRefused) {
+    TempDir dir("inspect-text");
+    std::string file = dir / "notes.exr";
+    write_text(file, "This is a text file, not an OpenEXR LUT.\nSecond line of text.\n");
+    CommandResult r = run_command(cli() + " inspect " + quote(file));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "sparkle inspect: error")) << describe(r);
+    EXPECT_TRUE(contains(r.err, file)) << describe(r);
+}
+
+TEST(CliInspect, MissingAndEmptyFilesAreRefused) {
+    TempDir dir("inspect-missing");
+    std::string missing = dir / "none.exr", empty = dir / "empty.exr";
+    write_text(empty, "");
+    for (const std::string& file : {missing, empty}) {
+        SCOPED_TRACE(file);
+        CommandResult r = run_command(cli() + " inspect " + quote(file));
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, file)) << describe(r);
+    }
+}
+
+// A valid OpenEXR image that was not written by `sparkle bake`.
+TEST(CliInspect, PlainExrIsNotALut) {
+    TempDir dir("inspect-plain");
+    std::string file = dir / "plain.exr";
+    {
+        Imf::Header header(4, 4);
+        header.channels().insert("Y", Imf::Channel(Imf::FLOAT));
+        std::vector<float> pixels(16, 0.5f);
+        Imf::FrameBuffer frame;
+        frame.insert("Y", Imf::Slice(Imf::FLOAT, (char*)pixels.data(), sizeof(float), 4 * sizeof(float)));
+        Imf::OutputFile out(file.c_str(), header);
+        out.setFrameBuffer(frame);
+        out.writePixels(4);
+    }
+    CommandResult r = run_command(cli() + " inspect " + quote(file));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "not a sparkle LUT")) << describe(r);
+    EXPECT_TRUE(contains(r.err, file)) << describe(r);
+}
+
+TEST(CliInspect, TruncatedLutIsRefused) {
+    TempDir dir("inspect-truncated");
+    std::string output = dir / "lut.exr", cut = dir / "cut.exr";
+    CommandResult b = run_command(bake_command("", output));
+    ASSERT_EQ(b.exit_code, 0) << describe(b);
+    std::string bytes = read_text(output);
+    write_text(cut, bytes.substr(0, bytes.size() / 3));
+    CommandResult r = run_command(cli() + " inspect " + quote(cut));
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, cut)) << describe(r);
+}
+
+TEST(CliMisc, VersionPrintsNameAndVersion) {
+    CommandResult r = run_command(cli() + " --version");
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(std::regex_search(r.out, std::regex("sparkle [0-9]+\\.[0-9]+"))) << describe(r);
+    EXPECT_TRUE(contains(r.out, sparkle::kVersion)) << describe(r);
+}
+
+TEST(CliMisc, BakeHelpMentionsEveryParameter) {
+    CommandResult r = run_command(cli() + " bake --help");
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    ASSERT_FALSE(sparkle::param_specs().empty());
+    for (const sparkle::ParamSpec& s : sparkle::param_specs()) {
+        std::string option = std::string("--") + s.key;
+        EXPECT_TRUE(std::regex_search(r.out, std::regex(option + "[ =\n]"))) << option << " missing from help";
+        EXPECT_TRUE(contains(r.out, sparkle::allowed_range(s)))
+            << "the range of " << option << " (" << sparkle::allowed_range(s) << ") missing from help";
+    }
+    for (const char* option : {"--config", "--output", "--devices", "--kernel-dir", "--quiet"})
+        EXPECT_TRUE(contains(r.out, option)) << option << " missing from help";
+}
+
+// ------------------------------------------------------------------------------------------------
+// 5. Interrupts
+// ------------------------------------------------------------------------------------------------
+
+// About 5 million texels: several seconds of kernels on a 2-core PoCL machine, so a SIGINT after
+// half a second lands in the bake (device setup or kernels), long before it ends.
+const std::string kHeavyGrid = " --theta-h-res 256 --theta-d-res 64 --phi-d-res 32 --levels 10";
+
+void expect_interrupted(const CommandResult& r, const TempDir& dir, const std::string& output) {
+    EXPECT_NE(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
+    EXPECT_FALSE(fs::exists(output)) << "an interrupted bake must not write " << output;
+    EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+}
+
+TEST(CliInterrupt, SigintDuringBakeWritesNothing) {
+    TempDir dir("interrupt");
+    std::string output = dir / "lut.exr";
+    auto start = std::chrono::steady_clock::now();
+    CommandResult r = run_command("timeout --preserve-status -s INT 0.5 " + cli() + " bake" + kHeavyGrid +
+                                  " -q -o " + quote(output));
+    double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    expect_interrupted(r, dir, output);
+    EXPECT_EQ(r.exit_code, 2) << "expected the bake's own error exit\n" << describe(r);
+    EXPECT_LT(seconds, 5.0) << "the bake should stop promptly after SIGINT";
+    EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+}
+
+TEST(CliInterrupt, SigintLeavesExistingOutputUntouched) {
+    TempDir dir("interrupt-sentinel");
+    std::string output = dir / "lut.exr";
+    const std::string sentinel = "SENTINEL: must survive an interrupted bake\n";
+    write_text(output, sentinel);
+    CommandResult r = run_command("timeout --preserve-status -s INT 0.5 " + cli() + " bake" + kHeavyGrid +
+                                  " -q -o " + quote(output));
+    EXPECT_NE(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
+    EXPECT_EQ(read_text(output), sentinel) << "the existing output file was changed";
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"})
+        << "left behind: " << join(entries(dir.path()));
+}
+
+// SIGINT while the LUT is being written (its temporary file exists): the user asked to stop, so
+// the bake must still fail and leave neither the output nor the temporary file behind.
+TEST(CliInterrupt, SigintDuringWriteWritesNothing) {
+    TempDir dir("interrupt-write");
+    std::string output = dir / "lut.exr";
+    // ~400k texels: kernels take a fraction of a second, writing the 35 MB file about a second.
+    std::string bake = cli() + " bake --theta-h-res 128 --theta-d-res 32 --phi-d-res 16 --levels 6 -q -o " +
+                       quote(output);
+    std::string temp_glob = quote(dir.path()) + "/.lut.exr.tmp-*";
+    std::string script =
+        "( " + bake + " & pid=$!; i=0; "
+        "while [ $i -lt 4000 ]; do "
+        "  for f in " + temp_glob + "; do if [ -e \"$f\" ]; then echo saw-temp; break 2; fi; done; "
+        "  kill -0 $pid 2>/dev/null || break; sleep 0.005; i=$((i+1)); "
+        "done; "
+        "kill -INT $pid 2>/dev/null; wait $pid )";
+    CommandResult r = run_command(script);
+    ASSERT_TRUE(contains(r.out, "saw-temp")) << "the write phase was not observed\n" << describe(r);
+    expect_interrupted(r, dir, output);
+}
+
+// ------------------------------------------------------------------------------------------------
+// 6. Devices
+// ------------------------------------------------------------------------------------------------
+
+TEST(CliDevices, ListsACpuDevice) {
+    CommandResult r = run_command(cli() + " devices");
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(std::regex_search(r.out, std::regex("(^|\n)[0-9]+: [^\n]*cpu"))) << describe(r);
+}
+
+}  // namespace

@@ -111,8 +111,11 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
     ASSERT_GT(setup.shape.depth_count, 1);
     DiameterLaw law(c.diameter_mean, c.diameter_spread);
     double worst_interp = 0, worst_cf = 0;
-    for (double count : {2e-4, 3e-3, 0.07, 0.7, 2.3, 13.0, 170.0, 2500.0, 5000.0, 2e4}) {
-        for (double f : {0.13, 0.5, 0.91}) {
+    // 28 octaves at 3 points each (the last three above the table, Cornish–Fisher), none on a table
+    // row; three depths, none on a column.
+    for (int step = 0; step < 84; ++step) {
+        double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
+        for (double f : {0.06, 0.5, 0.93}) {
             double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
             double q[kQuantileCount];
             ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -110,4 +111,12 @@ double ks_critical_001(size_t n, size_t m) {
     return 1.949 * std::sqrt(double(n + m) / (double(n) * m));
 }
 
+}  // namespace sparkle::test
+
+namespace sparkle::test {
+std::string format_precise(double x) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.9g", x);
+    return buf;
+}
 }  // namespace sparkle::test

@@ -49,3 +49,8 @@ double ks_statistic(std::vector<double> a, std::vector<double> b);
 double ks_critical_001(size_t n, size_t m);
 
 }  // namespace sparkle::test
+
+namespace sparkle::test {
+// %.9g: enough digits to tell floats apart in a failure message.
+std::string format_precise(double x);
+}

@@ -66,7 +66,7 @@ template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const Ba
 
 // The optical depth Hκ that shapes a texel's sum does not depend on the level. Metal flakes give
 // one value for every direction (κ = 2D<S>); interference flakes a range, found by evaluating the
-// level-0 grid with the double reference, over which the shape table gets 12 columns.
+// level-0 grid with the double reference, over which the shape table gets 8 columns.
 BakeSetup prepare_bake(const BakeConfig& c) {
     BakeSetup s;
     s.config = c;
@@ -100,7 +100,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
             depth_max = std::max(depth_max, depth);
         }
         if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
-        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? 12 : 1;
+        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? 8 : 1;
     }
     s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count);
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);

@@ -18,7 +18,7 @@ constexpr int kMaxLatticeSize = 65536;
 constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at most h²/4 of variance per sparkle
 constexpr double kShapeNMin = 1e-4;
 constexpr double kShapeNMax = 4096;
-constexpr int kRowsPerOctave = 8;
+constexpr int kRowsPerOctave = 4;
 
 // exp(z) − 1 without cancellation: (e^a − 1) cos b − 2 sin²(b/2) + i e^a sin b.
 std::complex<double> expm1_complex(std::complex<double> z) {

@@ -43,7 +43,7 @@ struct ShapeTable {
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by N / (1 − e^{−N})
 };
 
-// N from 1e-4 to 4096, 8 rows per octave; depth_count columns from depth_min to depth_max.
+// N from 1e-4 to 4096, 4 rows per octave; depth_count columns from depth_min to depth_max.
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
                              int depth_count);
 
