@@ -62,7 +62,8 @@ typedef struct {
     real shape_log_n_step;
     real shape_depth_min;     /* shape table: optical depth Hκ of its first column, step */
     real shape_depth_step;
-    real quantile_z[SPK_QUANTILES]; /* standard normal quantiles of the stored levels */
+    real quantile_level[SPK_QUANTILES]; /* probability levels of the stored quantiles */
+    real quantile_z[SPK_QUANTILES];     /* their standard normal quantiles */
     int flake_kind;
     int res_theta_h, res_theta_d, res_phi_d, levels;
     int shape_n_count, shape_depth_count;
@@ -246,9 +247,23 @@ SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
     return P->size_moment[k] * gk;
 }
 
+/* Mean of the distribution an engine samples from quantiles q at levels u (docs/lut-format.md):
+ * the quantile function is linear between nodes and constant beyond the first and last,
+ * E = q₀u₀ + Σ (u_{i+1} − u_i)(q_i + q_{i+1})/2 + q_last (1 − u_last). */
+SPK_FN real spk_sampled_mean(const SparkleParams* P, const real* q) {
+    int i;
+    real mean = q[0] * P->quantile_level[0] +
+                q[SPK_QUANTILES - 1] * (RL(1.0) - P->quantile_level[SPK_QUANTILES - 1]);
+    for (i = 0; i + 1 < SPK_QUANTILES; ++i)
+        mean += RL(0.5) * (P->quantile_level[i + 1] - P->quantile_level[i]) * (q[i] + q[i + 1]);
+    return mean;
+}
+
 /* Quantiles of the texel's sum X = Σ_{k≤K} Y_k given K ≥ 1, in units of the mean sparkle.
- * Inside the shape table's N range: bilinear interpolation in (ln N, Hκ) of the table's quantiles
- * divided by E[X | K≥1] = N / (1 − e^{−N}) (smooth in ln N).  Above it: Cornish–Fisher from the
+ * Both branches are scaled so that the engine's piecewise-linear sampling has exactly the mean
+ * E[X | K≥1] = N / (1 − e^{−N}), which keeps E[L_pixel] = L_paint (§7) despite the finite nodes.
+ * Inside the shape table's N range: bilinear interpolation in (ln N, Hκ) of the table's quantiles,
+ * stored divided by their sampled mean (smooth in ln N).  Above it: Cornish–Fisher from the
  * compound-Poisson cumulants κ_j = N E[Y^j] (e^{−N} is then far below float resolution). */
 SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
                               real depth, real* q) {
@@ -265,6 +280,8 @@ SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* sh
                      (RL(2.0) * z2 * z - RL(5.0) * z) * skew * skew / RL(36.0);
             q[i] = fmax(count + sigma * w, RL(0.0));
         }
+        real scale = count / spk_sampled_mean(P, q);
+        for (i = 0; i < SPK_QUANTILES; ++i) q[i] *= scale;
         return;
     }
     real x = (log(fmax(count, RL(1e-30))) - P->shape_log_n_min) / P->shape_log_n_step;

@@ -209,8 +209,12 @@ TEST_P(BadParameterTest, RefusedWithAMessageAndNoOutput) {
     EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
 }
 
-INSTANTIATE_TEST_SUITE_P(Cli, BadParameterTest, ::testing::ValuesIn(bad_parameters()),
-                         [](const ::testing::TestParamInfo<BadParameter>& info) { return info.param.name; });
+// Printed as its name: gtest_discover_tests turns ".../3  # GetParam() = TiltSpreadZero" into
+// the stable ctest name ".../TiltSpreadZero" (a custom name generator or the default byte dump
+// would give names that ctest cannot match to their ENVIRONMENT property).
+void PrintTo(const BadParameter& p, std::ostream* os) { *os << p.name; }
+
+INSTANTIATE_TEST_SUITE_P(Cli, BadParameterTest, ::testing::ValuesIn(bad_parameters()));
 
 // Every invalid parameter is reported at once, not only the first one.
 TEST(CliValidation, ReportsEveryInvalidParameter) {

@@ -1,1 +1,195 @@
+// Samples drawn from a baked LUT, written to EXR and read back, through the reference consumer
+// (host/src/consumer.cpp, the recipe of docs/lut-format.md), against a direct simulation of the
+// per-pixel algorithm of docs/model.md §7 at the same geometry: K ~ Poisson(N), each sparkle with
+// its own diameter (truncated normal, by rejection) and depth (uniform), its luminance from the
+// single-sparkle formula of §5. Two-sample Kolmogorov–Smirnov on the green channel with n = m =
+// 80000 at significance 0.001 (critical D = 0.0097), at small, medium and large N; and the
+// sample means against <L> within 4 standard errors.
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "sparkle/bake_setup.hpp"
+#include "sparkle/baker.hpp"
+#include "sparkle/consumer.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+constexpr int kSamples = 80000;
+
+struct Texel {
+    int level = 0, k = 0, j = 0, i = 0;
+    double count = 0;
+};
+
+// The level-`level` texel whose N is closest to `target` in ratio.
+Texel find_texel(const Lut& lut, int level, double target) {
+    const BakeConfig& c = lut.config;
+    Texel best;
+    double best_score = INFINITY;
+    for (int k = 0; k < c.phi_d_res; ++k)
+        for (int j = 0; j < c.theta_d_res; ++j)
+            for (int i = 0; i < c.theta_h_res; ++i) {
+                double n = lut.value(SPK_CH_N, lut.texel_index(level, k, j, i));
+                if (n <= 0) continue;
+                double score = std::fabs(std::log(n / target));
+                if (score < best_score) best = {level, k, j, i, n}, best_score = score;
+            }
+    return best;
+}
+
+void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]) {
+    ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(t.i, c.theta_h_res),
+                                     ref_double::spk_theta_d_of_index(t.j, c.theta_d_res),
+                                     ref_double::spk_phi_d_of_index(t.k, c.phi_d_res), l, v);
+}
+
+// §7 directly: Poisson count, then per sparkle L_1/E = cos α r S e^{−zκ} T_l T_v / (A Σ cos θ_l cos θ_v').
+std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], const double v[3],
+                                    double footprint, int channel, uint64_t seed) {
+    BakeSetup setup = prepare_bake(c);
+    const auto& p = setup.params_double;
+    auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+    double moments[kChannelCount], depth[3];
+    ref_double::spk_texel_moments(&p, g, footprint, moments, depth);
+    double count = moments[SPK_CH_N];
+    double kappa = depth[channel] / p.layer_thickness;
+    double r = ref_double::spk_flake_reflectance(&p, channel, g.cos_alpha);
+    double t = (1 - ref_double::spk_fresnel_dielectric(g.cos_l, p.resin_index)) *
+               (1 - ref_double::spk_fresnel_dielectric(g.cos_v, p.resin_index));
+    double per_area = g.cos_alpha * r * t / (p.source_solid_angle * footprint * g.cos_l * g.cos_vi);
+    test::CounterRng rng(seed);
+    std::vector<double> out(kSamples);
+    for (int s = 0; s < kSamples; ++s) {
+        uint32_t draw = 0;
+        int k = rng.poisson(count, 0, s, draw++);
+        double sum = 0;
+        for (int n = 0; n < k; ++n) {
+            double d;
+            do {
+                d = (c.diameter_mean + c.diameter_spread * rng.normal(1 + n, s, draw)) * 1e-3;
+                draw += 2;
+            } while (d <= 0);
+            double z = p.layer_thickness * rng.uniform(1 + n, s, draw++);
+            sum += per_area * (M_PI / 4 * d * d) * std::exp(-z * kappa);
+        }
+        out[s] = sum;
+    }
+    return out;
+}
+
+struct Comparison {
+    double ks, critical, lut_mean, sim_mean, model_mean, standard_error;
+};
+
+Comparison compare_at(const BakeConfig& c, const Lut& baked, int level, double target, uint64_t seed) {
+    std::string dir = test::make_temp_dir("dist");
+    std::string path = dir + "/lut.exr";
+    write_lut(path, baked);
+    LutSampler sampler(read_lut(path));
+    std::filesystem::remove_all(dir);
+
+    Texel texel = find_texel(sampler.lut(), level, target);
+    double l[3], v[3];
+    texel_directions(c, texel, l, v);
+    TexelStats stats = sampler.lookup(l, v, level);
+    EXPECT_NEAR(stats.count / texel.count, 1.0, 1e-5) << "lookup at a texel centre is that texel";
+    const int G = 1;
+    std::vector<double> from_lut(kSamples);
+    for (int s = 0; s < kSamples; ++s) {
+        double rgb[3];
+        LutSampler::draw(stats, cell_uniform(s % 1000, s / 1000, uint32_t(level), uint32_t(seed)), rgb);
+        from_lut[s] = rgb[G];
+    }
+    auto direct = simulate_pixels(c, l, v, level_footprint(c, level), G, seed + 1);
+    Comparison r;
+    r.ks = test::ks_statistic(from_lut, direct);
+    r.critical = test::ks_critical_001(kSamples, kSamples);
+    r.lut_mean = r.sim_mean = 0;
+    for (int s = 0; s < kSamples; ++s) r.lut_mean += from_lut[s] / kSamples, r.sim_mean += direct[s] / kSamples;
+    r.model_mean = stats.mean[G];
+    r.standard_error = std::sqrt(stats.var[G] / kSamples);
+    std::cout << "N = " << texel.count << " (level " << level << "): KS D = " << r.ks << " (critical "
+              << r.critical << "), means LUT " << r.lut_mean << ", direct " << r.sim_mean << ", model "
+              << r.model_mean << " ± " << r.standard_error << "\n";
+    return r;
+}
+
+void expect_agreement(const Comparison& r) {
+    EXPECT_LT(r.ks, r.critical);
+    EXPECT_NEAR(r.lut_mean, r.model_mean, 4 * r.standard_error);
+    EXPECT_NEAR(r.sim_mean, r.model_mean, 4 * r.standard_error);
+}
+
+BakeConfig distribution_config() {
+    BakeConfig c;
+    c.theta_h_res = 32;
+    c.theta_d_res = 8;
+    c.phi_d_res = 4;
+    c.levels = 9;
+    return c;
+}
+
+}  // namespace
+
+TEST(Distribution, SmallCountAgreesWithDirectSimulation) {
+    BakeConfig c = distribution_config();
+    expect_agreement(compare_at(c, bake(c), 2, 0.05, 100));
+}
+
+TEST(Distribution, MediumCountAgreesWithDirectSimulation) {
+    BakeConfig c = distribution_config();
+    expect_agreement(compare_at(c, bake(c), 5, 3.0, 200));
+}
+
+TEST(Distribution, LargeCountAgreesWithDirectSimulation) {
+    BakeConfig c = distribution_config();
+    expect_agreement(compare_at(c, bake(c), 8, 300.0, 300));
+}
+
+TEST(Distribution, CoarseSparklyPaintAgreesWithDirectSimulation) {
+    BakeConfig c = distribution_config();
+    c.flake_density = 2000;
+    c.diameter_mean = 35;
+    c.diameter_spread = 10;
+    c.tilt_spread = 6;
+    c.layer_thickness = 25;
+    expect_agreement(compare_at(c, bake(c), 4, 1.0, 400));
+}
+
+// A KS test that cannot fail proves nothing: a LUT whose quantiles are off by 10 % is rejected.
+TEST(Distribution, DetectsAWrongShape) {
+    BakeConfig c = distribution_config();
+    Lut lut = bake(c);
+    for (int q = 0; q < kQuantileCount; ++q)
+        for (size_t t = 0; t < lut.texel_count(); ++t)
+            lut.data[(SPK_CH_QUANTILE + q) * lut.texel_count() + t] *= (q < 10 ? 0.9f : 1.1f);
+    Comparison r = compare_at(c, lut, 5, 3.0, 200);
+    EXPECT_GT(r.ks, r.critical);
+}
+
+// The whole recipe, shade(): over many surface cells at a footprint between two levels the
+// pixel's sparkle delta averages to zero (E[L_pixel] = L_paint), with the dithered level choice.
+TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
+    BakeConfig c = distribution_config();
+    LutSampler sampler(bake(c));
+    Texel texel = find_texel(sampler.lut(), 5, 3.0);
+    double l[3], v[3];
+    texel_directions(c, texel, l, v);
+    double footprint = level_footprint(c, 5) * 2.0;  // level 5.5
+    double sum = 0, sum2 = 0;
+    const int n = 200000;
+    double side = c.base_texel * 64;  // cells of level 6 and finer tile this
+    for (int s = 0; s < n; ++s) {
+        double delta[3];
+        sampler.shade(l, v, footprint, (s % 500 + 0.5) * side, (s / 500 + 0.5) * side, 7, delta);
+        sum += delta[1];
+        sum2 += delta[1] * delta[1];
+    }
+    double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+    EXPECT_NEAR(mean, 0.0, 4 * sd / std::sqrt(double(n)));
+}

@@ -45,14 +45,16 @@ struct Mismatch {
 Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double absolute) {
     Mismatch m;
     size_t n = lut.texel_count();
+    std::vector<double> all(n * kChannelCount);
+    for (size_t t = 0; t < n; ++t)
+        ref_double::spk_evaluate_texel(&setup.params_double, setup.shape.values.data(), int(t),
+                                       &all[t * kChannelCount]);
     for (int ch = 0; ch < kChannelCount; ++ch) {
         std::vector<double> reference(n);
         double scale = 0;
         for (size_t t = 0; t < n; ++t) {
-            double out[kChannelCount];
-            ref_double::spk_evaluate_texel(&setup.params_double, setup.shape.values.data(), int(t), out);
-            reference[t] = out[ch];
-            scale = std::max(scale, std::fabs(out[ch]));
+            reference[t] = all[t * kChannelCount + ch];
+            scale = std::max(scale, std::fabs(reference[t]));
         }
         for (size_t t = 0; t < n; ++t) {
             // Quantiles are in mean sparkles: their natural scale is E[X | K >= 1] = N/(1 − e^{−N}).

@@ -110,7 +110,7 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
     const auto& p = setup.params_double;
     ASSERT_GT(setup.shape.depth_count, 1);
     DiameterLaw law(c.diameter_mean, c.diameter_spread);
-    double worst_interp = 0, worst_cf = 0;
+    double worst_interp = 0, worst_cf = 0, worst_mean = 0;
     // 28 octaves at 3 points each (the last three above the table, Cornish–Fisher), none on a table
     // row; three depths, none on a column.
     for (int step = 0; step < 84; ++step) {
@@ -120,6 +120,13 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
             double q[kQuantileCount];
             ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
             auto exact = compound_poisson_quantiles(sparkle_atoms(law, depth), count, levels_vector());
+            // The stored quantiles are scaled so that piecewise-linear sampling keeps the exact
+            // mean N / (1 − e^{−N}); compare like with like.
+            double sampled = ref_double::spk_sampled_mean(&p, exact.data());
+            double exact_mean = 1 / ref_double::spk_depth_mean(count);
+            EXPECT_NEAR(sampled / exact_mean, 1.0, 0.02) << "N = " << count;
+            worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));
+            for (double& x : exact) x *= exact_mean / sampled;
             double spread = exact[14] - exact[5];
             for (int i = 1; i < kQuantileCount - 1; ++i) {
                 double err = std::fabs(q[i] - exact[i]) / spread;
@@ -131,6 +138,8 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
     }
     RecordProperty("worst_interpolation_error", std::to_string(worst_interp));
     RecordProperty("worst_cornish_fisher_error", std::to_string(worst_cf));
+    RecordProperty("worst_sampled_mean_bias", std::to_string(worst_mean));
     std::cout << "worst interpolation error " << worst_interp << ", Cornish-Fisher " << worst_cf
-              << " (fraction of the 0.1-0.9 quantile spread)\n";
+              << " (fraction of the 0.1-0.9 quantile spread); largest bias of the uncorrected "
+              << "piecewise-linear mean " << worst_mean << "\n";
 }

@@ -48,7 +48,10 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.shape_log_n_step = R(shape.log_n_step);
     p.shape_depth_min = R(shape.depth_min);
     p.shape_depth_step = R(shape.depth_step);
-    for (int i = 0; i < kQuantileCount; ++i) p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));
+    for (int i = 0; i < kQuantileCount; ++i) {
+        p.quantile_level[i] = R(quantile_levels()[i]);
+        p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));
+    }
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
     p.res_theta_h = c.theta_h_res;
     p.res_theta_d = c.theta_d_res;

@@ -40,7 +40,7 @@ struct ShapeTable {
     int n_count = 0;
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
-    std::vector<float> values;  // [depth][n][quantile], quantiles divided by N / (1 − e^{−N})
+    std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
 
 // N from 1e-4 to 4096, 4 rows per octave; depth_count columns from depth_min to depth_max.
