@@ -1,19 +1,24 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Tests run on PoCL's CPU OpenCL only, with a kernel cache inside the build tree.
+# Tests run on PoCL's CPU OpenCL only, with a kernel cache inside the build tree: test_support.cpp
+# sets POCL_CACHE_DIR and OCL_ICD_VENDORS (unless already set) before any OpenCL call, and knows
+# the CLI binary and the source tree from these definitions.
 set(POCL_CACHE ${CMAKE_BINARY_DIR}/pocl-cache)
 file(MAKE_DIRECTORY ${POCL_CACHE})
-set(TEST_ENV "POCL_CACHE_DIR=${POCL_CACHE}" "OCL_ICD_VENDORS=/etc/OpenCL/vendors/pocl.icd"
-             "SPARKLE_CLI=$<TARGET_FILE:sparkle>" "SPARKLE_SOURCE_DIR=${CMAKE_SOURCE_DIR}")
+add_library(sparkle_test_support STATIC test_support.cpp)
+target_link_libraries(sparkle_test_support PUBLIC sparkle_lib GTest::gtest)
+target_include_directories(sparkle_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(sparkle_test_support PRIVATE
+  SPARKLE_TEST_CLI="$<TARGET_FILE:sparkle>" SPARKLE_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  SPARKLE_TEST_POCL_CACHE="${POCL_CACHE}")
 
 function(sparkle_test name)
-  add_executable(${name} ${name}.cpp test_support.cpp)
-  target_link_libraries(${name} PRIVATE sparkle_lib GTest::gtest_main)
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  add_executable(${name} ${name}.cpp)
+  # The whole archive: its static initialiser sets the OpenCL environment.
+  target_link_libraries(${name} PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,sparkle_test_support>" GTest::gtest_main)
   add_dependencies(${name} sparkle)
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT "${TEST_ENV}" ${ARGN})
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 ${ARGN})
 endfunction()
 
 sparkle_test(test_model)

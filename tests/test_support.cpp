@@ -14,6 +14,15 @@
 
 namespace sparkle::test {
 
+namespace {
+// Before main and before any OpenCL call: PoCL only, with the build tree's kernel cache.
+const bool environment_ready = [] {
+    setenv("OCL_ICD_VENDORS", "/etc/OpenCL/vendors/pocl.icd", 0);
+    setenv("POCL_CACHE_DIR", SPARKLE_TEST_POCL_CACHE, 0);
+    return true;
+}();
+}  // namespace
+
 BakeConfig small_config() {
     BakeConfig c;
     c.theta_h_res = 16;
@@ -25,14 +34,12 @@ BakeConfig small_config() {
 
 std::string cli_path() {
     const char* p = std::getenv("SPARKLE_CLI");
-    if (!p) throw std::runtime_error("SPARKLE_CLI is not set (run the tests through ctest)");
-    return p;
+    return p ? p : SPARKLE_TEST_CLI;
 }
 
 std::string source_dir() {
     const char* p = std::getenv("SPARKLE_SOURCE_DIR");
-    if (!p) throw std::runtime_error("SPARKLE_SOURCE_DIR is not set (run the tests through ctest)");
-    return p;
+    return p ? p : SPARKLE_TEST_SOURCE_DIR;
 }
 
 static std::string slurp(const std::string& path) {

@@ -14,7 +14,8 @@ namespace sparkle::test {
 // A configuration that bakes in well under a second: 16 x 8 x 4 texels, 4 levels.
 BakeConfig small_config();
 
-// The CLI binary built with the tests ($SPARKLE_CLI), and the source tree ($SPARKLE_SOURCE_DIR).
+// The CLI binary built with the tests and the source tree ($SPARKLE_CLI, $SPARKLE_SOURCE_DIR
+// override them).
 std::string cli_path();
 std::string source_dir();
 

@@ -37,9 +37,12 @@ int fail(const std::string& command, const std::string& message) {
 // and removing a probe file (permission bits alone do not tell for root or read-only mounts).
 std::string check_output(const std::string& path) {
     fs::path target(path);
+    if (path.empty()) return "--output is empty: it must name the LUT file to write";
     if (target.filename().empty()) return "--output = " + path + " names a folder, not a file";
     fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
     std::error_code ec;
+    if (fs::exists(folder, ec) && !fs::is_directory(folder, ec))
+        return "--output = " + path + ": " + folder.string() + " is not a folder";
     if (!fs::is_directory(folder, ec))
         return "--output = " + path + ": folder " + folder.string() + " does not exist";
     if (fs::is_directory(target, ec)) return "--output = " + path + " is a folder";
@@ -90,6 +93,10 @@ void add_bake_options(CLI::App& cmd, BakeConfig& config,
         }
         }
         opt->capture_default_str()->group(s.group);
+        if (s.type != ParamType::Choice)
+            opt->check(CLI::Validator(
+                [](std::string& value) { return value.empty() ? std::string("an empty value is not a number") : std::string(); },
+                "", "NotEmpty"));
     }
 }
 
@@ -97,15 +104,17 @@ void add_bake_options(CLI::App& cmd, BakeConfig& config,
 // every parameter whose option was not given.
 std::string merge_config_file(const CLI::App& cmd, const std::string& path, BakeConfig& config,
                               std::map<std::string, std::vector<double>>& triplets) {
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec)) return "--config = " + path + ": not a readable file";
     std::ifstream in(path);
-    if (!in) return "--config = " + path + ": cannot read the file";
     std::ostringstream text;
-    text << in.rdbuf();
+    if (!(in && text << in.rdbuf()) && fs::file_size(path, ec) != 0)
+        return "--config = " + path + ": cannot read the file";
     BakeConfig from_file;
     try {
         from_file = config_from_toml(text.str());
     } catch (const std::exception& e) {
-        return "--config = " + path + ": " + e.what() + " (allowed keys: the options of `sparkle bake --help`)";
+        return "--config = " + path + ": " + e.what() + " (the keys are the options of `sparkle bake --help`)";
     }
     for (const ParamSpec& s : param_specs()) {
         if (cmd.get_option(std::string("--") + s.key)->count() > 0) continue;
@@ -150,7 +159,7 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     Lut lut;
     try {
         lut = bake(config, options, &report);
-    } catch (const BakeError& e) {
+    } catch (const std::exception& e) {
         for (const auto& w : report.warnings) std::cerr << "sparkle bake: warning: " << w << "\n";
         if (interrupted) return fail("bake", "interrupted; nothing was written");
         return fail("bake", e.what());
@@ -158,7 +167,9 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     for (const auto& w : report.warnings) std::cerr << "sparkle bake: warning: " << w << "\n";
     if (interrupted) return fail("bake", "interrupted; nothing was written");
     try {
-        write_lut(output, lut);
+        write_lut(output, lut, &interrupted);
+    } catch (const LutWriteCancelled&) {
+        return fail("bake", "interrupted; nothing was written");
     } catch (const std::exception& e) {
         return fail("bake", "writing " + output + " failed: " + e.what() + "; nothing was written");
     }

@@ -1,6 +1,9 @@
 #include "sparkle/baker.hpp"
 
+#include <pthread.h>
+
 #include <algorithm>
+#include <csignal>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
@@ -83,6 +86,18 @@ struct Worker {
     bool ready = false;
 };
 
+// Device threads keep SIGINT and SIGTERM blocked, so that the process's handler runs on the
+// caller's thread and, above all, so that the compiler and linker processes an OpenCL driver may
+// spawn while building (PoCL runs ld) inherit the block and are not killed by a terminal's
+// Ctrl-C half-way, which crashes the driver; the bake then stops at the next chunk.
+void block_termination_signals() {
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set, nullptr);
+}
+
 std::string describe(const cl::Error& e) {
     std::ostringstream out;
     out << e.what() << " (OpenCL error " << e.err() << ")";
@@ -93,6 +108,7 @@ std::string describe(const cl::Error& e) {
 // build log in its report.
 void prepare_worker(Worker& w, const std::string& source, bool double_precision,
                     const ShapeTable& shape, size_t chunk) {
+    block_termination_signals();
     try {
         w.context = cl::Context(w.info.device);
         w.queue = cl::CommandQueue(w.context, w.info.device);
@@ -124,6 +140,7 @@ template <class Params>
 void run_worker(Worker& w, const Params& params, WorkQueue& work, std::vector<float>& data,
                 size_t total, const BakeOptions& options, std::mutex& progress_mutex,
                 size_t& progress_done) {
+    block_termination_signals();
     std::vector<float> staging;
     Chunk c;
     while (work.next(c)) {
@@ -187,7 +204,12 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         throw BakeError(e.what());
     }
     bool double_precision = config.precision == "double";
-    std::string source = program_source(options.kernel_dir);
+    std::string source;
+    try {
+        source = program_source(options.kernel_dir);
+    } catch (const std::exception& e) {
+        throw BakeError("--kernel-dir = " + options.kernel_dir + ": " + e.what());
+    }
     BakeSetup setup = prepare_bake(config);
     report.setup_seconds = seconds_since(t0);
 

@@ -2,6 +2,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -190,35 +191,64 @@ std::string to_toml(const BakeConfig& c) {
     return out.str();
 }
 
+// Keys are the option names at the top level; TOML forbids a key twice, and sections would be
+// read by CLI11 as subcommands, so both are refused.
 BakeConfig config_from_toml(const std::string& text) {
     BakeConfig config;
     CLI::ConfigTOML parser;
     std::istringstream in(text);
+    std::vector<std::string> seen;
     for (const CLI::ConfigItem& item : parser.from_config(in)) {
-        std::string key = item.name;
+        if (!item.parents.empty() || item.name == "++" || item.name == "--") {
+            std::string section = item.parents.empty() ? item.name : item.parents.front();
+            throw std::invalid_argument("sections ([" + section +
+                                        "]) are not allowed: write every key at the top level");
+        }
+        const std::string& key = item.name;
         const ParamSpec* spec = nullptr;
         for (const ParamSpec& s : param_specs())
             if (key == s.key) spec = &s;
-        if (!item.parents.empty() || !spec)
-            throw std::invalid_argument("unknown configuration key \"" + item.fullname() + "\"");
+        if (!spec) throw std::invalid_argument("unknown configuration key \"" + key + "\"");
+        if (std::find(seen.begin(), seen.end(), key) != seen.end())
+            throw std::invalid_argument("configuration key " + key + " is given twice");
+        seen.push_back(key);
+        std::string shown;
+        for (const auto& v : item.inputs) shown += (shown.empty() ? "" : ", ") + v;
+        auto malformed = [&](const std::string& expected) {
+            return std::invalid_argument("configuration key " + key + " = " + shown +
+                                         ": malformed value, expected " + expected);
+        };
         auto number = [&](const std::string& v) {
             std::size_t used = 0;
-            double x = std::stod(v, &used);
-            if (used != v.size()) throw std::invalid_argument("");
+            double x;
+            try {
+                x = std::stod(v, &used);
+            } catch (const std::exception&) {
+                throw malformed("a number");
+            }
+            if (used != v.size()) throw malformed("a number");
             return x;
         };
-        try {
-            switch (spec->type) {
-            case ParamType::Real: config.*spec->real_field = number(item.inputs.at(0)); break;
-            case ParamType::Integer: config.*spec->int_field = int(number(item.inputs.at(0))); break;
-            case ParamType::Choice: config.*spec->text_field = item.inputs.at(0); break;
-            case ParamType::Triplet:
-                if (item.inputs.size() != 3) throw std::invalid_argument("");
-                for (int i = 0; i < 3; ++i) (config.*spec->triplet_field)[i] = number(item.inputs[i]);
-                break;
-            }
-        } catch (const std::exception&) {
-            throw std::invalid_argument("configuration key " + key + ": malformed value");
+        switch (spec->type) {
+        case ParamType::Real:
+            if (item.inputs.size() != 1) throw malformed("one number");
+            config.*spec->real_field = number(item.inputs[0]);
+            break;
+        case ParamType::Integer: {
+            if (item.inputs.size() != 1) throw malformed("one whole number");
+            double x = number(item.inputs[0]);
+            if (!(x == std::floor(x) && std::fabs(x) < 2e9)) throw malformed("a whole number");
+            config.*spec->int_field = int(x);
+            break;
+        }
+        case ParamType::Choice:
+            if (item.inputs.size() != 1) throw malformed("one word");
+            config.*spec->text_field = item.inputs[0];
+            break;
+        case ParamType::Triplet:
+            if (item.inputs.size() != 3) throw malformed("three numbers [R, G, B]");
+            for (int i = 0; i < 3; ++i) (config.*spec->triplet_field)[i] = number(item.inputs[i]);
+            break;
         }
     }
     return config;

@@ -9,6 +9,7 @@
 #include <ImfStringAttribute.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
@@ -63,7 +64,7 @@ const std::vector<std::string>& channel_names() {
     return names;
 }
 
-void write_lut(const std::string& path, const Lut& lut) {
+void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel) {
     const BakeConfig& c = lut.config;
     int width = c.theta_h_res;
     int height = c.levels * c.phi_d_res * c.theta_d_res;
@@ -116,8 +117,13 @@ void write_lut(const std::string& path, const Lut& lut) {
         {
             Imf::OutputFile file(temp.string().c_str(), header);
             file.setFrameBuffer(frame);
-            file.writePixels(height);
+            // Scanline blocks of 64 rows, so that a cancel request is seen within one block.
+            for (int y = 0; y < height; y += 64) {
+                if (cancel && *cancel) throw LutWriteCancelled();
+                file.writePixels(std::min(64, height - y));
+            }
         }
+        if (cancel && *cancel) throw LutWriteCancelled();
         fs::rename(temp, target);
     } catch (...) {
         std::error_code ignored;

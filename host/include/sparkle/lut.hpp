@@ -1,5 +1,7 @@
 // A baked sparkle LUT in memory and as one self-describing OpenEXR file (docs/lut-format.md).
 #pragma once
+#include <atomic>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -31,9 +33,15 @@ struct Lut {
     float value(int channel, size_t texel) const { return data[channel * texel_count() + texel]; }
 };
 
+class LutWriteCancelled : public std::runtime_error {
+public:
+    LutWriteCancelled() : std::runtime_error("writing the LUT was cancelled") {}
+};
+
 // Writes atomically: a temporary file in the target folder, renamed over `path` only once it is
-// complete; on any error the temporary is removed and `path` is untouched. Throws std::exception.
-void write_lut(const std::string& path, const Lut& lut);
+// complete; on any error the temporary is removed and `path` is untouched. Throws std::exception;
+// LutWriteCancelled when `cancel` is set and becomes true before the rename.
+void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr);
 
 // Reads a LUT written by write_lut; throws std::runtime_error naming what is wrong.
 Lut read_lut(const std::string& path);
