@@ -28,17 +28,25 @@ sparkle_test(test_kernels)
 sparkle_test(test_distribution)
 sparkle_test(test_lut_io)
 sparkle_test(test_cli)
-sparkle_test(test_multidevice)
 
-# The same bake under several PoCL device sets must give bit-identical LUTs (one process each).
+# The same bake under several PoCL device sets must give bit-identical LUTs: one process per set
+# writes its LUT (and checks work sharing and injected faults), then one compares them all.
+add_executable(test_multidevice test_multidevice.cpp)
+target_link_libraries(test_multidevice PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,sparkle_test_support>" GTest::gtest_main)
+set(MULTIDEVICE_DIR ${CMAKE_BINARY_DIR}/multidevice)
 set(POCL_SETS "pthread" "pthread pthread" "basic basic basic" "pthread basic")
+list(LENGTH POCL_SETS set_count)
 set(index 0)
 foreach(set IN LISTS POCL_SETS)
-  add_test(NAME multidevice_bake_${index}
+  add_test(NAME multidevice_set${index}
            COMMAND ${CMAKE_COMMAND} -E env "POCL_DEVICES=${set}" POCL_MAX_PTHREAD_COUNT=1
-                   $<TARGET_FILE:test_multidevice> --gtest_filter=MultiDevice.WritesReferenceForThisDeviceSet
-                   --gtest_also_run_disabled_tests)
-  set_tests_properties(multidevice_bake_${index} PROPERTIES ENVIRONMENT "${TEST_ENV};SPARKLE_MULTIDEVICE_OUT=${CMAKE_BINARY_DIR}/multidevice/set${index}.exr"
-                       FIXTURES_SETUP multidevice)
+                   SPARKLE_MULTIDEVICE_OUT=${MULTIDEVICE_DIR}/set${index}.exr
+                   $<TARGET_FILE:test_multidevice> --gtest_filter=MultiDeviceSet.*)
+  set_tests_properties(multidevice_set${index} PROPERTIES FIXTURES_SETUP multidevice)
   math(EXPR index "${index} + 1")
 endforeach()
+add_test(NAME multidevice_identical
+         COMMAND ${CMAKE_COMMAND} -E env SPARKLE_MULTIDEVICE_DIR=${MULTIDEVICE_DIR}
+                 SPARKLE_MULTIDEVICE_SETS=${set_count}
+                 $<TARGET_FILE:test_multidevice> --gtest_filter=MultiDeviceCompare.*)
+set_tests_properties(multidevice_identical PROPERTIES FIXTURES_REQUIRED multidevice)

@@ -3,9 +3,9 @@
 #include <pthread.h>
 
 #include <algorithm>
-#include <csignal>
 #include <chrono>
 #include <condition_variable>
+#include <csignal>
 #include <deque>
 #include <mutex>
 #include <sstream>
@@ -23,16 +23,35 @@ double seconds_since(Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
+constexpr size_t kGranule = 64;          // chunk sizes are multiples of this (work-group friendly)
+constexpr size_t kFirstChunk = 1024;     // before a device's throughput is known
+constexpr size_t kMinChunk = 256;
+constexpr size_t kMaxChunk = 1 << 20;
+// PoCL 3.1 caches a kernel binary per launch shape and reuses one made for a wider grid, but
+// releases by kernel and work-group size alone: with binaries for two grid widths in use (two
+// devices, or two chunks in flight) it decrements the wrong one and aborts (assertion in
+// pocl_release_dlhandle_cache). So on PoCL every launch has the same width, its chunk capacity,
+// and the surplus work-items return at once.
+constexpr size_t kPoclMaxChunk = 16384;
+constexpr double kChunkSeconds = 0.05;   // target time of one chunk on its device
+
 struct Chunk {
     size_t first = 0, count = 0;
 };
 
-// Devices pull chunks of the flattened texel range from one cursor; a failed device's chunk goes
-// back to the front, and a device only stops when nothing is left and nothing is in flight.
+// Devices pull chunks of the flattened texel range from one shared cursor (hashcat's dispatcher).
+// A chunk's size follows the asking device's measured throughput (about kChunkSeconds of work)
+// and shrinks at the tail to its share of half of what remains, so that devices finish together.
+// A failed device's chunks go back to the front; a device stops only when nothing is left and
+// nothing is in flight (another device may still fail and give work back).
 class WorkQueue {
 public:
-    WorkQueue(size_t total, size_t chunk) : total_(total), chunk_(chunk) {}
-    bool next(Chunk& c) {
+    explicit WorkQueue(size_t total) : total_(total) {}
+
+    // `rate` is the asking device's throughput in texels/s (0 while unknown), `share` its fraction
+    // of all devices' known throughput. A device with chunks of its own in flight does not wait
+    // (`may_wait` false): it must finish those first. Chunks never exceed `max_chunk`.
+    bool next(Chunk& c, double rate, double share, bool may_wait, size_t max_chunk) {
         std::unique_lock<std::mutex> lock(mutex_);
         for (;;) {
             if (!requeued_.empty()) {
@@ -42,12 +61,16 @@ public:
                 return true;
             }
             if (cursor_ < total_) {
-                c = {cursor_, std::min(chunk_, total_ - cursor_)};
+                size_t remaining = total_ - cursor_;
+                size_t size = rate > 0 ? size_t(rate * kChunkSeconds) : kFirstChunk;
+                size = std::min(size, size_t(0.5 * remaining * std::clamp(share, 0.0, 1.0)) + 1);
+                size = std::min(std::max(size / kGranule * kGranule, kMinChunk), max_chunk);
+                c = {cursor_, std::min(size, remaining)};
                 cursor_ += c.count;
                 ++in_flight_;
                 return true;
             }
-            if (in_flight_ == 0) return false;
+            if (in_flight_ == 0 || !may_wait) return false;
             changed_.wait(lock);
         }
     }
@@ -71,18 +94,47 @@ public:
 private:
     std::mutex mutex_;
     std::condition_variable changed_;
-    size_t total_, chunk_, cursor_ = 0, done_ = 0;
+    size_t total_, cursor_ = 0, done_ = 0;
     int in_flight_ = 0;
     std::deque<Chunk> requeued_;
+};
+
+// Throughput of every device, for the share each may take at the tail.
+class RateBoard {
+public:
+    explicit RateBoard(size_t devices) : rates_(devices, 0.0) {}
+    void set(size_t device, double rate) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        rates_[device] = rate;
+    }
+    double share(size_t device) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        double sum = 0;
+        size_t known = 0;
+        for (double r : rates_) sum += r, known += r > 0;
+        if (rates_[device] <= 0 || sum <= 0) return 1.0 / rates_.size();
+        // Devices not measured yet count as the average of the measured ones.
+        sum += (rates_.size() - known) * sum / known;
+        return rates_[device] / sum;
+    }
+
+private:
+    std::mutex mutex_;
+    std::vector<double> rates_;
 };
 
 struct Worker {
     DeviceInfo info;
     DeviceReport report;
+    size_t slot = 0;  // index on the rate board
     cl::Context context;
     cl::CommandQueue queue;
     cl::Kernel kernel;
-    cl::Buffer shape, output;
+    cl::Buffer shape;
+    cl::Buffer output[2];  // double buffering: one chunk computes while the other is read back
+    size_t group_size = kGranule;
+    size_t max_chunk = kMaxChunk;
+    bool fixed_launch_width = false;  // launch max_chunk work-items whatever the chunk (PoCL)
     bool ready = false;
 };
 
@@ -106,9 +158,10 @@ std::string describe(const cl::Error& e) {
 
 // Context, queue and program of one device; a build failure leaves the worker not ready with the
 // build log in its report.
-void prepare_worker(Worker& w, const std::string& source, bool double_precision,
-                    const ShapeTable& shape, size_t chunk) {
+void prepare_worker(Worker& w, std::string source, bool double_precision, const ShapeTable& shape,
+                    bool inject_build_failure) {
     block_termination_signals();
+    if (inject_build_failure) source += "\n#error injected build failure (SPARKLE_INJECT_FAULT)\n";
     try {
         w.context = cl::Context(w.info.device);
         w.queue = cl::CommandQueue(w.context, w.info.device);
@@ -119,66 +172,108 @@ void prepare_worker(Worker& w, const std::string& source, bool double_precision,
             auto logs = e.getBuildLog();
             std::string log;
             for (const auto& entry : logs) log += entry.second;
-            w.report.error = "program build failed: " + log;
+            w.report.error = "program build failed; build log:\n" + log;
             return;
         } catch (const cl::Error& e) {
             std::string log = program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(w.info.device);
-            w.report.error = "program build failed: " + describe(e) + "\n" + log;
+            w.report.error = "program build failed: " + describe(e) + "; build log:\n" + log;
             return;
         }
         w.kernel = cl::Kernel(program, "bake_texels");
+        // The largest power of two <= 64 the kernel allows on this device; 64 divides every chunk.
+        size_t limit = w.kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(w.info.device);
+        while (w.group_size > 1 && w.group_size > limit) w.group_size /= 2;
         w.shape = cl::Buffer(w.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
                              shape.values.size() * sizeof(float), (void*)shape.values.data());
-        w.output = cl::Buffer(w.context, CL_MEM_WRITE_ONLY, chunk * kChannelCount * sizeof(float));
+        for (auto& b : w.output)
+            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY, w.max_chunk * kChannelCount * sizeof(float));
         w.ready = true;
     } catch (const cl::Error& e) {
         w.report.error = "setup failed: " + describe(e);
     }
 }
 
-template <class Params>
-void run_worker(Worker& w, const Params& params, WorkQueue& work, std::vector<float>& data,
-                size_t total, const BakeOptions& options, std::mutex& progress_mutex,
-                size_t& progress_done) {
-    block_termination_signals();
+struct InFlight {
+    Chunk chunk;
+    int buffer = 0;
+    cl::Event read_done;
     std::vector<float> staging;
-    Chunk c;
-    while (work.next(c)) {
-        if (options.cancel && *options.cancel) {
-            work.give_back(c);
-            return;
+};
+
+// Keeps two chunks in flight per device: while the device computes chunk B, chunk A's results
+// are read back and scattered into the planar LUT on the host.
+template <class Params>
+void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates,
+                std::vector<float>& data, size_t total, const BakeOptions& options,
+                std::mutex& progress_mutex, size_t& progress_done) {
+    block_termination_signals();
+    std::deque<InFlight> flight;
+    int next_buffer = 0;
+    Clock::time_point started{};
+    bool started_yet = false;
+    auto give_back_all = [&] {
+        for (auto& f : flight) work.give_back(f.chunk);
+        flight.clear();
+    };
+    try {
+        for (;;) {
+            while (flight.size() < 2) {
+                if (options.cancel && *options.cancel) break;
+                double rate = w.report.texels > 0 ? w.report.texels / seconds_since(started) : 0.0;
+                Chunk c;
+                if (!work.next(c, rate, rates.share(w.slot), flight.empty(), w.max_chunk)) break;
+                flight.push_back({c, next_buffer, {}, {}});
+                next_buffer ^= 1;
+                InFlight& f = flight.back();
+                if (w.info.index == options.fail_device && int(w.report.chunks) >= options.fail_after_chunks)
+                    throw cl::Error(CL_OUT_OF_RESOURCES, "injected fault: clEnqueueNDRangeKernel");
+                if (!started_yet) started = Clock::now(), started_yet = true;
+                w.kernel.setArg(0, sizeof(Params), &params);
+                w.kernel.setArg(1, w.shape);
+                w.kernel.setArg(2, w.output[f.buffer]);
+                w.kernel.setArg(3, cl_int(c.first));
+                w.kernel.setArg(4, cl_int(c.count));
+                size_t global = w.fixed_launch_width ? w.max_chunk
+                                                     : (c.count + kGranule - 1) / kGranule * kGranule;
+                // A fixed work-group size: drivers that specialise kernels per launch shape (PoCL
+                // does) then compile once, whatever the chunk sizes.
+                w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global),
+                                             cl::NDRange(w.group_size));
+                f.staging.resize(c.count * kChannelCount);
+                w.queue.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
+                                          f.staging.size() * sizeof(float), f.staging.data(),
+                                          nullptr, &f.read_done);
+                w.queue.flush();
+            }
+            if (flight.empty()) break;
+            InFlight& f = flight.front();
+            f.read_done.wait();
+            int status = f.read_done.getInfo<CL_EVENT_COMMAND_EXECUTION_STATUS>();
+            if (status < 0) throw cl::Error(status, "chunk failed on the device");
+            const Chunk& c = f.chunk;
+            for (int ch = 0; ch < kChannelCount; ++ch)
+                std::copy(f.staging.begin() + ch * c.count, f.staging.begin() + (ch + 1) * c.count,
+                          data.begin() + ch * total + c.first);
+            w.report.texels += c.count;
+            w.report.chunks += 1;
+            w.report.busy_seconds = seconds_since(started);
+            rates.set(w.slot, w.report.texels / w.report.busy_seconds);
+            work.finished(c);
+            flight.pop_front();
+            if (options.progress) {
+                std::lock_guard<std::mutex> lock(progress_mutex);
+                progress_done += c.count;
+                options.progress(progress_done, total);
+            }
         }
-        auto start = Clock::now();
+    } catch (const cl::Error& e) {
+        w.report.error = describe(e);
+        rates.set(w.slot, 0);
         try {
-            if (w.info.index == options.fail_device && int(w.report.chunks) >= options.fail_after_chunks)
-                throw cl::Error(CL_OUT_OF_RESOURCES, "injected fault: clEnqueueNDRangeKernel");
-            w.kernel.setArg(0, sizeof(Params), &params);
-            w.kernel.setArg(1, w.shape);
-            w.kernel.setArg(2, w.output);
-            w.kernel.setArg(3, cl_int(c.first));
-            w.kernel.setArg(4, cl_int(c.count));
-            size_t global = (c.count + 63) / 64 * 64;
-            w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global), cl::NullRange);
-            staging.resize(c.count * kChannelCount);
-            w.queue.enqueueReadBuffer(w.output, CL_TRUE, 0, staging.size() * sizeof(float),
-                                      staging.data());
-        } catch (const cl::Error& e) {
-            w.report.error = describe(e);
-            work.give_back(c);
-            return;
+            w.queue.finish();  // nothing may still write into the staging buffers
+        } catch (const cl::Error&) {
         }
-        for (int ch = 0; ch < kChannelCount; ++ch)
-            std::copy(staging.begin() + ch * c.count, staging.begin() + (ch + 1) * c.count,
-                      data.begin() + ch * total + c.first);
-        w.report.busy_seconds += seconds_since(start);
-        w.report.texels += c.count;
-        w.report.chunks += 1;
-        work.finished(c);
-        if (options.progress) {
-            std::lock_guard<std::mutex> lock(progress_mutex);
-            progress_done += c.count;
-            options.progress(progress_done, total);
-        }
+        give_back_all();
     }
 }
 
@@ -214,14 +309,17 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     report.setup_seconds = seconds_since(t0);
 
     size_t total = setup.texel_count;
-    size_t chunk = options.chunk_texels;
-    if (chunk == 0) chunk = std::clamp<size_t>(total / (8 * selected.size()) / 64 * 64, 1024, 65536);
 
     std::vector<Worker> workers(selected.size());
     for (size_t i = 0; i < selected.size(); ++i) {
         workers[i].info = selected[i];
         workers[i].report.index = selected[i].index;
         workers[i].report.name = selected[i].name;
+        bool pocl = selected[i].platform == "Portable Computing Language";
+        size_t cap = pocl ? kPoclMaxChunk : kMaxChunk;
+        if (options.chunk_texels) cap = std::max(kGranule, options.chunk_texels / kGranule * kGranule);
+        workers[i].max_chunk = std::min(cap, (total + kGranule - 1) / kGranule * kGranule);
+        workers[i].fixed_launch_width = pocl;
     }
     auto t1 = Clock::now();
     {
@@ -231,22 +329,28 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                 w.report.error = "no cl_khr_fp64: cannot run --precision double";
                 continue;
             }
-            threads.emplace_back(prepare_worker, std::ref(w), std::cref(source), double_precision,
-                                 std::cref(setup.shape), chunk);
+            threads.emplace_back(prepare_worker, std::ref(w), source, double_precision,
+                                 std::cref(setup.shape), w.info.index == options.fail_build_device);
         }
         for (auto& t : threads) t.join();
     }
     report.build_seconds = seconds_since(t1);
-    for (Worker& w : workers)
-        if (!w.ready)
-            report.warnings.push_back("device " + std::to_string(w.info.index) + " (" + w.info.name +
-                                      ") left out: " + w.report.error);
+    size_t ready = 0;
+    for (Worker& w : workers) {
+        if (w.ready) {
+            w.slot = ready++;
+            continue;
+        }
+        report.warnings.push_back("device " + std::to_string(w.info.index) + " (" + w.info.name +
+                                  ") left out: " + w.report.error);
+    }
 
     Lut lut;
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
     lut.data.assign(total * kChannelCount, 0.0f);
-    WorkQueue work(total, chunk);
+    WorkQueue work(total);
+    RateBoard rates(std::max<size_t>(ready, 1));
     std::mutex progress_mutex;
     size_t progress_done = 0;
     auto t2 = Clock::now();
@@ -254,16 +358,14 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         std::vector<std::thread> threads;
         for (Worker& w : workers) {
             if (!w.ready) continue;
-            if (double_precision)
-                threads.emplace_back([&, wp = &w] {
-                    run_worker(*wp, setup.params_double, work, lut.data, total, options,
+            threads.emplace_back([&, wp = &w] {
+                if (double_precision)
+                    run_worker(*wp, setup.params_double, work, rates, lut.data, total, options,
                                progress_mutex, progress_done);
-                });
-            else
-                threads.emplace_back([&, wp = &w] {
-                    run_worker(*wp, setup.params_float, work, lut.data, total, options,
+                else
+                    run_worker(*wp, setup.params_float, work, rates, lut.data, total, options,
                                progress_mutex, progress_done);
-                });
+            });
         }
         for (auto& t : threads) t.join();
     }
@@ -272,7 +374,8 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     for (Worker& w : workers) {
         if (w.ready && !w.report.error.empty())
             report.warnings.push_back("device " + std::to_string(w.info.index) + " (" + w.info.name +
-                                      ") failed mid-bake, its work was re-queued: " + w.report.error);
+                                      ") failed mid-bake, its unfinished work went to the others: " +
+                                      w.report.error);
         if (w.report.texels > 0) used += (used.empty() ? "" : ", ") + w.info.name;
         report.devices.push_back(w.report);
     }
@@ -282,7 +385,8 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     if (!work.complete()) {
         std::string why;
         for (const auto& w : report.warnings) why += "\n  " + w;
-        throw BakeError("every selected OpenCL device failed; no LUT was written:" + why);
+        throw BakeError(ready == 0 ? "no selected OpenCL device could build the kernels:" + why
+                                   : "every selected OpenCL device failed; no LUT was written:" + why);
     }
     return lut;
 }

@@ -7,6 +7,7 @@
 #include <ImfIntAttribute.h>
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
+#include <ImfThreading.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -14,6 +15,7 @@
 #include <filesystem>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/lut.hpp"
@@ -109,6 +111,13 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
                      Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * width));
     }
 
+    // ZIP compression dominates writing large LUTs; OpenEXR compresses blocks on its thread pool.
+    static const bool threads_set = [] {
+        Imf::setGlobalThreadCount(int(std::max(1u, std::thread::hardware_concurrency())));
+        return true;
+    }();
+    (void)threads_set;
+
     namespace fs = std::filesystem;
     fs::path target(path);
     fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
@@ -117,10 +126,11 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
         {
             Imf::OutputFile file(temp.string().c_str(), header);
             file.setFrameBuffer(frame);
-            // Scanline blocks of 64 rows, so that a cancel request is seen within one block.
-            for (int y = 0; y < height; y += 64) {
+            // Blocks of 256 rows (16 ZIP blocks for the thread pool): a cancel request is seen
+            // within one block.
+            for (int y = 0; y < height; y += 256) {
                 if (cancel && *cancel) throw LutWriteCancelled();
-                file.writePixels(std::min(64, height - y));
+                file.writePixels(std::min(256, height - y));
             }
         }
         if (cancel && *cancel) throw LutWriteCancelled();

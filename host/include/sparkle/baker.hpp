@@ -20,7 +20,9 @@ struct BakeOptions {
     // enqueue error after completing `fail_after_chunks` chunks.
     int fail_device = -1;
     int fail_after_chunks = 0;
-    size_t chunk_texels = 0;  // 0: automatic
+    // Fault injection for tests: the device with this index fails to build the program.
+    int fail_build_device = -1;
+    size_t chunk_texels = 0;  // the largest chunk; 0: automatic
     // When set and it becomes true (a signal handler), devices stop after their current chunk and
     // bake throws BakeError.
     const std::atomic<bool>* cancel = nullptr;
