@@ -54,24 +54,35 @@ std::string check_output(const std::string& path) {
     return "";
 }
 
+// On a terminal: a bar with percentage, throughput and ETA, redrawn in place. Otherwise (a log,
+// a pipe): a plain line at most every 2 s, so short bakes print none. --quiet: nothing.
 class ProgressBar {
 public:
-    explicit ProgressBar(bool enabled) : enabled_(enabled), start_(Clock::now()) {}
+    ProgressBar(bool enabled, bool terminal) : enabled_(enabled), terminal_(terminal), start_(Clock::now()) {}
     void update(size_t done, size_t total) {
         if (!enabled_) return;
-        double t = std::chrono::duration<double>(Clock::now() - start_).count();
+        double t = seconds(start_);
         double frac = double(done) / total, rate = done / std::max(t, 1e-9);
-        int width = 30, filled = int(frac * width);
-        std::fprintf(stderr, "\r[%-*s] %5.1f%%  %.3g texels/s  ETA %.1f s ", width,
-                     std::string(filled, '#').c_str(), 100 * frac, rate,
-                     (total - done) / std::max(rate, 1e-9));
-        if (done == total) std::fputc('\n', stderr);
+        double eta = (total - done) / std::max(rate, 1e-9);
+        if (terminal_) {
+            int width = 30, filled = int(frac * width);
+            std::fprintf(stderr, "\r[%-*s] %5.1f%%  %.3g texels/s  ETA %.1f s ", width,
+                         std::string(filled, '#').c_str(), 100 * frac, rate, eta);
+            if (done == total) std::fputc('\n', stderr);
+        } else if (seconds(last_line_) >= 2.0 && done < total) {
+            std::fprintf(stderr, "sparkle bake: %.1f%% of %zu texels, %.3g texels/s, ETA %.1f s\n",
+                         100 * frac, total, rate, eta);
+            last_line_ = Clock::now();
+        }
     }
 
 private:
     using Clock = std::chrono::steady_clock;
-    bool enabled_;
-    Clock::time_point start_;
+    static double seconds(Clock::time_point since) {
+        return std::chrono::duration<double>(Clock::now() - since).count();
+    }
+    bool enabled_, terminal_;
+    Clock::time_point start_, last_line_ = Clock::now();
 };
 
 void add_bake_options(CLI::App& cmd, BakeConfig& config,
@@ -100,8 +111,8 @@ void add_bake_options(CLI::App& cmd, BakeConfig& config,
     }
 }
 
-// Parameters from a TOML file under those given on the command line: the file's values replace
-// every parameter whose option was not given.
+// Parameters from a TOML file under those given on the command line: each key of the file sets
+// its parameter unless its option was given.
 std::string merge_config_file(const CLI::App& cmd, const std::string& path, BakeConfig& config,
                               std::map<std::string, std::vector<double>>& triplets) {
     std::error_code ec;
@@ -111,12 +122,14 @@ std::string merge_config_file(const CLI::App& cmd, const std::string& path, Bake
     if (!(in && text << in.rdbuf()) && fs::file_size(path, ec) != 0)
         return "--config = " + path + ": cannot read the file";
     BakeConfig from_file;
+    std::vector<std::string> keys;
     try {
-        from_file = config_from_toml(text.str());
+        from_file = config_from_toml(text.str(), BakeConfig{}, &keys);
     } catch (const std::exception& e) {
         return "--config = " + path + ": " + e.what() + " (the keys are the options of `sparkle bake --help`)";
     }
     for (const ParamSpec& s : param_specs()) {
+        if (std::find(keys.begin(), keys.end(), s.key) == keys.end()) continue;
         if (cmd.get_option(std::string("--") + s.key)->count() > 0) continue;
         switch (s.type) {
         case ParamType::Real: config.*s.real_field = from_file.*s.real_field; break;
@@ -151,7 +164,7 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
 
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    ProgressBar bar(!quiet && isatty(STDERR_FILENO));
+    ProgressBar bar(!quiet, isatty(STDERR_FILENO));
     options.progress = [&](size_t done, size_t total) { bar.update(done, total); };
     options.cancel = &interrupted;
     auto start = std::chrono::steady_clock::now();
@@ -280,11 +293,13 @@ int main(int argc, char** argv) {
     BakeOptions options;
     bool quiet = false;
     CLI::App* bake_cmd = app.add_subcommand("bake", "bake a sparkle LUT to an OpenEXR file");
-    std::string config_path;
-    bake_cmd->add_option("--config", config_path,
+    std::vector<std::string> config_paths;
+    bake_cmd->add_option("--config", config_paths,
                          "read parameters from a TOML file, keys spelled as the options "
-                         "(`sparkle inspect --config LUT` prints one); options given on the "
-                         "command line win");
+                         "(`sparkle inspect --config LUT` prints one); may be given several "
+                         "times (a paint, then a light): later files override earlier ones, and "
+                         "options given on the command line override every file")
+        ->take_all()->allow_extra_args(false);
     add_bake_options(*bake_cmd, config, triplets);
     bake_cmd->add_option("-o,--output", output, "the LUT file to write (atomically)")
         ->capture_default_str()->group("Output");
@@ -315,8 +330,8 @@ int main(int argc, char** argv) {
         std::sscanf(fault, "%d:%d", &options.fail_device, &options.fail_after_chunks);
     }
     if (bake_cmd->parsed()) {
-        if (!config_path.empty()) {
-            std::string error = merge_config_file(*bake_cmd, config_path, config, triplets);
+        for (const std::string& path : config_paths) {
+            std::string error = merge_config_file(*bake_cmd, path, config, triplets);
             if (!error.empty()) return fail("bake", error);
         }
         return run_bake(config, triplets, output, options, quiet);

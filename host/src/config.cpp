@@ -193,8 +193,9 @@ std::string to_toml(const BakeConfig& c) {
 
 // Keys are the option names at the top level; TOML forbids a key twice, and sections would be
 // read by CLI11 as subcommands, so both are refused.
-BakeConfig config_from_toml(const std::string& text) {
-    BakeConfig config;
+BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
+                            std::vector<std::string>* keys) {
+    BakeConfig config = base;
     CLI::ConfigTOML parser;
     std::istringstream in(text);
     std::vector<std::string> seen;
@@ -212,6 +213,7 @@ BakeConfig config_from_toml(const std::string& text) {
         if (std::find(seen.begin(), seen.end(), key) != seen.end())
             throw std::invalid_argument("configuration key " + key + " is given twice");
         seen.push_back(key);
+        if (keys) keys->push_back(key);
         std::string shown;
         for (const auto& v : item.inputs) shown += (shown.empty() ? "" : ", ") + v;
         auto malformed = [&](const std::string& expected) {

@@ -66,7 +66,9 @@ std::string to_toml(const BakeConfig& config);
 std::string format_number(double value);
 
 // Parses TOML configuration text (the spelling of to_toml and of `sparkle bake --config`) over
-// the defaults; throws std::invalid_argument for an unknown key or a malformed value.
-BakeConfig config_from_toml(const std::string& text);
+// `base`; the keys it sets are appended to `keys`. Throws std::invalid_argument for an unknown,
+// repeated or sectioned key or a malformed value.
+BakeConfig config_from_toml(const std::string& text, const BakeConfig& base = BakeConfig{},
+                            std::vector<std::string>* keys = nullptr);
 
 }  // namespace sparkle
