@@ -428,6 +428,26 @@ TEST(CliConfig, FileIsUsedAndCommandLineWins) {
     EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
 }
 
+// Several files: a paint, then a light. Each file sets only its own keys; later files override
+// earlier ones; the command line overrides them all.
+TEST(CliConfig, SeveralFilesLayerInOrder) {
+    TempDir dir("cfg-layers");
+    std::string paint = dir / "paint.toml", light = dir / "light.toml", output = dir / "lut.exr";
+    write_text(paint, "tilt-spread = 7\nsource-diameter = 1\nlevels = 3\n");
+    write_text(light, "source-diameter = 20\n");
+    CommandResult r = run_command(cli() + " bake -q --theta-h-res 8 --theta-d-res 4 --phi-d-res 2 --config " +
+                                  quote(paint) + " --config " + quote(light) + " --levels 2 -o " + quote(output));
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    CommandResult shown = run_command(cli() + " inspect " + quote(output) + " --config");
+    ASSERT_EQ(shown.exit_code, 0) << describe(shown);
+    auto has_line = [&](const std::string& line) {
+        return std::regex_search(shown.out, std::regex("(^|\n)" + line + " "));
+    };
+    EXPECT_TRUE(has_line("tilt-spread = 7")) << shown.out;       // only the first file sets it
+    EXPECT_TRUE(has_line("source-diameter = 20")) << shown.out;  // the later file wins
+    EXPECT_TRUE(has_line("levels = 2")) << shown.out;            // the command line wins
+}
+
 // ------------------------------------------------------------------------------------------------
 // 3. Output checks
 // ------------------------------------------------------------------------------------------------
@@ -727,3 +747,18 @@ TEST(CliDevices, ListsACpuDevice) {
 }
 
 }  // namespace
+
+// No OpenCL platform at all (the ICD loader pointed at an empty vendor list): a clear message and
+// a non-zero exit, for `devices` and for `bake`, which writes nothing.
+TEST(CliDevices, NoOpenClPlatformIsAClearError) {
+    TempDir dir("no-opencl");
+    std::string output = dir / "lut.exr";
+    std::string no_icd = "OCL_ICD_VENDORS=" + quote(dir.path()) + " ";
+    CommandResult devices = run_command(no_icd + cli() + " devices");
+    EXPECT_NE(devices.exit_code, 0) << describe(devices);
+    EXPECT_TRUE(contains(devices.out + devices.err, "no OpenCL platform")) << describe(devices);
+    CommandResult bake = run_command(no_icd + bake_command("", output));
+    EXPECT_TRUE(refused(bake.exit_code)) << describe(bake);
+    EXPECT_TRUE(contains(bake.err, "no OpenCL platform")) << describe(bake);
+    EXPECT_FALSE(fs::exists(output));
+}
