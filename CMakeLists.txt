@@ -34,6 +34,7 @@ add_library(sparkle_lib STATIC
   host/src/baker.cpp
   host/src/lut_io.cpp
   host/src/consumer.cpp
+  host/src/flake_simulator.cpp
   ${EMBEDDED_KERNELS})
 target_include_directories(sparkle_lib PUBLIC host/include kernels)
 target_compile_definitions(sparkle_lib PUBLIC CL_HPP_ENABLE_EXCEPTIONS CL_HPP_TARGET_OPENCL_VERSION=120

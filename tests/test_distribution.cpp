@@ -21,33 +21,6 @@ namespace {
 
 constexpr int kSamples = 80000;
 
-struct Texel {
-    int level = 0, k = 0, j = 0, i = 0;
-    double count = 0;
-};
-
-// The level-`level` texel whose N is closest to `target` in ratio.
-Texel find_texel(const Lut& lut, int level, double target) {
-    const BakeConfig& c = lut.config;
-    Texel best;
-    double best_score = INFINITY;
-    for (int k = 0; k < c.phi_d_res; ++k)
-        for (int j = 0; j < c.theta_d_res; ++j)
-            for (int i = 0; i < c.theta_h_res; ++i) {
-                double n = lut.value(SPK_CH_N, lut.texel_index(level, k, j, i));
-                if (n <= 0) continue;
-                double score = std::fabs(std::log(n / target));
-                if (score < best_score) best = {level, k, j, i, n}, best_score = score;
-            }
-    return best;
-}
-
-void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]) {
-    ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(t.i, c.theta_h_res),
-                                     ref_double::spk_theta_d_of_index(t.j, c.theta_d_res),
-                                     ref_double::spk_phi_d_of_index(t.k, c.phi_d_res), l, v);
-}
-
 // §7 directly: Poisson count, then per sparkle L_1/E = cos α r S e^{−zκ} T_l T_v / (A Σ cos θ_l cos θ_v').
 std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], const double v[3],
                                     double footprint, int channel, uint64_t seed) {
@@ -93,9 +66,9 @@ Comparison compare_at(const BakeConfig& c, const Lut& baked, int level, double t
     LutSampler sampler(read_lut(path));
     std::filesystem::remove_all(dir);
 
-    Texel texel = find_texel(sampler.lut(), level, target);
+    test::Texel texel = test::find_texel(sampler.lut(), level, target);
     double l[3], v[3];
-    texel_directions(c, texel, l, v);
+    test::texel_directions(c, texel, l, v);
     TexelStats stats = sampler.lookup(l, v, level);
     EXPECT_NEAR(stats.count / texel.count, 1.0, 1e-5) << "lookup at a texel centre is that texel";
     const int G = 1;
@@ -177,9 +150,9 @@ TEST(Distribution, DetectsAWrongShape) {
 TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
     BakeConfig c = distribution_config();
     LutSampler sampler(bake(c));
-    Texel texel = find_texel(sampler.lut(), 5, 3.0);
+    test::Texel texel = test::find_texel(sampler.lut(), 5, 3.0);
     double l[3], v[3];
-    texel_directions(c, texel, l, v);
+    test::texel_directions(c, texel, l, v);
     double footprint = level_footprint(c, 5) * 2.0;  // level 5.5
     double sum = 0, sum2 = 0;
     const int n = 200000;

@@ -127,3 +127,30 @@ std::string format_precise(double x) {
     return buf;
 }
 }  // namespace sparkle::test
+
+#include "sparkle/model.hpp"
+
+namespace sparkle::test {
+
+Texel find_texel(const Lut& lut, int level, double target) {
+    const BakeConfig& c = lut.config;
+    Texel best;
+    double best_score = INFINITY;
+    for (int k = 0; k < c.phi_d_res; ++k)
+        for (int j = 0; j < c.theta_d_res; ++j)
+            for (int i = 0; i < c.theta_h_res; ++i) {
+                double n = lut.value(SPK_CH_N, lut.texel_index(level, k, j, i));
+                if (n <= 0) continue;
+                double score = std::fabs(std::log(n / target));
+                if (score < best_score) best = {level, k, j, i, n}, best_score = score;
+            }
+    return best;
+}
+
+void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]) {
+    ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(t.i, c.theta_h_res),
+                                     ref_double::spk_theta_d_of_index(t.j, c.theta_d_res),
+                                     ref_double::spk_phi_d_of_index(t.k, c.phi_d_res), l, v);
+}
+
+}  // namespace sparkle::test

@@ -55,3 +55,17 @@ namespace sparkle::test {
 // %.9g: enough digits to tell floats apart in a failure message.
 std::string format_precise(double x);
 }
+
+#include "sparkle/lut.hpp"
+
+namespace sparkle::test {
+// A texel of a LUT's grid and its mean sparkle count.
+struct Texel {
+    int level = 0, k = 0, j = 0, i = 0;
+    double count = 0;
+};
+// The level-`level` texel whose N is closest to `target` in ratio.
+Texel find_texel(const Lut& lut, int level, double target);
+// The air directions of a texel's cell centre (docs/lut-format.md).
+void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]);
+}  // namespace sparkle::test

@@ -14,6 +14,7 @@ SPARKLE_MODEL_NAMESPACE_BODY
 typedef double real;
 #define SPARKLE_REAL_DOUBLE
 #include "sparkle_model.h"
+#include "flake_sim.h"
 #undef SPARKLE_REAL_DOUBLE
 }  // namespace ref_double
 
@@ -21,6 +22,7 @@ namespace ref_float {
 SPARKLE_MODEL_NAMESPACE_BODY
 typedef float real;
 #include "sparkle_model.h"
+#include "flake_sim.h"
 }  // namespace ref_float
 
 #undef SPARKLE_MODEL_NAMESPACE_BODY

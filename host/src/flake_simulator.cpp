@@ -1,0 +1,105 @@
+#include "sparkle/flake_simulator.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
+
+#include "sparkle/bake_setup.hpp"
+
+namespace sparkle {
+namespace {
+
+using Params = ref_double::SparkleParams;
+using Setup = ref_double::FlakeSimSetup;
+
+// The cone of flake normals that can send the eye ray into the source: the reflected direction
+// moves by about twice the normal's deviation inside the resin and by a factor up to
+// n·cos θ'/cos θ ≤ n... on leaving it, so normals more than ~ρ/(2n cos α) from h' never hit; the
+// cone takes three times that (tests check that hits stay well inside it).
+double cone_half_angle(double source_radius, double n, double cos_alpha) {
+    return std::min(0.5, 3 * source_radius / (2 * n * cos_alpha));
+}
+
+// ∫_cone p(m) dω over the normals of the upper hemisphere: Gauss–Legendre in the polar angle
+// (fixed 16-point rule on [0, c]) times 64 azimuths; p is smooth on the cone's scale.
+double cone_probability(const Params& p, const double axis[3], double c) {
+    static const double x[8] = {0.0950125098376374, 0.2816035507792589, 0.4580167776572274,
+                                0.6178762444026438, 0.7554044083550030, 0.8656312023878318,
+                                0.9445750230732326, 0.9894009349916499};
+    static const double w[8] = {0.1894506104550685, 0.1826034150449236, 0.1691565193950025,
+                                0.1495959888165767, 0.1246289712555339, 0.0951585116824928,
+                                0.0622535239386479, 0.0271524594117541};
+    double t1[3], t2[3];
+    if (std::fabs(axis[2]) < 0.9) t1[0] = -axis[1], t1[1] = axis[0], t1[2] = 0;
+    else t1[0] = 0, t1[1] = -axis[2], t1[2] = axis[1];
+    double len = std::sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
+    for (double& x_ : t1) x_ /= len;
+    t2[0] = axis[1] * t1[2] - axis[2] * t1[1];
+    t2[1] = axis[2] * t1[0] - axis[0] * t1[2];
+    t2[2] = axis[0] * t1[1] - axis[1] * t1[0];
+    double sum = 0;
+    for (int i = 0; i < 16; ++i) {
+        double xi = i < 8 ? -x[7 - i] : x[i - 8], wi = i < 8 ? w[7 - i] : w[i - 8];
+        double theta = 0.5 * c * (xi + 1);
+        for (int k = 0; k < 64; ++k) {
+            double phi = 2 * M_PI * (k + 0.5) / 64;
+            double m[3];
+            for (int d = 0; d < 3; ++d)
+                m[d] = std::cos(theta) * axis[d] + std::sin(theta) * (std::cos(phi) * t1[d] + std::sin(phi) * t2[d]);
+            if (m[2] <= 0) continue;
+            double beta = std::atan2(std::sqrt(m[0] * m[0] + m[1] * m[1]), m[2]);
+            sum += wi * 0.5 * c * std::sin(theta) * (2 * M_PI / 64) * ref_double::spk_tilt_density(&p, beta);
+        }
+    }
+    return sum;
+}
+
+}  // namespace
+
+FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
+                                int level, unsigned texels, unsigned seed) {
+    ShapeTable flat;
+    flat.n_count = flat.depth_count = 1;
+    Params p = make_params<Params>(config, flat);
+    double n = config.resin_index;
+    auto g = ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]);
+    double li[3] = {l[0] / n, l[1] / n, g.cos_li}, vi[3] = {v[0] / n, v[1] / n, g.cos_vi};
+    double h[3] = {li[0] + vi[0], li[1] + vi[1], li[2] + vi[2]};
+    double hl = std::sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
+    Setup s{};
+    for (int d = 0; d < 3; ++d) s.l[d] = l[d], s.v[d] = v[d], s.cone_axis[d] = h[d] / hl;
+    double rho = config.source_diameter * M_PI / 360;
+    double c = cone_half_angle(rho, n, g.cos_alpha);
+    s.cone_cos = std::cos(c);
+    s.cos_source_radius = std::cos(rho);
+    s.footprint = level_footprint(config, level);
+    s.cone_flakes = config.flake_density * s.footprint * cone_probability(p, s.cone_axis, c);
+    s.cone_density_max = ref_double::spk_tilt_density(&p, std::max(0.0, g.beta - c));
+    s.irradiance_per_radiance = M_PI * std::sin(rho) * std::sin(rho) * l[2];
+    s.diameter_mean = config.diameter_mean * 1e-3;
+    s.diameter_spread = config.diameter_spread * 1e-3;
+    s.seed = seed;
+
+    FlakeSimulation sim;
+    sim.luminance.resize(texels);
+    sim.sparkles.resize(texels);
+    sim.cone_flakes = s.cone_flakes;
+    unsigned workers = std::max(1u, std::thread::hardware_concurrency());
+    std::vector<double> largest(workers, 0.0);
+    std::vector<std::thread> threads;
+    for (unsigned w = 0; w < workers; ++w)
+        threads.emplace_back([&, w] {
+            for (unsigned t = w; t < texels; t += workers) {
+                double out[SPK_SIM_OUTPUTS];
+                ref_double::spk_simulate_texel(&p, &s, t, out);
+                sim.luminance[t] = {out[0], out[1], out[2]};
+                sim.sparkles[t] = int(out[3]);
+                largest[w] = std::max(largest[w], out[4]);
+            }
+        });
+    for (auto& t : threads) t.join();
+    sim.largest_hit_fraction = *std::max_element(largest.begin(), largest.end());
+    return sim;
+}
+
+}  // namespace sparkle

@@ -1,0 +1,131 @@
+// The LUT against the explicit-flake ground truth (kernels/flake_sim.h): flakes as a Poisson
+// process with exact reflection, refraction, total internal reflection, the finite source disk,
+// Fresnel transmittances and depth attenuation — none of the small-source formula or the
+// half-vector Jacobian the LUT's statistics rest on. For each case, 40000 simulated texels at a
+// texel centre of the LUT's grid:
+//   sparkle count per texel: |mean − N_LUT| <= 4 sqrt(N/40000) + 1 % N;
+//   green luminance: |mean − <L>_LUT| <= 4 standard errors + 1 %;
+//   the distribution: two-sample KS against 40000 draws through the reference consumer, D below
+//   the 0.001 critical value (0.0138).
+#include <Random123/philox.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "sparkle/baker.hpp"
+#include "sparkle/consumer.hpp"
+#include "sparkle/flake_simulator.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+constexpr unsigned kTexels = 40000;
+
+struct Outcome {
+    double count_mean, lut_count, lum_mean, lum_se, lut_mean, ks, critical, largest_hit_fraction;
+};
+
+Outcome compare(const BakeConfig& c, int level, double target_count, unsigned seed) {
+    LutSampler sampler(bake(c));
+    test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
+    double l[3], v[3];
+    test::texel_directions(c, texel, l, v);
+    FlakeSimulation sim = simulate_flakes(c, l, v, level, kTexels, seed);
+    TexelStats stats = sampler.lookup(l, v, level);
+    const int G = 1;
+    std::vector<double> truth(kTexels), drawn(kTexels);
+    double count = 0, sum = 0, sum2 = 0;
+    for (unsigned t = 0; t < kTexels; ++t) {
+        truth[t] = sim.luminance[t][G];
+        count += sim.sparkles[t];
+        sum += truth[t];
+        sum2 += truth[t] * truth[t];
+        double rgb[3];
+        LutSampler::draw(stats, cell_uniform(int32_t(t % 200), int32_t(t / 200), uint32_t(level), seed), rgb);
+        drawn[t] = rgb[G];
+    }
+    Outcome o;
+    o.count_mean = count / kTexels;
+    o.lut_count = stats.count;
+    o.lum_mean = sum / kTexels;
+    o.lum_se = std::sqrt(std::max(sum2 / kTexels - o.lum_mean * o.lum_mean, 0.0) / kTexels);
+    o.lut_mean = stats.mean[G];
+    o.ks = test::ks_statistic(truth, drawn);
+    o.critical = test::ks_critical_001(kTexels, kTexels);
+    o.largest_hit_fraction = sim.largest_hit_fraction;
+    std::cout << "level " << level << ": sparkles/texel " << o.count_mean << " vs N " << o.lut_count
+              << "; <L>/E " << o.lum_mean << " ± " << o.lum_se << " vs " << o.lut_mean << "; KS D " << o.ks
+              << " (critical " << o.critical << "); hits within " << o.largest_hit_fraction
+              << " of the cone\n";
+    return o;
+}
+
+void expect_agreement(const Outcome& o) {
+    EXPECT_NEAR(o.count_mean, o.lut_count, 4 * std::sqrt(o.lut_count / kTexels) + 0.01 * o.lut_count);
+    EXPECT_NEAR(o.lum_mean, o.lut_mean, 4 * o.lum_se + 0.01 * o.lut_mean);
+    EXPECT_LT(o.ks, o.critical);
+    EXPECT_LT(o.largest_hit_fraction, 0.8) << "the normal cone is too narrow";
+}
+
+BakeConfig grid(BakeConfig c) {
+    c.theta_h_res = 32;
+    c.theta_d_res = 8;
+    c.phi_d_res = 4;
+    c.levels = 8;
+    return c;
+}
+
+}  // namespace
+
+TEST(GroundTruth, PhiloxKnownAnswersAndRandom123) {
+    const unsigned int cases[3][10] = {
+        {0, 0, 0, 0, 0, 0, 0x6627e8d5, 0xe169c58d, 0xbc57ac4c, 0x9b00dbd8},
+        {~0u, ~0u, ~0u, ~0u, ~0u, ~0u, 0x408f276d, 0x41c83b0e, 0xa20bc7c6, 0x6d5451fd},
+        {0x243f6a88, 0x85a308d3, 0x13198a2e, 0x03707344, 0xa4093822, 0x299f31d0, 0xd16cfe09, 0x94fdcceb,
+         0x5001e420, 0x24126ea1}};
+    for (const auto& k : cases) {
+        unsigned int out[4];
+        ref_double::spk_philox(k, k + 4, out);
+        for (int i = 0; i < 4; ++i) EXPECT_EQ(out[i], k[6 + i]);
+    }
+    r123::Philox4x32 reference;
+    for (unsigned int i = 0; i < 1000; ++i) {
+        unsigned int ctr[4] = {i, i * 7919u, ~i, 12345u}, key[2] = {i * 31u, 0xdeadbeefu};
+        unsigned int out[4];
+        ref_double::spk_philox(ctr, key, out);
+        auto r = reference({{ctr[0], ctr[1], ctr[2], ctr[3]}}, {{key[0], key[1]}});
+        for (int j = 0; j < 4; ++j) ASSERT_EQ(out[j], r[j]);
+    }
+}
+
+TEST(GroundTruth, SunSmallCount) { expect_agreement(compare(grid(BakeConfig{}), 2, 0.05, 11)); }
+TEST(GroundTruth, SunMediumCount) { expect_agreement(compare(grid(BakeConfig{}), 5, 3.0, 12)); }
+TEST(GroundTruth, SunLargeCount) { expect_agreement(compare(grid(BakeConfig{}), 7, 40.0, 13)); }
+
+TEST(GroundTruth, CoarseSparklyPaint) {
+    BakeConfig c = grid(BakeConfig{});
+    c.flake_density = 2000;
+    c.diameter_mean = 35;
+    c.diameter_spread = 8;
+    c.tilt_spread = 6;
+    c.layer_thickness = 30;
+    expect_agreement(compare(c, 4, 1.0, 14));
+}
+
+TEST(GroundTruth, TwoDegreeSourceAndDenserResin) {
+    BakeConfig c = grid(BakeConfig{});
+    c.source_diameter = 2.0;
+    c.resin_index = 1.6;
+    expect_agreement(compare(c, 3, 3.0, 15));
+}
+
+TEST(GroundTruth, InterferencePearl) {
+    BakeConfig c = grid(BakeConfig{});
+    c.flake_kind = "interference";
+    c.flake_density = 8000;
+    c.diameter_spread = 5;
+    c.layer_thickness = 20;
+    expect_agreement(compare(c, 5, 2.0, 16));
+}
