@@ -16,7 +16,8 @@ find_package(Threads REQUIRED)
 
 # Kernel sources compiled into the binary (the --kernel-dir option reads them from a folder).
 set(KERNEL_FILES ${CMAKE_SOURCE_DIR}/kernels/prelude.cl ${CMAKE_SOURCE_DIR}/kernels/sparkle_model.h
-                 ${CMAKE_SOURCE_DIR}/kernels/bake.cl)
+                 ${CMAKE_SOURCE_DIR}/kernels/bake.cl ${CMAKE_SOURCE_DIR}/kernels/flake_sim.h
+                 ${CMAKE_SOURCE_DIR}/kernels/flake_sim.cl)
 set(EMBEDDED_KERNELS ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 add_custom_command(
   OUTPUT ${EMBEDDED_KERNELS}

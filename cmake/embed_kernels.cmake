@@ -3,10 +3,14 @@
 file(READ "${KERNEL_DIR}/prelude.cl" prelude)
 file(READ "${KERNEL_DIR}/sparkle_model.h" model)
 file(READ "${KERNEL_DIR}/bake.cl" bake)
+file(READ "${KERNEL_DIR}/flake_sim.h" flake_sim_h)
+file(READ "${KERNEL_DIR}/flake_sim.cl" flake_sim)
 set(delim "SPK_SOURCE")
 file(WRITE "${OUTPUT}" "// Generated from kernels/ by cmake/embed_kernels.cmake; do not edit.\n"
   "namespace sparkle {\n"
   "extern const char* const kEmbeddedPrelude = R\"${delim}(${prelude})${delim}\";\n"
   "extern const char* const kEmbeddedModel = R\"${delim}(${model})${delim}\";\n"
   "extern const char* const kEmbeddedBake = R\"${delim}(${bake})${delim}\";\n"
+  "extern const char* const kEmbeddedFlakeSimHeader = R\"${delim}(${flake_sim_h})${delim}\";\n"
+  "extern const char* const kEmbeddedFlakeSim = R\"${delim}(${flake_sim})${delim}\";\n"
   "}\n")

@@ -49,8 +49,8 @@ SPK_FN void spk_philox(const unsigned int* counter, const unsigned int* key, uns
 typedef struct {
     real l[3], v[3];             /* air unit vectors to the source centre and to the eye */
     real cone_axis[3];           /* internal half vector h' of the source centre */
-    real cone_cos;               /* cos c, c the cone's half-angle */
-    real cos_source_radius;      /* cos ρ, ρ the source disk's angular radius */
+    real cone_versine;           /* 1 − cos c, c the cone's half-angle (not cos c: float cancels) */
+    real source_chord2;          /* 4 sin²(ρ/2): squared chord of the source disk's angular radius ρ */
     real cone_flakes;            /* D·H·Σ·P(cone): mean flakes per texel with a normal in the cone */
     real cone_density_max;       /* max of p(m) over the cone */
     real irradiance_per_radiance;/* ∫_disk cos θ dω = π sin²ρ cos θ_l */
@@ -113,7 +113,7 @@ SPK_FN void spk_simulate_texel(const SparkleParams* P, const FlakeSimSetup* S, u
     real viz = sqrt(RL(1.0) - (vix * vix + viy * viy));
     real t_v = RL(1.0) - spk_fresnel_dielectric(S->v[2], n);
     real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness;
-    real cone_angle = acos(S->cone_cos);
+    real cone_angle = RL(2.0) * asin(sqrt(RL(0.5) * S->cone_versine));
     int f;
     for (f = 0; f < k; ++f) {
         draw = 0;
@@ -122,15 +122,17 @@ SPK_FN void spk_simulate_texel(const SparkleParams* P, const FlakeSimSetup* S, u
         int tries;
         for (tries = 0; tries < 256; ++tries) {
             spk_uniforms(S, texel, (unsigned int)f, draw++, u);
-            real ct = RL(1.0) - u[0] * (RL(1.0) - S->cone_cos);
-            real st = sqrt(fmax(RL(1.0) - ct * ct, RL(0.0)));
+            /* Uniform by solid angle: 1 − cos θ uniform on [0, 1 − cos c], without cancellation. */
+            real versine = u[0] * S->cone_versine;
+            real ct = RL(1.0) - versine;
+            real st = sqrt(versine * (RL(2.0) - versine));
             real ph = RL(6.283185307179586) * u[1];
             real cp = cos(ph), sp = sin(ph);
             mx = ct * ax + st * (cp * t1x + sp * t2x);
             my = ct * ay + st * (cp * t1y + sp * t2y);
             mz = ct * az + st * (cp * t1z + sp * t2z);
             real beta = atan2(sqrt(mx * mx + my * my), mz);
-            offset = acos(fmin(ct, RL(1.0)));
+            offset = RL(2.0) * asin(sqrt(RL(0.5) * versine));
             if (mz > RL(0.0) && u[2] * S->cone_density_max <= spk_tilt_density(P, beta)) break;
         }
         if (tries == 256) continue;
@@ -152,7 +154,9 @@ SPK_FN void spk_simulate_texel(const SparkleParams* P, const FlakeSimSetup* S, u
         real sin2_out = n * n * (rx * rx + ry * ry);
         if (sin2_out >= RL(1.0)) continue; /* total internal reflection */
         real ox = n * rx, oy = n * ry, oz = sqrt(RL(1.0) - sin2_out);
-        if (ox * S->l[0] + oy * S->l[1] + oz * S->l[2] < S->cos_source_radius) continue;
+        /* Inside the disk when the chord to its centre is shorter than its radius' chord. */
+        real dx = ox - S->l[0], dy = oy - S->l[1], dz = oz - S->l[2];
+        if (dx * dx + dy * dy + dz * dz >= S->source_chord2) continue;
         real t_out = RL(1.0) - spk_fresnel_dielectric(oz, n);
         real area = RL(0.7853981633974483) * d * d;
         for (c = 0; c < 3; ++c) {

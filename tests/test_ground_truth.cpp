@@ -129,3 +129,29 @@ TEST(GroundTruth, InterferencePearl) {
     c.layer_thickness = 20;
     expect_agreement(compare(c, 5, 2.0, 16));
 }
+
+// The OpenCL kernel (float) and the host (double) run the same flakes from the same counters. A
+// texel can still differ where float and double decide a comparison differently (a flake at the
+// source's edge, a rejection-sampling draw at its threshold, after which that texel's draws shift);
+// at most 1 % of texels may (5 of 200000 were seen), and the two samples must be one distribution
+// (KS at 0.001).
+TEST(GroundTruth, OpenClKernelAgreesWithHostDouble) {
+    BakeConfig c;
+    double l[3] = {std::sin(0.7), 0, std::cos(0.7)}, v[3] = {-std::sin(0.75), 0.05, 0};
+    v[2] = std::sqrt(1 - v[0] * v[0] - v[1] * v[1]);
+    const unsigned texels = 100000;
+    FlakeSimulation host = simulate_flakes(c, l, v, 5, texels, 21);
+    FlakeSimulation device = simulate_flakes_opencl(c, l, v, 5, texels, 21);
+    unsigned differing = 0;
+    std::vector<double> a(texels), b(texels);
+    for (unsigned t = 0; t < texels; ++t) {
+        a[t] = host.luminance[t][1];
+        b[t] = device.luminance[t][1];
+        bool same = host.sparkles[t] == device.sparkles[t] && std::fabs(a[t] - b[t]) <= 1e-4 * a[t] + 1e-9;
+        differing += !same;
+    }
+    EXPECT_LE(differing, texels / 100);
+    EXPECT_LT(test::ks_statistic(a, b), test::ks_critical_001(texels, texels));
+    std::cout << differing << " of " << texels << " texels differ; " << host.cone_flakes * texels
+              << " flakes simulated\n";
+}

@@ -1,10 +1,12 @@
 #include "sparkle/flake_simulator.hpp"
 
 #include <algorithm>
+#include <stdexcept>
 #include <cmath>
 #include <thread>
 
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/opencl_runtime.hpp"
 
 namespace sparkle {
 namespace {
@@ -54,13 +56,9 @@ double cone_probability(const Params& p, const double axis[3], double c) {
     return sum;
 }
 
-}  // namespace
-
-FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
-                                int level, unsigned texels, unsigned seed) {
-    ShapeTable flat;
-    flat.n_count = flat.depth_count = 1;
-    Params p = make_params<Params>(config, flat);
+// Everything a texel's simulation needs for one (light, view) pair and level.
+Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], const double v[3],
+                 int level, unsigned seed) {
     double n = config.resin_index;
     auto g = ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]);
     double li[3] = {l[0] / n, l[1] / n, g.cos_li}, vi[3] = {v[0] / n, v[1] / n, g.cos_vi};
@@ -70,8 +68,8 @@ FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], con
     for (int d = 0; d < 3; ++d) s.l[d] = l[d], s.v[d] = v[d], s.cone_axis[d] = h[d] / hl;
     double rho = config.source_diameter * M_PI / 360;
     double c = cone_half_angle(rho, n, g.cos_alpha);
-    s.cone_cos = std::cos(c);
-    s.cos_source_radius = std::cos(rho);
+    s.cone_versine = 2 * std::sin(c / 2) * std::sin(c / 2);
+    s.source_chord2 = 4 * std::sin(rho / 2) * std::sin(rho / 2);
     s.footprint = level_footprint(config, level);
     s.cone_flakes = config.flake_density * s.footprint * cone_probability(p, s.cone_axis, c);
     s.cone_density_max = ref_double::spk_tilt_density(&p, std::max(0.0, g.beta - c));
@@ -79,7 +77,23 @@ FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], con
     s.diameter_mean = config.diameter_mean * 1e-3;
     s.diameter_spread = config.diameter_spread * 1e-3;
     s.seed = seed;
+    return s;
+}
 
+// The simulation needs no shape table.
+template <class P>
+P flat_params(const BakeConfig& config) {
+    ShapeTable flat;
+    flat.n_count = flat.depth_count = 1;
+    return make_params<P>(config, flat);
+}
+
+}  // namespace
+
+FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
+                                int level, unsigned texels, unsigned seed) {
+    Params p = flat_params<Params>(config);
+    Setup s = make_setup(config, p, l, v, level, seed);
     FlakeSimulation sim;
     sim.luminance.resize(texels);
     sim.sparkles.resize(texels);
@@ -99,6 +113,66 @@ FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], con
         });
     for (auto& t : threads) t.join();
     sim.largest_hit_fraction = *std::max_element(largest.begin(), largest.end());
+    return sim;
+}
+
+}  // namespace sparkle
+
+namespace sparkle {
+
+// The same simulation as an OpenCL kernel (float) on the first device `devices` selects: one
+// work-item per texel, the same counter-based random numbers.
+FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3],
+                                       int level, unsigned texels, unsigned seed,
+                                       const std::vector<std::string>& devices) {
+    auto chosen = select_devices(list_devices(), devices);
+    if (chosen.empty()) throw std::runtime_error("no OpenCL device for the flake simulation");
+    const cl::Device& device = chosen.front().device;
+    Params pd = flat_params<Params>(config);
+    Setup sd = make_setup(config, pd, l, v, level, seed);
+    auto pf = flat_params<ref_float::SparkleParams>(config);
+    ref_float::FlakeSimSetup sf{};
+    for (int d = 0; d < 3; ++d) sf.l[d] = float(sd.l[d]), sf.v[d] = float(sd.v[d]), sf.cone_axis[d] = float(sd.cone_axis[d]);
+    sf.cone_versine = float(sd.cone_versine);
+    sf.source_chord2 = float(sd.source_chord2);
+    sf.cone_flakes = float(sd.cone_flakes);
+    sf.cone_density_max = float(sd.cone_density_max);
+    sf.irradiance_per_radiance = float(sd.irradiance_per_radiance);
+    sf.footprint = float(sd.footprint);
+    sf.diameter_mean = float(sd.diameter_mean);
+    sf.diameter_spread = float(sd.diameter_spread);
+    sf.seed = sd.seed;
+
+    cl::Context context(device);
+    cl::CommandQueue queue(context, device);
+    cl::Program program(context, flake_sim_source());
+    try {
+        program.build({device}, build_options(false).c_str());
+    } catch (const cl::BuildError& e) {
+        std::string log;
+        for (const auto& entry : e.getBuildLog()) log += entry.second;
+        throw std::runtime_error("flake simulation program build failed:\n" + log);
+    }
+    cl::Kernel kernel(program, "simulate_flakes");
+    cl::Buffer out(context, CL_MEM_WRITE_ONLY, size_t(texels) * SPK_SIM_OUTPUTS * sizeof(float));
+    kernel.setArg(0, sizeof(pf), &pf);
+    kernel.setArg(1, sizeof(sf), &sf);
+    kernel.setArg(2, out);
+    kernel.setArg(3, cl_int(0));
+    kernel.setArg(4, cl_int(texels));
+    queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange((texels + 63) / 64 * 64), cl::NDRange(64));
+    std::vector<float> host(size_t(texels) * SPK_SIM_OUTPUTS);
+    queue.enqueueReadBuffer(out, CL_TRUE, 0, host.size() * sizeof(float), host.data());
+
+    FlakeSimulation sim;
+    sim.cone_flakes = sd.cone_flakes;
+    sim.luminance.resize(texels);
+    sim.sparkles.resize(texels);
+    for (unsigned t = 0; t < texels; ++t) {
+        sim.luminance[t] = {host[t], host[size_t(texels) + t], host[2 * size_t(texels) + t]};
+        sim.sparkles[t] = int(host[3 * size_t(texels) + t]);
+        sim.largest_hit_fraction = std::max(sim.largest_hit_fraction, double(host[4 * size_t(texels) + t]));
+    }
     return sim;
 }
 

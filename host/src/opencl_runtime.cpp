@@ -12,6 +12,8 @@ namespace sparkle {
 extern const char* const kEmbeddedPrelude;
 extern const char* const kEmbeddedModel;
 extern const char* const kEmbeddedBake;
+extern const char* const kEmbeddedFlakeSimHeader;
+extern const char* const kEmbeddedFlakeSim;
 
 namespace {
 
@@ -107,6 +109,11 @@ std::string program_source(const std::string& dir) {
         return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedBake;
     return read_file(dir + "/prelude.cl") + "\n" + read_file(dir + "/sparkle_model.h") + "\n" +
            read_file(dir + "/bake.cl");
+}
+
+std::string flake_sim_source() {
+    return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedFlakeSimHeader +
+           "\n" + kEmbeddedFlakeSim;
 }
 
 std::string build_options(bool double_precision) {

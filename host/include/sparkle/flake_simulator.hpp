@@ -2,6 +2,7 @@
 // empirical per-texel sparkle luminance for one (light, view) pair at one level.
 #pragma once
 #include <array>
+#include <string>
 #include <vector>
 
 #include "sparkle/config.hpp"
@@ -19,5 +20,10 @@ struct FlakeSimulation {
 // unit vectors (normal +z) to the source's centre and to the eye. Deterministic in `seed`.
 FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
                                 int level, unsigned texels, unsigned seed);
+
+// The same in float on an OpenCL device (the first one `devices` selects): fast, for large runs.
+FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3],
+                                       int level, unsigned texels, unsigned seed,
+                                       const std::vector<std::string>& devices = {"all"});
 
 }  // namespace sparkle

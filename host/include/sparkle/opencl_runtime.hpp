@@ -30,6 +30,9 @@ std::vector<DeviceInfo> select_devices(const std::vector<DeviceInfo>& devices,
 // prelude.cl + sparkle_model.h + bake.cl, from `kernel_dir` when it is not empty, else embedded.
 std::string program_source(const std::string& kernel_dir);
 
+// prelude.cl + sparkle_model.h + flake_sim.h + flake_sim.cl (embedded): the ground-truth program.
+std::string flake_sim_source();
+
 // "-cl-std=CL1.2" plus SPARKLE_REAL_DOUBLE for double precision.
 std::string build_options(bool double_precision);
 

@@ -1,0 +1,194 @@
+// shaders/sparkle_lut.glsl against the reference consumer (host/src/consumer.cpp): it compiles as a
+// GLSL 4.50 fragment shader (glslangValidator, package glslang-tools), its hash constants and
+// quantile levels are the C++ ones, and its hash chain gives the known answers of
+// docs/lut-format.md §9. The shader cannot run here; its known-answer check is folded to a constant
+// by spirv-opt (package spirv-tools, a dependency of glslang-tools) and that constant is read back.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "sparkle/consumer.hpp"
+#include "sparkle/shape_table.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+struct KnownAnswer {
+    int32_t x, y;
+    uint32_t level, seed;
+    uint32_t hash;  // the final h of the chain; the uniform is (h >> 8) / 2^24
+};
+
+// docs/lut-format.md §9, computed with sparkle::cell_uniform.
+const KnownAnswer kKnownAnswers[8] = {
+    {0, 0, 0, 0x00000000u, 0x00000000u},
+    {1, 0, 0, 0x00000000u, 0x58f54975u},
+    {0, 1, 0, 0x00000000u, 0x688990c0u},
+    {-1, -1, 0, 0x00000000u, 0x9945545du},
+    {12345, -6789, 3, 0x00000007u, 0x6e78e4feu},
+    {INT32_MIN, INT32_MAX, 9, 0xffffffffu, 0xd0ea6fe0u},
+    {42, 17, 1, 0x00000007u ^ 0x9e3779b9u, 0xf476dedfu},
+    {1000, 2000, 5, 0x075bcd15u, 0x904f8871u},
+};
+
+std::string shader_path() { return test::source_dir() + "/shaders/sparkle_lut.glsl"; }
+
+std::string slurp(const std::string& path) {
+    std::ifstream in(path);
+    EXPECT_TRUE(in.good()) << "cannot read " << path;
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+}
+
+std::string shell_quote(const std::string& s) { return "'" + s + "'"; }
+
+bool have_tool(const std::string& name) {
+    return test::run_command("command -v " + name).exit_code == 0;
+}
+
+// glslang 12 accepts -D only together with -l; --glsl-version stands in for the #version line
+// the include leaves to the including shader.
+std::string glslang(const std::string& extra) {
+    return "glslangValidator -l -S frag --glsl-version 450 -DSPARKLE_LUT_GLSL_TEST " + extra + " " +
+           shell_quote(shader_path());
+}
+
+// An integer literal of the GLSL harness: decimal or hex, optional u suffix, or "a - b".
+int64_t parse_glsl_int(std::string text) {
+    text = std::regex_replace(text, std::regex("^\\s+|\\s+$"), "");
+    size_t minus = text.find(" - ");
+    if (minus != std::string::npos)
+        return parse_glsl_int(text.substr(0, minus)) - parse_glsl_int(text.substr(minus + 3));
+    if (!text.empty() && (text.back() == 'u' || text.back() == 'U')) text.pop_back();
+    return std::stoll(text, nullptr, 0);
+}
+
+}  // namespace
+
+TEST(Glsl, CompilesAsFragmentShader) {
+    ASSERT_TRUE(have_tool("glslangValidator"))
+        << "glslangValidator not found: install glslang-tools (scripts/install-deps.sh)";
+    for (const char* extra : {"", "-DSPK_LUT_EXACT_FILTER"}) {
+        test::CommandResult r = test::run_command(glslang(extra));
+        EXPECT_EQ(r.exit_code, 0) << "glslangValidator " << extra << ":\n" << r.out << r.err;
+    }
+}
+
+TEST(Glsl, CompilesToSpirvForOpenGlAndVulkan) {
+    ASSERT_TRUE(have_tool("glslangValidator"));
+    std::string dir = test::make_temp_dir("glsl");
+    for (const char* target : {"-G", "-V"}) {
+        test::CommandResult r =
+            test::run_command(glslang(std::string(target) + " -o " + shell_quote(dir + "/out.spv")));
+        EXPECT_EQ(r.exit_code, 0) << "glslangValidator " << target << ":\n" << r.out << r.err;
+    }
+    std::filesystem::remove_all(dir);
+}
+
+TEST(Glsl, HashConstantsMatchTheConsumer) {
+    std::string glsl = slurp(shader_path());
+    std::string cpp = slurp(test::source_dir() + "/host/src/consumer.cpp");
+    for (const char* constant : {"0x7feb352d", "0x846ca68b", "0x9e3779b9"}) {
+        EXPECT_NE(glsl.find(constant), std::string::npos) << constant << " missing in the GLSL";
+        EXPECT_NE(cpp.find(constant), std::string::npos) << constant << " missing in consumer.cpp";
+    }
+    // The shifts of lowbias32, in order, in the GLSL hash.
+    std::regex body("uint spk_hash32\\(uint x\\) \\{([^}]*)\\}");
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(glsl, m, body)) << "spk_hash32 not found";
+    std::regex step("x \\^= x >> (\\d+)u;|x \\*= (0x[0-9a-f]+)u;");
+    std::vector<std::string> steps;
+    std::string text = m[1];
+    for (auto it = std::sregex_iterator(text.begin(), text.end(), step); it != std::sregex_iterator(); ++it)
+        steps.push_back((*it)[1].matched ? (*it)[1].str() : (*it)[2].str());
+    EXPECT_EQ(steps, (std::vector<std::string>{"16", "0x7feb352d", "15", "0x846ca68b", "16"}));
+    EXPECT_EQ(hash32(0u), 0u);
+    EXPECT_EQ(hash32(1u), 0x688990c0u);
+}
+
+TEST(Glsl, QuantileLevelsMatchTheConsumer) {
+    std::string glsl = slurp(shader_path());
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(glsl, m, std::regex("SPK_QUANTILE_LEVELS\\[SPK_QUANTILES\\] = "
+                                                      "float\\[SPK_QUANTILES\\]\\(([^)]*)\\)")));
+    std::stringstream list(m[1].str());
+    std::vector<float> levels;
+    for (std::string item; std::getline(list, item, ',');) levels.push_back(std::stof(item));
+    ASSERT_EQ(levels.size(), size_t(kQuantileCount));
+    for (int i = 0; i < kQuantileCount; ++i)
+        EXPECT_EQ(levels[i], float(quantile_levels()[i])) << "level " << i;
+}
+
+TEST(Glsl, KnownAnswersOfTheConsumer) {
+    for (const KnownAnswer& k : kKnownAnswers) {
+        uint32_t h = hash32(k.seed);
+        h = hash32(h ^ k.level);
+        h = hash32(h ^ uint32_t(k.x));
+        h = hash32(h ^ uint32_t(k.y));
+        EXPECT_EQ(h, k.hash) << k.x << ", " << k.y;
+        EXPECT_EQ(cell_uniform(k.x, k.y, k.level, k.seed), (k.hash >> 8) / 16777216.0);
+    }
+    // The same table in the GLSL harness and in the documentation.
+    std::string glsl = slurp(shader_path());
+    std::regex row("SPK_TEST_KNOWN\\((\\d+)u, ([^,]+), ([^,]+), ([^,]+), ([^,]+), (\\d+)u\\)");
+    int rows = 0;
+    for (auto it = std::sregex_iterator(glsl.begin(), glsl.end(), row); it != std::sregex_iterator(); ++it) {
+        const std::smatch& m = *it;
+        int bit = std::stoi(m[1]);
+        ASSERT_LT(bit, 8);
+        const KnownAnswer& k = kKnownAnswers[bit];
+        EXPECT_EQ(parse_glsl_int(m[2]), int64_t(k.x)) << "GLSL row " << bit;
+        EXPECT_EQ(parse_glsl_int(m[3]), int64_t(k.y)) << "GLSL row " << bit;
+        EXPECT_EQ(parse_glsl_int(m[4]), int64_t(k.level)) << "GLSL row " << bit;
+        EXPECT_EQ(parse_glsl_int(m[5]), int64_t(k.seed)) << "GLSL row " << bit;
+        EXPECT_EQ(parse_glsl_int(m[6]), int64_t(k.hash >> 8)) << "GLSL row " << bit;
+        ++rows;
+    }
+    EXPECT_EQ(rows, 8) << "the GLSL harness should hold the 8 known answers";
+    std::string doc = slurp(test::source_dir() + "/docs/lut-format.md");
+    for (const KnownAnswer& k : kKnownAnswers) {
+        char hex[16];
+        std::snprintf(hex, sizeof hex, "0x%08x", k.hash);
+        EXPECT_NE(doc.find(hex), std::string::npos) << hex << " missing in docs/lut-format.md §9";
+    }
+}
+
+// The harness writes a bit mask of the known answers its hash chain gets wrong; all its inputs are
+// constants, so spirv-opt -O inlines and folds it: the stored value must be the constant 0.
+TEST(Glsl, ShaderHashGivesTheKnownAnswers) {
+    ASSERT_TRUE(have_tool("glslangValidator"));
+    if (!have_tool("spirv-opt") || !have_tool("spirv-dis")) GTEST_SKIP() << "spirv-tools not installed";
+    std::string dir = test::make_temp_dir("glsl");
+    std::string spv = dir + "/harness.spv", opt = dir + "/harness.opt.spv";
+    test::CommandResult r = test::run_command(glslang("-G -o " + shell_quote(spv)));
+    ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+    r = test::run_command("spirv-opt -O " + shell_quote(spv) + " -o " + shell_quote(opt));
+    ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+    r = test::run_command("spirv-dis " + shell_quote(opt));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    std::filesystem::remove_all(dir);
+    std::smatch store;
+    ASSERT_TRUE(std::regex_search(r.out, store, std::regex("OpStore %spk_test_hash_mismatch (%\\w+)")))
+        << "no store to spk_test_hash_mismatch in the optimised shader";
+    std::smatch constant;
+    std::string id = store[1];
+    if (!std::regex_search(r.out, constant, std::regex(id + " = OpConstant %uint (\\d+)")))
+        GTEST_SKIP() << "spirv-opt did not fold the known-answer check to a constant";
+    uint32_t mask = uint32_t(std::stoul(constant[1]));
+    for (int bit = 0; bit < 8; ++bit)
+        EXPECT_FALSE(mask & (1u << bit)) << "GLSL hash chain differs from cell_uniform at "
+                                         << kKnownAnswers[bit].x << ", " << kKnownAnswers[bit].y
+                                         << ", level " << kKnownAnswers[bit].level << ", seed "
+                                         << kKnownAnswers[bit].seed;
+}
