@@ -40,7 +40,7 @@
 #define SPK_FLAKE_INTERFERENCE 1
 #endif
 
-/* Everything a texel evaluation needs; filled by the host (host/src/kernel_params.cpp).
+/* Everything a texel evaluation needs; filled by the host (make_params, host/src/bake_setup.cpp).
  * Only `real` and int members, ints last, so the host and OpenCL layouts agree. */
 typedef struct {
     real flakes_per_area;     /* D·H, flakes per mm² of paint */
@@ -250,12 +250,10 @@ SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
 /* Mean of the distribution an engine samples from quantiles q at levels u (docs/lut-format.md):
  * the quantile function is linear between nodes and constant beyond the first and last,
  * E = q₀u₀ + Σ (u_{i+1} − u_i)(q_i + q_{i+1})/2 + q_last (1 − u_last). */
-SPK_FN real spk_sampled_mean(const SparkleParams* P, const real* q) {
+SPK_FN real spk_sampled_mean(const real* u, const real* q) {
     int i;
-    real mean = q[0] * P->quantile_level[0] +
-                q[SPK_QUANTILES - 1] * (RL(1.0) - P->quantile_level[SPK_QUANTILES - 1]);
-    for (i = 0; i + 1 < SPK_QUANTILES; ++i)
-        mean += RL(0.5) * (P->quantile_level[i + 1] - P->quantile_level[i]) * (q[i] + q[i + 1]);
+    real mean = q[0] * u[0] + q[SPK_QUANTILES - 1] * (RL(1.0) - u[SPK_QUANTILES - 1]);
+    for (i = 0; i + 1 < SPK_QUANTILES; ++i) mean += RL(0.5) * (u[i + 1] - u[i]) * (q[i] + q[i + 1]);
     return mean;
 }
 
@@ -280,7 +278,7 @@ SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* sh
                      (RL(2.0) * z2 * z - RL(5.0) * z) * skew * skew / RL(36.0);
             q[i] = fmax(count + sigma * w, RL(0.0));
         }
-        real scale = count / spk_sampled_mean(P, q);
+        real scale = count / spk_sampled_mean(P->quantile_level, q);
         for (i = 0; i < SPK_QUANTILES; ++i) q[i] *= scale;
         return;
     }

@@ -6,6 +6,7 @@ packages=(
   pocl-opencl-icd ocl-icd-opencl-dev opencl-headers opencl-clhpp-headers clinfo
   libopenexr-dev libimath-dev openexr libcli11-dev libfftw3-dev
   libgtest-dev libbenchmark-dev librandom123-dev
+  glslang-tools
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -29,6 +29,7 @@ sparkle_test(test_distribution)
 sparkle_test(test_lut_io)
 sparkle_test(test_cli)
 sparkle_test(test_ground_truth)
+sparkle_test(test_glsl)
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set
 # writes its LUT (and checks work sharing and injected faults), then one compares them all.

@@ -26,19 +26,19 @@ namespace {
 struct KnownAnswer {
     int32_t x, y;
     uint32_t level, seed;
-    uint32_t hash;  // the final h of the chain; the uniform is (h >> 8) / 2^24
+    uint32_t hash;  // the final h of the chain; the uniform is ((h >> 8) + 0.5) / 2^24
 };
 
 // docs/lut-format.md §9, computed with sparkle::cell_uniform.
 const KnownAnswer kKnownAnswers[8] = {
-    {0, 0, 0, 0x00000000u, 0x00000000u},
-    {1, 0, 0, 0x00000000u, 0x58f54975u},
-    {0, 1, 0, 0x00000000u, 0x688990c0u},
-    {-1, -1, 0, 0x00000000u, 0x9945545du},
-    {12345, -6789, 3, 0x00000007u, 0x6e78e4feu},
-    {INT32_MIN, INT32_MAX, 9, 0xffffffffu, 0xd0ea6fe0u},
-    {42, 17, 1, 0x00000007u ^ 0x9e3779b9u, 0xf476dedfu},
-    {1000, 2000, 5, 0x075bcd15u, 0x904f8871u},
+    {0, 0, 0, 0x00000000u, 0xe02924b7u},
+    {1, 0, 0, 0x00000000u, 0xf2fa6842u},
+    {0, 1, 0, 0x00000000u, 0xbcda15adu},
+    {-1, -1, 0, 0x00000000u, 0xe0130afeu},
+    {12345, -6789, 3, 0x00000007u, 0xaae2f1f1u},
+    {INT32_MIN, INT32_MAX, 9, 0xffffffffu, 0x4b663819u},
+    {42, 17, 1, 0x00000007u ^ 0x9e3779b9u, 0x5d7de7e3u},
+    {1000, 2000, 5, 0x075bcd15u, 0x541d2ab7u},
 };
 
 std::string shader_path() { return test::source_dir() + "/shaders/sparkle_lut.glsl"; }
@@ -96,6 +96,13 @@ TEST(Glsl, CompilesToSpirvForOpenGlAndVulkan) {
     std::filesystem::remove_all(dir);
 }
 
+// Plain ASCII: GLSL 4.50 allows UTF-8 only in comments, and older drivers reject even that.
+TEST(Glsl, IsAscii) {
+    std::string glsl = slurp(shader_path());
+    for (size_t i = 0; i < glsl.size(); ++i)
+        ASSERT_LT((unsigned char)glsl[i], 128u) << "non-ASCII byte at offset " << i;
+}
+
 TEST(Glsl, HashConstantsMatchTheConsumer) {
     std::string glsl = slurp(shader_path());
     std::string cpp = slurp(test::source_dir() + "/host/src/consumer.cpp");
@@ -132,12 +139,12 @@ TEST(Glsl, QuantileLevelsMatchTheConsumer) {
 
 TEST(Glsl, KnownAnswersOfTheConsumer) {
     for (const KnownAnswer& k : kKnownAnswers) {
-        uint32_t h = hash32(k.seed);
+        uint32_t h = hash32(k.seed ^ kCellHashOffset);
         h = hash32(h ^ k.level);
         h = hash32(h ^ uint32_t(k.x));
         h = hash32(h ^ uint32_t(k.y));
         EXPECT_EQ(h, k.hash) << k.x << ", " << k.y;
-        EXPECT_EQ(cell_uniform(k.x, k.y, k.level, k.seed), (k.hash >> 8) / 16777216.0);
+        EXPECT_EQ(cell_uniform(k.x, k.y, k.level, k.seed), ((k.hash >> 8) + 0.5) / 16777216.0);
     }
     // The same table in the GLSL harness and in the documentation.
     std::string glsl = slurp(shader_path());

@@ -2,6 +2,7 @@
 // back to the same configuration; writing is atomic (a failed write leaves no file and keeps an
 // existing one); standard tools (exrheader, oiiotool) read it.
 #include <ImfChannelList.h>
+#include <ImfFloatAttribute.h>
 #include <ImfFloatVectorAttribute.h>
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
@@ -84,6 +85,7 @@ TEST(LutIo, HeaderAttributesDescribeAxesLevelsAndUnits) {
         if (k) EXPECT_FLOAT_EQ(footprints[k] / footprints[k - 1], 4.0f);
         if (k) EXPECT_FLOAT_EQ(distances[k] / distances[k - 1], 2.0f);
     }
+    EXPECT_FLOAT_EQ(h.typedAttribute<Imf::FloatAttribute>("sparkleBaseTexel").value(), float(lut.config.base_texel));
     auto levels = h.typedAttribute<Imf::FloatVectorAttribute>("sparkleQuantileLevels").value();
     ASSERT_EQ(int(levels.size()), kQuantileCount);
     for (int q = 0; q < kQuantileCount; ++q) EXPECT_FLOAT_EQ(levels[q], float(quantile_levels()[q]));

@@ -122,7 +122,7 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
             auto exact = compound_poisson_quantiles(sparkle_atoms(law, depth), count, levels_vector());
             // The stored quantiles are scaled so that piecewise-linear sampling keeps the exact
             // mean N / (1 − e^{−N}); compare like with like.
-            double sampled = ref_double::spk_sampled_mean(&p, exact.data());
+            double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
             double exact_mean = 1 / ref_double::spk_depth_mean(count);
             EXPECT_NEAR(sampled / exact_mean, 1.0, 0.02) << "N = " << count;
             worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));

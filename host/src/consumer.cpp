@@ -36,11 +36,11 @@ uint32_t hash32(uint32_t x) {
 }
 
 double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
-    uint32_t h = hash32(seed);
+    uint32_t h = hash32(seed ^ kCellHashOffset);
     h = hash32(h ^ level);
     h = hash32(h ^ uint32_t(x));
     h = hash32(h ^ uint32_t(y));
-    return (h >> 8) * (1.0 / 16777216.0);
+    return ((h >> 8) + 0.5) * (1.0 / 16777216.0);
 }
 
 LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)) {}
@@ -91,10 +91,10 @@ double LutSampler::level_of_footprint(double footprint) const {
 
 void LutSampler::draw(const TexelStats& s, double u, double rgb[3]) {
     rgb[0] = rgb[1] = rgb[2] = 0;
-    if (u < s.p0 || s.p0 >= 1) return;
-    double w = (u - s.p0) / (1 - s.p0);
+    double any = -std::expm1(-s.count);  // 1 − P0 without cancellation
+    if (!(u < any)) return;
     const auto& levels = quantile_levels();
-    double x;
+    double w = u / any, x;
     if (w <= levels[0]) {
         x = s.quantile[0];
     } else if (w >= levels[kQuantileCount - 1]) {
@@ -104,7 +104,10 @@ void LutSampler::draw(const TexelStats& s, double u, double rgb[3]) {
         double f = (w - levels[i]) / (levels[i + 1] - levels[i]);
         x = s.quantile[i] + f * (s.quantile[i + 1] - s.quantile[i]);
     }
-    for (int c = 0; c < 3; ++c) rgb[c] = s.sparkle[c] * x;
+    // E[X] of what is sampled; the sum is the mean times the unit-mean factor X / E[X].
+    double mean_x = any * ref_double::spk_sampled_mean(levels.data(), s.quantile);
+    if (!(mean_x > 0)) return;
+    for (int c = 0; c < 3; ++c) rgb[c] = s.mean[c] * x / mean_x;
 }
 
 void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm,

@@ -95,6 +95,7 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     header.insert("sparkleAxes", Imf::StringAttribute(kAxes));
     header.insert("sparkleUnits", Imf::StringAttribute(kUnits));
     header.insert("sparkleBaseFootprint", Imf::FloatAttribute(footprints[0]));
+    header.insert("sparkleBaseTexel", Imf::FloatAttribute(float(c.base_texel)));
     header.insert("sparklePixelAngleArcmin", Imf::FloatAttribute(float(c.pixel_angle)));
     header.insert("sparkleFootprints", Imf::FloatVectorAttribute(footprints));
     header.insert("sparkleDistances", Imf::FloatVectorAttribute(distances));

@@ -161,14 +161,12 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
     t.depth_step = depth_count > 1 ? (depth_max - depth_min) / (depth_count - 1) : 1.0;
     t.values.resize(size_t(t.depth_count) * t.n_count * kQuantileCount);
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
-    ref_double::SparkleParams level_holder{};
-    for (int k = 0; k < kQuantileCount; ++k) level_holder.quantile_level[k] = levels[k];
     for (int d = 0; d < t.depth_count; ++d) {
         std::vector<double> atoms = sparkle_atoms(diameters, depth_min + d * t.depth_step);
         for (int i = 0; i < t.n_count; ++i) {
             double count = std::exp(t.log_n_min + i * t.log_n_step);
             std::vector<double> q = compound_poisson_quantiles(atoms, count, levels);
-            double normaliser = 1 / ref_double::spk_sampled_mean(&level_holder, q.data());
+            double normaliser = 1 / ref_double::spk_sampled_mean(levels.data(), q.data());
             for (int k = 0; k < kQuantileCount; ++k)
                 t.values[(size_t(d) * t.n_count + i) * kQuantileCount + k] = float(q[k] * normaliser);
         }

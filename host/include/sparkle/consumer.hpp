@@ -21,7 +21,10 @@ struct HalfDiffAngles {
 };
 HalfDiffAngles half_diff_angles(const double l[3], const double v[3]);
 
-// Stable per-cell uniform number in [0, 1): a lowbias32 hash chain of seed, level, x, y.
+// Stable per-cell uniform number in (0, 1): a lowbias32 hash chain of seed ⊕ kCellHashOffset,
+// level, x, y, then ((h >> 8) + ½)·2⁻²⁴. The offset keeps the all-zero input away from hash32's
+// fixed point hash32(0) = 0.
+constexpr uint32_t kCellHashOffset = 0x6a09e667U;
 uint32_t hash32(uint32_t x);
 double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
 
@@ -38,8 +41,10 @@ public:
     // to [0, levels − 1].
     double level_of_footprint(double footprint) const;
 
-    // The sparkle sum per unit irradiance drawn with one uniform u in [0, 1): zero when u < P0,
-    // else sparkle.RGB · X with X the piecewise-linear quantile function at (u − P0)/(1 − P0).
+    // The sparkle sum per unit irradiance drawn with one uniform u in (0, 1): with
+    // p = 1 − e^{−N}, zero unless u < p; then X = the piecewise-linear quantile function at u/p,
+    // and the sum is mean.RGB · X / E[X], E[X] = p · (the sampled mean of the quantiles): exactly
+    // mean.RGB on average wherever the channels are interpolated.
     static void draw(const TexelStats& stats, double u, double rgb[3]);
 
     // The whole recipe for one pixel: choose the level from the footprint (dithered between the two

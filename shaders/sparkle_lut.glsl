@@ -1,0 +1,279 @@
+// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 1) in GLSL 4.50.
+// The same recipe as the reference consumer, host/src/consumer.cpp (LutSampler::shade), in float.
+//
+// This file is an include: it has no #version line; the including shader starts with
+// `#version 450`. Compile check of the functions with the harness at the end:
+//     glslangValidator -l -S frag --glsl-version 450 -DSPARKLE_LUT_GLSL_TEST shaders/sparkle_lut.glsl
+//
+// Textures (docs/lut-format.md, sec. 7 "Uploading the atlas"): nine RGBA32F GL_TEXTURE_2D_ARRAY
+// textures of thetaHRes x thetaDRes texels and levels*phiDRes layers, layer = level*phiDRes + k.
+// Every texture: GL_LINEAR min and mag filter, no mipmaps, GL_CLAMP_TO_EDGE on S and T.
+//     spk_lut[0] = (N, P0, 0, 0)
+//     spk_lut[1] = (mean.R, mean.G, mean.B, 0)
+//     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
+//     spk_lut[3] = (var.R, var.G, var.B, 0)
+//     spk_lut[4 + m] = (quantile.4m, quantile.4m+1, quantile.4m+2, quantile.4m+3), m = 0..4
+// Define SPK_LUT_BINDING before including to move the nine texture units (default 0..8). Define
+// SPK_LUT_EXACT_FILTER to replace the hardware bilinear filter (whose weights most GPUs round to
+// 8 bits) by four texelFetch taps with float weights, as the reference consumer does.
+
+#ifndef SPARKLE_LUT_GLSL
+#define SPARKLE_LUT_GLSL
+
+#define SPK_TEX_NP0 0
+#define SPK_TEX_MEAN 1
+#define SPK_TEX_SPARKLE 2
+#define SPK_TEX_VAR 3
+#define SPK_TEX_QUANTILE 4
+#define SPK_TEX_COUNT 9
+#define SPK_QUANTILES 20
+
+#ifndef SPK_LUT_BINDING
+#define SPK_LUT_BINDING 0
+#endif
+layout(binding = SPK_LUT_BINDING) uniform sampler2DArray spk_lut[SPK_TEX_COUNT];
+
+// The header attributes the recipe needs (docs/lut-format.md, sec. 6 "Header attributes").
+struct SpkLutInfo {
+    int thetaHRes;        // sparkleThetaHRes
+    int thetaDRes;        // sparkleThetaDRes
+    int phiDRes;          // sparklePhiDRes
+    int levels;           // sparkleLevels
+    float baseFootprint;  // sparkleBaseFootprint, Sigma0 in mm^2
+    float baseTexel;      // s0 = sqrt(Sigma0) in mm (base-texel in sparkleConfig)
+};
+
+// One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
+struct SpkStats {
+    float count;     // N
+    float p0;        // P0
+    vec3 mean;       // <L>/E, sr^-1
+    vec3 sparkle;    // <L_1>/E, sr^-1
+    vec3 var;        // variance of the sum / E^2, sr^-2
+    float q[SPK_QUANTILES];  // quantiles of the sum given K >= 1, in mean sparkles
+};
+
+// docs/lut-format.md, sec. 5 "Channels", quantile probability levels (= sparkleQuantileLevels).
+const float SPK_QUANTILE_LEVELS[SPK_QUANTILES] = float[SPK_QUANTILES](
+    0.0001, 0.001, 0.01, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3, 0.4,
+    0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995, 0.999, 0.9999);
+
+const float SPK_PI = 3.14159265358979323846;
+
+// docs/lut-format.md, sec. 4 "Angles", step 1: an orthonormal frame (t, b, n) around the paint
+// normal (Duff et al. 2017). Any tangent works: the model is isotropic.
+vec3 spk_to_local(vec3 n, vec3 w) {
+    float sgn = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (sgn + n.z);
+    float c = n.x * n.y * a;
+    vec3 t = vec3(1.0 + sgn * n.x * n.x * a, sgn * c, -sgn * n.x);
+    vec3 b = vec3(c, sgn + n.y * n.y * a, -n.y);
+    return vec3(dot(t, w), dot(b, w), dot(n, w));
+}
+
+// docs/lut-format.md, sec. 4 "Angles", steps 2-4: (theta_h, theta_d, phi_d) of unit l, v in the
+// local frame (normal +z); phi_d folded to [0, pi]. Same as half_diff_angles() in consumer.cpp;
+// theta_d by atan instead of acos(d.z), the same angle without float loss near theta_d = 0.
+vec3 spk_half_diff_angles(vec3 l, vec3 v) {
+    vec3 h = normalize(l + v);
+    float theta_h = atan(length(h.xy), h.z);
+    float phi_h = atan(h.y, h.x);
+    float c = cos(phi_h), s = sin(phi_h);
+    float x = c * l.x + s * l.y, y = -s * l.x + c * l.y, z = l.z;
+    float ct = cos(theta_h), st = sin(theta_h);
+    float dx = ct * x - st * z, dz = st * x + ct * z;
+    return vec3(theta_h, atan(length(vec2(dx, y)), dz), abs(atan(y, dx)));
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear in (theta_h, theta_d) inside
+// one layer of texture t; uv are the normalised coordinates (sqrt(theta_h/(pi/2)), theta_d/(pi/2)).
+vec4 spk_fetch_layer(int t, vec2 uv, int layer, SpkLutInfo info) {
+#ifdef SPK_LUT_EXACT_FILTER
+    // The same clamp-and-lerp as LutSampler::lookup: coordinate uv*res - 1/2, clamped to [0, res - 1].
+    vec2 res = vec2(info.thetaHRes, info.thetaDRes);
+    vec2 x = clamp(uv * res - 0.5, vec2(0.0), res - 1.0);
+    ivec2 lo = min(ivec2(x), ivec2(res) - 1);
+    ivec2 hi = min(lo + 1, ivec2(res) - 1);
+    vec2 f = x - vec2(lo);
+    vec4 a = texelFetch(spk_lut[t], ivec3(lo.x, lo.y, layer), 0);
+    vec4 b = texelFetch(spk_lut[t], ivec3(hi.x, lo.y, layer), 0);
+    vec4 c = texelFetch(spk_lut[t], ivec3(lo.x, hi.y, layer), 0);
+    vec4 d = texelFetch(spk_lut[t], ivec3(hi.x, hi.y, layer), 0);
+    return (a * (1.0 - f.x) + b * f.x) * (1.0 - f.y) + (c * (1.0 - f.x) + d * f.x) * f.y;
+#else
+    return texture(spk_lut[t], vec3(uv, float(layer)));
+#endif
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5: trilinear lookup at integer level `level`; hardware
+// bilinear in (theta_h, theta_d) inside a layer, a lerp between the two phi_d layers. l, v in the
+// local frame; zero statistics (P0 = 1) when either is below the horizon.
+SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
+    SpkStats s;
+    s.count = 0.0;
+    s.p0 = 1.0;
+    s.mean = s.sparkle = s.var = vec3(0.0);
+    for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
+    if (l.z <= 0.0 || v.z <= 0.0) return s;
+    vec3 a = spk_half_diff_angles(l, v);
+    // Normalised texture coordinates: (i + 1/2)/res at the centre of texel i (docs sec. 3 "Axes").
+    vec2 uv = vec2(sqrt(a.x / (0.5 * SPK_PI)), a.y / (0.5 * SPK_PI));
+    float kx = clamp(a.z / SPK_PI * float(info.phiDRes) - 0.5, 0.0, float(info.phiDRes - 1));
+    int k0 = min(int(kx), info.phiDRes - 1);
+    int k1 = min(k0 + 1, info.phiDRes - 1);
+    float f = kx - float(k0);
+    level = clamp(level, 0, info.levels - 1);
+    int layer0 = level * info.phiDRes + k0, layer1 = level * info.phiDRes + k1;
+    vec4 tex[SPK_TEX_COUNT];
+    for (int t = 0; t < SPK_TEX_COUNT; ++t)
+        tex[t] = spk_fetch_layer(t, uv, layer0, info) * (1.0 - f) +
+                 spk_fetch_layer(t, uv, layer1, info) * f;
+    s.count = tex[SPK_TEX_NP0].x;
+    s.p0 = tex[SPK_TEX_NP0].y;
+    s.mean = tex[SPK_TEX_MEAN].xyz;
+    s.sparkle = tex[SPK_TEX_SPARKLE].xyz;
+    s.var = tex[SPK_TEX_VAR].xyz;
+    for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = tex[SPK_TEX_QUANTILE + i / 4][i % 4];
+    return s;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 1: the pixel's footprint Sigma on the paint in mm^2,
+// from the screen derivatives of the shading point p_mm (object-space position in mm). Fragment
+// shaders only.
+float spk_pixel_footprint(vec3 p_mm) {
+    return length(cross(dFdx(p_mm), dFdy(p_mm)));
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 2: continuous level 1/2*log2(Sigma/Sigma0), clamped to
+// [0, levels - 1].
+float spk_level_of_footprint(SpkLutInfo info, float footprint) {
+    float level = 0.5 * log2(max(footprint, 1e-30) / info.baseFootprint);
+    return clamp(level, 0.0, float(info.levels - 1));
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 4: lowbias32 (C. Wellons), as hash32() in consumer.cpp.
+uint spk_hash32(uint x) {
+    x ^= x >> 16u;
+    x *= 0x7feb352du;
+    x ^= x >> 15u;
+    x *= 0x846ca68bu;
+    x ^= x >> 16u;
+    return x;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 4: the hash chain seed ^ 0x6a09e667 -> level -> x -> y
+// of cell_uniform() (the offset keeps the all-zero input off spk_hash32's fixed point 0).
+uint spk_cell_hash(ivec2 cell, uint level, uint seed) {
+    uint h = spk_hash32(seed ^ 0x6a09e667u);
+    h = spk_hash32(h ^ level);
+    h = spk_hash32(h ^ uint(cell.x));
+    h = spk_hash32(h ^ uint(cell.y));
+    return h;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 4: u = ((h >> 8) + 0.5)*2^-24 in (0, 1), exact in float.
+float spk_cell_uniform(ivec2 cell, uint level, uint seed) {
+    return (float(spk_cell_hash(cell, level, seed) >> 8u) + 0.5) * (1.0 / 16777216.0);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 3: the dithered level. Level k + 1 with probability
+// frac(level), decided per cell of level k + 1 with the hash seeded seed ^ 0x9e3779b9.
+int spk_choose_level(SpkLutInfo info, float level, vec2 pos_mm, uint seed) {
+    int k = int(floor(level));
+    float frac = level - float(k);
+    if (k + 1 < info.levels && frac > 0.0) {
+        float coarse = info.baseTexel * ldexp(1.0, k + 1);
+        float pick = spk_cell_uniform(ivec2(floor(pos_mm / coarse)), uint(k + 1), seed ^ 0x9e3779b9u);
+        if (pick < frac) ++k;
+    }
+    return k;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 6: the mean of the piecewise-linear quantile function
+// (constant below the first and above the last level), as spk_sampled_mean in sparkle_model.h.
+float spk_sampled_mean(float q[SPK_QUANTILES]) {
+    float m = q[0] * SPK_QUANTILE_LEVELS[0] +
+              q[SPK_QUANTILES - 1] * (1.0 - SPK_QUANTILE_LEVELS[SPK_QUANTILES - 1]);
+    for (int i = 0; i + 1 < SPK_QUANTILES; ++i)
+        m += 0.5 * (SPK_QUANTILE_LEVELS[i + 1] - SPK_QUANTILE_LEVELS[i]) * (q[i] + q[i + 1]);
+    return m;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 6: the sum per unit irradiance. p = 1 - exp(-N)
+// (a series below 1e-3, where float cancels); 0 unless u < p; X the piecewise-linear quantile
+// function at w = u / p; the sum is mean.RGB * X / E[X] with E[X] = p * spk_sampled_mean(q).
+vec3 spk_draw(SpkStats s, float u) {
+    float p = s.count < 1e-3 ? s.count * (1.0 - 0.5 * s.count) : 1.0 - exp(-s.count);
+    if (!(u < p)) return vec3(0.0);
+    float w = u / p;
+    float x;
+    if (w <= SPK_QUANTILE_LEVELS[0]) {
+        x = s.q[0];
+    } else if (w >= SPK_QUANTILE_LEVELS[SPK_QUANTILES - 1]) {
+        x = s.q[SPK_QUANTILES - 1];
+    } else {
+        int i = 0;  // the last level <= w
+        while (i < SPK_QUANTILES - 2 && SPK_QUANTILE_LEVELS[i + 1] <= w) ++i;
+        float f = (w - SPK_QUANTILE_LEVELS[i]) / (SPK_QUANTILE_LEVELS[i + 1] - SPK_QUANTILE_LEVELS[i]);
+        x = s.q[i] + f * (s.q[i + 1] - s.q[i]);
+    }
+    float mean_x = p * spk_sampled_mean(s.q);
+    return mean_x > 0.0 ? s.mean * (x / mean_x) : vec3(0.0);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
+// per unit irradiance; the pixel is L_pixel = L_paint + E*delta (step 7). l, v: unit vectors toward
+// the sun and the eye in the local frame (spk_to_local); footprint: Sigma in mm^2; pos_mm: the
+// surface position in mm; seed: a per-paint seed (non-zero: docs/lut-format.md sec. 11, last item).
+vec3 spk_shade(SpkLutInfo info, vec3 l, vec3 v, float footprint, vec2 pos_mm, uint seed) {
+    int k = spk_choose_level(info, spk_level_of_footprint(info, footprint), pos_mm, seed);
+    float side = info.baseTexel * ldexp(1.0, k);
+    float u = spk_cell_uniform(ivec2(floor(pos_mm / side)), uint(k), seed);
+    SpkStats s = spk_lookup(info, l, v, k);
+    return spk_draw(s, u) - s.mean;
+}
+
+#ifdef SPARKLE_LUT_GLSL_TEST
+// Compile-only harness. Output 1 is a bit mask of the known answers of docs/lut-format.md (sec. 9
+// "Known answers") that spk_cell_hash / spk_cell_uniform get wrong; all inputs are constants, so an
+// optimiser folds it (tests/test_glsl.cpp checks the folded value is 0).
+layout(location = 0) in vec3 spk_test_position_mm;  // object-space position, mm
+layout(location = 1) in vec2 spk_test_surface_mm;   // surface parameterisation, mm
+layout(location = 2) in vec3 spk_test_normal;
+layout(location = 3) in vec3 spk_test_to_sun;
+layout(location = 4) in vec3 spk_test_to_eye;
+layout(location = 0) out vec4 spk_test_color;
+layout(location = 1) out uint spk_test_hash_mismatch;
+
+// x, y, level, seed -> h >> 8 (the uniform is (that + 0.5) / 2^24).
+#define SPK_TEST_KNOWN(bit, x, y, level, seed, bits24)                                            \
+    if ((spk_cell_hash(ivec2(x, y), level, seed) >> 8u) != bits24 ||                              \
+        spk_cell_uniform(ivec2(x, y), level, seed) != (float(bits24) + 0.5) / 16777216.0)        \
+        mask |= 1u << bit;
+
+void main() {
+    uint mask = 0u;
+    SPK_TEST_KNOWN(0u, 0, 0, 0u, 0x00000000u, 14690596u)
+    SPK_TEST_KNOWN(1u, 1, 0, 0u, 0x00000000u, 15923816u)
+    SPK_TEST_KNOWN(2u, 0, 1, 0u, 0x00000000u, 12376597u)
+    SPK_TEST_KNOWN(3u, -1, -1, 0u, 0x00000000u, 14684938u)
+    SPK_TEST_KNOWN(4u, 12345, -6789, 3u, 0x00000007u, 11199217u)
+    SPK_TEST_KNOWN(5u, -2147483647 - 1, 2147483647, 9u, 0xffffffffu, 4941368u)
+    SPK_TEST_KNOWN(6u, 42, 17, 1u, 0x9e3779beu, 6127079u)
+    SPK_TEST_KNOWN(7u, 1000, 2000, 5u, 0x075bcd15u, 5512490u)
+
+    spk_test_hash_mismatch = mask;
+
+    SpkLutInfo info = SpkLutInfo(64, 16, 8, 10, 0.01, 0.1);
+    vec3 n = normalize(spk_test_normal);
+    vec3 l = spk_to_local(n, normalize(spk_test_to_sun));
+    vec3 v = spk_to_local(n, normalize(spk_test_to_eye));
+    float footprint = spk_pixel_footprint(spk_test_position_mm);
+    vec3 delta = spk_shade(info, l, v, footprint, spk_test_surface_mm, 7u);
+    float irradiance = 1.0e5 * max(l.z, 0.0);  // E of the sun at this point, lx
+    vec3 paint = vec3(0.1) * irradiance;       // L_paint, which contains E*mean
+    spk_test_color = vec4(paint + irradiance * delta, 1.0);
+}
+#endif  // SPARKLE_LUT_GLSL_TEST
+
+#endif  // SPARKLE_LUT_GLSL
