@@ -56,6 +56,7 @@ typedef struct {
     real wavelength_nm[3];    /* RGB sample wavelengths */
     real luminance_weight[3]; /* weights of the optical depth that shapes the sum (interference) */
     real source_solid_angle;  /* A, sr */
+    real source_versine;      /* 1 − cos ρ, ρ the source disk's angular radius */
     real size_moment[5];      /* E[s^k], k = 0..4, s = S/<S> */
     real base_footprint;      /* Σ₀, mm², footprint of a level-0 texel; level k has Σ₀·4^k */
     real shape_log_n_min;     /* shape table: ln N of its first row, row step in ln N */
@@ -67,7 +68,7 @@ typedef struct {
     int flake_kind;
     int res_theta_h, res_theta_d, res_phi_d, levels;
     int shape_n_count, shape_depth_count;
-    int pad_;
+    int source_rings, source_azimuths; /* 0: small-source formulas; else the disk's quadrature */
 } SparkleParams;
 
 /* What the geometry of one (light, view) pair gives; also used by tests and the consumer. */
@@ -237,6 +238,78 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     }
 }
 
+/* A source too large for §3's small-source formula (an overcast sky; chosen in make_params):
+ * a uniform disk of angular radius ρ around l, each of its directions s a small source of its own.
+ * With E = L_src ∫ cos θ_s dω_s the irradiance of the whole disk, §3, §5 and §6 integrate to
+ *   N       = D·H·Σ ∫ p(h'_s) cos θ_s / (4 n² cos α_s cos θ_s') dω_s        (exact: no Jacobian
+ *             is linearised, p is not taken constant over the disk)
+ *   <L>/E   = ∫ f(s, v) cos θ_s dω_s / ∫ cos θ_s dω_s,  f the flake BRDF of §6 at s
+ *   Var/E²  = D·H·Σ ∫ w(s) <L₁(s)>² E[s²] E[g_s²] dω_s / (∫ cos θ_s dω_s)²,  w the integrand of N,
+ *             <L₁(s)> = T_s r(α_s) T_v <e^{−zκ_s}> <S> cos α_s / (Σ cos θ_v')  per unit radiance
+ * and the optical depth that shapes the sum is w-weighted. Parts of the disk below the horizon
+ * do not light the paint. Quadrature: `source_rings` rings of equal solid angle (midpoints in
+ * 1 − cos r) times `source_azimuths` azimuths around l. */
+SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, const real* v, real footprint,
+                                       real* out, real* depth_out) {
+    int c, ring, az;
+    for (c = 0; c < SPK_CH_QUANTILE; ++c) out[c] = RL(0.0);
+    out[SPK_CH_P0] = RL(1.0);
+    for (c = 0; c < 3; ++c) depth_out[c] = RL(0.0);
+    if (v[2] <= RL(0.0) || l[2] <= RL(0.0)) return;
+    real n = P->resin_index, n2 = n * n;
+    real t1x, t1y, t1z;
+    if (fabs(l[2]) < RL(0.9)) { t1x = -l[1]; t1y = l[0]; t1z = RL(0.0); }
+    else { t1x = RL(0.0); t1y = -l[2]; t1z = l[1]; }
+    real t1len = sqrt(t1x * t1x + t1y * t1y + t1z * t1z);
+    t1x /= t1len; t1y /= t1len; t1z /= t1len;
+    real t2x = l[1] * t1z - l[2] * t1y, t2y = l[2] * t1x - l[0] * t1z, t2z = l[0] * t1y - l[1] * t1x;
+    real d_omega = RL(6.283185307179586) * P->source_versine / (real)(P->source_rings * P->source_azimuths);
+    real t_v = RL(1.0) - spk_fresnel_dielectric(v[2], n);
+    real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness;
+    real irradiance = RL(0.0), prob = RL(0.0), mean[3], second[3], depth_w[3];
+    for (c = 0; c < 3; ++c) mean[c] = second[c] = depth_w[c] = RL(0.0);
+    for (ring = 0; ring < P->source_rings; ++ring) {
+        real versine = P->source_versine * ((real)ring + RL(0.5)) / (real)P->source_rings;
+        real cr = RL(1.0) - versine, sr = sqrt(versine * (RL(2.0) - versine));
+        for (az = 0; az < P->source_azimuths; ++az) {
+            real psi = RL(6.283185307179586) * ((real)az + RL(0.5)) / (real)P->source_azimuths;
+            real cp = cos(psi), sp = sin(psi);
+            real sx = cr * l[0] + sr * (cp * t1x + sp * t2x);
+            real sy = cr * l[1] + sr * (cp * t1y + sp * t2y);
+            real sz = cr * l[2] + sr * (cp * t1z + sp * t2z);
+            if (sz <= RL(0.0)) continue;
+            SparkleGeometry g = spk_geometry(n, sx, sy, sz, v[0], v[1], v[2]);
+            real t_s = RL(1.0) - spk_fresnel_dielectric(sz, n);
+            real p = spk_tilt_density(P, g.beta);
+            real w = p * sz / (RL(4.0) * n2 * g.cos_alpha * g.cos_li) * d_omega;
+            irradiance += sz * d_omega;
+            prob += w;
+            for (c = 0; c < 3; ++c) {
+                real r = spk_flake_reflectance(P, c, g.cos_alpha);
+                real depth = density_area * P->layer_thickness *
+                             (spk_extinction_factor(P, c, g.cos_li) + spk_extinction_factor(P, c, g.cos_vi));
+                real attenuation = spk_depth_mean(depth);
+                mean[c] += P->flakes_per_area * P->mean_flake_area * r * p * t_s * t_v * attenuation /
+                           (RL(4.0) * n2 * g.cos_li * g.cos_vi) * sz * d_omega;
+                real one = t_s * r * t_v * attenuation * P->mean_flake_area * g.cos_alpha / (footprint * g.cos_vi);
+                second[c] += w * one * one * P->size_moment[2] * spk_depth_mean(RL(2.0) * depth) /
+                             (attenuation * attenuation);
+                depth_w[c] += w * depth;
+            }
+        }
+    }
+    if (irradiance <= RL(0.0)) return;
+    real count = P->flakes_per_area * footprint * prob;
+    out[SPK_CH_N] = count;
+    out[SPK_CH_P0] = exp(-count);
+    for (c = 0; c < 3; ++c) {
+        out[SPK_CH_MEAN + c] = mean[c] / irradiance;
+        out[SPK_CH_SPARKLE + c] = count > RL(0.0) ? out[SPK_CH_MEAN + c] / count : RL(0.0);
+        out[SPK_CH_VAR + c] = P->flakes_per_area * footprint * second[c] / (irradiance * irradiance);
+        depth_out[c] = prob > RL(0.0) ? depth_w[c] / prob : RL(0.0);
+    }
+}
+
 /* E[Y^k] of one sparkle in units of the mean sparkle, Y = s·g: size and depth are independent,
  * and E[g^k] = <e^{−kzκ}> / <e^{−zκ}>^k. */
 SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
@@ -306,23 +379,47 @@ SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* sh
     }
 }
 
-/* All statistics of one texel, the flattened index t = ((level·res_φ + k)·res_d + j)·res_h + i. */
-SPK_FN void spk_evaluate_texel(const SparkleParams* P, SPK_GLOBAL const float* shape, int t, real* out) {
-    int i = t % P->res_theta_h;
-    int rest = t / P->res_theta_h;
+/* The level-0 moments of angular texel a = (k·res_d + j)·res_h + i (channels N … var) and the
+ * optical depths that shape its sum; every level follows from them (spk_level_statistics). */
+SPK_FN void spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth) {
+    int i = a % P->res_theta_h;
+    int rest = a / P->res_theta_h;
     int j = rest % P->res_theta_d;
-    rest /= P->res_theta_d;
-    int k = rest % P->res_phi_d;
-    int level = rest / P->res_phi_d;
-    real l[3], v[3], depth[3];
+    int k = rest / P->res_theta_d;
+    real l[3], v[3];
     spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
                          spk_phi_d_of_index(k, P->res_phi_d), l, v);
-    SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
-    real footprint = P->base_footprint;
-    int lv;
-    for (lv = 0; lv < level; ++lv) footprint *= RL(4.0);
-    spk_texel_moments(P, g, footprint, out, depth);
+    if (P->source_rings > 0) {
+        spk_texel_moments_extended(P, l, v, P->base_footprint, base, depth);
+    } else {
+        SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+        spk_texel_moments(P, g, P->base_footprint, base, depth);
+    }
+}
+
+/* Level `level` from the level-0 moments: the footprint is ×4^level, so N ×4^level, <L₁> and the
+ * variance (N <L₁>²) ÷4^level, <L> and the optical depth unchanged; then the sum's quantiles. */
+SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float* shape, const real* base,
+                                 const real* depth, int level, real* out) {
+    int c, lv;
+    real scale = RL(1.0);
+    for (lv = 0; lv < level; ++lv) scale *= RL(4.0);
+    out[SPK_CH_N] = base[SPK_CH_N] * scale;
+    out[SPK_CH_P0] = exp(-out[SPK_CH_N]);
+    for (c = 0; c < 3; ++c) {
+        out[SPK_CH_MEAN + c] = base[SPK_CH_MEAN + c];
+        out[SPK_CH_SPARKLE + c] = base[SPK_CH_SPARKLE + c] / scale;
+        out[SPK_CH_VAR + c] = base[SPK_CH_VAR + c] / scale;
+    }
     real shaping_depth = P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
                          P->luminance_weight[2] * depth[2];
     spk_sum_quantiles(P, shape, out[SPK_CH_N], shaping_depth, out + SPK_CH_QUANTILE);
+}
+
+/* All statistics of one texel, the flattened index t = level·(res_φ·res_d·res_h) + angular index. */
+SPK_FN void spk_evaluate_texel(const SparkleParams* P, SPK_GLOBAL const float* shape, int t, real* out) {
+    int per_level = P->res_theta_h * P->res_theta_d * P->res_phi_d;
+    real base[SPK_CH_QUANTILE], depth[3];
+    spk_angular_moments(P, t % per_level, base, depth);
+    spk_level_statistics(P, shape, base, depth, t / per_level, out);
 }

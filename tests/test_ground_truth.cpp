@@ -12,6 +12,7 @@
 
 #include <cmath>
 
+#include "sparkle/bake_setup.hpp"
 #include "sparkle/baker.hpp"
 #include "sparkle/consumer.hpp"
 #include "sparkle/flake_simulator.hpp"
@@ -154,4 +155,38 @@ TEST(GroundTruth, OpenClKernelAgreesWithHostDouble) {
     EXPECT_LT(test::ks_statistic(a, b), test::ks_critical_001(texels, texels));
     std::cout << differing << " of " << texels << " texels differ; " << host.cone_flakes * texels
               << " flakes simulated\n";
+}
+
+// N at the texel `compare` picks, with §3's small-source formula instead of the disk's integral.
+double small_source_count(const BakeConfig& c, int level, double target) {
+    LutSampler sampler(bake(c));
+    test::Texel texel = test::find_texel(sampler.lut(), level, target);
+    double l[3], v[3], moments[kChannelCount], depth[3];
+    test::texel_directions(c, texel, l, v);
+    BakeSetup setup = prepare_bake(c);
+    auto g = ref_double::spk_geometry(c.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+    ref_double::spk_texel_moments(&setup.params_double, g, level_footprint(c, level), moments, depth);
+    return moments[SPK_CH_N];
+}
+
+// Sources too large for §3's small-source formula, (ρ/2σ)²/2 > 1e-3: the bake integrates the disk
+// (source_quadrature) and must still match the exact flakes. Overcast-like, 20° across with
+// σ = 12°; and 30° with σ = 5°, where the small-source formula is far off (so the comparison can
+// fail: it is checked to).
+TEST(GroundTruth, OvercastSourceIsIntegrated) {
+    BakeConfig c = grid(BakeConfig{});
+    c.source_diameter = 20;
+    ASSERT_GT(source_quadrature(c).rings, 0);
+    expect_agreement(compare(c, 0, 3.0, 17));
+}
+
+TEST(GroundTruth, WideSourceNarrowTiltWhereTheSmallSourceFormulaFails) {
+    BakeConfig c = grid(BakeConfig{});
+    c.source_diameter = 30;
+    c.tilt_spread = 5;
+    Outcome o = compare(c, 0, 2.0, 18);
+    expect_agreement(o);
+    double small = small_source_count(c, 0, 2.0);
+    std::cout << "small-source N " << small << " vs exact flakes " << o.count_mean << "\n";
+    EXPECT_GT(std::fabs(small / o.count_mean - 1), 0.1);
 }

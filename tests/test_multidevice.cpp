@@ -21,16 +21,16 @@ namespace {
 BakeConfig multidevice_config() {
     BakeConfig c;
     c.flake_kind = "interference";
-    c.theta_h_res = 32;
-    c.theta_d_res = 16;
+    c.theta_h_res = 64;
+    c.theta_d_res = 32;
     c.phi_d_res = 8;
-    c.levels = 6;
+    c.levels = 4;
     return c;
 }
 
 BakeOptions small_chunks() {
     BakeOptions o;
-    o.chunk_texels = 512;  // 48 chunks: every device gets some, splits differ run to run
+    o.chunk_texels = 32;  // 512 chunks of angular texels: every device gets some, splits differ run to run
     return o;
 }
 

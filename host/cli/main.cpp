@@ -266,6 +266,13 @@ int run_inspect(const std::string& path, bool config_only) {
     for (int k = 0; k < c.levels; ++k)
         std::printf("  %2d: footprint %-10.4g mm^2  side %-8.4g mm  distance %-8.4g m\n", k,
                     level_footprint(c, k), std::sqrt(level_footprint(c, k)), level_distance(c, k));
+    SourceQuadrature source = source_quadrature(c);
+    if (source.rings == 0)
+        std::printf("source: %s deg disk, small-source formula (estimated relative error %.2g)\n",
+                    format_number(c.source_diameter).c_str(), source.small_source_error);
+    else
+        std::printf("source: %s deg disk, integrated over the disk (%d rings x %d azimuths)\n",
+                    format_number(c.source_diameter).c_str(), source.rings, source.azimuths);
     std::printf("channels (FLOAT):          min            max\n");
     size_t plane = lut.texel_count();
     for (size_t ch = 0; ch < channel_names().size(); ++ch) {

@@ -20,6 +20,20 @@ double level_distance(const BakeConfig& c, int level) {
     return side_m / (c.pixel_angle / 60.0 * M_PI / 180.0);
 }
 
+// §3's small-source formula takes p constant over the disk. Over a disk of radius ρ the tilt
+// law's relative change is ~ (ρ/2σ)² (a fortunate normal moves by about ρ/2 when the source
+// direction moves by ρ), and the formula's relative error about half of that. Above 1e-3 the
+// disk is integrated, with rings and azimuths that resolve σ/2 across it.
+SourceQuadrature source_quadrature(const BakeConfig& c) {
+    double rho = c.source_diameter * M_PI / 360, sigma = c.tilt_spread * M_PI / 180;
+    SourceQuadrature q;
+    q.small_source_error = 0.5 * (rho / (2 * sigma)) * (rho / (2 * sigma));
+    if (q.small_source_error <= 1e-3) return q;
+    q.rings = std::clamp(int(std::ceil(4 * rho / sigma)) + 4, 4, 48);
+    q.azimuths = 2 * q.rings + 8;
+    return q;
+}
+
 template <class Params>
 Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     using R = decltype(Params{}.resin_index);
@@ -42,6 +56,11 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.film_index = R(c.film_index);
     p.film_thickness_nm = R(c.film_thickness);
     p.source_solid_angle = R(source_solid_angle(c.source_diameter));
+    double rho = c.source_diameter * M_PI / 360;
+    p.source_versine = R(2 * std::sin(rho / 2) * std::sin(rho / 2));
+    SourceQuadrature quadrature = source_quadrature(c);
+    p.source_rings = quadrature.rings;
+    p.source_azimuths = quadrature.azimuths;
     for (int k = 0; k <= 4; ++k) p.size_moment[k] = R(diameters.size_moment(k));
     p.base_footprint = R(level_footprint(c, 0));
     p.shape_log_n_min = R(shape.log_n_min);

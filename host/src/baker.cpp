@@ -159,7 +159,7 @@ std::string describe(const cl::Error& e) {
 // Context, queue and program of one device; a build failure leaves the worker not ready with the
 // build log in its report.
 void prepare_worker(Worker& w, std::string source, bool double_precision, const ShapeTable& shape,
-                    bool inject_build_failure) {
+                    int levels, bool inject_build_failure) {
     block_termination_signals();
     if (inject_build_failure) source += "\n#error injected build failure (SPARKLE_INJECT_FAULT)\n";
     try {
@@ -186,7 +186,8 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, const 
         w.shape = cl::Buffer(w.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
                              shape.values.size() * sizeof(float), (void*)shape.values.data());
         for (auto& b : w.output)
-            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY, w.max_chunk * kChannelCount * sizeof(float));
+            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY,
+                           w.max_chunk * levels * kChannelCount * sizeof(float));
         w.ready = true;
     } catch (const cl::Error& e) {
         w.report.error = "setup failed: " + describe(e);
@@ -202,10 +203,12 @@ struct InFlight {
 
 // Keeps two chunks in flight per device: while the device computes chunk B, chunk A's results
 // are read back and scattered into the planar LUT on the host.
+// `total` is the number of angular texels (the work units); the LUT has `levels` times as many.
 template <class Params>
 void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates,
-                std::vector<float>& data, size_t total, const BakeOptions& options,
+                std::vector<float>& data, size_t total, int levels, const BakeOptions& options,
                 std::mutex& progress_mutex, size_t& progress_done) {
+    const size_t texel_total = total * levels;
     block_termination_signals();
     std::deque<InFlight> flight;
     int next_buffer = 0;
@@ -219,7 +222,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
         for (;;) {
             while (flight.size() < 2) {
                 if (options.cancel && *options.cancel) break;
-                double rate = w.report.texels > 0 ? w.report.texels / seconds_since(started) : 0.0;
+                double rate = w.report.texels > 0 ? w.report.texels / levels / seconds_since(started) : 0.0;
                 Chunk c;
                 if (!work.next(c, rate, rates.share(w.slot), flight.empty(), w.max_chunk)) break;
                 flight.push_back({c, next_buffer, {}, {}});
@@ -239,7 +242,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 // does) then compile once, whatever the chunk sizes.
                 w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global),
                                              cl::NDRange(w.group_size));
-                f.staging.resize(c.count * kChannelCount);
+                f.staging.resize(c.count * levels * kChannelCount);
                 w.queue.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
                                           f.staging.size() * sizeof(float), f.staging.data(),
                                           nullptr, &f.read_done);
@@ -251,19 +254,21 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
             int status = f.read_done.getInfo<CL_EVENT_COMMAND_EXECUTION_STATUS>();
             if (status < 0) throw cl::Error(status, "chunk failed on the device");
             const Chunk& c = f.chunk;
-            for (int ch = 0; ch < kChannelCount; ++ch)
-                std::copy(f.staging.begin() + ch * c.count, f.staging.begin() + (ch + 1) * c.count,
-                          data.begin() + ch * total + c.first);
-            w.report.texels += c.count;
+            for (int level = 0; level < levels; ++level)
+                for (int ch = 0; ch < kChannelCount; ++ch) {
+                    auto src = f.staging.begin() + (size_t(level) * kChannelCount + ch) * c.count;
+                    std::copy(src, src + c.count, data.begin() + ch * texel_total + level * total + c.first);
+                }
+            w.report.texels += c.count * levels;
             w.report.chunks += 1;
             w.report.busy_seconds = seconds_since(started);
-            rates.set(w.slot, w.report.texels / w.report.busy_seconds);
+            rates.set(w.slot, w.report.texels / levels / w.report.busy_seconds);
             work.finished(c);
             flight.pop_front();
             if (options.progress) {
                 std::lock_guard<std::mutex> lock(progress_mutex);
-                progress_done += c.count;
-                options.progress(progress_done, total);
+                progress_done += c.count * levels;
+                options.progress(progress_done, texel_total);
             }
         }
     } catch (const cl::Error& e) {
@@ -308,7 +313,9 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     BakeSetup setup = prepare_bake(config);
     report.setup_seconds = seconds_since(t0);
 
-    size_t total = setup.texel_count;
+    // Work units are angular texels; each carries every level.
+    size_t total = setup.texels_per_level;
+    int levels = config.levels;
 
     std::vector<Worker> workers(selected.size());
     for (size_t i = 0; i < selected.size(); ++i) {
@@ -318,6 +325,11 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         bool pocl = selected[i].platform == "Portable Computing Language";
         size_t cap = pocl ? kPoclMaxChunk : kMaxChunk;
         if (options.chunk_texels) cap = std::max(kGranule, options.chunk_texels / kGranule * kGranule);
+        // Each output buffer holds a chunk's every level: at most 64 MiB and a quarter of the
+        // device's largest allocation.
+        size_t bytes_per_unit = size_t(levels) * kChannelCount * sizeof(float);
+        size_t memory_cap = std::min<uint64_t>(64u << 20, selected[i].max_allocation / 4) / bytes_per_unit;
+        cap = std::min(cap, std::max(kGranule, memory_cap / kGranule * kGranule));
         workers[i].max_chunk = std::min(cap, (total + kGranule - 1) / kGranule * kGranule);
         workers[i].fixed_launch_width = pocl;
     }
@@ -330,7 +342,8 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                 continue;
             }
             threads.emplace_back(prepare_worker, std::ref(w), source, double_precision,
-                                 std::cref(setup.shape), w.info.index == options.fail_build_device);
+                                 std::cref(setup.shape), levels,
+                                 w.info.index == options.fail_build_device);
         }
         for (auto& t : threads) t.join();
     }
@@ -348,7 +361,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     Lut lut;
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
-    lut.data.assign(total * kChannelCount, 0.0f);
+    lut.data.assign(setup.texel_count * kChannelCount, 0.0f);
     WorkQueue work(total);
     RateBoard rates(std::max<size_t>(ready, 1));
     std::mutex progress_mutex;
@@ -360,11 +373,11 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
             if (!w.ready) continue;
             threads.emplace_back([&, wp = &w] {
                 if (double_precision)
-                    run_worker(*wp, setup.params_double, work, rates, lut.data, total, options,
-                               progress_mutex, progress_done);
+                    run_worker(*wp, setup.params_double, work, rates, lut.data, total, levels,
+                               options, progress_mutex, progress_done);
                 else
-                    run_worker(*wp, setup.params_float, work, rates, lut.data, total, options,
-                               progress_mutex, progress_done);
+                    run_worker(*wp, setup.params_float, work, rates, lut.data, total, levels,
+                               options, progress_mutex, progress_done);
             });
         }
         for (auto& t : threads) t.join();

@@ -103,6 +103,14 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     header.insert("sparkleQuantileLevels", Imf::FloatVectorAttribute(levels));
     header.insert("sparkleQuantileLevelsText", Imf::StringAttribute(join(levels)));
     header.insert("sparkleConfig", Imf::StringAttribute(to_toml(c)));
+    SourceQuadrature source = source_quadrature(c);
+    header.insert("sparkleSourceMethod",
+                  Imf::StringAttribute(source.rings == 0
+                                           ? "small-source formula (estimated relative error " +
+                                                 format_number(float(source.small_source_error)) + ")"
+                                           : "integrated over the source disk, " +
+                                                 std::to_string(source.rings) + " rings x " +
+                                                 std::to_string(source.azimuths) + " azimuths"));
 
     Imf::FrameBuffer frame;
     size_t plane = lut.texel_count();

@@ -18,6 +18,14 @@ struct BakeSetup {
     size_t texels_per_level = 0;
 };
 
+// How the source is treated: rings == 0 is §3's small-source formula (its estimated relative
+// error below 1e-3); otherwise the disk is integrated with rings × azimuths directions.
+struct SourceQuadrature {
+    int rings = 0, azimuths = 0;
+    double small_source_error = 0;
+};
+SourceQuadrature source_quadrature(const BakeConfig& config);
+
 // Fill kernel parameters of either precision from a configuration and a shape table.
 template <class Params>
 Params make_params(const BakeConfig& config, const ShapeTable& shape);
