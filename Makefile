@@ -23,7 +23,7 @@ test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 
 bench: build
-	benchmarks/run.sh
+	BUILD=$(BUILD) benchmarks/run.sh
 
 clean:
 	rm -rf $(BUILD) out

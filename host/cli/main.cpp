@@ -211,8 +211,9 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
                 level_distance(config, 0), level_distance(config, config.levels - 1),
                 format_number(config.pixel_angle).c_str());
     std::printf("peak: flake BRDF <L>/E = %.4g /sr (green); max sparkle count N = %.4g\n", f_max, n_max);
-    std::printf("time: %.3f s (setup %.3f, program build %.3f, kernels %.3f)\n", seconds,
-                report.setup_seconds, report.build_seconds, report.compute_seconds);
+    std::printf("time: %.3f s (shape table %.3f s while the programs build, all ready after %.3f s; "
+                "kernels %.3f s)\n",
+                seconds, report.setup_seconds, report.build_seconds, report.compute_seconds);
     for (const auto& d : report.devices)
         std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index,
                     d.name.c_str(), 100.0 * d.texels / plane, d.chunks,

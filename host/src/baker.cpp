@@ -7,6 +7,7 @@
 #include <condition_variable>
 #include <csignal>
 #include <deque>
+#include <exception>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -132,6 +133,7 @@ struct Worker {
     cl::Kernel kernel;
     cl::Buffer shape;
     cl::Buffer output[2];  // double buffering: one chunk computes while the other is read back
+    FloatBuffer staging[2];  // their host copies, reused from chunk to chunk
     size_t group_size = kGranule;
     size_t max_chunk = kMaxChunk;
     bool fixed_launch_width = false;  // launch max_chunk work-items whatever the chunk (PoCL)
@@ -158,8 +160,8 @@ std::string describe(const cl::Error& e) {
 
 // Context, queue and program of one device; a build failure leaves the worker not ready with the
 // build log in its report.
-void prepare_worker(Worker& w, std::string source, bool double_precision, const ShapeTable& shape,
-                    int levels, bool inject_build_failure) {
+void prepare_worker(Worker& w, std::string source, bool double_precision, int levels,
+                    bool inject_build_failure) {
     block_termination_signals();
     if (inject_build_failure) source += "\n#error injected build failure (SPARKLE_INJECT_FAULT)\n";
     try {
@@ -183,8 +185,6 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, const 
         // The largest power of two <= 64 the kernel allows on this device; 64 divides every chunk.
         size_t limit = w.kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(w.info.device);
         while (w.group_size > 1 && w.group_size > limit) w.group_size /= 2;
-        w.shape = cl::Buffer(w.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
-                             shape.values.size() * sizeof(float), (void*)shape.values.data());
         for (auto& b : w.output)
             b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY,
                            w.max_chunk * levels * kChannelCount * sizeof(float));
@@ -198,7 +198,6 @@ struct InFlight {
     Chunk chunk;
     int buffer = 0;
     cl::Event read_done;
-    std::vector<float> staging;
 };
 
 // Keeps two chunks in flight per device: while the device computes chunk B, chunk A's results
@@ -206,7 +205,7 @@ struct InFlight {
 // `total` is the number of angular texels (the work units); the LUT has `levels` times as many.
 template <class Params>
 void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates,
-                std::vector<float>& data, size_t total, int levels, const BakeOptions& options,
+                FloatBuffer& data, size_t total, int levels, const BakeOptions& options,
                 std::mutex& progress_mutex, size_t& progress_done) {
     const size_t texel_total = total * levels;
     block_termination_signals();
@@ -225,7 +224,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 double rate = w.report.texels > 0 ? w.report.texels / levels / seconds_since(started) : 0.0;
                 Chunk c;
                 if (!work.next(c, rate, rates.share(w.slot), flight.empty(), w.max_chunk)) break;
-                flight.push_back({c, next_buffer, {}, {}});
+                flight.push_back({c, next_buffer, {}});
                 next_buffer ^= 1;
                 InFlight& f = flight.back();
                 if (w.info.index == options.fail_device && int(w.report.chunks) >= options.fail_after_chunks)
@@ -242,10 +241,11 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 // does) then compile once, whatever the chunk sizes.
                 w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global),
                                              cl::NDRange(w.group_size));
-                f.staging.resize(c.count * levels * kChannelCount);
+                FloatBuffer& staging = w.staging[f.buffer];
+                staging.resize(std::max(staging.size(), c.count * levels * kChannelCount));
                 w.queue.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
-                                          f.staging.size() * sizeof(float), f.staging.data(),
-                                          nullptr, &f.read_done);
+                                          c.count * levels * kChannelCount * sizeof(float),
+                                          staging.data(), nullptr, &f.read_done);
                 w.queue.flush();
             }
             if (flight.empty()) break;
@@ -256,7 +256,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
             const Chunk& c = f.chunk;
             for (int level = 0; level < levels; ++level)
                 for (int ch = 0; ch < kChannelCount; ++ch) {
-                    auto src = f.staging.begin() + (size_t(level) * kChannelCount + ch) * c.count;
+                    auto src = w.staging[f.buffer].begin() + (size_t(level) * kChannelCount + ch) * c.count;
                     std::copy(src, src + c.count, data.begin() + ch * texel_total + level * total + c.first);
                 }
             w.report.texels += c.count * levels;
@@ -292,7 +292,6 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e;
         throw BakeError(all);
     }
-    auto t0 = Clock::now();
     auto devices = list_devices();
     if (devices.empty())
         throw BakeError("no OpenCL platform found: install an OpenCL driver (for the CPU: the "
@@ -310,11 +309,8 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     } catch (const std::exception& e) {
         throw BakeError("--kernel-dir = " + options.kernel_dir + ": " + e.what());
     }
-    BakeSetup setup = prepare_bake(config);
-    report.setup_seconds = seconds_since(t0);
-
     // Work units are angular texels; each carries every level.
-    size_t total = setup.texels_per_level;
+    size_t total = size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;
     int levels = config.levels;
 
     std::vector<Worker> workers(selected.size());
@@ -334,6 +330,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         workers[i].fixed_launch_width = pocl;
     }
     auto t1 = Clock::now();
+    BakeSetup setup;
     {
         std::vector<std::thread> threads;
         for (Worker& w : workers) {
@@ -341,13 +338,32 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                 w.report.error = "no cl_khr_fp64: cannot run --precision double";
                 continue;
             }
-            threads.emplace_back(prepare_worker, std::ref(w), source, double_precision,
-                                 std::cref(setup.shape), levels,
+            threads.emplace_back(prepare_worker, std::ref(w), source, double_precision, levels,
                                  w.info.index == options.fail_build_device);
         }
+        // The shape table is computed on this thread while the devices build their programs.
+        auto t_setup = Clock::now();
+        std::exception_ptr setup_failure;
+        try {
+            setup = prepare_bake(config);
+        } catch (...) {
+            setup_failure = std::current_exception();
+        }
+        report.setup_seconds = seconds_since(t_setup);
         for (auto& t : threads) t.join();
+        if (setup_failure) std::rethrow_exception(setup_failure);
     }
     report.build_seconds = seconds_since(t1);
+    for (Worker& w : workers) {
+        if (!w.ready) continue;
+        try {
+            w.shape = cl::Buffer(w.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
+                                 setup.shape.values.size() * sizeof(float), (void*)setup.shape.values.data());
+        } catch (const cl::Error& e) {
+            w.ready = false;
+            w.report.error = "setup failed: " + describe(e);
+        }
+    }
     size_t ready = 0;
     for (Worker& w : workers) {
         if (w.ready) {
@@ -361,7 +377,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     Lut lut;
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
-    lut.data.assign(setup.texel_count * kChannelCount, 0.0f);
+    lut.data.resize(setup.texel_count * kChannelCount);  // every value is written below
     WorkQueue work(total);
     RateBoard rates(std::max<size_t>(ready, 1));
     std::mutex progress_mutex;

@@ -39,6 +39,8 @@ struct DeviceReport {
 struct BakeReport {
     std::vector<DeviceReport> devices;
     std::vector<std::string> warnings;
+    // setup: the shape table, computed while the programs build; build: until every device's
+    // program (and the setup) is ready; compute: the kernels and read-backs.
     double setup_seconds = 0, build_seconds = 0, compute_seconds = 0;
 };
 

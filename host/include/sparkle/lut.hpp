@@ -1,6 +1,8 @@
 // A baked sparkle LUT in memory and as one self-describing OpenEXR file (docs/lut-format.md).
 #pragma once
 #include <atomic>
+#include <memory>
+#include <utility>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -11,13 +13,35 @@ namespace sparkle {
 
 constexpr int kLutFormatVersion = 1;
 
+// An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
+// gigabytes on one thread first would serialise what the devices then do in parallel.
+template <class T>
+struct UninitialisedAllocator : std::allocator<T> {
+    template <class U>
+    struct rebind {
+        using other = UninitialisedAllocator<U>;
+    };
+    UninitialisedAllocator() = default;
+    template <class U>
+    UninitialisedAllocator(const UninitialisedAllocator<U>&) noexcept {}
+    template <class U>
+    void construct(U* p) noexcept {
+        ::new (static_cast<void*>(p)) U;
+    }
+    template <class U, class... Args>
+    void construct(U* p, Args&&... args) {
+        ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+    }
+};
+using FloatBuffer = std::vector<float, UninitialisedAllocator<float>>;
+
 // The LUT's channel names in kernel channel order: N, P0, mean.{R,G,B}, sparkle.{R,G,B},
 // var.{R,G,B}, quantile.00 … quantile.19.
 const std::vector<std::string>& channel_names();
 
 struct Lut {
     BakeConfig config;                  // the effective configuration it was baked with
-    std::vector<float> data;            // planar: data[channel * texel_count() + texel]
+    FloatBuffer data;                   // planar: data[channel * texel_count() + texel]
     std::string software = "";          // "sparkle x.y.z"
     std::string devices = "";           // the devices that baked it
 

@@ -1,0 +1,313 @@
+#!/usr/bin/env bash
+# Benchmarks of `make bench` (which builds first; this script builds nothing):
+#   1. the CLI's `make bake` (sparkle bake of the default configuration) wall time, cold (an empty
+#      PoCL kernel cache, a fresh folder per run) and warm (the cache one cold run filled), N runs
+#      each: median, min, max;
+#   2. the library benchmarks BM_DefaultBake and BM_ShapeTable (bench_bake, default PoCL devices);
+#   3. BM_HeavyBake on one and on two equal single-threaded PoCL devices (POCL_DEVICES=basic and
+#      "basic basic", POCL_MAX_PTHREAD_COUNT=1): speed-up T1/T2 and parallel efficiency T1/(2·T2)
+#      from the medians, with the spread;
+#   4. a CLI heavy bake (HEAVY_CLI) on "basic basic" for its per-device share lines;
+# then prints a summary and writes it to benchmarks/results/latest.md.
+#
+# Environment: BUILD (build folder, default build, relative to the source tree unless absolute),
+# N (runs per CLI timing, default 7), HEAVY (TH,TD,PD,LEVELS of BM_HeavyBake, default
+# 768,64,32,10: about 4 s on one basic device, a 1.95 GB LUT in memory), HEAVY_CLI (the same for
+# step 4, default 256,64,16,10: a 0.33 GB LUT written to the temp folder), SKIP_CLI_HEAVY=1,
+# QUIET_WAIT (seconds, default 0: before each timed section wait at most this long for the CPUs to
+# be 95 % idle, for shared machines).
+#
+# Noise: the summary gives, per section, the share of the machine's CPU time that other processes
+# used meanwhile (from /proc/stat minus this script's own children); 50 % on 2 CPUs is a whole core
+# taken, which halves a two-device run. Rerun when it is not near 0.
+set -euo pipefail
+
+ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+BUILD=${BUILD:-build}
+[[ $BUILD = /* ]] || BUILD=$ROOT/$BUILD
+N=${N:-7}
+HEAVY=${HEAVY:-768,64,32,10}
+HEAVY_CLI=${HEAVY_CLI:-256,64,16,10}
+SPARKLE=$BUILD/sparkle
+BENCH=$BUILD/benchmarks/bench_bake
+for exe in "$SPARKLE" "$BENCH"; do
+  if [[ ! -x $exe ]]; then
+    echo "benchmarks/run.sh: $exe not found: build first (make bench, or cmake --build $BUILD)" >&2
+    exit 1
+  fi
+done
+if [[ -z ${EPOCHREALTIME:-} ]]; then
+  echo "benchmarks/run.sh: needs bash 5 (EPOCHREALTIME)" >&2
+  exit 1
+fi
+
+# PoCL only, as the tests do; the kernel caches are this script's own temp folders.
+export OCL_ICD_VENDORS=${OCL_ICD_VENDORS:-/etc/OpenCL/vendors/pocl.icd}
+TMP=$(mktemp -d "${TMPDIR:-/tmp}/sparkle-bench.XXXXXX")
+trap 'rm -rf "$TMP"' EXIT
+RESULTS=$ROOT/benchmarks/results
+mkdir -p "$RESULTS"
+IFS=, read -r H_TH H_TD H_PD H_LV <<<"$HEAVY_CLI"
+HEAVY_OPTS=(--theta-h-res "$H_TH" --theta-d-res "$H_TD" --phi-d-res "$H_PD" --levels "$H_LV")
+
+log() { echo "== $*" >&2; }
+
+# Median, min and max of numbers on stdin, one a line: "median min max".
+stats() {
+  sort -g | awk '{ v[NR] = $1 } END {
+    if (NR == 0) { print "nan nan nan"; exit }
+    m = NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2
+    printf "%.3f %.3f %.3f\n", m, v[1], v[NR] }'
+}
+
+# Wall seconds of one command (stdout and stderr to files under $TMP).
+wall() {
+  local t0=$EPOCHREALTIME status=0
+  "$@" >"$TMP/last.out" 2>"$TMP/last.err" || status=$?
+  local t1=$EPOCHREALTIME
+  if ((status != 0)); then
+    echo "benchmarks/run.sh: failed (exit $status): $*" >&2
+    cat "$TMP/last.err" >&2
+    exit 1
+  fi
+  awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.4f\n", b - a }'
+}
+
+QUIET_WAIT=${QUIET_WAIT:-0}
+CLK_TCK=$(getconf CLK_TCK)
+# cpu_mark VAR: "busy-jiffies total-jiffies own-children-cpu-seconds" now. `times` runs in this
+# shell: it counts every finished descendant.
+cpu_mark() {
+  times >"$TMP/times"
+  local own stat
+  own=$(tail -1 "$TMP/times" | awk '{ s = 0; for (i = 1; i <= 2; ++i) { split($i, a, "m"); s += a[1] * 60 + a[2] } print s }')
+  stat=$(awk '/^cpu / { print $2 + $3 + $4 + $7 + $8 + $9, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9 }' /proc/stat)
+  printf -v "$1" '%s %s' "$stat" "$own"
+}
+# others_pct BEFORE AFTER: % of all CPUs' time other processes used between two marks.
+others_pct() {
+  awk -v a="$1" -v b="$2" -v hz="$CLK_TCK" 'BEGIN {
+    split(a, x, " "); split(b, y, " "); busy = y[1] - x[1]; total = y[2] - x[2]
+    if (total <= 0) { print "n/a"; exit }
+    v = (busy - (y[3] - x[3]) * hz) / total * 100; printf "%.0f", v < 0 ? 0 : v }'
+}
+# Before a timed section: wait (at most QUIET_WAIT s) until the CPUs are 95 % idle over 2 s.
+wait_quiet() {
+  ((QUIET_WAIT > 0)) || return 0
+  local end=$((SECONDS + QUIET_WAIT)) a b
+  while ((SECONDS < end)); do
+    a=$(awk '/^cpu / { print $5 + $6, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9 }' /proc/stat)
+    sleep 2
+    b=$(awk '/^cpu / { print $5 + $6, $2 + $3 + $4 + $5 + $6 + $7 + $8 + $9 }' /proc/stat)
+    awk -v a="$a" -v b="$b" 'BEGIN { split(a, x, " "); split(b, y, " ")
+      exit !((y[1] - x[1]) >= 0.95 * (y[2] - x[2])) }' && return 0
+  done
+  log "the CPUs did not become idle within QUIET_WAIT=$QUIET_WAIT s; timing anyway"
+}
+declare -A OTHERS
+begin_section() { wait_quiet; cpu_mark MARK; }
+end_section() { local now; cpu_mark now; OTHERS[$1]=$(others_pct "$MARK" "$now"); }
+
+LOAD_BEFORE=$(cut -d' ' -f1-3 /proc/loadavg)
+
+# ---- 1. CLI default bake, cold and warm ------------------------------------------------------
+log "CLI default bake, cold kernel cache (a fresh POCL_CACHE_DIR per run), $N runs"
+begin_section
+: >"$TMP/cold.txt"
+for ((i = 0; i < N; ++i)); do
+  cache=$TMP/cache-cold-$i
+  mkdir -p "$cache"
+  POCL_CACHE_DIR=$cache wall "$SPARKLE" bake -q -o "$TMP/lut.exr" | tee -a "$TMP/cold.txt" >&2
+done
+end_section cold
+WARM_CACHE=$TMP/cache-cold-$((N - 1))
+log "CLI default bake, warm kernel cache (the last cold run's folder), $N runs"
+begin_section
+: >"$TMP/warm.txt"
+for ((i = 0; i < N; ++i)); do
+  POCL_CACHE_DIR=$WARM_CACHE wall "$SPARKLE" bake -q -o "$TMP/lut.exr" | tee -a "$TMP/warm.txt" >&2
+done
+end_section warm
+read -r COLD_MED COLD_MIN COLD_MAX < <(stats <"$TMP/cold.txt")
+read -r WARM_MED WARM_MIN WARM_MAX < <(stats <"$TMP/warm.txt")
+# One more warm run, not quiet, for the CLI's own breakdown and device lines.
+POCL_CACHE_DIR=$WARM_CACHE wall "$SPARKLE" bake -o "$TMP/lut.exr" >/dev/null
+WARM_BREAKDOWN=$(grep -E '^(time:|device )' "$TMP/last.out" || true)
+
+# ---- 2 and 3. Library benchmarks -------------------------------------------------------------
+# The CSV file: the context lines, then the header (name,iterations,real_time,cpu_time,time_unit,
+# ...,counters) and one row per statistic; the quoted names have no comma.
+# field FILE BENCH_STAT COLUMN: COLUMN of the row "BENCH/.../real_time_STAT" (STAT: mean, median,
+# stddev, cv, min, max).
+field() {
+  awk -F, -v key="$2" -v col="$3" '
+    BEGIN { i = match(key, /_[a-z]+$/); bench = substr(key, 1, i - 1) "/"; stat = substr(key, i) }
+    $1 == "name" { for (i = 1; i <= NF; ++i) { h = $i; gsub(/"/, "", h); c[h] = i }; header = 1; next }
+    !header { next }
+    { name = $1; gsub(/"/, "", name) }
+    index(name, bench) == 1 && substr(name, length(name) - length(stat) + 1) == stat {
+      if (col in c && $(c[col]) != "") print $(c[col]); else print "nan"; exit }' "$1"
+}
+run_bench() {  # OUT.csv FILTER [env assignments...]
+  local out=$1 filter=$2
+  shift 2
+  env "$@" POCL_CACHE_DIR="$WARM_CACHE" SPARKLE_BENCH_HEAVY="$HEAVY" "$BENCH" \
+    --benchmark_filter="$filter" --benchmark_out="$out" --benchmark_out_format=csv \
+    2> >(grep -v 'Library was built as DEBUG' >&2)
+}
+log "bench_bake: BM_DefaultBake, BM_ShapeTable (POCL_DEVICES=${POCL_DEVICES:-unset: PoCL default})"
+begin_section
+run_bench "$TMP/default.csv" '^BM_(DefaultBake|ShapeTable)' >&2
+end_section library
+log "bench_bake: BM_HeavyBake $HEAVY on POCL_DEVICES=basic"
+begin_section
+run_bench "$TMP/heavy1.csv" '^BM_HeavyBake' POCL_DEVICES=basic POCL_MAX_PTHREAD_COUNT=1 >&2
+end_section heavy1
+log "bench_bake: BM_HeavyBake $HEAVY on POCL_DEVICES=\"basic basic\""
+begin_section
+run_bench "$TMP/heavy2.csv" '^BM_HeavyBake' "POCL_DEVICES=basic basic" POCL_MAX_PTHREAD_COUNT=1 >&2
+end_section heavy2
+
+ms_to_s() { awk -v v="$1" 'BEGIN { printf "%.3f", v / 1000 }'; }
+num() { awk -v v="$1" "BEGIN { printf \"$2\", v }"; }
+minus() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.3f", a - b }'; }
+DB_MED=$(ms_to_s "$(field "$TMP/default.csv" BM_DefaultBake_median real_time)")
+DB_MIN=$(ms_to_s "$(field "$TMP/default.csv" BM_DefaultBake_min real_time)")
+DB_MAX=$(ms_to_s "$(field "$TMP/default.csv" BM_DefaultBake_max real_time)")
+DB_PARTS=""
+for c in setup_s build_s compute_s other_s write_s; do
+  DB_PARTS+="${c%_s} $(num "$(field "$TMP/default.csv" BM_DefaultBake_median $c)" %.3f), "
+done
+ST_MED=$(num "$(field "$TMP/default.csv" BM_ShapeTable_median real_time)" %.1f)
+ST_MIN=$(num "$(field "$TMP/default.csv" BM_ShapeTable_min real_time)" %.1f)
+ST_MAX=$(num "$(field "$TMP/default.csv" BM_ShapeTable_max real_time)" %.1f)
+
+for k in 1 2; do
+  f=$TMP/heavy$k.csv
+  for s in median min max; do
+    declare "H${k}_${s^^}=$(ms_to_s "$(field "$f" "BM_HeavyBake_$s" real_time)")"
+    declare "C${k}_${s^^}=$(num "$(field "$f" "BM_HeavyBake_$s" compute_s)" %.3f)"
+  done
+  parts=""
+  for c in setup_s build_s compute_s other_s; do
+    parts+="${c%_s} $(num "$(field "$f" BM_HeavyBake_median $c)" %.3f), "
+  done
+  for ((d = 0; d < k; ++d)); do
+    parts+="device $d: share $(num "$(field "$f" BM_HeavyBake_median share_d$d)" %.3f)"
+    parts+=" ($(num "$(field "$f" BM_HeavyBake_min share_d$d)" %.3f)..$(num "$(field "$f" BM_HeavyBake_max share_d$d)" %.3f))"
+    parts+=" chunks $(num "$(field "$f" BM_HeavyBake_median chunks_d$d)" %.0f)"
+    parts+=" busy $(num "$(field "$f" BM_HeavyBake_median busy_d$d)" %.3f) s, "
+  done
+  declare "H${k}_PARTS=${parts%, }"
+done
+# Speed-up and efficiency from the medians; the spread from the extremes (slowest single over
+# fastest pair, and the reverse).
+ratio() {  # A B S [FORMAT]: A / B / S
+  awk -v a="$1" -v b="$2" -v s="$3" -v f="${4:-%.3f}" 'BEGIN { if (b + 0 == 0) print "nan"; else printf f, a / b / s }'
+}
+SPEEDUP=$(ratio "$H1_MEDIAN" "$H2_MEDIAN" 1)
+SPEEDUP_LO=$(ratio "$H1_MIN" "$H2_MAX" 1)
+SPEEDUP_HI=$(ratio "$H1_MAX" "$H2_MIN" 1)
+EFF=$(ratio "$H1_MEDIAN" "$H2_MEDIAN" 0.02 %.1f)
+EFF_LO=$(ratio "$H1_MIN" "$H2_MAX" 0.02 %.1f)
+EFF_HI=$(ratio "$H1_MAX" "$H2_MIN" 0.02 %.1f)
+EFF_BEST=$(ratio "$H1_MIN" "$H2_MIN" 0.02 %.1f)
+EFF_RAW=$(ratio "$H1_MEDIAN" "$H2_MEDIAN" 0.02 %.4f)  # the verdicts compare unrounded values
+CEFF_RAW=$(ratio "$C1_MEDIAN" "$C2_MEDIAN" 0.02 %.4f)
+CSPEEDUP=$(ratio "$C1_MEDIAN" "$C2_MEDIAN" 1)
+CEFF=$(ratio "$C1_MEDIAN" "$C2_MEDIAN" 0.02 %.1f)
+CEFF_LO=$(ratio "$C1_MIN" "$C2_MAX" 0.02 %.1f)
+CEFF_HI=$(ratio "$C1_MAX" "$C2_MIN" 0.02 %.1f)
+
+# ---- 4. CLI heavy bake on two devices --------------------------------------------------------
+CLI_HEAVY="(skipped: SKIP_CLI_HEAVY=1)"
+if [[ ${SKIP_CLI_HEAVY:-0} != 1 ]]; then
+  log "CLI heavy bake $HEAVY_CLI on POCL_DEVICES=\"basic basic\" (writes a LUT of $(awk -v a="$H_TH" -v b="$H_TD" -v c="$H_PD" -v d="$H_LV" 'BEGIN { printf "%.2f", a * b * c * d * 31 * 4 / 1e9 }') GB)"
+  begin_section
+  t=$(POCL_CACHE_DIR=$WARM_CACHE POCL_DEVICES="basic basic" POCL_MAX_PTHREAD_COUNT=1 \
+        wall "$SPARKLE" bake "${HEAVY_OPTS[@]}" -o "$TMP/heavy.exr")
+  end_section cliheavy
+  CLI_HEAVY="wall $t s (other processes used ${OTHERS[cliheavy]} % of the CPUs meanwhile)"$'\n'$(grep -E '^(time:|device )' "$TMP/last.out" || true)
+  rm -f "$TMP/heavy.exr"
+fi
+LOAD_AFTER=$(cut -d' ' -f1-3 /proc/loadavg)
+
+# ---- Summary ---------------------------------------------------------------------------------
+# disturbed KEY...: a warning when other processes used more than 10 % of the CPUs in a section.
+disturbed() {
+  local k worst=0
+  for k in "$@"; do [[ ${OTHERS[$k]} =~ ^[0-9]+$ ]] && ((OTHERS[$k] > worst)) && worst=${OTHERS[$k]}; done
+  ((worst <= 10)) || echo " (disturbed: other processes used up to $worst % of the CPUs meanwhile; rerun on a quiet machine)"
+}
+verdict() {
+  awk -v v="$1" -v t="$2" -v op="$3" 'BEGIN {
+    if (v !~ /^[0-9.]+$/) { print "UNKNOWN (no number)"; exit }
+    ok = op == "<" ? v + 0 < t + 0 : v + 0 >= t + 0; print ok ? "MET" : "NOT MET" }'
+}
+MODEL=$(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -1)
+CPUS=$(lscpu | sed -n 's/^CPU(s):[[:space:]]*//p' | head -1)
+CORES=$(lscpu | awk -F: '/^Core\(s\) per socket/ { c = $2 } /^Socket\(s\)/ { s = $2 } END { printf "%d", c * (s ? s : 1) }')
+POCL=$(clinfo 2>/dev/null | sed -n 's/^[[:space:]]*Platform Version[[:space:]]*//p' | grep -i pocl | head -1 || true)
+[[ -n $POCL ]] || POCL=$("$SPARKLE" devices 2>/dev/null | sed -n 's/.*driver /driver /p' | head -1)
+COMMIT=$(git -C "$ROOT" rev-parse --short HEAD 2>/dev/null || echo unknown)
+[[ -z $(git -C "$ROOT" status --porcelain 2>/dev/null) ]] || COMMIT+=" (working tree has uncommitted changes)"
+COLD_LIST=$(tr '\n' ' ' <"$TMP/cold.txt")
+WARM_LIST=$(tr '\n' ' ' <"$TMP/warm.txt")
+
+SUMMARY=$(cat <<EOF
+# sparkle benchmarks
+
+- date: $(date -u '+%Y-%m-%d %H:%M:%S UTC')
+- commit: $COMMIT
+- machine: $MODEL; lscpu: $CPUS CPUs, $CORES cores; nproc $(nproc)
+- OpenCL: $POCL (ICD vendors: $OCL_ICD_VENDORS)
+- load average (1, 5, 15 min): before $LOAD_BEFORE, after $LOAD_AFTER
+- CPU time other processes used meanwhile (% of all $(nproc) CPUs; 0 is a quiet machine, $((100 / $(nproc))) a whole core taken): CLI cold ${OTHERS[cold]} %, CLI warm ${OTHERS[warm]} %, library ${OTHERS[library]} %, heavy on basic ${OTHERS[heavy1]} %, heavy on basic basic ${OTHERS[heavy2]} %
+
+## Default bake through the CLI (\`sparkle bake -q -o FILE\`, the work of \`make bake\`), $N runs each
+
+| kernel cache | median | min | max |
+|---|---|---|---|
+| cold (fresh POCL_CACHE_DIR) | $COLD_MED s | $COLD_MIN s | $COLD_MAX s |
+| warm (same folder again) | $WARM_MED s | $WARM_MIN s | $WARM_MAX s |
+
+cold runs: $COLD_LIST s; warm runs: $WARM_LIST s.
+One warm run's own report (POCL_DEVICES=${POCL_DEVICES:-unset}):
+
+\`\`\`
+$WARM_BREAKDOWN
+\`\`\`
+
+Target: default bake under 1 s with a warm kernel cache: **$(verdict "$WARM_MED" 1 "<")** (median $WARM_MED s, max $WARM_MAX s)$(disturbed warm).
+
+## Library (bench_bake, 5 repetitions, warm kernel cache)
+
+- BM_DefaultBake (bake() + write_lut, no process start): median $DB_MED s (min $DB_MIN, max $DB_MAX); median parts: ${DB_PARTS%, } s
+- BM_ShapeTable (prepare_bake of the default): median $ST_MED ms (min $ST_MIN, max $ST_MAX)
+
+## Two equal devices: BM_HeavyBake $HEAVY (compute only), POCL_MAX_PTHREAD_COUNT=1
+
+| POCL_DEVICES | median | min | max | compute_s median (min..max) | outside kernels (median) |
+|---|---|---|---|---|---|
+| basic | $H1_MEDIAN s | $H1_MIN s | $H1_MAX s | $C1_MEDIAN ($C1_MIN..$C1_MAX) | $(minus "$H1_MEDIAN" "$C1_MEDIAN") s |
+| basic basic | $H2_MEDIAN s | $H2_MIN s | $H2_MAX s | $C2_MEDIAN ($C2_MIN..$C2_MAX) | $(minus "$H2_MEDIAN" "$C2_MEDIAN") s |
+
+- basic: $H1_PARTS
+- basic basic: $H2_PARTS
+- whole bake(): speed-up T1/T2 = $SPEEDUP (spread $SPEEDUP_LO..$SPEEDUP_HI), parallel efficiency **$EFF %** (spread $EFF_LO..$EFF_HI %; from the minima, the runs least disturbed by other load: $EFF_BEST %)
+- kernels only (compute_s): speed-up $CSPEEDUP, efficiency $CEFF % (spread $CEFF_LO..$CEFF_HI %)
+
+Target: parallel efficiency >= 90 % with 2 equal basic devices: **$(verdict "$EFF_RAW" 90 ">=")** (whole bake), **$(verdict "$CEFF_RAW" 90 ">=")** (kernels only)$(disturbed heavy1 heavy2).
+
+## CLI heavy bake $HEAVY_CLI on POCL_DEVICES="basic basic"
+
+\`\`\`
+$CLI_HEAVY
+\`\`\`
+EOF
+)
+echo
+echo "$SUMMARY"
+echo "$SUMMARY" >"$RESULTS/latest.md"
+echo >&2
+log "written to ${RESULTS#$ROOT/}/latest.md"
