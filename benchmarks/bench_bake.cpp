@@ -9,9 +9,10 @@
 // measures a warm kernel cache. The cold cost is what benchmarks/run.sh times with the CLI on an
 // empty cache.
 //
-// Counters (seconds per iteration, from the bake report): setup_s (validation, device listing,
-// shape table), build_s (contexts, program build, buffers), compute_s (the kernels and the
-// read-back), other_s (the rest of bake(): the LUT allocation and the report), write_s (write_lut).
+// Counters (seconds per iteration, from the bake report): setup_s (the shape table, computed while
+// the programs build), build_s (contexts, program build, buffers, and the setup it overlaps),
+// compute_s (the kernels and the read-back), other_s (the rest of bake(): validation, device
+// listing, the LUT allocation and the report), write_s (write_lut).
 // BM_HeavyBake adds, per device d: share_d<d> (fraction of texels), chunks_d<d>, busy_d<d> (time
 // from its first launch to its last finished chunk).
 #include <benchmark/benchmark.h>
@@ -91,7 +92,7 @@ struct Totals {
         setup += r.setup_seconds;
         build += r.build_seconds;
         compute += r.compute_seconds;
-        other += bake_seconds - r.setup_seconds - r.build_seconds - r.compute_seconds;
+        other += bake_seconds - r.build_seconds - r.compute_seconds;  // setup runs during the build
         if (devices.size() < r.devices.size()) devices.resize(r.devices.size());
         for (size_t i = 0; i < r.devices.size(); ++i) {
             devices[i].texels += r.devices[i].texels;
@@ -106,7 +107,7 @@ struct Totals {
         state.counters["compute_s"] = Counter(compute, Counter::kAvgIterations);
         state.counters["other_s"] = Counter(other, Counter::kAvgIterations);
         if (write > 0) state.counters["write_s"] = Counter(write, Counter::kAvgIterations);
-        double busy = setup + build + compute + other;  // the bake() calls' wall time
+        double busy = build + compute + other;  // the bake() calls' wall time (setup is inside build)
         if (busy > 0) state.counters["texels_per_s"] = double(texels) / busy;
         if (!per_device) return;
         size_t all = 0;

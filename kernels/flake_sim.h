@@ -102,12 +102,8 @@ SPK_FN void spk_simulate_texel(const SparkleParams* P, const FlakeSimSetup* S, u
     }
     /* A frame around the cone axis. */
     real ax = S->cone_axis[0], ay = S->cone_axis[1], az = S->cone_axis[2];
-    real t1x, t1y, t1z;
-    if (fabs(az) < RL(0.9)) { t1x = -ay; t1y = ax; t1z = RL(0.0); }
-    else { t1x = RL(0.0); t1y = -az; t1z = ay; }
-    real t1len = sqrt(t1x * t1x + t1y * t1y + t1z * t1z);
-    t1x /= t1len; t1y /= t1len; t1z /= t1len;
-    real t2x = ay * t1z - az * t1y, t2y = az * t1x - ax * t1z, t2z = ax * t1y - ay * t1x;
+    real t1[3], t2[3];
+    spk_orthonormal_frame(S->cone_axis, t1, t2);
     /* The eye ray inside the resin. */
     real vix = S->v[0] / n, viy = S->v[1] / n;
     real viz = sqrt(RL(1.0) - (vix * vix + viy * viy));
@@ -128,9 +124,9 @@ SPK_FN void spk_simulate_texel(const SparkleParams* P, const FlakeSimSetup* S, u
             real st = sqrt(versine * (RL(2.0) - versine));
             real ph = RL(6.283185307179586) * u[1];
             real cp = cos(ph), sp = sin(ph);
-            mx = ct * ax + st * (cp * t1x + sp * t2x);
-            my = ct * ay + st * (cp * t1y + sp * t2y);
-            mz = ct * az + st * (cp * t1z + sp * t2z);
+            mx = ct * ax + st * (cp * t1[0] + sp * t2[0]);
+            my = ct * ay + st * (cp * t1[1] + sp * t2[1]);
+            mz = ct * az + st * (cp * t1[2] + sp * t2[2]);
             real beta = atan2(sqrt(mx * mx + my * my), mz);
             offset = RL(2.0) * asin(sqrt(RL(0.5) * versine));
             if (mz > RL(0.0) && u[2] * S->cone_density_max <= spk_tilt_density(P, beta)) break;

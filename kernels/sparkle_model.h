@@ -143,6 +143,17 @@ SPK_FN real spk_extinction_factor(const SparkleParams* P, int c, real cos_intern
                                 P->wavelength_nm[c]);
 }
 
+/* Two unit vectors completing the unit vector a to an orthonormal frame (a, t1, t2). */
+SPK_FN void spk_orthonormal_frame(const real* a, real* t1, real* t2) {
+    if (fabs(a[2]) < RL(0.9)) { t1[0] = -a[1]; t1[1] = a[0]; t1[2] = RL(0.0); }
+    else { t1[0] = RL(0.0); t1[1] = -a[2]; t1[2] = a[1]; }
+    real len = sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
+    t1[0] /= len; t1[1] /= len; t1[2] /= len;
+    t2[0] = a[1] * t1[2] - a[2] * t1[1];
+    t2[1] = a[2] * t1[0] - a[0] * t1[2];
+    t2[2] = a[0] * t1[1] - a[1] * t1[0];
+}
+
 /* Orientation law per steradian: p(m) = exp(−β²/2σ²) / Z, a 2-D normal tilt (§2). */
 SPK_FN real spk_tilt_density(const SparkleParams* P, real beta) {
     return P->tilt_density_norm * exp(-beta * beta * P->inv_two_tilt_var);
@@ -257,12 +268,8 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
     for (c = 0; c < 3; ++c) depth_out[c] = RL(0.0);
     if (v[2] <= RL(0.0) || l[2] <= RL(0.0)) return;
     real n = P->resin_index, n2 = n * n;
-    real t1x, t1y, t1z;
-    if (fabs(l[2]) < RL(0.9)) { t1x = -l[1]; t1y = l[0]; t1z = RL(0.0); }
-    else { t1x = RL(0.0); t1y = -l[2]; t1z = l[1]; }
-    real t1len = sqrt(t1x * t1x + t1y * t1y + t1z * t1z);
-    t1x /= t1len; t1y /= t1len; t1z /= t1len;
-    real t2x = l[1] * t1z - l[2] * t1y, t2y = l[2] * t1x - l[0] * t1z, t2z = l[0] * t1y - l[1] * t1x;
+    real t1[3], t2[3];
+    spk_orthonormal_frame(l, t1, t2);
     real d_omega = RL(6.283185307179586) * P->source_versine / (real)(P->source_rings * P->source_azimuths);
     real t_v = RL(1.0) - spk_fresnel_dielectric(v[2], n);
     real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness;
@@ -274,9 +281,9 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
         for (az = 0; az < P->source_azimuths; ++az) {
             real psi = RL(6.283185307179586) * ((real)az + RL(0.5)) / (real)P->source_azimuths;
             real cp = cos(psi), sp = sin(psi);
-            real sx = cr * l[0] + sr * (cp * t1x + sp * t2x);
-            real sy = cr * l[1] + sr * (cp * t1y + sp * t2y);
-            real sz = cr * l[2] + sr * (cp * t1z + sp * t2z);
+            real sx = cr * l[0] + sr * (cp * t1[0] + sp * t2[0]);
+            real sy = cr * l[1] + sr * (cp * t1[1] + sp * t2[1]);
+            real sz = cr * l[2] + sr * (cp * t1[2] + sp * t2[2]);
             if (sz <= RL(0.0)) continue;
             SparkleGeometry g = spk_geometry(n, sx, sy, sz, v[0], v[1], v[2]);
             real t_s = RL(1.0) - spk_fresnel_dielectric(sz, n);

@@ -32,13 +32,7 @@ double cone_probability(const Params& p, const double axis[3], double c) {
                                 0.1495959888165767, 0.1246289712555339, 0.0951585116824928,
                                 0.0622535239386479, 0.0271524594117541};
     double t1[3], t2[3];
-    if (std::fabs(axis[2]) < 0.9) t1[0] = -axis[1], t1[1] = axis[0], t1[2] = 0;
-    else t1[0] = 0, t1[1] = -axis[2], t1[2] = axis[1];
-    double len = std::sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
-    for (double& x_ : t1) x_ /= len;
-    t2[0] = axis[1] * t1[2] - axis[2] * t1[1];
-    t2[1] = axis[2] * t1[0] - axis[0] * t1[2];
-    t2[2] = axis[0] * t1[1] - axis[1] * t1[0];
+    ref_double::spk_orthonormal_frame(axis, t1, t2);
     double sum = 0;
     for (int i = 0; i < 16; ++i) {
         double xi = i < 8 ? -x[7 - i] : x[i - 8], wi = i < 8 ? w[7 - i] : w[i - 8];
