@@ -129,7 +129,8 @@ struct Worker {
     DeviceReport report;
     size_t slot = 0;  // index on the rate board
     cl::Context context;
-    cl::CommandQueue queue;
+    cl::CommandQueue queue;     // kernels, in order
+    cl::CommandQueue transfer;  // read-backs, each waiting for its kernel: overlaps the next kernel
     cl::Kernel kernel;
     cl::Buffer shape;
     cl::Buffer output[2];  // double buffering: one chunk computes while the other is read back
@@ -167,6 +168,7 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
     try {
         w.context = cl::Context(w.info.device);
         w.queue = cl::CommandQueue(w.context, w.info.device);
+        w.transfer = cl::CommandQueue(w.context, w.info.device);
         cl::Program program(w.context, source);
         try {
             program.build({w.info.device}, build_options(double_precision).c_str());
@@ -201,7 +203,7 @@ struct InFlight {
 };
 
 // Keeps two chunks in flight per device: while the device computes chunk B, chunk A's results
-// are read back and scattered into the planar LUT on the host.
+// are read back (on the transfer queue) and scattered into the planar LUT on the host.
 // `total` is the number of angular texels (the work units); the LUT has `levels` times as many.
 template <class Params>
 void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates,
@@ -239,14 +241,19 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                                                      : (c.count + kGranule - 1) / kGranule * kGranule;
                 // A fixed work-group size: drivers that specialise kernels per launch shape (PoCL
                 // does) then compile once, whatever the chunk sizes.
+                cl::Event kernel_done;
                 w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global),
-                                             cl::NDRange(w.group_size));
+                                             cl::NDRange(w.group_size), nullptr, &kernel_done);
                 FloatBuffer& staging = w.staging[f.buffer];
                 staging.resize(std::max(staging.size(), c.count * levels * kChannelCount));
-                w.queue.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
-                                          c.count * levels * kChannelCount * sizeof(float),
-                                          staging.data(), nullptr, &f.read_done);
+                // On the transfer queue: the next chunk's kernel does not wait for this read. A
+                // buffer is only reused once the host has waited for its previous read.
+                std::vector<cl::Event> after_kernel{kernel_done};
+                w.transfer.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
+                                             c.count * levels * kChannelCount * sizeof(float),
+                                             staging.data(), &after_kernel, &f.read_done);
                 w.queue.flush();
+                w.transfer.flush();
             }
             if (flight.empty()) break;
             InFlight& f = flight.front();
@@ -276,6 +283,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
         rates.set(w.slot, 0);
         try {
             w.queue.finish();  // nothing may still write into the staging buffers
+            w.transfer.finish();
         } catch (const cl::Error&) {
         }
         give_back_all();
