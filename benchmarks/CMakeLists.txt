@@ -4,3 +4,8 @@ find_package(benchmark REQUIRED)
 add_executable(bench_bake bench_bake.cpp)
 target_link_libraries(bench_bake PRIVATE sparkle_lib benchmark::benchmark)
 target_compile_options(bench_bake PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# Accuracy maps for docs/accuracy.md (benchmarks/plot_accuracy.py draws them).
+add_executable(accuracy_map accuracy_map.cpp)
+target_link_libraries(accuracy_map PRIVATE sparkle_lib)
+target_compile_options(accuracy_map PRIVATE -Wall -Wextra -Wno-ignored-attributes)
