@@ -82,10 +82,11 @@ std::vector<DeviceInfo> select_devices(const std::vector<DeviceInfo>& devices,
     for (const std::string& raw : selectors) {
         std::string sel = lower(raw);
         bool matched = false;
-        bool numeric = !sel.empty() && std::all_of(sel.begin(), sel.end(), ::isdigit);
+        bool numeric = !sel.empty() && sel.size() < 10 && std::all_of(sel.begin(), sel.end(), ::isdigit);
+        size_t index = numeric ? size_t(std::stoul(sel)) : 0;
         for (size_t i = 0; i < devices.size(); ++i) {
             const DeviceInfo& d = devices[i];
-            bool hit = sel == "all" || (numeric && std::stoul(sel) == i) || sel == d.type ||
+            bool hit = sel == "all" || (numeric && index == i) || sel == d.type ||
                        (!numeric && lower(d.name).find(sel) != std::string::npos);
             if (hit) taken[i] = matched = true;
         }
