@@ -46,11 +46,10 @@ def main():
         m2 = ax.pcolormesh(x, np.maximum(y, 1e-3), np.clip(z, 1e-5, 1), norm=norm, cmap="magma_r",
                            shading="nearest")
         ax.contour(x, np.maximum(y, 1e-3), z, levels=[0.01], colors="cyan", linewidths=1.5)
-        ax.axvline(4096, color="white", linestyle=":", linewidth=1)
         ax.set_xscale("log"); ax.set_yscale("log")
         ax.set_xlabel("mean sparkle count N"); ax.set_ylabel("optical depth Hκ")
         ax.set_title(f"{title} law of the sum: worst quantile error")
-    fig.colorbar(m2, ax=axes[1], label="fraction of the 0.1–0.9 spread (cyan: 1 %; dotted: N = 4096)")
+    fig.colorbar(m2, ax=axes[1], label="fraction of the 0.1–0.9 spread (cyan: 1 %, the default --tolerance)")
     fig.savefig(out, dpi=110)
 
 

@@ -101,7 +101,8 @@ TEST(ShapeTable, LatticeKeepsTheConditionalMean) {
 }
 
 // The kernels never see the exact method: they interpolate the table between rows (ln N) and
-// columns (Hκ), and use Cornish–Fisher above N = 4096. Both against the exact quantiles, as a
+// columns (Hκ), and use Cornish–Fisher above the table's last row, where it meets --tolerance
+// (0.01 by default). Both against the exact quantiles, as a
 // fraction of the conditional spread (the distance between the 0.1 and 0.9 quantiles).
 TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
     BakeConfig c;
@@ -111,7 +112,7 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
     ASSERT_GT(setup.shape.depth_count, 1);
     DiameterLaw law(c.diameter_mean, c.diameter_spread);
     double worst_interp = 0, worst_cf = 0, worst_mean = 0;
-    // 28 octaves at 3 points each (the last three above the table, Cornish–Fisher), none on a table
+    // 28 octaves at 3 points each (above the table's last row: Cornish–Fisher), none on a table
     // row; three depths, none on a column.
     for (int step = 0; step < 84; ++step) {
         double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
@@ -130,8 +131,9 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
             double spread = exact[14] - exact[5];
             for (int i = 1; i < kQuantileCount - 1; ++i) {
                 double err = std::fabs(q[i] - exact[i]) / spread;
-                (count > 4096 ? worst_cf : worst_interp) = std::max(count > 4096 ? worst_cf : worst_interp, err);
-                EXPECT_LT(err, count > 4096 ? 0.01 : 0.02)
+                bool cf = count > setup.shape.switch_count;
+                (cf ? worst_cf : worst_interp) = std::max(cf ? worst_cf : worst_interp, err);
+                EXPECT_LT(err, cf ? c.tolerance : 0.02)
                     << "N = " << count << ", Hκ = " << depth << ", quantile " << i;
             }
         }
@@ -142,4 +144,26 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
     std::cout << "worst interpolation error " << worst_interp << ", Cornish-Fisher " << worst_cf
               << " (fraction of the 0.1-0.9 quantile spread); largest bias of the uncorrected "
               << "piecewise-linear mean " << worst_mean << "\n";
+}
+
+// --tolerance moves the end of the exact table: Cornish–Fisher takes over at the first two
+// consecutive rows (N >= 4) where its worst quantile error, extreme levels included, is within the
+// tolerance at every depth; a tighter tolerance keeps the exact law further.
+TEST(ShapeTable, ToleranceChoosesWhereCornishFisherTakesOver) {
+    DiameterLaw law(15, 3);
+    ShapeTable loose = build_shape_table(law, 5.88, 5.88, 1, 0.01);
+    ShapeTable tight = build_shape_table(law, 5.88, 5.88, 1, 0.002);
+    EXPECT_LE(loose.switch_error, 0.01);
+    EXPECT_LE(tight.switch_error, 0.002);
+    EXPECT_GT(tight.switch_count, 2 * loose.switch_count);  // measured: 28 and 95
+    std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    // Just above the switch, at a count between rows, the error is still within the tolerance.
+    for (const ShapeTable* t : {&loose, &tight}) {
+        double count = t->switch_count * 1.1;
+        auto exact = compound_poisson_quantiles(sparkle_atoms(law, 5.88), count, levels);
+        double tolerance = t == &loose ? 0.01 : 0.002;
+        EXPECT_LE(cornish_fisher_error(law, 5.88, count, exact), tolerance) << "N = " << count;
+    }
+    std::cout << "tolerance 0.01: exact up to N = " << loose.switch_count << "; 0.002: up to N = "
+              << tight.switch_count << "\n";
 }

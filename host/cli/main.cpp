@@ -274,6 +274,7 @@ int run_inspect(const std::string& path, bool config_only) {
     else
         std::printf("source: %s deg disk, integrated over the disk (%d rings x %d azimuths)\n",
                     format_number(c.source_diameter).c_str(), source.rings, source.azimuths);
+    std::printf("sum: %s\n", lut.sum_method.c_str());
     std::printf("channels (FLOAT):          min            max\n");
     size_t plane = lut.texel_count();
     for (size_t ch = 0; ch < channel_names().size(); ++ch) {

@@ -124,7 +124,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
         depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? 8 : 1;
     }
-    s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count);
+    s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance);
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
     s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
     return s;

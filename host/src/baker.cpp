@@ -6,6 +6,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <csignal>
+#include <cstdio>
 #include <deque>
 #include <exception>
 #include <mutex>
@@ -385,6 +386,18 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     Lut lut;
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
+    char method[320];
+    std::snprintf(method, sizeof method,
+                  "exact compound-Poisson law (lattice FFT, interpolated in ln N and optical depth) for "
+                  "N <= %.4g, Cornish-Fisher above (its worst quantile error there %.2g of the 0.1-0.9 "
+                  "spread; tolerance %.2g)",
+                  setup.shape.switch_count, setup.shape.switch_error, config.tolerance);
+    lut.sum_method = method;
+    if (setup.shape.switch_error > config.tolerance)
+        report.warnings.push_back("--tolerance = " + format_number(config.tolerance) +
+                                  " is not met above N = " + format_number(float(setup.shape.switch_count)) +
+                                  ", where the exact table ends: Cornish-Fisher's error there is " +
+                                  format_number(float(setup.shape.switch_error)));
     lut.data.resize(setup.texel_count * kChannelCount);  // every value is written below
     WorkQueue work(total);
     RateBoard rates(std::max<size_t>(ready, 1));

@@ -90,6 +90,10 @@ const std::vector<ParamSpec>& param_specs() {
              &C::pixel_angle),
         choice("precision", "Numerics", "kernel arithmetic (double needs cl_khr_fp64)",
                {"float", "double"}, &C::precision),
+        real("tolerance", "Numerics", "",
+             "largest quantile error of the sum's law, as a fraction of its 0.1-0.9 spread, "
+             "allowed for Cornish-Fisher instead of the exact table (docs/accuracy.md)",
+             0, 1, false, false, &C::tolerance),
     };
     return specs;
 }

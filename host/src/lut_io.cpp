@@ -88,6 +88,7 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     header.insert("sparkleFormatVersion", Imf::IntAttribute(kLutFormatVersion));
     header.insert("sparkleSoftware", Imf::StringAttribute(lut.software));
     header.insert("sparkleDevices", Imf::StringAttribute(lut.devices));
+    header.insert("sparkleSumMethod", Imf::StringAttribute(lut.sum_method));
     header.insert("sparkleThetaHRes", Imf::IntAttribute(c.theta_h_res));
     header.insert("sparkleThetaDRes", Imf::IntAttribute(c.theta_d_res));
     header.insert("sparklePhiDRes", Imf::IntAttribute(c.phi_d_res));
@@ -163,6 +164,7 @@ Lut read_lut(const std::string& path) {
     lut.config = config_from_toml(attribute<Imf::StringAttribute>(h, "sparkleConfig", path).value());
     lut.software = attribute<Imf::StringAttribute>(h, "sparkleSoftware", path).value();
     lut.devices = attribute<Imf::StringAttribute>(h, "sparkleDevices", path).value();
+    lut.sum_method = attribute<Imf::StringAttribute>(h, "sparkleSumMethod", path).value();
     const BakeConfig& c = lut.config;
     Imath::Box2i window = h.dataWindow();
     int width = window.max.x - window.min.x + 1, height = window.max.y - window.min.y + 1;

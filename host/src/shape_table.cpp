@@ -17,7 +17,7 @@ constexpr int kMinLatticeSize = 8192;
 constexpr int kMaxLatticeSize = 65536;
 constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at most h²/4 of variance per sparkle
 constexpr double kShapeNMin = 1e-4;
-constexpr double kShapeNMax = 4096;
+constexpr double kShapeNMax = 65536;  // rows are only computed up to where Cornish–Fisher suffices
 constexpr int kRowsPerOctave = 4;
 
 // exp(z) − 1 without cancellation: (e^a − 1) cos b − 2 sin²(b/2) + i e^a sin b.
@@ -150,27 +150,66 @@ std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms,
     return q;
 }
 
+double cornish_fisher_error(const DiameterLaw& diameters, double depth, double count,
+                            const std::vector<double>& exact) {
+    // The kernels' own branch: a table whose only row is below every count.
+    ref_double::SparkleParams p{};
+    for (int k = 0; k <= 4; ++k) p.size_moment[k] = diameters.size_moment(k);
+    for (int i = 0; i < kQuantileCount; ++i) {
+        p.quantile_level[i] = quantile_levels()[i];
+        p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
+    }
+    p.shape_n_count = 1;
+    p.shape_log_n_min = -1000;
+    p.shape_log_n_step = 1;
+    double q[kQuantileCount];
+    ref_double::spk_sum_quantiles(&p, nullptr, count, depth, q);
+    std::vector<double> scaled = exact;
+    double mean = 1 / ref_double::spk_depth_mean(count);
+    double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
+    for (double& x : scaled) x *= mean / sampled;
+    double spread = scaled[14] - scaled[5], worst = 0;
+    for (int i = 0; i < kQuantileCount; ++i) worst = std::max(worst, std::fabs(q[i] - scaled[i]) / spread);
+    return worst;
+}
+
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count) {
+                             int depth_count, double tolerance) {
     ShapeTable t;
-    t.n_count = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * kRowsPerOctave)) + 1;
+    int max_rows = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * kRowsPerOctave)) + 1;
     t.log_n_min = std::log(kShapeNMin);
-    t.log_n_step = std::log(kShapeNMax / kShapeNMin) / (t.n_count - 1);
+    t.log_n_step = std::log(kShapeNMax / kShapeNMin) / (max_rows - 1);
     t.depth_count = depth_count;
     t.depth_min = depth_min;
     t.depth_step = depth_count > 1 ? (depth_max - depth_min) / (depth_count - 1) : 1.0;
-    t.values.resize(size_t(t.depth_count) * t.n_count * kQuantileCount);
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
-    for (int d = 0; d < t.depth_count; ++d) {
-        std::vector<double> atoms = sparkle_atoms(diameters, depth_min + d * t.depth_step);
-        for (int i = 0; i < t.n_count; ++i) {
-            double count = std::exp(t.log_n_min + i * t.log_n_step);
-            std::vector<double> q = compound_poisson_quantiles(atoms, count, levels);
+    std::vector<std::vector<double>> atoms(depth_count);
+    for (int d = 0; d < depth_count; ++d) atoms[d] = sparkle_atoms(diameters, depth_min + d * t.depth_step);
+    std::vector<std::vector<float>> rows;  // [row][depth * kQuantileCount + k]
+    int good_rows = 0;
+    for (int i = 0; i < max_rows; ++i) {
+        double count = std::exp(t.log_n_min + i * t.log_n_step);
+        std::vector<float> row(size_t(depth_count) * kQuantileCount);
+        double cf_worst = 0;
+        for (int d = 0; d < depth_count; ++d) {
+            std::vector<double> q = compound_poisson_quantiles(atoms[d], count, levels);
+            if (count >= 4)
+                cf_worst = std::max(cf_worst, cornish_fisher_error(diameters, depth_min + d * t.depth_step, count, q));
             double normaliser = 1 / ref_double::spk_sampled_mean(levels.data(), q.data());
-            for (int k = 0; k < kQuantileCount; ++k)
-                t.values[(size_t(d) * t.n_count + i) * kQuantileCount + k] = float(q[k] * normaliser);
+            for (int k = 0; k < kQuantileCount; ++k) row[size_t(d) * kQuantileCount + k] = float(q[k] * normaliser);
         }
+        rows.push_back(row);
+        t.switch_count = count;
+        t.switch_error = cf_worst;
+        good_rows = count >= 4 && cf_worst <= tolerance ? good_rows + 1 : 0;
+        if (good_rows == 2) break;
     }
+    t.n_count = int(rows.size());
+    t.values.resize(size_t(depth_count) * t.n_count * kQuantileCount);
+    for (int i = 0; i < t.n_count; ++i)
+        for (int d = 0; d < depth_count; ++d)
+            for (int k = 0; k < kQuantileCount; ++k)
+                t.values[(size_t(d) * t.n_count + i) * kQuantileCount + k] = rows[i][size_t(d) * kQuantileCount + k];
     return t;
 }
 

@@ -31,6 +31,7 @@ struct BakeConfig {
     double base_texel = 0.1;          // mm, side of a level-0 texel's square footprint
     double pixel_angle = 1.0;         // arcmin, camera pixel angle used to state level distances
     std::string precision = "float";  // float | double
+    double tolerance = 0.01;          // worst stored-quantile error allowed of an approximate sum law
 };
 
 enum class ParamType { Real, Integer, Choice, Triplet };

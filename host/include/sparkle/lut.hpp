@@ -44,6 +44,7 @@ struct Lut {
     FloatBuffer data;                   // planar: data[channel * texel_count() + texel]
     std::string software = "";          // "sparkle x.y.z"
     std::string devices = "";           // the devices that baked it
+    std::string sum_method = "";        // which law of the sum served which N (the bake fills it)
 
     size_t texels_per_level() const {
         return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;

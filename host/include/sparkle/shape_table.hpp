@@ -38,13 +38,21 @@ std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms,
 struct ShapeTable {
     double log_n_min = 0, log_n_step = 1;
     int n_count = 0;
+    double switch_count = 0;   // the last row's N: above it the kernels use Cornish–Fisher
+    double switch_error = 0;   // Cornish–Fisher's worst quantile error there (fraction of spread)
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
 
-// N from 1e-4 to 4096, 4 rows per octave; depth_count columns from depth_min to depth_max.
+// Rows from N = 1e-4, 4 per octave, up to the first of two consecutive rows (N >= 4) where
+// Cornish–Fisher's worst quantile error is within `tolerance` of the 0.1–0.9 spread at every
+// depth column, and at most to N = 65536; depth_count columns from depth_min to depth_max.
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count);
+                             int depth_count, double tolerance);
+
+// Cornish–Fisher's worst quantile error against exact quantiles, as the kernels compute it.
+double cornish_fisher_error(const DiameterLaw& diameters, double depth, double count,
+                            const std::vector<double>& exact);
 
 }  // namespace sparkle
