@@ -17,7 +17,8 @@ find_package(Threads REQUIRED)
 # Kernel sources compiled into the binary (the --kernel-dir option reads them from a folder).
 set(KERNEL_FILES ${CMAKE_SOURCE_DIR}/kernels/prelude.cl ${CMAKE_SOURCE_DIR}/kernels/sparkle_model.h
                  ${CMAKE_SOURCE_DIR}/kernels/bake.cl ${CMAKE_SOURCE_DIR}/kernels/flake_sim.h
-                 ${CMAKE_SOURCE_DIR}/kernels/flake_sim.cl)
+                 ${CMAKE_SOURCE_DIR}/kernels/flake_sim.cl ${CMAKE_SOURCE_DIR}/kernels/sum_reference.h
+                 ${CMAKE_SOURCE_DIR}/kernels/sum_methods.cl)
 set(EMBEDDED_KERNELS ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
 add_custom_command(
   OUTPUT ${EMBEDDED_KERNELS}
@@ -36,6 +37,7 @@ add_library(sparkle_lib STATIC
   host/src/lut_io.cpp
   host/src/consumer.cpp
   host/src/flake_simulator.cpp
+  host/src/sum_methods.cpp
   ${EMBEDDED_KERNELS})
 target_include_directories(sparkle_lib PUBLIC host/include kernels)
 target_compile_definitions(sparkle_lib PUBLIC CL_HPP_ENABLE_EXCEPTIONS CL_HPP_TARGET_OPENCL_VERSION=120

@@ -84,16 +84,19 @@ void sum_law_map(const char* path) {
     std::fprintf(f, "count,optical_depth,gaussian_error,cornish_fisher_error\n");
     const auto& u = quantile_levels();
     std::vector<double> levels(u.begin(), u.end());
-    DiameterLaw law(15, 3);
+    DiameterLaw diameters(15, 3);
+    SparkleLaw law = sparkle_law(diameters);
     for (int d = 0; d <= 12; ++d) {
         double depth = d == 0 ? 1e-6 : 1e-2 * std::pow(1e5, d / 12.0);  // 0 .. 1e3
-        auto atoms = sparkle_atoms(law, depth);
-        double m2 = 0, m3 = 0, m4 = 0;
-        for (double y : atoms) m2 += y * y, m3 += y * y * y, m4 += y * y * y * y;
-        m2 /= atoms.size(), m3 /= atoms.size(), m4 /= atoms.size();
+        auto moment = [&](int k) {
+            double gk = ref_double::spk_depth_mean(k * depth);
+            for (int i = 0; i < k; ++i) gk /= ref_double::spk_depth_mean(depth);
+            return diameters.size_moment(k) * gk;
+        };
+        double m2 = moment(2), m3 = moment(3), m4 = moment(4);
         for (int i = 0; i <= 40; ++i) {
             double n = 1e-4 * std::pow(1e8, i / 40.0);  // 1e-4 .. 1e4
-            auto exact = compound_poisson_quantiles(atoms, n, levels);
+            auto exact = compound_poisson_quantiles(law, depth, n, levels);
             double spread = exact[14] - exact[5];
             double any = -std::expm1(-n);
             double mean = n / any, var = n * m2 / any - n * n * std::exp(-n) / (any * any);

@@ -34,7 +34,16 @@
 #define SPK_CH_SPARKLE 5  /* 3 channels */
 #define SPK_CH_VAR 8      /* 3 channels */
 #define SPK_CH_QUANTILE 11
-#define SPK_CHANNELS (SPK_CH_QUANTILE + SPK_QUANTILES)
+#define SPK_CH_METHOD (SPK_CH_QUANTILE + SPK_QUANTILES) /* the sum law that served the texel */
+#define SPK_CHANNELS (SPK_CH_METHOD + 1)
+
+/* Laws of the texel's sparkle sum, cheapest last; the first three serve bakes, chosen per texel
+ * (spk_sum_method); the last two are per-texel references (sum_reference.h). */
+#define SPK_SUM_EXACT_TABLE 0
+#define SPK_SUM_CORNISH_FISHER 1
+#define SPK_SUM_GAUSSIAN 2
+#define SPK_SUM_PANJER 3
+#define SPK_SUM_MONTE_CARLO 4
 
 #define SPK_FLAKE_METAL 0
 #define SPK_FLAKE_INTERFERENCE 1
@@ -63,6 +72,7 @@ typedef struct {
     real shape_log_n_step;
     real shape_depth_min;     /* shape table: optical depth Hκ of its first column, step */
     real shape_depth_step;
+    real gaussian_switch_count; /* N from which the Gaussian meets the tolerance (inf: nowhere) */
     real quantile_level[SPK_QUANTILES]; /* probability levels of the stored quantiles */
     real quantile_z[SPK_QUANTILES];     /* their standard normal quantiles */
     int flake_kind;
@@ -337,31 +347,47 @@ SPK_FN real spk_sampled_mean(const real* u, const real* q) {
     return mean;
 }
 
-/* Quantiles of the texel's sum X = Σ_{k≤K} Y_k given K ≥ 1, in units of the mean sparkle.
- * Both branches are scaled so that the engine's piecewise-linear sampling has exactly the mean
- * E[X | K≥1] = N / (1 − e^{−N}), which keeps E[L_pixel] = L_paint (§7) despite the finite nodes.
- * Inside the shape table's N range: bilinear interpolation in (ln N, Hκ) of the table's quantiles,
- * stored divided by their sampled mean (smooth in ln N).  Above it: Cornish–Fisher from the
- * compound-Poisson cumulants κ_j = N E[Y^j] (e^{−N} is then far below float resolution). */
-SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
-                              real depth, real* q) {
+/* Scale quantiles q so that the engine's piecewise-linear sampling has exactly the mean
+ * E[X | K≥1] = N / (1 − e^{−N}), which keeps E[L_pixel] = L_paint (§7) despite the finite nodes. */
+SPK_FN void spk_scale_to_conditional_mean(const SparkleParams* P, real count, real* q) {
     int i;
-    real n_max = exp(P->shape_log_n_min + P->shape_log_n_step * (real)(P->shape_n_count - 1));
-    if (count > n_max) {
-        real m2 = spk_sparkle_moment(P, 2, depth), m3 = spk_sparkle_moment(P, 3, depth);
-        real m4 = spk_sparkle_moment(P, 4, depth);
-        real sigma = sqrt(count * m2);
-        real skew = m3 / (m2 * sqrt(m2 * count)), kurt = m4 / (m2 * m2 * count);
-        for (i = 0; i < SPK_QUANTILES; ++i) {
-            real z = P->quantile_z[i], z2 = z * z;
-            real w = z + (z2 - RL(1.0)) * skew / RL(6.0) + (z2 * z - RL(3.0) * z) * kurt / RL(24.0) -
-                     (RL(2.0) * z2 * z - RL(5.0) * z) * skew * skew / RL(36.0);
-            q[i] = fmax(count + sigma * w, RL(0.0));
-        }
-        real scale = count / spk_sampled_mean(P->quantile_level, q);
-        for (i = 0; i < SPK_QUANTILES; ++i) q[i] *= scale;
-        return;
+    real scale = RL(1.0) / (spk_depth_mean(count) * spk_sampled_mean(P->quantile_level, q));
+    for (i = 0; i < SPK_QUANTILES; ++i) q[i] *= scale;
+}
+
+/* Quantiles of X = Σ_{k≤K} Y_k given K ≥ 1, in units of the mean sparkle, by the central limit:
+ * X ≈ Normal(N, N E[Y²]); its error is the skewness term of Cornish–Fisher, ~ γ₁(z² − 1)/6. */
+SPK_FN void spk_sum_gaussian(const SparkleParams* P, real count, real depth, real* q) {
+    int i;
+    real sigma = sqrt(count * spk_sparkle_moment(P, 2, depth));
+    for (i = 0; i < SPK_QUANTILES; ++i) q[i] = fmax(count + sigma * P->quantile_z[i], RL(0.0));
+    spk_scale_to_conditional_mean(P, count, q);
+}
+
+/* Skew- and kurtosis-corrected: Cornish–Fisher from the compound-Poisson cumulants κ_j = N E[Y^j]
+ * (standardised: γ₁ = κ₃/κ₂^{3/2}, γ₂ = κ₄/κ₂²); its error falls as 1/N. */
+SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real depth, real* q) {
+    int i;
+    real m2 = spk_sparkle_moment(P, 2, depth), m3 = spk_sparkle_moment(P, 3, depth);
+    real m4 = spk_sparkle_moment(P, 4, depth);
+    real sigma = sqrt(count * m2);
+    real skew = m3 / (m2 * sqrt(m2 * count)), kurt = m4 / (m2 * m2 * count);
+    for (i = 0; i < SPK_QUANTILES; ++i) {
+        real z = P->quantile_z[i], z2 = z * z;
+        real w = z + (z2 - RL(1.0)) * skew / RL(6.0) + (z2 * z - RL(3.0) * z) * kurt / RL(24.0) -
+                 (RL(2.0) * z2 * z - RL(5.0) * z) * skew * skew / RL(36.0);
+        q[i] = fmax(count + sigma * w, RL(0.0));
     }
+    spk_scale_to_conditional_mean(P, count, q);
+}
+
+/* The exact law (lattice FFT of the characteristic function, once per bake: shape_table.cpp),
+ * bilinear in (ln N, Hκ) between the table's rows and columns; the table stores quantiles divided
+ * by their sampled mean (smooth in ln N), so the result has the conditional mean exactly. Below
+ * the first row (N = 1e-4) the law is that of one sparkle to O(N) and the first row serves. */
+SPK_FN void spk_sum_exact_table(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
+                                real depth, real* q) {
+    int i;
     real x = (log(fmax(count, RL(1e-30))) - P->shape_log_n_min) / P->shape_log_n_step;
     x = fmin(fmax(x, RL(0.0)), (real)(P->shape_n_count - 1));
     int i0 = (int)floor(x);
@@ -384,6 +410,26 @@ SPK_FN void spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* sh
         real lo = a + (b - a) * fx, hi = c + (d - c) * fx;
         q[i] = (lo + (hi - lo) * fy) * conditional_mean;
     }
+}
+
+/* The cheapest law that meets the bake's tolerance at this N (the table's build measured each
+ * against the exact law: shape_table.cpp): the Gaussian from gaussian_switch_count, Cornish–Fisher
+ * above the table's last row, the exact table below it. */
+SPK_FN int spk_sum_method(const SparkleParams* P, real count) {
+    real n_max = exp(P->shape_log_n_min + P->shape_log_n_step * (real)(P->shape_n_count - 1));
+    if (count >= P->gaussian_switch_count) return SPK_SUM_GAUSSIAN;
+    if (count > n_max) return SPK_SUM_CORNISH_FISHER;
+    return SPK_SUM_EXACT_TABLE;
+}
+
+/* Quantiles of the texel's sum given K ≥ 1 by the law spk_sum_method chooses; returns its code. */
+SPK_FN int spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
+                             real depth, real* q) {
+    int method = spk_sum_method(P, count);
+    if (method == SPK_SUM_GAUSSIAN) spk_sum_gaussian(P, count, depth, q);
+    else if (method == SPK_SUM_CORNISH_FISHER) spk_sum_cornish_fisher(P, count, depth, q);
+    else spk_sum_exact_table(P, shape, count, depth, q);
+    return method;
 }
 
 /* The level-0 moments of angular texel a = (k·res_d + j)·res_h + i (channels N … var) and the
@@ -420,7 +466,7 @@ SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float*
     }
     real shaping_depth = P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
                          P->luminance_weight[2] * depth[2];
-    spk_sum_quantiles(P, shape, out[SPK_CH_N], shaping_depth, out + SPK_CH_QUANTILE);
+    out[SPK_CH_METHOD] = (real)spk_sum_quantiles(P, shape, out[SPK_CH_N], shaping_depth, out + SPK_CH_QUANTILE);
 }
 
 /* All statistics of one texel, the flattened index t = level·(res_φ·res_d·res_h) + angular index. */

@@ -31,6 +31,7 @@ sparkle_test(test_cli)
 sparkle_test(test_ground_truth)
 sparkle_test(test_glsl)
 sparkle_test(test_edge_stability)
+sparkle_test(test_sum_methods)
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set
 # writes its LUT (and checks work sharing and injected faults), then one compares them all.

@@ -198,7 +198,7 @@ TEST(LutIo, StandardToolsReadTheFile) {
     if (which.exit_code == 0) {
         auto info = test::run_command("oiiotool --info -v " + path);
         EXPECT_EQ(info.exit_code, 0) << info.err;
-        EXPECT_NE(info.out.find("31 channel"), std::string::npos) << info.out;
+        EXPECT_NE(info.out.find(std::to_string(kChannelCount) + " channel"), std::string::npos) << info.out;
     }
     fs::remove_all(dir);
 }

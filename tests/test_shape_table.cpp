@@ -84,20 +84,30 @@ TEST(ShapeTable, ExactQuantilesMatchDirectSimulation) {
     uint64_t seed = 1;
     for (const Case& c : cases) {
         DiameterLaw law(c.d0, c.sd);
-        auto atoms = sparkle_atoms(law, c.depth);
-        auto q = compound_poisson_quantiles(atoms, c.count, levels_vector());
+        SparkleLaw exact = sparkle_law(law);
+        auto q = compound_poisson_quantiles(exact, c.depth, c.count, levels_vector());
         std::string what = "N = " + std::to_string(c.count) + ", Hκ = " + std::to_string(c.depth);
-        double h = plan_lattice(atoms, c.count).step;
+        double h = plan_lattice(exact, c.depth, c.count).step;
         expect_quantiles_match(q, h, simulate_sum(law, c.depth, c.count, c.samples, seed++), what.c_str());
     }
 }
 
-TEST(ShapeTable, LatticeKeepsTheConditionalMean) {
-    DiameterLaw law(15, 3);
-    auto atoms = sparkle_atoms(law, 5.88);
-    double mean = 0;
-    for (double y : atoms) mean += y;
-    EXPECT_NEAR(mean / atoms.size(), 1.0, 1e-12);
+// One sparkle's exact law on the lattice: cell masses sum to 1 and have mean 1 (E[Y] = 1 in mean
+// sparkles) to the lattice's O(h²), at optical depths from 0 to 30 and either G branch.
+TEST(ShapeTable, SparkleLawHasUnitMassAndMean) {
+    SparkleLaw law = sparkle_law(DiameterLaw(15, 3));
+    for (double depth : {0.0, 0.3, 0.5, 5.88, 30.0}) {
+        double h = 0.005, mass = 0, mean = 0;
+        int cells = int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2;
+        for (int k = 0; k < cells; ++k) {
+            double m = ref_double::spk_sparkle_cell_mass(&law.setup, law.integral.data(), k, h, depth);
+            ASSERT_GE(m, 0) << "Hκ = " << depth << ", cell " << k;
+            mass += m;
+            mean += m * k * h;
+        }
+        EXPECT_NEAR(mass, 1.0, 1e-9) << "Hκ = " << depth;
+        EXPECT_NEAR(mean, 1.0, 1e-4) << "Hκ = " << depth;
+    }
 }
 
 // The kernels never see the exact method: they interpolate the table between rows (ln N) and
@@ -120,7 +130,7 @@ TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
             double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
             double q[kQuantileCount];
             ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
-            auto exact = compound_poisson_quantiles(sparkle_atoms(law, depth), count, levels_vector());
+            auto exact = compound_poisson_quantiles(sparkle_law(law), depth, count, levels_vector());
             // The stored quantiles are scaled so that piecewise-linear sampling keeps the exact
             // mean N / (1 − e^{−N}); compare like with like.
             double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
@@ -160,9 +170,9 @@ TEST(ShapeTable, ToleranceChoosesWhereCornishFisherTakesOver) {
     // Just above the switch, at a count between rows, the error is still within the tolerance.
     for (const ShapeTable* t : {&loose, &tight}) {
         double count = t->switch_count * 1.1;
-        auto exact = compound_poisson_quantiles(sparkle_atoms(law, 5.88), count, levels);
+        auto exact = compound_poisson_quantiles(sparkle_law(law), 5.88, count, levels);
         double tolerance = t == &loose ? 0.01 : 0.002;
-        EXPECT_LE(cornish_fisher_error(law, 5.88, count, exact), tolerance) << "N = " << count;
+        EXPECT_LE(approximation_error(SPK_SUM_CORNISH_FISHER, law, 5.88, count, exact), tolerance) << "N = " << count;
     }
     std::cout << "tolerance 0.01: exact up to N = " << loose.switch_count << "; 0.002: up to N = "
               << tight.switch_count << "\n";

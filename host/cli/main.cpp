@@ -242,7 +242,45 @@ int run_devices() {
     return 0;
 }
 
-int run_inspect(const std::string& path, bool config_only) {
+// Which law of the sum served each texel (the `method` channel): shares per level, and with
+// `map_level` >= 0 that level's (theta_d rows x theta_h columns) map at phi_d slice `map_phi`.
+int print_methods(const Lut& lut, int map_level, int map_phi) {
+    const BakeConfig& c = lut.config;
+    const char* names[3] = {"exact table", "Cornish-Fisher", "Gaussian"};
+    const char letters[3] = {'E', 'C', 'G'};
+    std::printf("sum law per texel (share of each level's texels):\n  level %12s %15s %9s\n", names[0],
+                names[1], names[2]);
+    size_t per_level = lut.texels_per_level();
+    for (int level = 0; level < c.levels; ++level) {
+        size_t counts[3] = {0, 0, 0};
+        for (size_t t = 0; t < per_level; ++t) {
+            int m = int(lut.value(SPK_CH_METHOD, level * per_level + t));
+            if (m >= 0 && m < 3) ++counts[m];
+        }
+        std::printf("  %5d %11.1f%% %14.1f%% %8.1f%%\n", level, 100.0 * counts[0] / per_level,
+                    100.0 * counts[1] / per_level, 100.0 * counts[2] / per_level);
+    }
+    if (map_level < 0) return 0;
+    if (map_level >= c.levels)
+        return fail("inspect", "--method-map = " + std::to_string(map_level) + " is not a level: allowed 0.." +
+                                   std::to_string(c.levels - 1));
+    if (map_phi < 0 || map_phi >= c.phi_d_res)
+        return fail("inspect", "--phi-d = " + std::to_string(map_phi) + " is not a phi_d slice: allowed 0.." +
+                                   std::to_string(c.phi_d_res - 1));
+    std::printf("method map, level %d, phi_d slice %d (E exact table, C Cornish-Fisher, G Gaussian; "
+                "rows theta_d from 0, columns theta_h from 0):\n", map_level, map_phi);
+    for (int j = 0; j < c.theta_d_res; ++j) {
+        std::string row = "  ";
+        for (int i = 0; i < c.theta_h_res; ++i) {
+            int m = int(lut.value(SPK_CH_METHOD, lut.texel_index(map_level, map_phi, j, i)));
+            row += m >= 0 && m < 3 ? letters[m] : '?';
+        }
+        std::printf("%s\n", row.c_str());
+    }
+    return 0;
+}
+
+int run_inspect(const std::string& path, bool config_only, int map_level, int map_phi) {
     Lut lut;
     try {
         lut = read_lut(path);
@@ -275,6 +313,7 @@ int run_inspect(const std::string& path, bool config_only) {
         std::printf("source: %s deg disk, integrated over the disk (%d rings x %d azimuths)\n",
                     format_number(c.source_diameter).c_str(), source.rings, source.azimuths);
     std::printf("sum: %s\n", lut.sum_method.c_str());
+    if (int rc = print_methods(lut, map_level, map_phi)) return rc;
     std::printf("channels (FLOAT):          min            max\n");
     size_t plane = lut.texel_count();
     for (size_t ch = 0; ch < channel_names().size(); ++ch) {
@@ -326,6 +365,10 @@ int main(int argc, char** argv) {
     CLI::App* inspect_cmd = app.add_subcommand("inspect", "describe a LUT: axes, levels, channels, configuration");
     inspect_cmd->add_option("FILE", inspect_path, "a LUT written by `sparkle bake`")->required();
     inspect_cmd->add_flag("--config", config_only, "print only the TOML configuration it was baked with");
+    int map_level = -1, map_phi = 0;
+    inspect_cmd->add_option("--method-map", map_level,
+                            "print which sum law served each texel of this level (theta_d x theta_h)");
+    inspect_cmd->add_option("--phi-d", map_phi, "the phi_d slice of --method-map (default 0)");
 
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
 
@@ -345,7 +388,7 @@ int main(int argc, char** argv) {
         }
         return run_bake(config, triplets, output, options, quiet);
     }
-    if (inspect_cmd->parsed()) return run_inspect(inspect_path, config_only);
+    if (inspect_cmd->parsed()) return run_inspect(inspect_path, config_only, map_level, map_phi);
     if (devices_cmd->parsed()) return run_devices();
     return 0;
 }

@@ -67,6 +67,7 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.shape_log_n_step = R(shape.log_n_step);
     p.shape_depth_min = R(shape.depth_min);
     p.shape_depth_step = R(shape.depth_step);
+    p.gaussian_switch_count = R(shape.gaussian_switch_count);
     for (int i = 0; i < kQuantileCount; ++i) {
         p.quantile_level[i] = R(quantile_levels()[i]);
         p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));

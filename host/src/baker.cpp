@@ -386,12 +386,14 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     Lut lut;
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
-    char method[320];
+    char method[480];
     std::snprintf(method, sizeof method,
-                  "exact compound-Poisson law (lattice FFT, interpolated in ln N and optical depth) for "
-                  "N <= %.4g, Cornish-Fisher above (its worst quantile error there %.2g of the 0.1-0.9 "
-                  "spread; tolerance %.2g)",
-                  setup.shape.switch_count, setup.shape.switch_error, config.tolerance);
+                  "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
+                  "in ln N and optical depth) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
+                  "there %.2g of the 0.1-0.9 spread); 2 Gaussian from N = %.4g (worst error there %.2g); "
+                  "tolerance %.2g",
+                  setup.shape.switch_count, setup.shape.switch_error, setup.shape.gaussian_switch_count,
+                  setup.shape.gaussian_switch_error, config.tolerance);
     lut.sum_method = method;
     if (setup.shape.switch_error > config.tolerance)
         report.warnings.push_back("--tolerance = " + format_number(config.tolerance) +

@@ -61,6 +61,7 @@ const std::vector<std::string>& channel_names() {
             std::snprintf(buf, sizeof buf, "quantile.%02d", q);
             n.push_back(buf);
         }
+        n.push_back("method");
         return n;
     }();
     return names;

@@ -14,6 +14,8 @@ extern const char* const kEmbeddedModel;
 extern const char* const kEmbeddedBake;
 extern const char* const kEmbeddedFlakeSimHeader;
 extern const char* const kEmbeddedFlakeSim;
+extern const char* const kEmbeddedSumReferenceHeader;
+extern const char* const kEmbeddedSumMethods;
 
 namespace {
 
@@ -115,6 +117,11 @@ std::string program_source(const std::string& dir) {
 std::string flake_sim_source() {
     return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedFlakeSimHeader +
            "\n" + kEmbeddedFlakeSim;
+}
+
+std::string sum_methods_source() {
+    return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedFlakeSimHeader + "\n" +
+           kEmbeddedSumReferenceHeader + "\n" + kEmbeddedSumMethods;
 }
 
 std::string build_options(bool double_precision) {

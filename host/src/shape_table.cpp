@@ -10,6 +10,8 @@
 #include <mutex>
 #include <numeric>
 
+#include "sparkle/paint_laws.hpp"
+
 namespace sparkle {
 namespace {
 
@@ -19,6 +21,7 @@ constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at m
 constexpr double kShapeNMin = 1e-4;
 constexpr double kShapeNMax = 65536;  // rows are only computed up to where Cornish–Fisher suffices
 constexpr int kRowsPerOctave = 4;
+constexpr double kGaussianCheckNMax = 4.2e6;  // the Gaussian is looked for up to here
 
 // exp(z) − 1 without cancellation: (e^a − 1) cos b − 2 sin²(b/2) + i e^a sin b.
 std::complex<double> expm1_complex(std::complex<double> z) {
@@ -57,14 +60,48 @@ Fft& fft_of_size(int n) {
 
 }  // namespace
 
+SparkleLaw sparkle_law(const DiameterLaw& diameters) {
+    SparkleLaw law;
+    auto& st = law.setup;
+    double rms = std::sqrt(diameters.raw_moment(2));
+    st.diameter_mean = diameters.mean() / rms;
+    st.diameter_spread = diameters.spread() / rms;
+    st.diameter_cut = diameters.spread() > 0 ? normal_cdf(-diameters.mean() / diameters.spread()) : 0.0;
+    law.size_moment2 = diameters.size_moment(2);
+    double d_top = st.diameter_mean + 8.5 * st.diameter_spread;
+    double log_max = 2 * std::log(d_top), log_min = std::log(1e-12);
+    const int n = 8192;
+    st.cdf_count = n;
+    st.cdf_log_min = log_min;
+    st.cdf_log_step = (log_max - log_min) / (n - 1);
+    // G(τ_min) from F_s(x) ~ c·√x near 0: ∫ F_s(e^τ) dτ = 2 F_s(e^τ_min); then Simpson per step,
+    // upwards for G, downwards for its complement Ḡ (0 at the top, where 1 − F_s < 1e-16).
+    auto f = [&](double t) { return ref_double::spk_size_cdf(&st, std::exp(t)); };
+    auto fc = [&](double t) { return ref_double::spk_size_survival(&st, std::exp(t)); };
+    double h = st.cdf_log_step;
+    law.integral.assign(2 * size_t(n), 0.0);
+    double* G = law.integral.data();
+    double* Gc = G + n;
+    G[0] = 2 * f(log_min);
+    for (int i = 1; i < n; ++i) {
+        double t0 = log_min + (i - 1) * h, t1 = t0 + h;
+        G[i] = G[i - 1] + h * (f(t0) + 4 * f(0.5 * (t0 + t1)) + f(t1)) / 6;
+    }
+    Gc[n - 1] = 0;
+    for (int i = n - 2; i >= 0; --i) {
+        double t0 = log_min + i * h, t1 = t0 + h;
+        Gc[i] = Gc[i + 1] + h * (fc(t0) + 4 * fc(0.5 * (t0 + t1)) + fc(t1)) / 6;
+    }
+    return law;
+}
+
 // The window [lo, lo + M h) holds X | K >= 1 but for ~1e-9 of its mass: from 10σ below the mean
 // (or 0) to 12σ above it plus 1.5 of the largest sparkle. The transform is circular, so a window
 // that does not start at 0 is unwrapped afterwards; lo is a whole number of steps.
-LatticePlan plan_lattice(const std::vector<double>& atoms, double count) {
-    double y_max = *std::max_element(atoms.begin(), atoms.end());
-    double m2 = 0;
-    for (double y : atoms) m2 += y * y;
-    m2 /= atoms.size();
+LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count) {
+    double y_max = ref_double::spk_sparkle_max(&law.setup, depth);
+    double m2 = law.size_moment2 * ref_double::spk_depth_mean(2 * depth) /
+                (ref_double::spk_depth_mean(depth) * ref_double::spk_depth_mean(depth));
     double sigma = std::sqrt(count * m2);
     double lo = std::max(0.0, count - 10 * sigma - 1.5 * y_max);
     double hi = count + 12 * sigma + 1.5 * y_max;
@@ -83,39 +120,19 @@ const std::array<double, kQuantileCount>& quantile_levels() {
     return levels;
 }
 
-std::vector<double> sparkle_atoms(const DiameterLaw& diameters, double depth) {
-    const int n = 128;
-    std::vector<double> s(n), g(n);
-    for (int i = 0; i < n; ++i) {
-        double d = diameters.quantile((i + 0.5) / n);
-        s[i] = d * d;
-        g[i] = std::exp(-depth * (i + 0.5) / n);
-    }
-    double s_mean = std::accumulate(s.begin(), s.end(), 0.0) / n;
-    double g_mean = std::accumulate(g.begin(), g.end(), 0.0) / n;
-    std::vector<double> atoms;
-    atoms.reserve(n * n);
-    for (double si : s)
-        for (double gi : g) atoms.push_back(si / s_mean * gi / g_mean);
-    return atoms;
-}
-
-std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms, double count,
+std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
                                                const std::vector<double>& levels) {
-    LatticePlan plan = plan_lattice(atoms, count);
+    LatticePlan plan = plan_lattice(law, depth, count);
     const int M = plan.size;
     const double h = plan.step;
+    int cells = std::min(M - 1, int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2);
+    std::vector<double> masses(cells);
+    for (int k = 0; k < cells; ++k)
+        masses[k] = ref_double::spk_sparkle_cell_mass(&law.setup, law.integral.data(), k, h, depth);
     std::lock_guard<std::mutex> lock(fft_mutex);
     Fft& fft = fft_of_size(M);
     std::fill(fft.real, fft.real + M, 0.0);
-    double w = 1.0 / atoms.size();
-    for (double y : atoms) {
-        double x = y / h;
-        int j = int(x);
-        double f = x - j;
-        fft.real[j % M] += w * (1 - f);
-        fft.real[(j + 1) % M] += w * f;
-    }
+    std::copy(masses.begin(), masses.end(), fft.real);
     fftw_execute(fft.forward);
     for (int k = 0; k <= M / 2; ++k) {
         std::complex<double> phi(fft.spectrum[k][0], fft.spectrum[k][1]);
@@ -150,27 +167,36 @@ std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms,
     return q;
 }
 
-double cornish_fisher_error(const DiameterLaw& diameters, double depth, double count,
-                            const std::vector<double>& exact) {
-    // The kernels' own branch: a table whose only row is below every count.
+double quantile_error(const std::vector<double>& q, const std::vector<double>& exact, double count) {
+    double mean = 1 / ref_double::spk_depth_mean(count);
+    std::vector<double> u(quantile_levels().begin(), quantile_levels().end());
+    auto scaled = [&](const std::vector<double>& x) {
+        std::vector<double> y = x;
+        double sampled = ref_double::spk_sampled_mean(u.data(), x.data());
+        if (sampled > 0)
+            for (double& v : y) v *= mean / sampled;
+        return y;
+    };
+    std::vector<double> a = scaled(q), b = scaled(exact);
+    double spread = b[14] - b[5], worst = 0;
+    for (int i = 0; i < kQuantileCount; ++i) worst = std::max(worst, std::fabs(a[i] - b[i]) / spread);
+    return worst;
+}
+
+double approximation_error(int method, const DiameterLaw& diameters, double depth, double count,
+                           const std::vector<double>& exact) {
     ref_double::SparkleParams p{};
     for (int k = 0; k <= 4; ++k) p.size_moment[k] = diameters.size_moment(k);
     for (int i = 0; i < kQuantileCount; ++i) {
         p.quantile_level[i] = quantile_levels()[i];
         p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
     }
-    p.shape_n_count = 1;
-    p.shape_log_n_min = -1000;
-    p.shape_log_n_step = 1;
-    double q[kQuantileCount];
-    ref_double::spk_sum_quantiles(&p, nullptr, count, depth, q);
-    std::vector<double> scaled = exact;
-    double mean = 1 / ref_double::spk_depth_mean(count);
-    double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
-    for (double& x : scaled) x *= mean / sampled;
-    double spread = scaled[14] - scaled[5], worst = 0;
-    for (int i = 0; i < kQuantileCount; ++i) worst = std::max(worst, std::fabs(q[i] - scaled[i]) / spread);
-    return worst;
+    std::vector<double> q(kQuantileCount);
+    if (method == SPK_SUM_GAUSSIAN)
+        ref_double::spk_sum_gaussian(&p, count, depth, q.data());
+    else
+        ref_double::spk_sum_cornish_fisher(&p, count, depth, q.data());
+    return quantile_error(q, exact, count);
 }
 
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
@@ -183,33 +209,51 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
     t.depth_min = depth_min;
     t.depth_step = depth_count > 1 ? (depth_max - depth_min) / (depth_count - 1) : 1.0;
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
-    std::vector<std::vector<double>> atoms(depth_count);
-    for (int d = 0; d < depth_count; ++d) atoms[d] = sparkle_atoms(diameters, depth_min + d * t.depth_step);
-    std::vector<std::vector<float>> rows;  // [row][depth * kQuantileCount + k]
-    int good_rows = 0;
-    for (int i = 0; i < max_rows; ++i) {
-        double count = std::exp(t.log_n_min + i * t.log_n_step);
-        std::vector<float> row(size_t(depth_count) * kQuantileCount);
-        double cf_worst = 0;
+    SparkleLaw law = sparkle_law(diameters);
+    // Worst errors of Cornish–Fisher and the Gaussian over the depth columns at row i.
+    auto row_errors = [&](int i, std::vector<float>* row) {
+        double count = std::exp(t.log_n_min + i * t.log_n_step), cf = 0, gauss = 0;
         for (int d = 0; d < depth_count; ++d) {
-            std::vector<double> q = compound_poisson_quantiles(atoms[d], count, levels);
-            if (count >= 4)
-                cf_worst = std::max(cf_worst, cornish_fisher_error(diameters, depth_min + d * t.depth_step, count, q));
+            double depth = depth_min + d * t.depth_step;
+            std::vector<double> q = compound_poisson_quantiles(law, depth, count, levels);
+            cf = std::max(cf, approximation_error(SPK_SUM_CORNISH_FISHER, diameters, depth, count, q));
+            gauss = std::max(gauss, approximation_error(SPK_SUM_GAUSSIAN, diameters, depth, count, q));
+            if (!row) continue;
             double normaliser = 1 / ref_double::spk_sampled_mean(levels.data(), q.data());
-            for (int k = 0; k < kQuantileCount; ++k) row[size_t(d) * kQuantileCount + k] = float(q[k] * normaliser);
+            for (int k = 0; k < kQuantileCount; ++k) (*row)[size_t(d) * kQuantileCount + k] = float(q[k] * normaliser);
         }
+        return std::array<double, 3>{count, cf, gauss};
+    };
+    std::vector<std::vector<float>> rows;  // [row][depth * kQuantileCount + k]
+    int good_rows = 0, good_gauss = 0, i = 0;
+    auto track_gaussian = [&](const std::array<double, 3>& e) {
+        if (e[2] <= tolerance) {
+            if (good_gauss++ == 0) t.gaussian_switch_count = e[0], t.gaussian_switch_error = e[2];
+        } else {
+            good_gauss = 0;
+            t.gaussian_switch_count = INFINITY;
+        }
+    };
+    for (; i < max_rows; ++i) {
+        std::vector<float> row(size_t(depth_count) * kQuantileCount);
+        auto e = row_errors(i, &row);
         rows.push_back(row);
-        t.switch_count = count;
-        t.switch_error = cf_worst;
-        good_rows = count >= 4 && cf_worst <= tolerance ? good_rows + 1 : 0;
+        t.switch_count = e[0];
+        t.switch_error = e[1];
+        if (e[0] >= 4) track_gaussian(e);
+        good_rows = e[0] >= 4 && e[1] <= tolerance ? good_rows + 1 : 0;
         if (good_rows == 2) break;
     }
+    int max_check = int(std::ceil(std::log2(kGaussianCheckNMax / kShapeNMin) * kRowsPerOctave));
+    for (i += kRowsPerOctave; good_gauss < 2 && i <= max_check; i += kRowsPerOctave)
+        track_gaussian(row_errors(i, nullptr));
+    if (good_gauss < 2) t.gaussian_switch_count = INFINITY;
     t.n_count = int(rows.size());
     t.values.resize(size_t(depth_count) * t.n_count * kQuantileCount);
-    for (int i = 0; i < t.n_count; ++i)
+    for (int r = 0; r < t.n_count; ++r)
         for (int d = 0; d < depth_count; ++d)
             for (int k = 0; k < kQuantileCount; ++k)
-                t.values[(size_t(d) * t.n_count + i) * kQuantileCount + k] = rows[i][size_t(d) * kQuantileCount + k];
+                t.values[(size_t(d) * t.n_count + r) * kQuantileCount + k] = rows[r][size_t(d) * kQuantileCount + k];
     return t;
 }
 

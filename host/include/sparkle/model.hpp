@@ -6,8 +6,8 @@
 namespace sparkle {
 
 #define SPARKLE_MODEL_NAMESPACE_BODY \
-    using std::atan2; using std::cos; using std::exp; using std::expm1; using std::floor; \
-    using std::fmax; using std::fmin; using std::log; using std::sin; using std::sqrt;
+    using std::atan2; using std::cos; using std::erfc; using std::exp; using std::expm1; using std::floor; \
+    using std::fmax; using std::fmin; using std::log; using std::log1p; using std::sin; using std::sqrt;
 
 namespace ref_double {
 SPARKLE_MODEL_NAMESPACE_BODY
@@ -15,6 +15,7 @@ typedef double real;
 #define SPARKLE_REAL_DOUBLE
 #include "sparkle_model.h"
 #include "flake_sim.h"
+#include "sum_reference.h"
 #undef SPARKLE_REAL_DOUBLE
 }  // namespace ref_double
 
@@ -23,6 +24,7 @@ SPARKLE_MODEL_NAMESPACE_BODY
 typedef float real;
 #include "sparkle_model.h"
 #include "flake_sim.h"
+#include "sum_reference.h"
 }  // namespace ref_float
 
 #undef SPARKLE_MODEL_NAMESPACE_BODY

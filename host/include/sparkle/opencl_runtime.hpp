@@ -33,6 +33,9 @@ std::string program_source(const std::string& kernel_dir);
 // prelude.cl + sparkle_model.h + flake_sim.h + flake_sim.cl (embedded): the ground-truth program.
 std::string flake_sim_source();
 
+// prelude.cl + sparkle_model.h + flake_sim.h + sum_reference.h + sum_methods.cl (embedded): every law of the sparkle sum.
+std::string sum_methods_source();
+
 // "-cl-std=CL1.2" plus SPARKLE_REAL_DOUBLE for double precision.
 std::string build_options(bool double_precision);
 

@@ -5,6 +5,7 @@
 // interpolate it per texel.
 #pragma once
 #include <array>
+#include <cmath>
 #include <vector>
 
 #include "sparkle/model.hpp"
@@ -15,24 +16,30 @@ namespace sparkle {
 // Probability levels of the stored quantiles of X given K >= 1 (docs/lut-format.md).
 const std::array<double, kQuantileCount>& quantile_levels();
 
-// One sparkle's law as equal-weight atoms: a product of 128 equal-probability diameters and 128
-// equal-probability depths, each factor rescaled to mean 1.
-std::vector<double> sparkle_atoms(const DiameterLaw& diameters, double optical_depth);
+// One sparkle's exact law (kernels/sum_reference.h, spk_sparkle_cdf): the diameter law in
+// units of √E[d²] and the tables of G(t) = ∫_{−∞}^t F_s(e^τ) dτ and of its complement, from which
+// F_Y and 1 − F_Y at any optical depth follow. The table spans s from 1e-12 to where F_s = 1 in double (d = mean + 8.5 spread).
+struct SparkleLaw {
+    ref_double::SumReferenceSetup setup{};  // the diameter and table fields only
+    std::vector<double> integral;           // G at the table's points, then its complement Ḡ
+    double size_moment2 = 1;                // E[s²]
+};
+SparkleLaw sparkle_law(const DiameterLaw& diameters);
 
 // The lattice of the exact method: `size` points of spacing `step`, the first at first·step.
 struct LatticePlan {
     int size = 0;
     double step = 0, first = 0;
 };
-LatticePlan plan_lattice(const std::vector<double>& atoms, double count);
+LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count);
 
 // Quantiles of X | K >= 1 at the given probability levels, by the discrete Fourier transform of
 // the compound Poisson law on a lattice: φ_X = exp(N(φ_Y − 1)); the K = 0 atom is removed in the
 // transform, φ_{X|K≥1} = (e^{Nφ_Y} − 1) e^{−N} / (1 − e^{−N}), with a complex expm1 for small N.
+// One sparkle's lattice masses are those of its exact CDF over the cells [kh − h/2, kh + h/2).
 // The lattice (plan_lattice) spans all but ~1e-9 of the mass with a step of at most 0.02 mean
-// sparkles where 65536 points allow; atoms are split linearly between lattice points, which keeps
-// the mean exact.
-std::vector<double> compound_poisson_quantiles(const std::vector<double>& atoms, double count,
+// sparkles where 65536 points allow.
+std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
                                                const std::vector<double>& levels);
 
 struct ShapeTable {
@@ -40,6 +47,8 @@ struct ShapeTable {
     int n_count = 0;
     double switch_count = 0;   // the last row's N: above it the kernels use Cornish–Fisher
     double switch_error = 0;   // Cornish–Fisher's worst quantile error there (fraction of spread)
+    double gaussian_switch_count = INFINITY;  // from here on the Gaussian meets the tolerance
+    double gaussian_switch_error = 0;         // the Gaussian's worst quantile error there
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
@@ -48,11 +57,18 @@ struct ShapeTable {
 // Rows from N = 1e-4, 4 per octave, up to the first of two consecutive rows (N >= 4) where
 // Cornish–Fisher's worst quantile error is within `tolerance` of the 0.1–0.9 spread at every
 // depth column, and at most to N = 65536; depth_count columns from depth_min to depth_max.
+// Beyond the table, exact check rows one octave apart (not stored) find where the Gaussian meets
+// the tolerance at two consecutive rows: gaussian_switch_count (infinite if not by N = 4.2e6).
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
                              int depth_count, double tolerance);
 
-// Cornish–Fisher's worst quantile error against exact quantiles, as the kernels compute it.
-double cornish_fisher_error(const DiameterLaw& diameters, double depth, double count,
-                            const std::vector<double>& exact);
+// The worst quantile error, as a fraction of the exact 0.1–0.9 spread, of an approximate law
+// (SPK_SUM_GAUSSIAN or SPK_SUM_CORNISH_FISHER, as the kernels compute it) against exact quantiles.
+double approximation_error(int method, const DiameterLaw& diameters, double depth, double count,
+                           const std::vector<double>& exact);
+
+// The worst quantile error of q against exact, as a fraction of exact's 0.1–0.9 spread, after
+// both are scaled to the conditional mean N / (1 − e^{−N}) as the kernels scale theirs.
+double quantile_error(const std::vector<double>& q, const std::vector<double>& exact, double count);
 
 }  // namespace sparkle

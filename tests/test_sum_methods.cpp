@@ -1,0 +1,141 @@
+// The five laws of a texel's sparkle sum against the exact law (the lattice FFT of shape_table.cpp,
+// an independent algorithm): Panjer's recursion, the Monte Carlo of the per-pixel algorithm, and
+// the kernels (float and double) against the host's double evaluation of the same code.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <iostream>
+
+#include "sparkle/bake_setup.hpp"
+#include "sparkle/sum_methods.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+std::vector<double> levels_vector() { return {quantile_levels().begin(), quantile_levels().end()}; }
+
+std::vector<double> exact(const BakeConfig& c, SumPoint p) {
+    DiameterLaw law(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    return compound_poisson_quantiles(sparkle_law(law), p.depth, p.count, levels_vector());
+}
+
+std::vector<double> as_vector(const SumQuantiles& q) { return {q.begin(), q.end()}; }
+
+}  // namespace
+
+// Panjer's recursion and the FFT share one sparkle's exact law but nothing else: a recursion in
+// the value domain against a transform of the characteristic function, on different lattices. A
+// lattice of step h places a quantile no finer than h, and scaling to the exact mean passes that
+// on as a relative h/E[X]; beyond that they agree to 3e-3 of the spread (N = 1e-6 … 300,
+// Hκ = 0 … 30).
+TEST(SumMethods, PanjerMatchesTheFft) {
+    BakeConfig c;
+    SumMethodOptions o;
+    o.lattice_max = 32768;
+    auto in = sum_method_inputs(c, nullptr, o);
+    SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
+    double worst = 0;
+    for (double count : {1e-6, 0.01, 0.5, 3.0, 20.0, 300.0})
+        for (double depth : {0.0, 5.88, 30.0}) {
+            SumPoint p{count, depth};
+            auto panjer = sum_quantiles_host(in, SPK_SUM_PANJER, p);
+            auto fft = exact(c, p);
+            double mean = 1 / ref_double::spk_depth_mean(count);
+            double sampled = ref_double::spk_sampled_mean(in.params.quantile_level, fft.data());
+            for (double& x : fft) x *= mean / sampled;
+            double h = std::max(plan_lattice(law, depth, count).step, o.lattice_step_min);
+            double spread = fft[14] - fft[5];
+            for (int i = 0; i < kQuantileCount; ++i) {
+                double slack = 1.5 * h + h / mean * fft[i];
+                double e = std::max(0.0, std::fabs(panjer[i] - fft[i]) - slack) / spread;
+                EXPECT_LE(e, 3e-3) << "N = " << count << ", Hκ = " << depth << ", level " << quantile_levels()[i];
+                worst = std::max(worst, e);
+            }
+        }
+    std::cout << "Panjer vs FFT: worst quantile difference beyond the lattice's resolution " << worst
+              << " of the spread\n";
+}
+
+// The per-pixel algorithm draws K, diameters (truncated normal, not the atoms) and depths. Each
+// sample quantile is within 5 standard errors √(u(1−u)/S)/f of the exact one, f the exact density
+// from neighbouring quantiles, plus 1.5 lattice steps (the exact law cannot place a quantile more
+// finely); S = 20000 sums, levels 0.01 … 0.99 (the extreme levels have too few samples at this S).
+TEST(SumMethods, MonteCarloMatchesTheFftWithinItsStatisticalError) {
+    BakeConfig c;
+    SumMethodOptions o;
+    o.lattice_max = o.samples = 20000;
+    auto in = sum_method_inputs(c, nullptr, o);
+    const auto& u = quantile_levels();
+    for (SumPoint p : {SumPoint{1e-9, 5.88}, SumPoint{1e-3, 0.0}, SumPoint{0.2, 5.88}, SumPoint{3, 5.88}, SumPoint{30, 0.5}}) {
+        auto q = sum_quantiles_host(in, SPK_SUM_MONTE_CARLO, p);
+        auto e = exact(c, p);
+        double lattice_step = plan_lattice(sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread)), p.depth,
+                                           p.count).step;
+        // Compare at the exact conditional mean, as the kernels scale both.
+        double mean = 1 / ref_double::spk_depth_mean(p.count);
+        double se = ref_double::spk_sampled_mean(in.params.quantile_level, e.data());
+        for (double& x : e) x *= mean / se;
+        for (int i = 2; i + 2 < kQuantileCount; ++i) {
+            double density = (u[i + 1] - u[i - 1]) / (e[i + 1] - e[i - 1]);
+            double standard_error = std::sqrt(u[i] * (1 - u[i]) / o.samples) / density;
+            EXPECT_NEAR(q[i], e[i], 5 * standard_error + 1.5 * lattice_step)
+                << "N = " << p.count << ", Hκ = " << p.depth << ", level " << u[i];
+        }
+    }
+}
+
+// The OpenCL kernels run the same code as the host: in double they agree to rounding, in float
+// to float resolution (Monte Carlo: the same random numbers, so the same samples).
+TEST(SumMethods, KernelsMatchTheHostReference) {
+    BakeConfig c;
+    c.flake_kind = "interference";
+    BakeSetup setup = prepare_bake(c);
+    SumMethodOptions o;
+    o.lattice_max = 4096;
+    o.samples = 2048;
+    auto in = sum_method_inputs(c, &setup.shape, o);
+    std::vector<SumPoint> points;
+    for (double count : {1e-5, 0.3, 4.0, 60.0})
+        points.push_back({count, setup.shape.depth_min + 0.4 * (setup.shape.depth_count - 1) * setup.shape.depth_step});
+    for (bool dbl : {false, true}) {
+        std::unique_ptr<SumMethodKernels> kernels;
+        try {
+            kernels = std::make_unique<SumMethodKernels>(in, dbl);
+        } catch (const std::runtime_error& e) {
+            if (dbl) GTEST_SKIP() << e.what();
+            throw;
+        }
+        for (int method = 0; method < kSumMethodCount; ++method) {
+            auto result = kernels->evaluate(method, points);
+            for (size_t i = 0; i < points.size(); ++i) {
+                auto host = sum_quantiles_host(in, method, points[i], unsigned(i));
+                double e = quantile_error(as_vector(result.quantiles[i]), as_vector(host), points[i].count);
+                EXPECT_LE(e, dbl ? 1e-6 : 2e-3) << sum_method_name(method) << (dbl ? " double" : " float")
+                                                << " N = " << points[i].count;
+            }
+        }
+    }
+}
+
+// At N = 1e7 Panjer's lattice is too coarse for its cap and Monte Carlo too slow; the fast laws
+// stay finite, ordered and centred, and Panjer's p_0 = e^{−N(1−f_0)}, which would underflow, is
+// not formed.
+TEST(SumMethods, LargeCountsStayFinite) {
+    BakeConfig c;
+    SumMethodOptions o;
+    o.lattice_max = 2048;
+    auto in = sum_method_inputs(c, nullptr, o);
+    for (int method : {SPK_SUM_GAUSSIAN, SPK_SUM_CORNISH_FISHER, SPK_SUM_PANJER})
+        for (double count : {1e3, 1e5, 1e7}) {
+            auto q = sum_quantiles_host(in, method, {count, 5.88});
+            for (int i = 0; i < kQuantileCount; ++i) {
+                ASSERT_TRUE(std::isfinite(q[i])) << sum_method_name(method) << " N = " << count;
+                if (i) ASSERT_GE(q[i], q[i - 1]) << sum_method_name(method) << " N = " << count;
+            }
+            // Panjer's capped lattice (2048 points: a step of ~50 mean sparkles at N = 1e5) rounds
+            // every sparkle to 0 there: finite but wrong, the failure the accuracy map shows.
+            if (method != SPK_SUM_PANJER) EXPECT_NEAR(q[10], count, 0.05 * count) << sum_method_name(method);
+        }
+}
