@@ -1,24 +1,185 @@
-// Where each approximation breaks: writes CSV tables for docs/accuracy.md (plotted by
-// benchmarks/plot_accuracy.py). Host double precision; no OpenCL.
-//   1. §3's small-source formula against the disk integral (48 rings x 104 azimuths), relative
-//      error of N, over source diameter x tilt spread, at the specular peak and on the flank
-//      (flake inclination β = 2σ).
-//   2. Approximations of the law of the texel's sum X | K >= 1 against the exact lattice FFT:
-//      the Gaussian (matching conditional mean and variance) and Cornish–Fisher (skew and
-//      kurtosis) — largest quantile error over the 20 stored levels, as a fraction of the
-//      0.1–0.9 quantile spread, over N x optical depth Hκ.
+// Where each method breaks and what it costs: writes CSV tables for docs/accuracy.md (plotted by
+// benchmarks/plot_accuracy.py).
+//   sum_law.csv       the five laws of a texel's sparkle sum X | K >= 1 (SumMethodKernels: OpenCL,
+//                     float and double kernels) against the ground truth, the host FFT of the exact
+//                     law (compound_poisson_quantiles, an independent algorithm): worst quantile
+//                     error over the 20 stored levels as a fraction of the 0.1–0.9 spread
+//                     (quantile_error, what --tolerance bounds) and the kernel's own time per point,
+//                     over N = 1e-6 … 1e6 (2 per decade) x Hκ in {0, 0.3, 2, the default paint's, 30}.
+//   float_double.csv  the same kernels in float against themselves in double (quantile_error).
+//   bake_switch.csv   per optical depth, where a bake's shape table ends and where the Gaussian
+//                     takes over (build_shape_table at the default --tolerance).
+//   mc_samples.csv    Monte Carlo's error against the number of sums drawn per point.
+//   small_source.csv  §3's small-source formula against the disk integral (48 rings x 104
+//                     azimuths), relative error of N, source diameter x tilt spread, peak and
+//                     flank (flake inclination β = 2σ); host double.
+//   grazing_line.csv  along θ_d: the small-source formula against the disk integral at the sun
+//                     and a 2° source, and the host float evaluation against the double one.
+//   grazing_bake.csv  the default LUT baked with float and with double kernels, the largest
+//                     difference per θ_d row of texels.
+// Costs are measured on one CPU thread: POCL_MAX_PTHREAD_COUNT is set to 1 unless it is set
+// already, so that a point's cost does not depend on how many points share a launch.
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/baker.hpp"
 #include "sparkle/shape_table.hpp"
+#include "sparkle/sum_methods.hpp"
 
 using namespace sparkle;
 using Params = ref_double::SparkleParams;
 
 namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// ---- 1. the laws of the sum -------------------------------------------------------------------
+
+constexpr double kMonteCarloMaxCount = 1e3;  // above: ~0.4 s per point per 1e3 sparkles at 4096 sums
+constexpr int kCheapReplicas = 4096;         // closed forms: the point repeated, cost = time / 4096
+
+std::vector<double> levels_vector() { return {quantile_levels().begin(), quantile_levels().end()}; }
+
+double default_depth() {
+    BakeConfig c;
+    DiameterLaw d(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    return 2 * c.flake_density * d.mean_area();  // metal flakes: κ = 2D<S>, Hκ = 2·coverage
+}
+
+struct SumRow {
+    int method;
+    bool dbl;
+    double count, depth, error, seconds;
+    std::string note;
+    std::vector<double> q;
+};
+
+void sum_law_maps(const std::string& dir) {
+    auto t0 = std::chrono::steady_clock::now();
+    const std::vector<double> levels = levels_vector();
+    const std::vector<double> depths = {0.0, 0.3, 2.0, default_depth(), 30.0};
+    std::vector<double> counts;
+    for (int k = -12; k <= 12; ++k) counts.push_back(std::pow(10.0, k / 2.0));
+    DiameterLaw diameters(15, 3);  // only d²/<d²> matters: the default paint's law
+    SparkleLaw law = sparkle_law(diameters);
+    BakeConfig config;  // default paint: d = 15 ± 3 µm
+
+    // Ground truth.
+    std::vector<std::vector<std::vector<double>>> exact(depths.size());
+    for (size_t d = 0; d < depths.size(); ++d)
+        for (double n : counts) exact[d].push_back(compound_poisson_quantiles(law, depths[d], n, levels));
+    std::printf("  ground truth (host FFT): %zu points, %.1f s\n", depths.size() * counts.size(), seconds_since(t0));
+
+    // Where a bake would switch, per depth (one-column tables, as a metal-flake bake builds them).
+    std::vector<ShapeTable> tables;
+    FILE* sw = std::fopen((dir + "/bake_switch.csv").c_str(), "w");
+    std::fprintf(sw, "optical_depth,table_last_row,cornish_fisher_error_there,gaussian_from,gaussian_error_there\n");
+    for (double depth : depths) {
+        tables.push_back(build_shape_table(diameters, depth, depth, 1, config.tolerance));
+        const ShapeTable& t = tables.back();
+        std::fprintf(sw, "%.6g,%.6g,%.6g,%.6g,%.6g\n", depth, t.switch_count, t.switch_error,
+                     t.gaussian_switch_count, t.gaussian_switch_error);
+    }
+    std::fclose(sw);
+    std::printf("  shape tables: %.1f s\n", seconds_since(t0));
+
+    SumMethodOptions options;  // lattice_max 8192, 4096 sums
+    SumMethodInputs plain = sum_method_inputs(config, nullptr, options);
+    std::vector<SumRow> rows;
+    std::string device;
+    for (bool dbl : {false, true}) {
+        auto run = [&](SumMethodKernels& kernels, int method, size_t d, size_t i) {
+            SumRow r{method, dbl, counts[i], depths[d], NAN, NAN, "", {}};
+            bool cheap = method != SPK_SUM_PANJER && method != SPK_SUM_MONTE_CARLO;
+            if (method == SPK_SUM_MONTE_CARLO && counts[i] > kMonteCarloMaxCount) {
+                r.note = "not run: O(samples N) cost, over 1 s per point above N = 1e3";
+            } else if (method == SPK_SUM_EXACT_TABLE && counts[i] > tables[d].switch_count * (1 + 1e-9)) {
+                r.note = "not run: beyond the table's last row";
+            } else {
+                std::vector<SumPoint> points(cheap ? kCheapReplicas : 1, SumPoint{counts[i], depths[d]});
+                auto result = kernels.evaluate(method, points);
+                r.q.assign(result.quantiles[0].begin(), result.quantiles[0].end());
+                r.error = quantile_error(r.q, exact[d][i], counts[i]);
+                r.seconds = result.seconds / double(points.size());
+            }
+            rows.push_back(r);
+        };
+        {
+            SumMethodKernels kernels(plain, dbl);
+            device = kernels.device_name();
+            for (int method : {SPK_SUM_CORNISH_FISHER, SPK_SUM_GAUSSIAN, SPK_SUM_PANJER, SPK_SUM_MONTE_CARLO}) {
+                auto tm = std::chrono::steady_clock::now();
+                for (size_t d = 0; d < depths.size(); ++d)
+                    for (size_t i = 0; i < counts.size(); ++i) run(kernels, method, d, i);
+                std::printf("  %s %s: %.1f s\n", sum_method_name(method), dbl ? "double" : "float", seconds_since(tm));
+            }
+        }
+        auto tm = std::chrono::steady_clock::now();
+        for (size_t d = 0; d < depths.size(); ++d) {
+            SumMethodInputs with_table = sum_method_inputs(config, &tables[d], options);
+            SumMethodKernels kernels(with_table, dbl);
+            for (size_t i = 0; i < counts.size(); ++i) run(kernels, SPK_SUM_EXACT_TABLE, d, i);
+        }
+        std::printf("  exact-table %s: %.1f s\n", dbl ? "double" : "float", seconds_since(tm));
+    }
+
+    FILE* f = std::fopen((dir + "/sum_law.csv").c_str(), "w");
+    std::fprintf(f, "method,precision,count,optical_depth,error,seconds_per_point,note\n");
+    for (const SumRow& r : rows)
+        std::fprintf(f, "%s,%s,%.6g,%.6g,%.6g,%.6g,%s\n", sum_method_name(r.method), r.dbl ? "double" : "float",
+                     r.count, r.depth, r.error, r.seconds, r.note.c_str());
+    std::fclose(f);
+
+    // Float against double, point by point.
+    FILE* fd = std::fopen((dir + "/float_double.csv").c_str(), "w");
+    std::fprintf(fd, "method,count,optical_depth,difference\n");
+    for (const SumRow& a : rows) {
+        if (a.dbl || a.q.empty()) continue;
+        for (const SumRow& b : rows)
+            if (b.dbl && b.method == a.method && b.count == a.count && b.depth == a.depth && !b.q.empty())
+                std::fprintf(fd, "%s,%.6g,%.6g,%.6g\n", sum_method_name(a.method), a.count, a.depth,
+                             quantile_error(a.q, b.q, a.count));
+    }
+    std::fclose(fd);
+
+    // Monte Carlo's error against its number of sums: 8 independent estimates per setting (the
+    // replicas of a point draw different random numbers).
+    FILE* fm = std::fopen((dir + "/mc_samples.csv").c_str(), "w");
+    std::fprintf(fm, "precision,count,optical_depth,samples,replica,error,seconds_per_point\n");
+    auto tm = std::chrono::steady_clock::now();
+    for (bool dbl : {false, true})
+        for (int samples : {256, 1024, 4096, 16384, 65536}) {
+            SumMethodOptions o;
+            o.samples = samples;
+            o.lattice_max = std::max(samples, 8192);
+            SumMethodKernels kernels(sum_method_inputs(config, nullptr, o), dbl);
+            for (double n : {0.01, 3.0, 30.0}) {
+                double depth = default_depth();
+                auto truth = compound_poisson_quantiles(law, depth, n, levels);
+                std::vector<SumPoint> points(8, SumPoint{n, depth});
+                auto result = kernels.evaluate(SPK_SUM_MONTE_CARLO, points);
+                for (size_t k = 0; k < points.size(); ++k) {
+                    std::vector<double> q(result.quantiles[k].begin(), result.quantiles[k].end());
+                    std::fprintf(fm, "%s,%.6g,%.6g,%d,%zu,%.6g,%.6g\n", dbl ? "double" : "float", n, depth,
+                                 samples, k, quantile_error(q, truth, n), result.seconds / points.size());
+                }
+            }
+        }
+    std::fclose(fm);
+    std::printf("  monte-carlo samples scan: %.1f s\n", seconds_since(tm));
+    std::printf("sum laws on %s: %.1f s\n", device.c_str(), seconds_since(t0));
+}
+
+// ---- 2. the small-source formula --------------------------------------------------------------
 
 Params params(const BakeConfig& c, int rings) {
     ShapeTable flat;
@@ -56,8 +217,9 @@ double count(const Params& p, const double l[3], const double v[3]) {
     return out[SPK_CH_N];
 }
 
-void small_source_map(const char* path) {
-    FILE* f = std::fopen(path, "w");
+void small_source_map(const std::string& dir) {
+    auto t0 = std::chrono::steady_clock::now();
+    FILE* f = std::fopen((dir + "/small_source.csv").c_str(), "w");
     std::fprintf(f, "source_diameter_deg,tilt_spread_deg,where,relative_error,estimate\n");
     for (int i = 0; i <= 24; ++i) {
         double diameter = 0.1 * std::pow(900.0, i / 24.0);  // 0.1° .. 90°
@@ -77,52 +239,139 @@ void small_source_map(const char* path) {
         }
     }
     std::fclose(f);
+    std::printf("small-source map (host double): %.1f s\n", seconds_since(t0));
 }
 
-void sum_law_map(const char* path) {
-    FILE* f = std::fopen(path, "w");
-    std::fprintf(f, "count,optical_depth,gaussian_error,cornish_fisher_error\n");
-    const auto& u = quantile_levels();
-    std::vector<double> levels(u.begin(), u.end());
-    DiameterLaw diameters(15, 3);
-    SparkleLaw law = sparkle_law(diameters);
-    for (int d = 0; d <= 12; ++d) {
-        double depth = d == 0 ? 1e-6 : 1e-2 * std::pow(1e5, d / 12.0);  // 0 .. 1e3
-        auto moment = [&](int k) {
-            double gk = ref_double::spk_depth_mean(k * depth);
-            for (int i = 0; i < k; ++i) gk /= ref_double::spk_depth_mean(depth);
-            return diameters.size_moment(k) * gk;
-        };
-        double m2 = moment(2), m3 = moment(3), m4 = moment(4);
-        for (int i = 0; i <= 40; ++i) {
-            double n = 1e-4 * std::pow(1e8, i / 40.0);  // 1e-4 .. 1e4
-            auto exact = compound_poisson_quantiles(law, depth, n, levels);
-            double spread = exact[14] - exact[5];
-            double any = -std::expm1(-n);
-            double mean = n / any, var = n * m2 / any - n * n * std::exp(-n) / (any * any);
-            double sigma = std::sqrt(std::max(var, 0.0));
-            double skew = m3 / (m2 * std::sqrt(m2 * n)), kurt = m4 / (m2 * m2 * n);
-            double gauss = 0, cf = 0;
-            for (int k = 0; k < kQuantileCount; ++k) {
-                double z = normal_quantile(levels[k]), z2 = z * z;
-                double qg = std::max(0.0, mean + sigma * z);
-                double w = z + (z2 - 1) * skew / 6 + (z2 * z - 3 * z) * kurt / 24 - (2 * z2 * z - 5 * z) * skew * skew / 36;
-                double qc = std::max(0.0, n + std::sqrt(n * m2) * w);
-                gauss = std::max(gauss, std::fabs(qg - exact[k]) / spread);
-                cf = std::max(cf, std::fabs(qc - exact[k]) / spread);
+// ---- 3. grazing angles ------------------------------------------------------------------------
+
+// The directions of (θ_h, θ_d, φ_d = 0) in double; false when one is below the horizon.
+bool texel_directions(double theta_h, double theta_d, double l[3], double v[3]) {
+    ref_double::spk_texel_directions(theta_h, theta_d, 0.0, l, v);
+    return l[2] > 0 && v[2] > 0;
+}
+
+// θ_h at which the fortunate flake's inclination β reaches `beta` at this θ_d (bisection; NAN
+// where the directions leave the hemisphere first).
+double theta_h_for_beta(double beta, double theta_d, double n) {
+    double lo = 0, hi = M_PI / 2, l[3], v[3];
+    for (int i = 0; i < 60; ++i) {
+        double mid = 0.5 * (lo + hi);
+        bool ok = texel_directions(mid, theta_d, l, v);
+        double b = ok ? ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]).beta : INFINITY;
+        (b < beta ? lo : hi) = mid;
+    }
+    if (!texel_directions(lo, theta_d, l, v)) return NAN;
+    double b = ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]).beta;
+    return std::fabs(b - beta) < 1e-6 ? lo : NAN;
+}
+
+void grazing_line(const std::string& dir) {
+    auto t0 = std::chrono::steady_clock::now();
+    FILE* f = std::fopen((dir + "/grazing_line.csv").c_str(), "w");
+    std::fprintf(f, "theta_d_deg,quantity,value\n");
+    std::vector<double> thetas;
+    for (int t = 0; t <= 80; t += 5) thetas.push_back(t);
+    for (double t : {82.0, 84.0, 85.0, 86.0, 87.0, 88.0, 88.5, 89.0, 89.25, 89.5, 89.75, 89.9}) thetas.push_back(t);
+    BakeConfig base;
+    for (double theta_deg : thetas) {
+        double theta_d = theta_deg * M_PI / 180;
+        // The small-source formula against the disk integral, at the peak and on the flank (β = σ).
+        for (double diameter : {0.533, 2.0}) {
+            BakeConfig c = base;
+            c.source_diameter = diameter;
+            Params exact = params(c, 48), small = params(c, 0);
+            for (int where = 0; where < 2; ++where) {
+                double theta_h = where ? theta_h_for_beta(c.tilt_spread * M_PI / 180, theta_d, c.resin_index) : 0.0;
+                double l[3], v[3], value = NAN;
+                if (std::isfinite(theta_h) && texel_directions(theta_h, theta_d, l, v)) {
+                    double e = count(exact, l, v), s = count(small, l, v);
+                    value = e > 0 ? s / e - 1 : NAN;
+                }
+                std::fprintf(f, "%.6g,small_source_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter, value);
             }
-            std::fprintf(f, "%.6g,%.6g,%.6g,%.6g\n", n, depth, gauss, cf);
+        }
+        // The host float evaluation against the double one, at the peak, level 0 and level 9.
+        ShapeTable flat;
+        flat.n_count = flat.depth_count = 1;
+        auto pd = make_params<ref_double::SparkleParams>(base, flat);
+        auto pf = make_params<ref_float::SparkleParams>(base, flat);
+        double l[3], v[3];
+        texel_directions(0.0, theta_d, l, v);
+        float lf[3] = {float(l[0]), float(l[1]), float(l[2])}, vf[3] = {float(v[0]), float(v[1]), float(v[2])};
+        for (int level : {0, 9}) {
+            double footprint = level_footprint(base, level);
+            double od[kChannelCount], dd[3];
+            float of[kChannelCount], df[3];
+            ref_double::spk_texel_moments(&pd, ref_double::spk_geometry(pd.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]),
+                                          footprint, od, dd);
+            ref_float::spk_texel_moments(&pf, ref_float::spk_geometry(pf.resin_index, lf[0], lf[1], lf[2], vf[0], vf[1], vf[2]),
+                                         float(footprint), of, df);
+            for (int ch : {SPK_CH_N, SPK_CH_MEAN + 1, SPK_CH_SPARKLE + 1})
+                std::fprintf(f, "%.6g,host_float_%s_level%d,%.6g\n", theta_deg,
+                             ch == SPK_CH_N ? "N" : ch == SPK_CH_MEAN + 1 ? "mean.G" : "sparkle.G", level,
+                             od[ch] > 0 ? std::fabs(of[ch] / od[ch] - 1) : NAN);
         }
     }
     std::fclose(f);
+    std::printf("grazing lines (host): %.1f s\n", seconds_since(t0));
+}
+
+void grazing_bake(const std::string& dir) {
+    auto t0 = std::chrono::steady_clock::now();
+    BakeConfig cf, cd;
+    cf.precision = "float";
+    cd.precision = "double";
+    Lut lf = bake(cf), ld = bake(cd);
+    const BakeConfig& c = lf.config;
+    size_t per_level = lf.texels_per_level(), texels = lf.texel_count();
+    int rows = c.theta_d_res;
+    std::vector<double> dn(rows, 0), dm(rows, 0), dq(rows, 0), dq_same(rows, 0);
+    std::vector<size_t> differ(rows, 0), total(rows, 0), n_skipped(rows, 0);
+    for (size_t t = 0; t < texels; ++t) {
+        size_t a = t % per_level;
+        int j = int((a / c.theta_h_res) % c.theta_d_res);
+        ++total[j];
+        double nd = ld.value(SPK_CH_N, t), nf = lf.value(SPK_CH_N, t);
+        if (nd > 1e-30) dn[j] = std::max(dn[j], std::fabs(nf / nd - 1));
+        else if (nd > 0 || nf > 0) ++n_skipped[j];
+        double md = ld.value(SPK_CH_MEAN + 1, t), mf = lf.value(SPK_CH_MEAN + 1, t);
+        if (md > 0) dm[j] = std::max(dm[j], std::fabs(mf / md - 1));
+        if (nd <= 0) continue;
+        double spread = ld.value(SPK_CH_QUANTILE + 14, t) - ld.value(SPK_CH_QUANTILE + 5, t);
+        double worst = 0;
+        for (int k = 0; k < kQuantileCount; ++k)
+            worst = std::max(worst, std::fabs(lf.value(SPK_CH_QUANTILE + k, t) - ld.value(SPK_CH_QUANTILE + k, t)) / spread);
+        dq[j] = std::max(dq[j], worst);
+        bool same = lf.value(SPK_CH_METHOD, t) == ld.value(SPK_CH_METHOD, t);
+        if (same) dq_same[j] = std::max(dq_same[j], worst);
+        else ++differ[j];
+    }
+    FILE* f = std::fopen((dir + "/grazing_bake.csv").c_str(), "w");
+    std::fprintf(f, "theta_d_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30\n");
+    for (int j = 0; j < rows; ++j)
+        std::fprintf(f, "%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu\n", ref_double::spk_theta_d_of_index(j, rows) * 180 / M_PI,
+                     total[j], dn[j], dm[j], dq[j], dq_same[j], differ[j], n_skipped[j]);
+    std::fclose(f);
+    std::printf("grazing: default LUT baked in float and in double: %.1f s\n", seconds_since(t0));
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
     std::string dir = argc > 1 ? argv[1] : ".";
-    small_source_map((dir + "/small_source.csv").c_str());
-    sum_law_map((dir + "/sum_law.csv").c_str());
-    std::printf("wrote %s/small_source.csv and %s/sum_law.csv\n", dir.c_str(), dir.c_str());
+    if (!std::getenv("POCL_MAX_PTHREAD_COUNT")) setenv("POCL_MAX_PTHREAD_COUNT", "1", 1);
+    std::printf("costs on one thread: POCL_MAX_PTHREAD_COUNT=%s\n", std::getenv("POCL_MAX_PTHREAD_COUNT"));
+    auto t0 = std::chrono::steady_clock::now();
+    try {
+        sum_law_maps(dir);
+        small_source_map(dir);
+        grazing_line(dir);
+        grazing_bake(dir);
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "accuracy_map: %s\n", e.what());
+        return 1;
+    }
+    std::printf("wrote %s/{sum_law,float_double,bake_switch,mc_samples,small_source,grazing_line,grazing_bake}.csv"
+                " in %.1f s\n", dir.c_str(), seconds_since(t0));
     return 0;
 }

@@ -35,20 +35,20 @@ SPK_FN real spk_size_survival(const SumReferenceSetup* S, real x) {
     return fmin(RL(0.5) * erfc(z * RL(0.7071067811865476)) / (RL(1.0) - S->diameter_cut), RL(1.0));
 }
 
-/* The table holds G(t) = ∫_{−∞}^t F_s(e^τ) dτ at its points and, after them, the complement
- * Ḡ(t) = ∫_t^∞ (1 − F_s(e^τ)) dτ; cubic Hermite interpolation with the exact derivatives
- * G' = F_s(e^t), Ḡ' = −(1 − F_s(e^t)). Beyond the table F_s is 0 below and 1 above, so
- * G = 0, Ḡ = Ḡ_0 + (t_0 − t) below and G = G_top + (t − t_top), Ḡ = 0 above. */
+/* The table holds, at its points t_i, G(t) = ∫_{−∞}^t F_s(e^τ) dτ, then its complement
+ * Ḡ(t) = ∫_t^∞ (1 − F_s(e^τ)) dτ, then F_s(e^t) and 1 − F_s(e^t) (4 × cdf_count reals); G and Ḡ
+ * are cubic Hermite interpolants with those exact derivatives, G' = F_s(e^t), Ḡ' = −(1 − F_s(e^t)).
+ * Beyond the table F_s is 0 below and 1 above, so G = 0, Ḡ = Ḡ_0 + (t_0 − t) below and
+ * G = G_top + (t − t_top), Ḡ = 0 above. */
 SPK_FN real spk_size_integral(const SumReferenceSetup* S, SPK_GLOBAL const real* table, real t, int upper) {
-    SPK_GLOBAL const real* G = upper ? table + S->cdf_count : table;
-    real h = S->cdf_log_step, x = (t - S->cdf_log_min) / h;
-    int last = S->cdf_count - 1;
+    int n = S->cdf_count, last = n - 1;
+    SPK_GLOBAL const real* G = upper ? table + n : table;
+    SPK_GLOBAL const real* D = upper ? table + 3 * n : table + 2 * n;
+    real h = S->cdf_log_step, x = (t - S->cdf_log_min) / h, sign = upper ? RL(-1.0) : RL(1.0);
     if (x <= RL(0.0)) return upper ? G[0] - x * h : RL(0.0);
     if (x >= (real)last) return upper ? RL(0.0) : G[last] + (x - (real)last) * h;
     int i = (int)floor(x);
-    real u = x - (real)i, t0 = S->cdf_log_min + (real)i * h;
-    real d0 = upper ? -spk_size_survival(S, exp(t0)) * h : spk_size_cdf(S, exp(t0)) * h;
-    real d1 = upper ? -spk_size_survival(S, exp(t0 + h)) * h : spk_size_cdf(S, exp(t0 + h)) * h;
+    real u = x - (real)i, d0 = sign * D[i] * h, d1 = sign * D[i + 1] * h;
     real u2 = u * u, u3 = u2 * u;
     return (RL(2.0) * u3 - RL(3.0) * u2 + RL(1.0)) * G[i] + (u3 - RL(2.0) * u2 + u) * d0 +
            (RL(-2.0) * u3 + RL(3.0) * u2) * G[i + 1] + (u3 - u2) * d1;
@@ -98,6 +98,26 @@ SPK_FN real spk_sparkle_cell_mass(const SumReferenceSetup* S, SPK_GLOBAL const r
     return fmax(s_lo - spk_sparkle_cdf(S, table, hi, depth, 1), RL(0.0));
 }
 
+/* One sparkle's masses f_k at the lattice points k·h, k = 0 … cells − 1, keeping its mean: the
+ * law's masses on a sub-lattice of step h/sub (sub = ⌈h / 0.004⌉, sub-cells of at most 0.004 mean
+ * sparkles) each split linearly between the two lattice points around it. Rounding to the nearest
+ * point instead biases the mean by O(h) where Y's density is ~1/y near 0 (an optical depth of a
+ * few), which at N = 1e5 (h ≈ 0.3) put 2 % errors into the spread of the compound law. */
+SPK_FN void spk_sparkle_lattice(const SumReferenceSetup* S, SPK_GLOBAL const real* table, real h, real depth,
+                                int cells, SPK_GLOBAL real* f) {
+    int k, i, sub = (int)ceil(h / RL(0.004));
+    if (sub < 1) sub = 1;
+    real hs = h / (real)sub;
+    for (k = 0; k < cells; ++k) f[k] = RL(0.0);
+    for (i = 0; i <= (cells - 1) * sub; ++i) {
+        real m = spk_sparkle_cell_mass(S, table, i, hs, depth);
+        int j = i / sub, r = i - j * sub;
+        real frac = (real)r / (real)sub;
+        f[j] += m * (RL(1.0) - frac);
+        if (r > 0) f[j + 1] += m * frac;
+    }
+}
+
 /* Y's largest value that matters: F_Y = 1 beyond s_top / m, s_top the top of the G table. */
 SPK_FN real spk_sparkle_max(const SumReferenceSetup* S, real depth) {
     return exp(S->cdf_log_min + (real)(S->cdf_count - 1) * S->cdf_log_step) / spk_depth_mean(depth);
@@ -127,7 +147,7 @@ SPK_FN void spk_lattice_quantiles(const SparkleParams* P, SPK_GLOBAL const real*
     }
 }
 
-/* Panjer (1981): with f_j the mass of lattice cell j of one sparkle (spk_sparkle_cell_mass), the
+/* Panjer (1981): with f_j one sparkle's mass at lattice point j (spk_sparkle_lattice), the
  * compound Poisson probabilities obey
  *     p_0 = e^{−N(1 − f_0)},    p_k = (N/k) Σ_{j=1}^{min(k,J)} j f_j p_{k−j},
  * exact but for rounding; cost O(L·J) for L lattice points and sparkles of at most J points, so
@@ -149,7 +169,7 @@ SPK_FN void spk_sum_panjer(const SparkleParams* P, const SumReferenceSetup* S, S
     if (L + J + 1 > S->lattice_max) L = S->lattice_max - J - 1;
     SPK_GLOBAL real* p = scratch;
     SPK_GLOBAL real* f = scratch + L;
-    for (j = 0; j <= J; ++j) f[j] = spk_sparkle_cell_mass(S, G, j, h, depth);
+    spk_sparkle_lattice(S, G, h, depth, J + 1, f);
     p[0] = RL(1.0);
     for (k = 1; k < L; ++k) {
         real sum = RL(0.0);

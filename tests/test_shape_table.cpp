@@ -1,8 +1,8 @@
 // The shape of the sparkle sum X | K >= 1 (host/src/shape_table.cpp) against a direct simulation
 // with the continuous laws: K ~ Poisson(N), diameters from the truncated normal by rejection, depths
 // uniform, Y = (d²/<d²>)(e^{−zκ}/<e^{−zκ}>) with the exact means. At each stored quantile q_i the
-// simulated CDF must equal its level within 4 binomial standard errors plus 0.002 (the lattice and
-// the 128 × 128 atoms). Then the kernels' interpolation in (ln N, Hκ) and the Cornish–Fisher branch
+// simulated CDF must equal its level within 4 binomial standard errors plus 2e-4 (the lattice).
+// Then the kernels' interpolation in (ln N, Hκ) and the Cornish–Fisher branch
 // against the exact method between the table's rows.
 #include <gtest/gtest.h>
 
@@ -63,7 +63,7 @@ void expect_quantiles_match(const std::vector<double>& q, double h, std::vector<
     };
     const auto& levels = quantile_levels();
     for (int i = 0; i < kQuantileCount; ++i) {
-        double tol = 4 * std::sqrt(levels[i] * (1 - levels[i]) / sample.size()) + 0.002;
+        double tol = 4 * std::sqrt(levels[i] * (1 - levels[i]) / sample.size()) + 2e-4;
         EXPECT_GE(cdf(q[i] + 1.5 * h), levels[i] - tol) << what << ", quantile " << i << " = " << q[i];
         EXPECT_LE(cdf(q[i] - 1.5 * h), levels[i] + tol) << what << ", quantile " << i << " = " << q[i];
     }
@@ -176,4 +176,23 @@ TEST(ShapeTable, ToleranceChoosesWhereCornishFisherTakesOver) {
     }
     std::cout << "tolerance 0.01: exact up to N = " << loose.switch_count << "; 0.002: up to N = "
               << tight.switch_count << "\n";
+}
+
+// A closed-form limit: as N → 0 with no depth attenuation (Hκ = 0), X | K ≥ 1 is one sparkle,
+// s = d²/E[d²], whose quantiles are the diameter law's squared. The exact method must place every
+// stored level there, the extreme 0.0001 and 0.9999 included, to within its lattice step (with the
+// law as 128 × 128 equal-probability atoms, the method before this test, the 0.9999 quantile came
+// out at 2.44 instead of 2.94 mean sparkles: half the 0.1–0.9 spread).
+TEST(ShapeTable, SingleSparkleLimitIsTheSquaredDiameterLaw) {
+    for (auto [mean, spread] : {std::pair{15.0, 3.0}, std::pair{10.0, 6.0}, std::pair{20.0, 1.0}}) {
+        DiameterLaw law(mean, spread);
+        SparkleLaw exact = sparkle_law(law);
+        auto q = compound_poisson_quantiles(exact, 0.0, 1e-6, levels_vector());
+        double h = plan_lattice(exact, 0.0, 1e-6).step;
+        for (int i = 0; i < kQuantileCount; ++i) {
+            double d = law.quantile(quantile_levels()[i]);
+            EXPECT_NEAR(q[i], d * d / law.raw_moment(2), 1.5 * h)
+                << "d = " << mean << " ± " << spread << ", level " << quantile_levels()[i];
+        }
+    }
 }

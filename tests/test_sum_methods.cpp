@@ -7,6 +7,7 @@
 #include <iostream>
 
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/baker.hpp"
 #include "sparkle/sum_methods.hpp"
 #include "test_support.hpp"
 
@@ -138,4 +139,51 @@ TEST(SumMethods, LargeCountsStayFinite) {
             // every sparkle to 0 there: finite but wrong, the failure the accuracy map shows.
             if (method != SPK_SUM_PANJER) EXPECT_NEAR(q[10], count, 0.05 * count) << sum_method_name(method);
         }
+}
+
+// The bake's per-texel choice: each texel records in its `method` channel the law that served it,
+// that law is the one spk_sum_method names for its N, and its quantiles are within --tolerance of
+// the exact law at the texel's own N and optical depth (float LUT: + 1e-4). A base texel of 2 mm
+// and 10 levels span N from 0 to ~5e5, so all three bake laws serve; up to 12 texels of each,
+// spread over the range of N each law serves, are checked against the FFT.
+TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
+    BakeConfig c = test::small_config();
+    c.levels = 10;
+    c.base_texel = 2;
+    Lut lut = bake(c);
+    BakeSetup setup = prepare_bake(c);
+    ASSERT_TRUE(std::isfinite(setup.shape.gaussian_switch_count));
+    size_t per_level = lut.texels_per_level();
+    std::vector<size_t> served[3];
+    for (size_t t = 0; t < lut.texel_count(); ++t) {
+        float m = lut.value(SPK_CH_METHOD, t);
+        ASSERT_TRUE(m == 0 || m == 1 || m == 2) << "texel " << t << ": method " << m;
+        float count = lut.value(SPK_CH_N, t);
+        ASSERT_EQ(int(m), ref_float::spk_sum_method(&setup.params_float, count)) << "texel " << t << ", N = " << count;
+        if (count > 0) served[int(m)].push_back(t);
+    }
+    SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
+    for (int m = 0; m < 3; ++m) {
+        ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
+        std::sort(served[m].begin(), served[m].end(),
+                  [&](size_t a, size_t b) { return lut.value(SPK_CH_N, a) < lut.value(SPK_CH_N, b); });
+        size_t picks = std::min<size_t>(12, served[m].size());
+        double worst = 0;
+        for (size_t k = 0; k < picks; ++k) {
+            size_t t = served[m][k * (served[m].size() - 1) / std::max<size_t>(picks - 1, 1)];
+            double base[SPK_CH_QUANTILE], depth[3];
+            ref_double::spk_angular_moments(&setup.params_double, int(t % per_level), base, depth);
+            double shaping = 0;
+            for (int ch = 0; ch < 3; ++ch) shaping += setup.params_double.luminance_weight[ch] * depth[ch];
+            double count = lut.value(SPK_CH_N, t);
+            std::vector<double> q(kQuantileCount);
+            for (int i = 0; i < kQuantileCount; ++i) q[i] = lut.value(SPK_CH_QUANTILE + i, t);
+            double e = quantile_error(q, compound_poisson_quantiles(law, shaping, count, levels_vector()), count);
+            EXPECT_LE(e, c.tolerance + 1e-4) << sum_method_name(m) << " at texel " << t << ", N = " << count;
+            worst = std::max(worst, e);
+        }
+        std::cout << sum_method_name(m) << ": " << served[m].size() << " texels, N "
+                  << lut.value(SPK_CH_N, served[m].front()) << " .. " << lut.value(SPK_CH_N, served[m].back())
+                  << ", worst error of " << picks << " checked " << worst << " of the spread\n";
+    }
 }

@@ -16,7 +16,7 @@ namespace sparkle {
 namespace {
 
 constexpr int kMinLatticeSize = 8192;
-constexpr int kMaxLatticeSize = 65536;
+constexpr int kMaxLatticeSize = 1 << 20;
 constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at most h²/4 of variance per sparkle
 constexpr double kShapeNMin = 1e-4;
 constexpr double kShapeNMax = 65536;  // rows are only computed up to where Cornish–Fisher suffices
@@ -79,9 +79,10 @@ SparkleLaw sparkle_law(const DiameterLaw& diameters) {
     auto f = [&](double t) { return ref_double::spk_size_cdf(&st, std::exp(t)); };
     auto fc = [&](double t) { return ref_double::spk_size_survival(&st, std::exp(t)); };
     double h = st.cdf_log_step;
-    law.integral.assign(2 * size_t(n), 0.0);
+    law.integral.assign(4 * size_t(n), 0.0);
     double* G = law.integral.data();
     double* Gc = G + n;
+    for (int i = 0; i < n; ++i) G[2 * n + i] = f(log_min + i * h), G[3 * n + i] = fc(log_min + i * h);
     G[0] = 2 * f(log_min);
     for (int i = 1; i < n; ++i) {
         double t0 = log_min + (i - 1) * h, t1 = t0 + h;
@@ -107,7 +108,10 @@ LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count) {
     double hi = count + 12 * sigma + 1.5 * y_max;
     LatticePlan plan;
     plan.size = kMinLatticeSize;
-    while (plan.size < kMaxLatticeSize && (hi - lo) / plan.size > kTargetStep) plan.size *= 2;
+    // The step: 0.02 mean sparkles, or up to 0.1 where σ/500 is coarser (linear splitting adds at
+    // most h²/4 to each sparkle's E[Y²] > 1: 0.25 % at h = 0.1, far below the spread's resolution).
+    double target = std::clamp(sigma / 500, kTargetStep, 0.1);
+    while (plan.size < kMaxLatticeSize && (hi - lo) / plan.size > target) plan.size *= 2;
     plan.step = (hi - lo) / plan.size;
     plan.first = std::floor(lo / plan.step);
     return plan;
@@ -127,8 +131,7 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
     const double h = plan.step;
     int cells = std::min(M - 1, int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2);
     std::vector<double> masses(cells);
-    for (int k = 0; k < cells; ++k)
-        masses[k] = ref_double::spk_sparkle_cell_mass(&law.setup, law.integral.data(), k, h, depth);
+    ref_double::spk_sparkle_lattice(&law.setup, law.integral.data(), h, depth, cells, masses.data());
     std::lock_guard<std::mutex> lock(fft_mutex);
     Fft& fft = fft_of_size(M);
     std::fill(fft.real, fft.real + M, 0.0);

@@ -21,7 +21,7 @@ const std::array<double, kQuantileCount>& quantile_levels();
 // F_Y and 1 − F_Y at any optical depth follow. The table spans s from 1e-12 to where F_s = 1 in double (d = mean + 8.5 spread).
 struct SparkleLaw {
     ref_double::SumReferenceSetup setup{};  // the diameter and table fields only
-    std::vector<double> integral;           // G at the table's points, then its complement Ḡ
+    std::vector<double> integral;           // G, its complement Ḡ, F_s and 1 − F_s at the table's points
     double size_moment2 = 1;                // E[s²]
 };
 SparkleLaw sparkle_law(const DiameterLaw& diameters);
@@ -36,7 +36,7 @@ LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count);
 // Quantiles of X | K >= 1 at the given probability levels, by the discrete Fourier transform of
 // the compound Poisson law on a lattice: φ_X = exp(N(φ_Y − 1)); the K = 0 atom is removed in the
 // transform, φ_{X|K≥1} = (e^{Nφ_Y} − 1) e^{−N} / (1 − e^{−N}), with a complex expm1 for small N.
-// One sparkle's lattice masses are those of its exact CDF over the cells [kh − h/2, kh + h/2).
+// One sparkle's lattice masses come from its exact CDF (spk_sparkle_lattice: mean kept exactly).
 // The lattice (plan_lattice) spans all but ~1e-9 of the mass with a step of at most 0.02 mean
 // sparkles where 65536 points allow.
 std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
