@@ -13,10 +13,11 @@
 //   small_source.csv  §3's small-source formula against the disk integral (48 rings x 104
 //                     azimuths), relative error of N, source diameter x tilt spread, peak and
 //                     flank (flake inclination β = 2σ); host double.
-//   grazing_line.csv  along θ_d: the small-source formula against the disk integral at the sun
-//                     and a 2° source, and the host float evaluation against the double one.
-//   grazing_bake.csv  the default LUT baked with float and with double kernels, the largest
-//                     difference per θ_d row of texels.
+//   grazing_line.csv  along θ_d up to 89.9°: the small-source formula against the disk integral
+//                     at the sun and a 2° source, at the peak (θ_h = 0) and on the flank (β = σ,
+//                     φ_d = 90°), and the host float evaluation against the double one (peak).
+//   grazing_bake.csv  the default LUT baked with float and with double kernels: the largest
+//                     differences per θ_d row and per bin of the more grazing of θ_l and θ_v.
 // Costs are measured on one CPU thread: POCL_MAX_PTHREAD_COUNT is set to 1 unless it is set
 // already, so that a point's cost does not depend on how many points share a launch.
 #include <algorithm>
@@ -101,7 +102,7 @@ void sum_law_maps(const std::string& dir) {
             SumRow r{method, dbl, counts[i], depths[d], NAN, NAN, "", {}};
             bool cheap = method != SPK_SUM_PANJER && method != SPK_SUM_MONTE_CARLO;
             if (method == SPK_SUM_MONTE_CARLO && counts[i] > kMonteCarloMaxCount) {
-                r.note = "not run: O(samples N) cost, over 1 s per point above N = 1e3";
+                r.note = "not run: O(samples N) cost (~0.44 s per point at N = 1e3 on one thread; x3.2 per step)";
             } else if (method == SPK_SUM_EXACT_TABLE && counts[i] > tables[d].switch_count * (1 + 1e-9)) {
                 r.note = "not run: beyond the table's last row";
             } else {
@@ -244,23 +245,24 @@ void small_source_map(const std::string& dir) {
 
 // ---- 3. grazing angles ------------------------------------------------------------------------
 
-// The directions of (θ_h, θ_d, φ_d = 0) in double; false when one is below the horizon.
-bool texel_directions(double theta_h, double theta_d, double l[3], double v[3]) {
-    ref_double::spk_texel_directions(theta_h, theta_d, 0.0, l, v);
+// The directions of (θ_h, θ_d, φ_d) in double; false when one is below the horizon.
+bool texel_directions(double theta_h, double theta_d, double phi_d, double l[3], double v[3]) {
+    ref_double::spk_texel_directions(theta_h, theta_d, phi_d, l, v);
     return l[2] > 0 && v[2] > 0;
 }
 
-// θ_h at which the fortunate flake's inclination β reaches `beta` at this θ_d (bisection; NAN
-// where the directions leave the hemisphere first).
+// θ_h at which the fortunate flake's inclination β reaches `beta` at this θ_d, with φ_d = 90°
+// (the half vector tilts across the plane of l and v, so both stay above the horizon up to
+// θ_h = 90°); bisection, NAN where β is out of reach.
 double theta_h_for_beta(double beta, double theta_d, double n) {
     double lo = 0, hi = M_PI / 2, l[3], v[3];
     for (int i = 0; i < 60; ++i) {
         double mid = 0.5 * (lo + hi);
-        bool ok = texel_directions(mid, theta_d, l, v);
+        bool ok = texel_directions(mid, theta_d, M_PI / 2, l, v);
         double b = ok ? ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]).beta : INFINITY;
         (b < beta ? lo : hi) = mid;
     }
-    if (!texel_directions(lo, theta_d, l, v)) return NAN;
+    if (!texel_directions(lo, theta_d, M_PI / 2, l, v)) return NAN;
     double b = ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]).beta;
     return std::fabs(b - beta) < 1e-6 ? lo : NAN;
 }
@@ -283,7 +285,7 @@ void grazing_line(const std::string& dir) {
             for (int where = 0; where < 2; ++where) {
                 double theta_h = where ? theta_h_for_beta(c.tilt_spread * M_PI / 180, theta_d, c.resin_index) : 0.0;
                 double l[3], v[3], value = NAN;
-                if (std::isfinite(theta_h) && texel_directions(theta_h, theta_d, l, v)) {
+                if (std::isfinite(theta_h) && texel_directions(theta_h, theta_d, where ? M_PI / 2 : 0.0, l, v)) {
                     double e = count(exact, l, v), s = count(small, l, v);
                     value = e > 0 ? s / e - 1 : NAN;
                 }
@@ -296,7 +298,7 @@ void grazing_line(const std::string& dir) {
         auto pd = make_params<ref_double::SparkleParams>(base, flat);
         auto pf = make_params<ref_float::SparkleParams>(base, flat);
         double l[3], v[3];
-        texel_directions(0.0, theta_d, l, v);
+        texel_directions(0.0, theta_d, 0.0, l, v);
         float lf[3] = {float(l[0]), float(l[1]), float(l[2])}, vf[3] = {float(v[0]), float(v[1]), float(v[2])};
         for (int level : {0, 9}) {
             double footprint = level_footprint(base, level);
@@ -324,33 +326,57 @@ void grazing_bake(const std::string& dir) {
     Lut lf = bake(cf), ld = bake(cd);
     const BakeConfig& c = lf.config;
     size_t per_level = lf.texels_per_level(), texels = lf.texel_count();
-    int rows = c.theta_d_res;
-    std::vector<double> dn(rows, 0), dm(rows, 0), dq(rows, 0), dq_same(rows, 0);
-    std::vector<size_t> differ(rows, 0), total(rows, 0), n_skipped(rows, 0);
+    // Two ways to bin the texels: by their θ_d row, and by how grazing the more grazing of the
+    // light and view directions is (θ = arccos min(cos θ_l, cos θ_v)).
+    std::vector<double> grazing_edges = {10, 20, 30, 40, 50, 60, 70, 80, 85, 86, 87, 88, 89, 90};
+    struct Bin {
+        double angle = 0, n = 0, mean = 0, q = 0, q_same = 0;
+        size_t texels = 0, differ = 0, tiny = 0;
+    };
+    std::vector<Bin> by_row(c.theta_d_res), by_grazing(grazing_edges.size());
+    for (int j = 0; j < c.theta_d_res; ++j) by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res) * 180 / M_PI;
+    for (size_t b = 0; b < grazing_edges.size(); ++b) by_grazing[b].angle = grazing_edges[b];
     for (size_t t = 0; t < texels; ++t) {
         size_t a = t % per_level;
-        int j = int((a / c.theta_h_res) % c.theta_d_res);
-        ++total[j];
+        int i = int(a % c.theta_h_res), j = int((a / c.theta_h_res) % c.theta_d_res), k = int(a / c.theta_h_res / c.theta_d_res);
+        double l[3], v[3];
+        ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
+                                         ref_double::spk_theta_d_of_index(j, c.theta_d_res),
+                                         ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+        double grazing = std::acos(std::clamp(std::min(l[2], v[2]), -1.0, 1.0)) * 180 / M_PI;
+        size_t b = 0;
+        while (b + 1 < grazing_edges.size() && grazing > grazing_edges[b]) ++b;
+        if (grazing > 90) continue;  // below the horizon: N = 0 in both
+        double dn = -1, dm = -1, dq = -1;
         double nd = ld.value(SPK_CH_N, t), nf = lf.value(SPK_CH_N, t);
-        if (nd > 1e-30) dn[j] = std::max(dn[j], std::fabs(nf / nd - 1));
-        else if (nd > 0 || nf > 0) ++n_skipped[j];
+        bool tiny = false;
+        if (nd > 1e-30) dn = std::fabs(nf / nd - 1);
+        else tiny = nd > 0 || nf > 0;
         double md = ld.value(SPK_CH_MEAN + 1, t), mf = lf.value(SPK_CH_MEAN + 1, t);
-        if (md > 0) dm[j] = std::max(dm[j], std::fabs(mf / md - 1));
-        if (nd <= 0) continue;
-        double spread = ld.value(SPK_CH_QUANTILE + 14, t) - ld.value(SPK_CH_QUANTILE + 5, t);
-        double worst = 0;
-        for (int k = 0; k < kQuantileCount; ++k)
-            worst = std::max(worst, std::fabs(lf.value(SPK_CH_QUANTILE + k, t) - ld.value(SPK_CH_QUANTILE + k, t)) / spread);
-        dq[j] = std::max(dq[j], worst);
+        if (md > 0) dm = std::fabs(mf / md - 1);
         bool same = lf.value(SPK_CH_METHOD, t) == ld.value(SPK_CH_METHOD, t);
-        if (same) dq_same[j] = std::max(dq_same[j], worst);
-        else ++differ[j];
+        if (nd > 0) {
+            double spread = ld.value(SPK_CH_QUANTILE + 14, t) - ld.value(SPK_CH_QUANTILE + 5, t);
+            dq = 0;
+            for (int q = 0; q < kQuantileCount; ++q)
+                dq = std::max(dq, std::fabs(lf.value(SPK_CH_QUANTILE + q, t) - ld.value(SPK_CH_QUANTILE + q, t)) / spread);
+        }
+        for (Bin* bin : {&by_row[j], &by_grazing[b]}) {
+            ++bin->texels;
+            bin->n = std::max(bin->n, dn);
+            bin->mean = std::max(bin->mean, dm);
+            bin->q = std::max(bin->q, dq);
+            if (same) bin->q_same = std::max(bin->q_same, dq);
+            else ++bin->differ;
+            if (tiny) ++bin->tiny;
+        }
     }
     FILE* f = std::fopen((dir + "/grazing_bake.csv").c_str(), "w");
-    std::fprintf(f, "theta_d_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30\n");
-    for (int j = 0; j < rows; ++j)
-        std::fprintf(f, "%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu\n", ref_double::spk_theta_d_of_index(j, rows) * 180 / M_PI,
-                     total[j], dn[j], dm[j], dq[j], dq_same[j], differ[j], n_skipped[j]);
+    std::fprintf(f, "axis,angle_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30\n");
+    for (const char* axis : {"theta_d", "grazing"})
+        for (const Bin& bin : axis[0] == 't' ? by_row : by_grazing)
+            std::fprintf(f, "%s,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu\n", axis, bin.angle, bin.texels, bin.n, bin.mean, bin.q,
+                         bin.q_same, bin.differ, bin.tiny);
     std::fclose(f);
     std::printf("grazing: default LUT baked in float and in double: %.1f s\n", seconds_since(t0));
 }

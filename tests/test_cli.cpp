@@ -19,6 +19,7 @@
 
 #include "sparkle/config.hpp"
 #include "sparkle/lut.hpp"
+#include "sparkle/model.hpp"
 #include "sparkle/version.hpp"
 #include "test_support.hpp"
 
@@ -596,6 +597,37 @@ TEST(CliInspect, ListsChannelsAndLevels) {
     EXPECT_TRUE(contains(r.out, "theta_h 8 texels")) << r.out;
     EXPECT_TRUE(contains(r.out, std::string("sparkle ") + sparkle::kVersion)) << r.out;
     EXPECT_TRUE(contains(r.out, "configuration:")) << r.out;
+}
+
+// Which law of the sum served which texel: shares per level and, with --method-map, one level's
+// (θ_d × θ_h) map whose letters are the `method` channel; a level or slice out of range is refused.
+TEST(CliInspect, ShowsTheSumLawPerTexel) {
+    TempDir dir("inspect-methods");
+    std::string output = dir / "lut.exr";
+    CommandResult b = run_command(bake_command("--base-texel 3", output, {"levels"}) + " --levels 9");
+    ASSERT_EQ(b.exit_code, 0) << describe(b);
+    sparkle::Lut lut = sparkle::read_lut(output);
+    CommandResult r = run_command(cli() + " inspect " + quote(output) + " --method-map 8 --phi-d 1");
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_TRUE(contains(r.out, "sum law per texel")) << r.out;
+    std::string expected;
+    const char letters[] = "ECG";
+    bool all_laws[3] = {false, false, false};
+    for (int j = 0; j < lut.config.theta_d_res; ++j) {
+        expected += "\n  ";
+        for (int i = 0; i < lut.config.theta_h_res; ++i) {
+            int m = int(lut.value(SPK_CH_METHOD, lut.texel_index(8, 1, j, i)));
+            expected += letters[m];
+            all_laws[m] = true;
+        }
+    }
+    EXPECT_TRUE(contains(r.out, expected + "\n")) << "expected map:" << expected << "\n" << r.out;
+    EXPECT_TRUE(all_laws[0] && all_laws[1] && all_laws[2]) << "level 8 at a 3 mm base texel should need all three laws";
+    for (const char* bad : {" --method-map 9", " --method-map 2 --phi-d 7"}) {
+        CommandResult e = run_command(cli() + " inspect " + quote(output) + bad);
+        EXPECT_TRUE(refused(e.exit_code)) << bad << describe(e);
+        EXPECT_TRUE(contains(e.err, "allowed")) << bad << describe(e);
+    }
 }
 
 TEST(CliInspect, TextFileIsRefused) {

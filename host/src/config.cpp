@@ -92,7 +92,8 @@ const std::vector<ParamSpec>& param_specs() {
                {"float", "double"}, &C::precision),
         real("tolerance", "Numerics", "",
              "largest quantile error of the sum's law, as a fraction of its 0.1-0.9 spread, "
-             "allowed for Cornish-Fisher instead of the exact table (docs/accuracy.md)",
+             "allowed for the approximate laws (Cornish-Fisher, Gaussian) that replace the exact "
+             "table per texel (docs/accuracy.md)",
              0, 1, false, false, &C::tolerance),
     };
     return specs;
