@@ -6,10 +6,12 @@
 //                     error over the 20 stored levels as a fraction of the 0.1–0.9 spread
 //                     (quantile_error, what --tolerance bounds) and the kernel's own time per point,
 //                     over N = 1e-6 … 1e6 (2 per decade) x Hκ in {0, 0.3, 2, the default paint's, 30}.
+//   ground_truth.csv  the FFT's lattice (size and step) at each point of the grid.
 //   float_double.csv  the same kernels in float against themselves in double (quantile_error).
 //   bake_switch.csv   per optical depth, where a bake's shape table ends and where the Gaussian
 //                     takes over (build_shape_table at the default --tolerance).
 //   mc_samples.csv    Monte Carlo's error against the number of sums drawn per point.
+//   reference_check.csv  the ground truth against Panjer's recursion with much finer lattices.
 //   small_source.csv  §3's small-source formula against the disk integral (48 rings x 104
 //                     azimuths), relative error of N, source diameter x tilt spread, peak and
 //                     flank (flake inclination β = 2σ); host double.
@@ -79,16 +81,26 @@ void sum_law_maps(const std::string& dir) {
     for (size_t d = 0; d < depths.size(); ++d)
         for (double n : counts) exact[d].push_back(compound_poisson_quantiles(law, depths[d], n, levels));
     std::printf("  ground truth (host FFT): %zu points, %.1f s\n", depths.size() * counts.size(), seconds_since(t0));
+    FILE* fg = std::fopen((dir + "/ground_truth.csv").c_str(), "w");
+    std::fprintf(fg, "count,optical_depth,lattice_size,lattice_step\n");
+    for (double depth : depths)
+        for (double n : counts) {
+            LatticePlan plan = plan_lattice(law, depth, n);
+            std::fprintf(fg, "%.6g,%.6g,%d,%.6g\n", n, depth, plan.size, plan.step);
+        }
+    std::fclose(fg);
 
     // Where a bake would switch, per depth (one-column tables, as a metal-flake bake builds them).
     std::vector<ShapeTable> tables;
     FILE* sw = std::fopen((dir + "/bake_switch.csv").c_str(), "w");
-    std::fprintf(sw, "optical_depth,table_last_row,cornish_fisher_error_there,gaussian_from,gaussian_error_there\n");
+    std::fprintf(sw, "optical_depth,table_last_row,cornish_fisher_error_there,gaussian_from,gaussian_error_there,"
+                     "table_rows,build_seconds\n");
     for (double depth : depths) {
+        auto tb = std::chrono::steady_clock::now();
         tables.push_back(build_shape_table(diameters, depth, depth, 1, config.tolerance));
         const ShapeTable& t = tables.back();
-        std::fprintf(sw, "%.6g,%.6g,%.6g,%.6g,%.6g\n", depth, t.switch_count, t.switch_error,
-                     t.gaussian_switch_count, t.gaussian_switch_error);
+        std::fprintf(sw, "%.6g,%.6g,%.6g,%.6g,%.6g,%d,%.3g\n", depth, t.switch_count, t.switch_error,
+                     t.gaussian_switch_count, t.gaussian_switch_error, t.n_count, seconds_since(tb));
     }
     std::fclose(sw);
     std::printf("  shape tables: %.1f s\n", seconds_since(t0));
@@ -177,6 +189,29 @@ void sum_law_maps(const std::string& dir) {
         }
     std::fclose(fm);
     std::printf("  monte-carlo samples scan: %.1f s\n", seconds_since(tm));
+
+    // The ground truth's own resolution: Panjer's recursion on the host with lattice steps far
+    // below the FFT's (it converges to the exact law as the step falls), against the FFT.
+    tm = std::chrono::steady_clock::now();
+    FILE* fr = std::fopen((dir + "/reference_check.csv").c_str(), "w");
+    std::fprintf(fr, "count,optical_depth,fft_step,panjer_step,error_vs_fft\n");
+    for (double depth : depths)
+        for (double n : {1e-6, 1.0, 10.0}) {
+            if (depth > 10 && n > 1) continue;  // ~16 s at Hκ = 30, N = 10
+            for (double step : {0.01, 0.0025}) {
+                SumMethodOptions o;
+                o.lattice_step_min = step;
+                o.lattice_max = 1 << 19;
+                SumMethodInputs fine = sum_method_inputs(config, nullptr, o);
+                auto q = sum_quantiles_host(fine, SPK_SUM_PANJER, {n, depth});
+                std::vector<double> v(q.begin(), q.end());
+                auto truth = compound_poisson_quantiles(law, depth, n, levels);
+                std::fprintf(fr, "%.6g,%.6g,%.6g,%.6g,%.6g\n", n, depth, plan_lattice(law, depth, n).step, step,
+                             quantile_error(v, truth, n));
+            }
+        }
+    std::fclose(fr);
+    std::printf("  ground truth against a finer Panjer (host): %.1f s\n", seconds_since(tm));
     std::printf("sum laws on %s: %.1f s\n", device.c_str(), seconds_since(t0));
 }
 
@@ -381,10 +416,22 @@ void grazing_bake(const std::string& dir) {
     std::printf("grazing: default LUT baked in float and in double: %.1f s\n", seconds_since(t0));
 }
 
+// The machine's load average, so that a reader can tell whether the costs had the CPUs alone.
+std::string load_average() {
+    FILE* f = std::fopen("/proc/loadavg", "r");
+    if (!f) return "unknown";
+    char text[128] = {0};
+    if (!std::fgets(text, sizeof text, f)) text[0] = 0;
+    std::fclose(f);
+    std::string s(text);
+    return s.substr(0, s.find('\n'));
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
     std::string dir = argc > 1 ? argv[1] : ".";
+    std::printf("load average before: %s\n", load_average().c_str());
     if (!std::getenv("POCL_MAX_PTHREAD_COUNT")) setenv("POCL_MAX_PTHREAD_COUNT", "1", 1);
     std::printf("costs on one thread: POCL_MAX_PTHREAD_COUNT=%s\n", std::getenv("POCL_MAX_PTHREAD_COUNT"));
     auto t0 = std::chrono::steady_clock::now();
@@ -397,7 +444,8 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "accuracy_map: %s\n", e.what());
         return 1;
     }
-    std::printf("wrote %s/{sum_law,float_double,bake_switch,mc_samples,small_source,grazing_line,grazing_bake}.csv"
+    std::printf("load average after: %s\n", load_average().c_str());
+    std::printf("wrote %s/{sum_law,ground_truth,float_double,bake_switch,mc_samples,reference_check,small_source,grazing_line,grazing_bake}.csv"
                 " in %.1f s\n", dir.c_str(), seconds_since(t0));
     return 0;
 }

@@ -9,9 +9,9 @@ __kernel void bake_texels(const SparkleParams params, __global const float* shap
     int g = (int)get_global_id(0);
     if (g >= count) return;
     real base[SPK_CH_QUANTILE], depth[3], values[SPK_CHANNELS];
-    spk_angular_moments(&params, first_texel + g, base, depth);
+    int source = spk_angular_moments(&params, first_texel + g, base, depth);
     for (int level = 0; level < params.levels; ++level) {
-        spk_level_statistics(&params, shape, base, depth, level, values);
+        spk_level_statistics(&params, shape, base, depth, source, level, values);
         for (int c = 0; c < SPK_CHANNELS; ++c) out[(level * SPK_CHANNELS + c) * count + g] = (float)values[c];
     }
 }

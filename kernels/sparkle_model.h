@@ -35,7 +35,8 @@
 #define SPK_CH_VAR 8      /* 3 channels */
 #define SPK_CH_QUANTILE 11
 #define SPK_CH_METHOD (SPK_CH_QUANTILE + SPK_QUANTILES) /* the sum law that served the texel */
-#define SPK_CHANNELS (SPK_CH_METHOD + 1)
+#define SPK_CH_SOURCE (SPK_CH_METHOD + 1) /* 0: small-source formula (§3); 1: the disk integrated */
+#define SPK_CHANNELS (SPK_CH_SOURCE + 1)
 
 /* Laws of the texel's sparkle sum, cheapest last; the first three serve bakes, chosen per texel
  * (spk_sum_method); the last two are per-texel references (sum_reference.h). */
@@ -73,12 +74,13 @@ typedef struct {
     real shape_depth_min;     /* shape table: optical depth Hκ of its first column, step */
     real shape_depth_step;
     real gaussian_switch_count; /* N from which the Gaussian meets the tolerance (inf: nowhere) */
+    real source_error_max;    /* the small-source formula serves a texel where its estimate is below */
     real quantile_level[SPK_QUANTILES]; /* probability levels of the stored quantiles */
     real quantile_z[SPK_QUANTILES];     /* their standard normal quantiles */
     int flake_kind;
     int res_theta_h, res_theta_d, res_phi_d, levels;
     int shape_n_count, shape_depth_count;
-    int source_rings, source_azimuths; /* 0: small-source formulas; else the disk's quadrature */
+    int source_rings, source_azimuths; /* the disk's quadrature where the small-source formula fails */
 } SparkleParams;
 
 /* What the geometry of one (light, view) pair gives; also used by tests and the consumer. */
@@ -432,9 +434,38 @@ SPK_FN int spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* sha
     return method;
 }
 
+/* The small-source formula's relative error at one (light, view) pair, from the curvature of the
+ * integrand of N over the source disk: over a disk of radius ρ the mean of a smooth w is
+ * w(l) + (ρ²/8)∇²w + O(ρ⁴), and on the disk's tangent plane the five-point stencil gives
+ * ∇²w ≈ (Σ± w(l ± ρ t_i) − 4 w(l))/ρ², so the error is ≈ |Σ± w − 4 w(l)| / (8 w(l)), with
+ * w(s) = p(h'_s) cos θ_s / (cos α_s cos θ_s') (§3 up to constants) and w = 0 below the horizon,
+ * which also catches a disk cut by the horizon. */
+SPK_FN real spk_source_w(const SparkleParams* P, real sx, real sy, real sz, const real* v) {
+    if (sz <= RL(0.0)) return RL(0.0);
+    SparkleGeometry g = spk_geometry(P->resin_index, sx, sy, sz, v[0], v[1], v[2]);
+    return spk_tilt_density(P, g.beta) * sz / (g.cos_alpha * g.cos_li);
+}
+SPK_FN real spk_small_source_error(const SparkleParams* P, const real* l, const real* v) {
+    real t1[3], t2[3], sum = RL(0.0);
+    int i;
+    spk_orthonormal_frame(l, t1, t2);
+    real vers = P->source_versine, cr = RL(1.0) - vers, sr = sqrt(vers * (RL(2.0) - vers));
+    real w0 = spk_source_w(P, l[0], l[1], l[2], v);
+    for (i = 0; i < 4; ++i) {
+        real a = (i == 0) ? RL(1.0) : (i == 1 ? RL(-1.0) : RL(0.0));
+        real b = (i == 2) ? RL(1.0) : (i == 3 ? RL(-1.0) : RL(0.0));
+        sum += spk_source_w(P, cr * l[0] + sr * (a * t1[0] + b * t2[0]), cr * l[1] + sr * (a * t1[1] + b * t2[1]),
+                            cr * l[2] + sr * (a * t1[2] + b * t2[2]), v);
+    }
+    if (!(w0 > RL(0.0))) return sum > RL(0.0) ? RL(1.0) : RL(0.0);
+    return fabs(sum - RL(4.0) * w0) / (RL(8.0) * w0);
+}
+
 /* The level-0 moments of angular texel a = (k·res_d + j)·res_h + i (channels N … var) and the
- * optical depths that shape its sum; every level follows from them (spk_level_statistics). */
-SPK_FN void spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth) {
+ * optical depths that shape its sum; every level follows from them (spk_level_statistics). The
+ * cheaper source treatment that meets source_error_max serves: returns 0 for §3's small-source
+ * formula, 1 for the integral over the disk (the SPK_CH_SOURCE channel). */
+SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth) {
     int i = a % P->res_theta_h;
     int rest = a / P->res_theta_h;
     int j = rest % P->res_theta_d;
@@ -442,18 +473,19 @@ SPK_FN void spk_angular_moments(const SparkleParams* P, int a, real* base, real*
     real l[3], v[3];
     spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
                          spk_phi_d_of_index(k, P->res_phi_d), l, v);
-    if (P->source_rings > 0) {
+    if (P->source_rings > 0 && spk_small_source_error(P, l, v) > P->source_error_max) {
         spk_texel_moments_extended(P, l, v, P->base_footprint, base, depth);
-    } else {
-        SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
-        spk_texel_moments(P, g, P->base_footprint, base, depth);
+        return 1;
     }
+    SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+    spk_texel_moments(P, g, P->base_footprint, base, depth);
+    return 0;
 }
 
 /* Level `level` from the level-0 moments: the footprint is ×4^level, so N ×4^level, <L₁> and the
  * variance (N <L₁>²) ÷4^level, <L> and the optical depth unchanged; then the sum's quantiles. */
 SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float* shape, const real* base,
-                                 const real* depth, int level, real* out) {
+                                 const real* depth, int source, int level, real* out) {
     int c, lv;
     real scale = RL(1.0);
     for (lv = 0; lv < level; ++lv) scale *= RL(4.0);
@@ -467,12 +499,13 @@ SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float*
     real shaping_depth = P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
                          P->luminance_weight[2] * depth[2];
     out[SPK_CH_METHOD] = (real)spk_sum_quantiles(P, shape, out[SPK_CH_N], shaping_depth, out + SPK_CH_QUANTILE);
+    out[SPK_CH_SOURCE] = (real)source;
 }
 
 /* All statistics of one texel, the flattened index t = level·(res_φ·res_d·res_h) + angular index. */
 SPK_FN void spk_evaluate_texel(const SparkleParams* P, SPK_GLOBAL const float* shape, int t, real* out) {
     int per_level = P->res_theta_h * P->res_theta_d * P->res_phi_d;
     real base[SPK_CH_QUANTILE], depth[3];
-    spk_angular_moments(P, t % per_level, base, depth);
-    spk_level_statistics(P, shape, base, depth, t / per_level, out);
+    int source = spk_angular_moments(P, t % per_level, base, depth);
+    spk_level_statistics(P, shape, base, depth, source, t / per_level, out);
 }

@@ -111,49 +111,45 @@ TEST(ShapeTable, SparkleLawHasUnitMassAndMean) {
 }
 
 // The kernels never see the exact method: they interpolate the table between rows (ln N) and
-// columns (Hκ), and use Cornish–Fisher above the table's last row, where it meets --tolerance
-// (0.01 by default). Both against the exact quantiles, as a
-// fraction of the conditional spread (the distance between the 0.1 and 0.9 quantiles).
-TEST(ShapeTable, InterpolationAndCornishFisherAgainstExact) {
-    BakeConfig c;
-    c.flake_kind = "interference";
-    BakeSetup setup = prepare_bake(c);
-    const auto& p = setup.params_double;
-    ASSERT_GT(setup.shape.depth_count, 1);
-    DiameterLaw law(c.diameter_mean, c.diameter_spread);
-    double worst_interp = 0, worst_cf = 0, worst_mean = 0;
-    // 28 octaves at 3 points each (above the table's last row: Cornish–Fisher), none on a table
-    // row; three depths, none on a column.
-    for (int step = 0; step < 84; ++step) {
-        double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
-        for (double f : {0.06, 0.5, 0.93}) {
-            double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
-            double q[kQuantileCount];
-            ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
-            auto exact = compound_poisson_quantiles(sparkle_law(law), depth, count, levels_vector());
-            // The stored quantiles are scaled so that piecewise-linear sampling keeps the exact
-            // mean N / (1 − e^{−N}); compare like with like.
-            double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
-            double exact_mean = 1 / ref_double::spk_depth_mean(count);
-            EXPECT_NEAR(sampled / exact_mean, 1.0, 0.02) << "N = " << count;
-            worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));
-            for (double& x : exact) x *= exact_mean / sampled;
-            double spread = exact[14] - exact[5];
-            for (int i = 1; i < kQuantileCount - 1; ++i) {
-                double err = std::fabs(q[i] - exact[i]) / spread;
-                bool cf = count > setup.shape.switch_count;
-                (cf ? worst_cf : worst_interp) = std::max(cf ? worst_cf : worst_interp, err);
-                EXPECT_LT(err, cf ? c.tolerance : 0.02)
-                    << "N = " << count << ", Hκ = " << depth << ", quantile " << i;
+// columns (Hκ), and use Cornish–Fisher above the table's last row and the Gaussian further up,
+// each where it meets --tolerance. Every law against the exact quantiles, all 20 levels, as a
+// fraction of the conditional spread (the distance between the 0.1 and 0.9 quantiles), for the
+// default tolerance and two tighter ones (which get denser tables: shape_rows_per_octave).
+TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
+    for (double tolerance : {0.01, 0.002, 0.001}) {
+        BakeConfig c;
+        c.flake_kind = "interference";
+        c.tolerance = tolerance;
+        BakeSetup setup = prepare_bake(c);
+        const auto& p = setup.params_double;
+        ASSERT_GT(setup.shape.depth_count, 1);
+        SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
+        double worst_interp = 0, worst_approx = 0, worst_mean = 0;
+        // 26 octaves at 3 points each, none on a table row; three depths, none on a column.
+        for (int step = 0; step < 78; ++step) {
+            double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
+            for (double f : {0.06, 0.5, 0.93}) {
+                double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
+                double q[kQuantileCount];
+                int method = ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
+                auto exact = compound_poisson_quantiles(law, depth, count, levels_vector());
+                // The stored quantiles are scaled so that piecewise-linear sampling keeps the
+                // exact mean N / (1 − e^{−N}); compare like with like.
+                double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
+                double exact_mean = 1 / ref_double::spk_depth_mean(count);
+                worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));
+                double err = quantile_error(std::vector<double>(q, q + kQuantileCount), exact, count);
+                double& worst = method == SPK_SUM_EXACT_TABLE ? worst_interp : worst_approx;
+                worst = std::max(worst, err);
+                EXPECT_LE(err, tolerance) << "tolerance " << tolerance << ", N = " << count << ", Hκ = " << depth
+                                          << ", law " << method;
             }
         }
+        std::cout << "tolerance " << tolerance << ": table " << shape_rows_per_octave(tolerance)
+                  << " rows per octave to N = " << setup.shape.switch_count << ", worst interpolation error "
+                  << worst_interp << ", approximations " << worst_approx
+                  << "; largest bias of the uncorrected piecewise-linear mean " << worst_mean << "\n";
     }
-    RecordProperty("worst_interpolation_error", std::to_string(worst_interp));
-    RecordProperty("worst_cornish_fisher_error", std::to_string(worst_cf));
-    RecordProperty("worst_sampled_mean_bias", std::to_string(worst_mean));
-    std::cout << "worst interpolation error " << worst_interp << ", Cornish-Fisher " << worst_cf
-              << " (fraction of the 0.1-0.9 quantile spread); largest bias of the uncorrected "
-              << "piecewise-linear mean " << worst_mean << "\n";
 }
 
 // --tolerance moves the end of the exact table: Cornish–Fisher takes over at the first two

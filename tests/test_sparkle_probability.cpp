@@ -249,3 +249,59 @@ TEST(SparkleProbability, ConstantEightIsRejected) {
         EXPECT_NEAR(ratio8, 2.0, 0.05) << c->name;
     }
 }
+
+#include "sparkle/baker.hpp"
+#include "sparkle/bake_setup.hpp"
+
+// The per-texel choice of the source treatment: where a bake's `source` channel says the
+// small-source formula served, its N is within 2·kSourceErrorMax of the disk integrated finely
+// (48 rings × 104 azimuths: the reference) — the estimate is a second-order one, so twice its
+// bound; where it says the disk, N is the disk's (float kernel: 3e-4). Sources of 2°, 5°, 6.5° (the
+// last where the estimate is trusted, ρ = 0.27σ) and 30° with tilt spreads of 12° and 5°, texels
+// with N > 1e-9 of the peak's.
+TEST(SourceChoice, SmallSourceServesOnlyWhereItMeetsItsBound) {
+    using namespace sparkle;
+    for (auto [diameter, sigma] : {std::pair{2.0, 12.0}, std::pair{5.0, 12.0}, std::pair{6.5, 12.0}, std::pair{30.0, 5.0}}) {
+        BakeConfig c = test::small_config();
+        c.theta_h_res = 32;
+        c.theta_d_res = 16;
+        c.levels = 1;
+        c.source_diameter = diameter;
+        c.tilt_spread = sigma;
+        Lut lut = bake(c);
+        BakeSetup setup = prepare_bake(c);
+        auto fine = setup.params_double;
+        fine.source_rings = 48;
+        fine.source_azimuths = 104;
+        double peak = 0;
+        for (size_t t = 0; t < lut.texels_per_level(); ++t) peak = std::max(peak, double(lut.value(SPK_CH_N, t)));
+        int small = 0, disk = 0;
+        double worst_small = 0;
+        for (size_t t = 0; t < lut.texels_per_level(); ++t) {
+            int a = int(t);
+            int i = a % c.theta_h_res, j = (a / c.theta_h_res) % c.theta_d_res, k = a / (c.theta_h_res * c.theta_d_res);
+            double l[3], v[3], out[SPK_CH_QUANTILE], depth[3];
+            ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
+                                             ref_double::spk_theta_d_of_index(j, c.theta_d_res),
+                                             ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+            ref_double::spk_texel_moments_extended(&fine, l, v, fine.base_footprint, out, depth);
+            double n_lut = lut.value(SPK_CH_N, t), n_disk = out[SPK_CH_N];
+            if (n_disk < 1e-9 * peak) continue;
+            double rel = std::fabs(n_lut / n_disk - 1);
+            if (lut.value(SPK_CH_SOURCE, t) == 0) {
+                ++small;
+                worst_small = std::max(worst_small, rel);
+                EXPECT_LE(rel, 2 * kSourceErrorMax) << diameter << "° source, texel " << t;
+            } else {
+                ++disk;
+                auto coarse = setup.params_double;
+                ref_double::spk_texel_moments_extended(&coarse, l, v, coarse.base_footprint, out, depth);
+                EXPECT_NEAR(n_lut / out[SPK_CH_N], 1.0, 3e-4) << diameter << "° source, texel " << t;
+            }
+        }
+        std::cout << diameter << "° source, σ = " << sigma << "°: small-source at " << small << " texels (worst "
+                  << worst_small << " off the fine disk), disk at " << disk << "\n";
+        if (diameter == 2.0) EXPECT_GT(small, 0);
+        if (diameter == 30.0) EXPECT_EQ(small, 0);
+    }
+}

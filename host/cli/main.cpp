@@ -277,6 +277,13 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
         }
         std::printf("%s\n", row.c_str());
     }
+    std::printf("source map, the same slice (s small-source formula, D disk integrated):\n");
+    for (int j = 0; j < c.theta_d_res; ++j) {
+        std::string row = "  ";
+        for (int i = 0; i < c.theta_h_res; ++i)
+            row += lut.value(SPK_CH_SOURCE, lut.texel_index(map_level, map_phi, j, i)) > 0.5f ? 'D' : 's';
+        std::printf("%s\n", row.c_str());
+    }
     return 0;
 }
 
@@ -306,12 +313,11 @@ int run_inspect(const std::string& path, bool config_only, int map_level, int ma
         std::printf("  %2d: footprint %-10.4g mm^2  side %-8.4g mm  distance %-8.4g m\n", k,
                     level_footprint(c, k), std::sqrt(level_footprint(c, k)), level_distance(c, k));
     SourceQuadrature source = source_quadrature(c);
-    if (source.rings == 0)
-        std::printf("source: %s deg disk, small-source formula (estimated relative error %.2g)\n",
-                    format_number(c.source_diameter).c_str(), source.small_source_error);
-    else
-        std::printf("source: %s deg disk, integrated over the disk (%d rings x %d azimuths)\n",
-                    format_number(c.source_diameter).c_str(), source.rings, source.azimuths);
+    size_t disk = 0, per_level = lut.texels_per_level();
+    for (size_t t = 0; t < per_level; ++t) disk += lut.value(SPK_CH_SOURCE, t) > 0.5f;
+    std::printf("source: %s deg disk, %s; disk integrated at %.1f%% of the angular texels\n",
+                format_number(c.source_diameter).c_str(), source_method_text(source).c_str(),
+                100.0 * disk / per_level);
     std::printf("sum: %s\n", lut.sum_method.c_str());
     if (int rc = print_methods(lut, map_level, map_phi)) return rc;
     std::printf("channels (FLOAT):          min            max\n");

@@ -22,13 +22,15 @@ double level_distance(const BakeConfig& c, int level) {
 
 // §3's small-source formula takes p constant over the disk. Over a disk of radius ρ the tilt
 // law's relative change is ~ (ρ/2σ)² (a fortunate normal moves by about ρ/2 when the source
-// direction moves by ρ), and the formula's relative error about half of that. Above 1e-3 the
-// disk is integrated, with rings and azimuths that resolve σ/2 across it.
+// direction moves by ρ), and the formula's relative error at the peak about half of that: the
+// bake-wide figure `inspect` reports. Per texel the kernels estimate it from the curvature of the
+// integrand (spk_small_source_error) and integrate the disk where it exceeds kSourceErrorMax (or
+// everywhere when the peak's figure exceeds kSourceEstimateTrusted), with rings and azimuths that
+// resolve σ/2 across it.
 SourceQuadrature source_quadrature(const BakeConfig& c) {
     double rho = c.source_diameter * M_PI / 360, sigma = c.tilt_spread * M_PI / 180;
     SourceQuadrature q;
     q.small_source_error = 0.5 * (rho / (2 * sigma)) * (rho / (2 * sigma));
-    if (q.small_source_error <= 1e-3) return q;
     q.rings = std::clamp(int(std::ceil(4 * rho / sigma)) + 4, 4, 48);
     q.azimuths = 2 * q.rings + 8;
     return q;
@@ -61,6 +63,9 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     SourceQuadrature quadrature = source_quadrature(c);
     p.source_rings = quadrature.rings;
     p.source_azimuths = quadrature.azimuths;
+    // The stencil's estimate is second order in ρ/σ; beyond ρ = 0.28σ (a peak estimate of 0.01)
+    // it is not trusted and every texel integrates the disk.
+    p.source_error_max = R(quadrature.small_source_error <= kSourceEstimateTrusted ? kSourceErrorMax : -1.0);
     for (int k = 0; k <= 4; ++k) p.size_moment[k] = R(diameters.size_moment(k));
     p.base_footprint = R(level_footprint(c, 0));
     p.shape_log_n_min = R(shape.log_n_min);
@@ -123,7 +128,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
             depth_max = std::max(depth_max, depth);
         }
         if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
-        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? 8 : 1;
+        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? shape_depth_columns(c.tolerance) : 1;
     }
     s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance);
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);

@@ -93,8 +93,9 @@ const std::vector<ParamSpec>& param_specs() {
         real("tolerance", "Numerics", "",
              "largest quantile error of the sum's law, as a fraction of its 0.1-0.9 spread, "
              "allowed for the approximate laws (Cornish-Fisher, Gaussian) that replace the exact "
-             "table per texel (docs/accuracy.md)",
-             0, 1, false, false, &C::tolerance),
+             "table per texel, and for the table's own interpolation (docs/accuracy.md); from 0.001, "
+             "about the exact lattice's own resolution",
+             0.001, 1, true, false, &C::tolerance),
     };
     return specs;
 }

@@ -51,6 +51,16 @@ const A& attribute(const Imf::Header& h, const char* name, const std::string& pa
 
 }  // namespace
 
+std::string source_method_text(const SourceQuadrature& source) {
+    char text[320];
+    std::snprintf(text, sizeof text,
+                  "per texel, channel `source`: 0 small-source formula where its estimated relative error "
+                  "on N is at most %.2g (%.2g at the specular peak), 1 the disk integrated with %d rings x "
+                  "%d azimuths elsewhere",
+                  kSourceErrorMax, source.small_source_error, source.rings, source.azimuths);
+    return text;
+}
+
 const std::vector<std::string>& channel_names() {
     static const std::vector<std::string> names = [] {
         std::vector<std::string> n = {"N", "P0"};
@@ -62,6 +72,7 @@ const std::vector<std::string>& channel_names() {
             n.push_back(buf);
         }
         n.push_back("method");
+        n.push_back("source");
         return n;
     }();
     return names;
@@ -107,12 +118,7 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     header.insert("sparkleConfig", Imf::StringAttribute(to_toml(c)));
     SourceQuadrature source = source_quadrature(c);
     header.insert("sparkleSourceMethod",
-                  Imf::StringAttribute(source.rings == 0
-                                           ? "small-source formula (estimated relative error " +
-                                                 format_number(float(source.small_source_error)) + ")"
-                                           : "integrated over the source disk, " +
-                                                 std::to_string(source.rings) + " rings x " +
-                                                 std::to_string(source.azimuths) + " azimuths"));
+                  Imf::StringAttribute(source_method_text(source)));
 
     Imf::FrameBuffer frame;
     size_t plane = lut.texel_count();

@@ -20,7 +20,6 @@ constexpr int kMaxLatticeSize = 1 << 20;
 constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at most h²/4 of variance per sparkle
 constexpr double kShapeNMin = 1e-4;
 constexpr double kShapeNMax = 65536;  // rows are only computed up to where Cornish–Fisher suffices
-constexpr int kRowsPerOctave = 4;
 constexpr double kGaussianCheckNMax = 4.2e6;  // the Gaussian is looked for up to here
 
 // exp(z) − 1 without cancellation: (e^a − 1) cos b − 2 sin²(b/2) + i e^a sin b.
@@ -202,9 +201,15 @@ double approximation_error(int method, const DiameterLaw& diameters, double dept
     return quantile_error(q, exact, count);
 }
 
+// Bilinear interpolation's error falls with the square of the row step: at 4 rows per octave it
+// is at most 0.002 of the spread (test_shape_table), so tighter tolerances get more rows.
+int shape_rows_per_octave(double tolerance) { return tolerance >= 0.008 ? 4 : tolerance >= 0.002 ? 8 : 16; }
+int shape_depth_columns(double tolerance) { return tolerance >= 0.004 ? 8 : 16; }
+
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
                              int depth_count, double tolerance) {
     ShapeTable t;
+    const int kRowsPerOctave = shape_rows_per_octave(tolerance);
     int max_rows = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * kRowsPerOctave)) + 1;
     t.log_n_min = std::log(kShapeNMin);
     t.log_n_step = std::log(kShapeNMax / kShapeNMin) / (max_rows - 1);

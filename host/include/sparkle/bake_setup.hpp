@@ -18,8 +18,11 @@ struct BakeSetup {
     size_t texels_per_level = 0;
 };
 
-// How the source is treated: rings == 0 is §3's small-source formula (its estimated relative
-// error below 1e-3); otherwise the disk is integrated with rings × azimuths directions.
+// How the source is treated, per texel (the LUT's `source` channel): §3's small-source formula
+// where its estimated relative error on N is at most kSourceErrorMax, else the disk integrated
+// with rings × azimuths directions. small_source_error: the estimate at the specular peak.
+constexpr double kSourceErrorMax = 1e-3;
+constexpr double kSourceEstimateTrusted = 1e-2;  // above it at the peak: the disk everywhere
 struct SourceQuadrature {
     int rings = 0, azimuths = 0;
     double small_source_error = 0;

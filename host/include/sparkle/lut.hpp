@@ -11,7 +11,7 @@
 
 namespace sparkle {
 
-constexpr int kLutFormatVersion = 2;  // 2: the per-texel `method` channel
+constexpr int kLutFormatVersion = 2;  // 2: the per-texel `method` and `source` channels
 
 // An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
 // gigabytes on one thread first would serialise what the devices then do in parallel.
@@ -36,8 +36,13 @@ struct UninitialisedAllocator : std::allocator<T> {
 using FloatBuffer = std::vector<float, UninitialisedAllocator<float>>;
 
 // The LUT's channel names in kernel channel order: N, P0, mean.{R,G,B}, sparkle.{R,G,B},
-// var.{R,G,B}, quantile.00 … quantile.19, method (SPK_SUM_* of the law that served the texel).
+// var.{R,G,B}, quantile.00 … quantile.19, method (SPK_SUM_* of the law that served the texel),
+// source (0 small-source formula, 1 the disk integrated).
 const std::vector<std::string>& channel_names();
+
+struct SourceQuadrature;
+// The sparkleSourceMethod attribute: how the source was treated, per texel.
+std::string source_method_text(const SourceQuadrature& source);
 
 struct Lut {
     BakeConfig config;                  // the effective configuration it was baked with

@@ -54,7 +54,12 @@ struct ShapeTable {
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
 
-// Rows from N = 1e-4, 4 per octave, up to the first of two consecutive rows (N >= 4) where
+// Rows per octave of N and depth columns (where the optical depth varies) that keep the table's
+// own interpolation error within `tolerance`: 4 and 8 at the default 0.01, up to 16 and 16.
+int shape_rows_per_octave(double tolerance);
+int shape_depth_columns(double tolerance);
+
+// Rows from N = 1e-4, shape_rows_per_octave(tolerance) per octave, up to the first of two consecutive rows (N >= 4) where
 // Cornish–Fisher's worst quantile error is within `tolerance` of the 0.1–0.9 spread at every
 // depth column, and at most to N = 65536; depth_count columns from depth_min to depth_max.
 // Beyond the table, exact check rows one octave apart (not stored) find where the Gaussian meets
