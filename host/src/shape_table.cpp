@@ -3,12 +3,14 @@
 #include <fftw3.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <complex>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <numeric>
+#include <thread>
 
 #include "sparkle/paint_laws.hpp"
 
@@ -28,33 +30,59 @@ std::complex<double> expm1_complex(std::complex<double> z) {
     return {std::expm1(a) * std::cos(b) - 2 * s * s, std::exp(a) * std::sin(b)};
 }
 
-// FFTW planning is not thread-safe: plans are made once per size, under the lock, and kept.
-struct Fft {
-    int size;
-    double* real;
-    fftw_complex* spectrum;
+// FFTW planning is not thread-safe, execution is: plans are made once per size, under the lock,
+// and kept; each thread transforms its own arrays (fftw_alloc: the planning arrays' alignment).
+struct FftPlans {
     fftw_plan forward, backward;
-    explicit Fft(int n) : size(n) {
-        real = fftw_alloc_real(n);
-        spectrum = fftw_alloc_complex(n / 2 + 1);
-        forward = fftw_plan_dft_r2c_1d(n, real, spectrum, FFTW_ESTIMATE);
-        backward = fftw_plan_dft_c2r_1d(n, spectrum, real, FFTW_ESTIMATE);
-    }
-    ~Fft() {
-        fftw_destroy_plan(forward);
-        fftw_destroy_plan(backward);
-        fftw_free(real);
-        fftw_free(spectrum);
-    }
 };
 
 std::mutex fft_mutex;
 
-Fft& fft_of_size(int n) {
-    static std::map<int, std::unique_ptr<Fft>> plans;
-    auto& slot = plans[n];
-    if (!slot) slot = std::make_unique<Fft>(n);
-    return *slot;
+FftPlans plans_of_size(int n) {
+    std::lock_guard<std::mutex> lock(fft_mutex);
+    static std::map<int, FftPlans> plans;
+    auto found = plans.find(n);
+    if (found != plans.end()) return found->second;
+    double* real = fftw_alloc_real(n);
+    fftw_complex* spectrum = fftw_alloc_complex(n / 2 + 1);
+    FftPlans p{fftw_plan_dft_r2c_1d(n, real, spectrum, FFTW_ESTIMATE),
+               fftw_plan_dft_c2r_1d(n, spectrum, real, FFTW_ESTIMATE)};
+    fftw_free(real);
+    fftw_free(spectrum);
+    plans[n] = p;
+    return p;
+}
+
+struct FftBuffers {
+    int size = 0;
+    double* real = nullptr;
+    fftw_complex* spectrum = nullptr;
+    ~FftBuffers() {
+        fftw_free(real);
+        fftw_free(spectrum);
+    }
+    void reserve(int n) {
+        if (n <= size) return;
+        fftw_free(real);
+        fftw_free(spectrum);
+        real = fftw_alloc_real(n);
+        spectrum = fftw_alloc_complex(n / 2 + 1);
+        size = n;
+    }
+};
+
+// Runs task(k) for k = 0 … count − 1 on up to hardware_concurrency() threads.
+template <class Task>
+void parallel_for(int count, const Task& task) {
+    int workers = std::max(1, std::min(count, int(std::thread::hardware_concurrency())));
+    std::atomic<int> next{0};
+    std::vector<std::thread> threads;
+    for (int w = 1; w < workers; ++w)
+        threads.emplace_back([&] {
+            for (int k; (k = next++) < count;) task(k);
+        });
+    for (int k; (k = next++) < count;) task(k);
+    for (auto& t : threads) t.join();
 }
 
 }  // namespace
@@ -131,11 +159,12 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
     int cells = std::min(M - 1, int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2);
     std::vector<double> masses(cells);
     ref_double::spk_sparkle_lattice(&law.setup, law.integral.data(), h, depth, cells, masses.data());
-    std::lock_guard<std::mutex> lock(fft_mutex);
-    Fft& fft = fft_of_size(M);
+    FftPlans plans = plans_of_size(M);
+    thread_local FftBuffers fft;
+    fft.reserve(M);
     std::fill(fft.real, fft.real + M, 0.0);
     std::copy(masses.begin(), masses.end(), fft.real);
-    fftw_execute(fft.forward);
+    fftw_execute_dft_r2c(plans.forward, fft.real, fft.spectrum);
     for (int k = 0; k <= M / 2; ++k) {
         std::complex<double> phi(fft.spectrum[k][0], fft.spectrum[k][1]);
         std::complex<double> cond;
@@ -146,7 +175,7 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
         fft.spectrum[k][0] = cond.real();
         fft.spectrum[k][1] = cond.imag();
     }
-    fftw_execute(fft.backward);
+    fftw_execute_dft_c2r(plans.backward, fft.spectrum, fft.real);
 
     // Unwrap: lattice value x = (first + m) h sits at index (first + m) mod M. Its mass is spread
     // uniformly over [x − h/2, x + h/2]; the quantiles invert that piecewise-linear CDF.
@@ -242,19 +271,39 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
             t.gaussian_switch_count = INFINITY;
         }
     };
-    for (; i < max_rows; ++i) {
-        std::vector<float> row(size_t(depth_count) * kQuantileCount);
-        auto e = row_errors(i, &row);
-        rows.push_back(row);
-        t.switch_count = e[0];
-        t.switch_error = e[1];
-        if (e[0] >= 4) track_gaussian(e);
-        good_rows = e[0] >= 4 && e[1] <= tolerance ? good_rows + 1 : 0;
-        if (good_rows == 2) break;
+    // Rows are computed a batch at a time on every core (a few rows past the stop are wasted),
+    // then taken in order.
+    int batch = std::max(1, int(std::thread::hardware_concurrency()));
+    bool done = false;
+    for (; !done && i < max_rows; i += batch) {
+        int n = std::min(batch, max_rows - i);
+        std::vector<std::vector<float>> computed(n, std::vector<float>(size_t(depth_count) * kQuantileCount));
+        std::vector<std::array<double, 3>> errors(n);
+        parallel_for(n, [&](int k) { errors[k] = row_errors(i + k, &computed[k]); });
+        for (int k = 0; k < n && !done; ++k) {
+            const auto& e = errors[k];
+            rows.push_back(std::move(computed[k]));
+            t.switch_count = e[0];
+            t.switch_error = e[1];
+            if (e[0] >= 4) track_gaussian(e);
+            good_rows = e[0] >= 4 && e[1] <= tolerance ? good_rows + 1 : 0;
+            if (good_rows == 2) {
+                done = true;
+                i += k;  // the row that ended the table
+            }
+        }
     }
+    if (done) i -= batch;  // undo the loop's increment
+    else i = max_rows - 1;
     int max_check = int(std::ceil(std::log2(kGaussianCheckNMax / kShapeNMin) * kRowsPerOctave));
-    for (i += kRowsPerOctave; good_gauss < 2 && i <= max_check; i += kRowsPerOctave)
-        track_gaussian(row_errors(i, nullptr));
+    std::vector<int> checks;
+    for (int r = i + kRowsPerOctave; r <= max_check; r += kRowsPerOctave) checks.push_back(r);
+    for (size_t c = 0; good_gauss < 2 && c < checks.size(); c += batch) {
+        int n = int(std::min(checks.size() - c, size_t(batch)));
+        std::vector<std::array<double, 3>> errors(n);
+        parallel_for(n, [&](int k) { errors[k] = row_errors(checks[c + k], nullptr); });
+        for (int k = 0; k < n && good_gauss < 2; ++k) track_gaussian(errors[k]);
+    }
     if (good_gauss < 2) t.gaussian_switch_count = INFINITY;
     t.n_count = int(rows.size());
     t.values.resize(size_t(depth_count) * t.n_count * kQuantileCount);
