@@ -205,15 +205,14 @@ BENCHMARK(BM_ShapeTable)
     ->ReportAggregatesOnly(true)
     ->ComputeStatistics("min", stat_min)
     ->ComputeStatistics("max", stat_max);
-// One bake per repetition: each takes seconds.
-BENCHMARK(BM_HeavyBake)
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond)
-    ->Iterations(1)
-    ->Repetitions(5)
-    ->ReportAggregatesOnly(true)
-    ->ComputeStatistics("min", stat_min)
-    ->ComputeStatistics("max", stat_max);
+// BM_HeavyBake is registered in main: one bake per repetition (each takes seconds), as many
+// repetitions as SPARKLE_BENCH_HEAVY_REPS says (default 5; benchmarks/run.sh runs 1 at a time,
+// alternating one and two devices, so that a slow spell of the machine hits both alike).
+int heavy_repetitions() {
+    const char* s = std::getenv("SPARKLE_BENCH_HEAVY_REPS");
+    int n = s ? std::atoi(s) : 5;
+    return n >= 1 ? n : 5;
+}
 
 }  // namespace
 
@@ -231,6 +230,14 @@ int main(int argc, char** argv) {
     }
     const char* pocl = std::getenv("POCL_DEVICES");
     benchmark::AddCustomContext("POCL_DEVICES", pocl ? pocl : "(unset)");
+    int reps = heavy_repetitions();
+    auto* heavy = benchmark::RegisterBenchmark("BM_HeavyBake", BM_HeavyBake)
+                      ->UseRealTime()
+                      ->Unit(benchmark::kMillisecond)
+                      ->Iterations(1)
+                      ->Repetitions(reps);
+    if (reps > 1)
+        heavy->ReportAggregatesOnly(true)->ComputeStatistics("min", stat_min)->ComputeStatistics("max", stat_max);
     BakeConfig h = heavy_config();
     benchmark::AddCustomContext("heavy_config", std::to_string(h.theta_h_res) + "x" +
                                                     std::to_string(h.theta_d_res) + "x" +

@@ -5,8 +5,8 @@
 #      each: median, min, max;
 #   2. the library benchmarks BM_DefaultBake and BM_ShapeTable (bench_bake, default PoCL devices);
 #   3. BM_HeavyBake on one and on two equal single-threaded PoCL devices (POCL_DEVICES=basic and
-#      "basic basic", POCL_MAX_PTHREAD_COUNT=1): speed-up T1/T2 and parallel efficiency T1/(2·T2)
-#      from the medians, with the spread;
+#      "basic basic", POCL_MAX_PTHREAD_COUNT=1), alternating one bake each for HEAVY_ROUNDS rounds
+#      (default 5): speed-up T1/T2 and parallel efficiency T1/(2·T2) per round, median and spread;
 #   4. a CLI heavy bake (HEAVY_CLI) on "basic basic" for its per-device share lines;
 # then prints a summary and writes it to benchmarks/results/latest.md.
 #
@@ -159,14 +159,17 @@ log "bench_bake: BM_DefaultBake, BM_ShapeTable (POCL_DEVICES=${POCL_DEVICES:-uns
 begin_section
 run_bench "$TMP/default.csv" '^BM_(DefaultBake|ShapeTable)' >&2
 end_section library
-log "bench_bake: BM_HeavyBake $HEAVY on POCL_DEVICES=basic"
+# One and two devices alternate, one bake each per round, so that a slow spell of this shared
+# machine hits both alike: sequential blocks of five made the one-device median drift by up to 20 %
+# between blocks minutes apart (a 116 % "efficiency" that was noise).
+ROUNDS=${HEAVY_ROUNDS:-5}
+log "bench_bake: BM_HeavyBake $HEAVY, $ROUNDS rounds of one bake on POCL_DEVICES=basic, then one on \"basic basic\""
 begin_section
-run_bench "$TMP/heavy1.csv" '^BM_HeavyBake' POCL_DEVICES=basic POCL_MAX_PTHREAD_COUNT=1 >&2
-end_section heavy1
-log "bench_bake: BM_HeavyBake $HEAVY on POCL_DEVICES=\"basic basic\""
-begin_section
-run_bench "$TMP/heavy2.csv" '^BM_HeavyBake' "POCL_DEVICES=basic basic" POCL_MAX_PTHREAD_COUNT=1 >&2
-end_section heavy2
+for ((r = 0; r < ROUNDS; ++r)); do
+  run_bench "$TMP/heavy1-$r.csv" '^BM_HeavyBake' SPARKLE_BENCH_HEAVY_REPS=1 POCL_DEVICES=basic POCL_MAX_PTHREAD_COUNT=1 >&2
+  run_bench "$TMP/heavy2-$r.csv" '^BM_HeavyBake' SPARKLE_BENCH_HEAVY_REPS=1 "POCL_DEVICES=basic basic" POCL_MAX_PTHREAD_COUNT=1 >&2
+done
+end_section heavy
 
 ms_to_s() { awk -v v="$1" 'BEGIN { printf "%.3f", v / 1000 }'; }
 num() { awk -v v="$1" "BEGIN { printf \"$2\", v }"; }
@@ -182,47 +185,51 @@ ST_MED=$(num "$(field "$TMP/default.csv" BM_ShapeTable_median real_time)" %.1f)
 ST_MIN=$(num "$(field "$TMP/default.csv" BM_ShapeTable_min real_time)" %.1f)
 ST_MAX=$(num "$(field "$TMP/default.csv" BM_ShapeTable_max real_time)" %.1f)
 
+# run_field FILE COLUMN: COLUMN of the single run's row (no aggregates with one repetition).
+run_field() {
+  awk -F, -v col="$2" '
+    $1 == "name" { for (i = 1; i <= NF; ++i) { h = $i; gsub(/"/, "", h); c[h] = i }; header = 1; next }
+    header { if (col in c && $(c[col]) != "") print $(c[col]); else print "nan"; exit }' "$1"
+}
+: >"$TMP/ratios.txt"
 for k in 1 2; do
-  f=$TMP/heavy$k.csv
-  for s in median min max; do
-    declare "H${k}_${s^^}=$(ms_to_s "$(field "$f" "BM_HeavyBake_$s" real_time)")"
-    declare "C${k}_${s^^}=$(num "$(field "$f" "BM_HeavyBake_$s" compute_s)" %.3f)"
+  : >"$TMP/h$k.txt"
+  : >"$TMP/c$k.txt"
+  for ((r = 0; r < ROUNDS; ++r)); do
+    ms_to_s "$(run_field "$TMP/heavy$k-$r.csv" real_time)" >>"$TMP/h$k.txt"; echo >>"$TMP/h$k.txt"
+    num "$(run_field "$TMP/heavy$k-$r.csv" compute_s)" %.3f >>"$TMP/c$k.txt"; echo >>"$TMP/c$k.txt"
   done
-  parts=""
+  read -r "H${k}_MEDIAN" "H${k}_MIN" "H${k}_MAX" < <(stats <"$TMP/h$k.txt")
+  read -r "C${k}_MEDIAN" "C${k}_MIN" "C${k}_MAX" < <(stats <"$TMP/c$k.txt")
+  f=$TMP/heavy$k-$((ROUNDS - 1)).csv
+  parts="last round: "
   for c in setup_s build_s compute_s other_s; do
-    parts+="${c%_s} $(num "$(field "$f" BM_HeavyBake_median $c)" %.3f), "
+    parts+="${c%_s} $(num "$(run_field "$f" $c)" %.3f), "
   done
   for ((d = 0; d < k; ++d)); do
-    parts+="device $d: share $(num "$(field "$f" BM_HeavyBake_median share_d$d)" %.3f)"
-    parts+=" ($(num "$(field "$f" BM_HeavyBake_min share_d$d)" %.3f)..$(num "$(field "$f" BM_HeavyBake_max share_d$d)" %.3f))"
-    parts+=" chunks $(num "$(field "$f" BM_HeavyBake_median chunks_d$d)" %.0f)"
-    parts+=" busy $(num "$(field "$f" BM_HeavyBake_median busy_d$d)" %.3f) s, "
+    parts+="device $d: share $(num "$(run_field "$f" share_d$d)" %.3f)"
+    parts+=" chunks $(num "$(run_field "$f" chunks_d$d)" %.0f)"
+    parts+=" busy $(num "$(run_field "$f" busy_d$d)" %.3f) s, "
   done
   declare "H${k}_PARTS=${parts%, }"
 done
-# Speed-up and efficiency from the medians; the spread from the extremes (slowest single over
-# fastest pair, and the reverse).
-ratio() {  # A B S [FORMAT]: A / B / S
-  awk -v a="$1" -v b="$2" -v s="$3" -v f="${4:-%.3f}" 'BEGIN { if (b + 0 == 0) print "nan"; else printf f, a / b / s }'
-}
-SPEEDUP=$(ratio "$H1_MEDIAN" "$H2_MEDIAN" 1)
-SPEEDUP_LO=$(ratio "$H1_MIN" "$H2_MAX" 1)
-SPEEDUP_HI=$(ratio "$H1_MAX" "$H2_MIN" 1)
-EFF=$(ratio "$H1_MEDIAN" "$H2_MEDIAN" 0.02 %.1f)
-EFF_LO=$(ratio "$H1_MIN" "$H2_MAX" 0.02 %.1f)
-EFF_HI=$(ratio "$H1_MAX" "$H2_MIN" 0.02 %.1f)
-EFF_BEST=$(ratio "$H1_MIN" "$H2_MIN" 0.02 %.1f)
-EFF_RAW=$(ratio "$H1_MEDIAN" "$H2_MEDIAN" 0.02 %.4f)  # the verdicts compare unrounded values
-CEFF_RAW=$(ratio "$C1_MEDIAN" "$C2_MEDIAN" 0.02 %.4f)
-CSPEEDUP=$(ratio "$C1_MEDIAN" "$C2_MEDIAN" 1)
-CEFF=$(ratio "$C1_MEDIAN" "$C2_MEDIAN" 0.02 %.1f)
-CEFF_LO=$(ratio "$C1_MIN" "$C2_MAX" 0.02 %.1f)
-CEFF_HI=$(ratio "$C1_MAX" "$C2_MIN" 0.02 %.1f)
+paste -d' ' "$TMP/h1.txt" "$TMP/h2.txt" | awk '{ printf "%.4f\n", $1 / $2 }' >"$TMP/ratios.txt"
+paste -d' ' "$TMP/c1.txt" "$TMP/c2.txt" | awk '{ printf "%.4f\n", $1 / $2 }' >"$TMP/cratios.txt"
+H1_LIST=$(tr '\n' ' ' <"$TMP/h1.txt")
+H2_LIST=$(tr '\n' ' ' <"$TMP/h2.txt")
+# Speed-up T1/T2 per round (the pair ran back to back); its median, and the spread over rounds.
+read -r SPEEDUP SPEEDUP_LO SPEEDUP_HI < <(stats <"$TMP/ratios.txt")
+read -r CSPEEDUP CSPEEDUP_LO CSPEEDUP_HI < <(stats <"$TMP/cratios.txt")
+pct() { awk -v v="$1" -v f="${2:-%.1f}" 'BEGIN { printf f, v * 50 }'; }
+EFF=$(pct "$SPEEDUP"); EFF_LO=$(pct "$SPEEDUP_LO"); EFF_HI=$(pct "$SPEEDUP_HI")
+EFF_RAW=$(pct "$SPEEDUP" %.4f)  # the verdicts compare unrounded values
+CEFF=$(pct "$CSPEEDUP"); CEFF_LO=$(pct "$CSPEEDUP_LO"); CEFF_HI=$(pct "$CSPEEDUP_HI")
+CEFF_RAW=$(pct "$CSPEEDUP" %.4f)
 
 # ---- 4. CLI heavy bake on two devices --------------------------------------------------------
 CLI_HEAVY="(skipped: SKIP_CLI_HEAVY=1)"
 if [[ ${SKIP_CLI_HEAVY:-0} != 1 ]]; then
-  log "CLI heavy bake $HEAVY_CLI on POCL_DEVICES=\"basic basic\" (writes a LUT of $(awk -v a="$H_TH" -v b="$H_TD" -v c="$H_PD" -v d="$H_LV" 'BEGIN { printf "%.2f", a * b * c * d * 31 * 4 / 1e9 }') GB)"
+  log "CLI heavy bake $HEAVY_CLI on POCL_DEVICES=\"basic basic\" (writes a LUT of $(awk -v a="$H_TH" -v b="$H_TD" -v c="$H_PD" -v d="$H_LV" 'BEGIN { printf "%.2f", a * b * c * d * 33 * 4 / 1e9 }') GB)"
   begin_section
   t=$(POCL_CACHE_DIR=$WARM_CACHE POCL_DEVICES="basic basic" POCL_MAX_PTHREAD_COUNT=1 \
         wall "$SPARKLE" bake "${HEAVY_OPTS[@]}" -o "$TMP/heavy.exr")
@@ -262,7 +269,7 @@ SUMMARY=$(cat <<EOF
 - machine: $MODEL; lscpu: $CPUS CPUs, $CORES cores; nproc $(nproc)
 - OpenCL: $POCL (ICD vendors: $OCL_ICD_VENDORS)
 - load average (1, 5, 15 min): before $LOAD_BEFORE, after $LOAD_AFTER
-- CPU time other processes used meanwhile (% of all $(nproc) CPUs; 0 is a quiet machine, $((100 / $(nproc))) a whole core taken): CLI cold ${OTHERS[cold]} %, CLI warm ${OTHERS[warm]} %, library ${OTHERS[library]} %, heavy on basic ${OTHERS[heavy1]} %, heavy on basic basic ${OTHERS[heavy2]} %
+- CPU time other processes used meanwhile (% of all $(nproc) CPUs; 0 is a quiet machine, $((100 / $(nproc))) a whole core taken): CLI cold ${OTHERS[cold]} %, CLI warm ${OTHERS[warm]} %, library ${OTHERS[library]} %, heavy rounds ${OTHERS[heavy]} %
 
 ## Default bake through the CLI (\`sparkle bake -q -o FILE\`, the work of \`make bake\`), $N runs each
 
@@ -285,19 +292,19 @@ Target: default bake under 1 s with a warm kernel cache: **$(verdict "$WARM_MED"
 - BM_DefaultBake (bake() + write_lut, no process start): median $DB_MED s (min $DB_MIN, max $DB_MAX); median parts: ${DB_PARTS%, } s
 - BM_ShapeTable (prepare_bake of the default): median $ST_MED ms (min $ST_MIN, max $ST_MAX)
 
-## Two equal devices: BM_HeavyBake $HEAVY (compute only), POCL_MAX_PTHREAD_COUNT=1
+## Two equal devices: BM_HeavyBake $HEAVY (compute only), POCL_MAX_PTHREAD_COUNT=1, $ROUNDS alternating rounds
 
 | POCL_DEVICES | median | min | max | compute_s median (min..max) | outside kernels (median) |
 |---|---|---|---|---|---|
 | basic | $H1_MEDIAN s | $H1_MIN s | $H1_MAX s | $C1_MEDIAN ($C1_MIN..$C1_MAX) | $(minus "$H1_MEDIAN" "$C1_MEDIAN") s |
 | basic basic | $H2_MEDIAN s | $H2_MIN s | $H2_MAX s | $C2_MEDIAN ($C2_MIN..$C2_MAX) | $(minus "$H2_MEDIAN" "$C2_MEDIAN") s |
 
-- basic: $H1_PARTS
-- basic basic: $H2_PARTS
-- whole bake(): speed-up T1/T2 = $SPEEDUP (spread $SPEEDUP_LO..$SPEEDUP_HI), parallel efficiency **$EFF %** (spread $EFF_LO..$EFF_HI %; from the minima, the runs least disturbed by other load: $EFF_BEST %)
-- kernels only (compute_s): speed-up $CSPEEDUP, efficiency $CEFF % (spread $CEFF_LO..$CEFF_HI %)
+- basic, per round: $H1_LIST s; $H1_PARTS
+- basic basic, per round: $H2_LIST s; $H2_PARTS
+- whole bake(): speed-up T1/T2 per round, median $SPEEDUP (spread over rounds $SPEEDUP_LO..$SPEEDUP_HI), parallel efficiency **$EFF %** (spread $EFF_LO..$EFF_HI %)
+- kernels only (compute_s): speed-up median $CSPEEDUP, efficiency $CEFF % (spread $CEFF_LO..$CEFF_HI %)
 
-Target: parallel efficiency >= 90 % with 2 equal basic devices: **$(verdict "$EFF_RAW" 90 ">=")** (whole bake), **$(verdict "$CEFF_RAW" 90 ">=")** (kernels only)$(disturbed heavy1 heavy2).
+Target: parallel efficiency >= 90 % with 2 equal basic devices: **$(verdict "$EFF_RAW" 90 ">=")** (whole bake), **$(verdict "$CEFF_RAW" 90 ">=")** (kernels only)$(disturbed heavy).
 
 ## CLI heavy bake $HEAVY_CLI on POCL_DEVICES="basic basic"
 
