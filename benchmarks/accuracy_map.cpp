@@ -14,10 +14,12 @@
 //   reference_check.csv  the ground truth against Panjer's recursion with much finer lattices.
 //   small_source.csv  §3's small-source formula against the disk integral (48 rings x 104
 //                     azimuths), relative error of N, source diameter x tilt spread, peak and
-//                     flank (flake inclination β = 2σ); host double.
+//                     flank (flake inclination β = 2σ), with the bake's estimates (the
+//                     configuration's and the per-texel one) and its choice; host double.
 //   grazing_line.csv  along θ_d up to 89.9°: the small-source formula against the disk integral
 //                     at the sun and a 2° source, at the peak (θ_h = 0) and on the flank (β = σ,
-//                     φ_d = 90°), and the host float evaluation against the double one (peak).
+//                     φ_d = 90°), the bake's per-texel estimate of that error, and the host
+//                     float evaluation against the double one (peak).
 //   grazing_bake.csv  the default LUT baked with float and with double kernels: the largest
 //                     differences per θ_d row and per bin of the more grazing of θ_l and θ_v.
 // Costs are measured on one CPU thread: POCL_MAX_PTHREAD_COUNT is set to 1 unless it is set
@@ -191,14 +193,19 @@ void sum_law_maps(const std::string& dir) {
     std::printf("  monte-carlo samples scan: %.1f s\n", seconds_since(tm));
 
     // The ground truth's own resolution: Panjer's recursion on the host with lattice steps far
-    // below the FFT's (it converges to the exact law as the step falls), against the FFT.
+    // below the FFT's (it converges to the exact law as the step falls), against the FFT and
+    // against the exact table (N = 0.05 and 0.0604 straddle the FFT's switch from 16384 to 32768
+    // points at Hκ = 30).
     tm = std::chrono::steady_clock::now();
     FILE* fr = std::fopen((dir + "/reference_check.csv").c_str(), "w");
-    std::fprintf(fr, "count,optical_depth,fft_step,panjer_step,error_vs_fft\n");
-    for (double depth : depths)
-        for (double n : {1e-6, 1.0, 10.0}) {
+    std::fprintf(fr, "count,optical_depth,fft_step,panjer_step,error_vs_fft,table_vs_fft,table_vs_panjer,spread,q_9999,"
+                     "sparkles_below_0.032,sparkle_max\n");
+    for (size_t d = 0; d < depths.size(); ++d)
+        for (double n : {1e-6, 0.05, 0.0604, 1.0, 10.0}) {
+            double depth = depths[d];
             if (depth > 10 && n > 1) continue;  // ~16 s at Hκ = 30, N = 10
-            for (double step : {0.01, 0.0025}) {
+            for (double step : {0.02, 0.01, 0.0025}) {
+                if (step > 0.005 && (n == 0.05 || n == 0.0604)) continue;
                 SumMethodOptions o;
                 o.lattice_step_min = step;
                 o.lattice_max = 1 << 19;
@@ -206,8 +213,15 @@ void sum_law_maps(const std::string& dir) {
                 auto q = sum_quantiles_host(fine, SPK_SUM_PANJER, {n, depth});
                 std::vector<double> v(q.begin(), q.end());
                 auto truth = compound_poisson_quantiles(law, depth, n, levels);
-                std::fprintf(fr, "%.6g,%.6g,%.6g,%.6g,%.6g\n", n, depth, plan_lattice(law, depth, n).step, step,
-                             quantile_error(v, truth, n));
+                SumMethodInputs with_table = sum_method_inputs(config, &tables[d], options);
+                auto tq = sum_quantiles_host(with_table, SPK_SUM_EXACT_TABLE, {n, depth});
+                std::vector<double> t(tq.begin(), tq.end());
+                // Panjer's quantiles are scaled to the conditional mean already: its spread and top.
+                std::fprintf(fr, "%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g\n", n, depth,
+                             plan_lattice(law, depth, n).step, step, quantile_error(v, truth, n),
+                             quantile_error(t, truth, n), quantile_error(t, v, n), v[14] - v[5], v[19],
+                             ref_double::spk_sparkle_cdf(&law.setup, law.integral.data(), 0.032, depth, 0),
+                             ref_double::spk_sparkle_max(&law.setup, depth));
             }
         }
     std::fclose(fr);
@@ -217,10 +231,15 @@ void sum_law_maps(const std::string& dir) {
 
 // ---- 2. the small-source formula --------------------------------------------------------------
 
-Params params(const BakeConfig& c, int rings) {
+ShapeTable flat_table() {
     ShapeTable flat;
     flat.n_count = flat.depth_count = 1;
-    Params p = make_params<Params>(c, flat);
+    return flat;
+}
+
+// Kernel parameters with the source treated by `rings` rings (0: the small-source formula).
+Params params(const BakeConfig& c, int rings) {
+    Params p = make_params<Params>(c, flat_table());
     p.source_rings = rings;
     p.source_azimuths = 2 * rings + 8;
     return p;
@@ -256,7 +275,7 @@ double count(const Params& p, const double l[3], const double v[3]) {
 void small_source_map(const std::string& dir) {
     auto t0 = std::chrono::steady_clock::now();
     FILE* f = std::fopen((dir + "/small_source.csv").c_str(), "w");
-    std::fprintf(f, "source_diameter_deg,tilt_spread_deg,where,relative_error,estimate\n");
+    std::fprintf(f, "source_diameter_deg,tilt_spread_deg,where,relative_error,estimate,texel_estimate,bake_integrates\n");
     for (int i = 0; i <= 24; ++i) {
         double diameter = 0.1 * std::pow(900.0, i / 24.0);  // 0.1° .. 90°
         for (int j = 0; j <= 16; ++j) {
@@ -269,8 +288,14 @@ void small_source_map(const std::string& dir) {
                 double l[3], v[3];
                 geometry(where * 2 * sigma * M_PI / 180, c.resin_index, l, v);
                 double e = count(exact, l, v), s = count(small, l, v);
-                std::fprintf(f, "%.6g,%.6g,%s,%.6g,%.6g\n", diameter, sigma, where ? "flank" : "peak",
-                             e > 0 ? s / e - 1 : 0.0, source_quadrature(c).small_source_error);
+                // What a bake does at this texel: the per-texel estimate against source_error_max
+                // (negative where the configuration's peak estimate is not trusted: the disk
+                // everywhere).
+                Params baked = make_params<Params>(c, flat_table());
+                double texel = ref_double::spk_small_source_error(&baked, l, v);
+                std::fprintf(f, "%.6g,%.6g,%s,%.6g,%.6g,%.6g,%d\n", diameter, sigma, where ? "flank" : "peak",
+                             e > 0 ? s / e - 1 : 0.0, source_quadrature(c).small_source_error, texel,
+                             baked.source_rings > 0 && texel > baked.source_error_max ? 1 : 0);
             }
         }
     }
@@ -319,12 +344,15 @@ void grazing_line(const std::string& dir) {
             Params exact = params(c, 48), small = params(c, 0);
             for (int where = 0; where < 2; ++where) {
                 double theta_h = where ? theta_h_for_beta(c.tilt_spread * M_PI / 180, theta_d, c.resin_index) : 0.0;
-                double l[3], v[3], value = NAN;
+                double l[3], v[3], value = NAN, estimate = NAN;
                 if (std::isfinite(theta_h) && texel_directions(theta_h, theta_d, where ? M_PI / 2 : 0.0, l, v)) {
                     double e = count(exact, l, v), s = count(small, l, v);
                     value = e > 0 ? s / e - 1 : NAN;
+                    Params baked = make_params<Params>(c, flat_table());
+                    estimate = ref_double::spk_small_source_error(&baked, l, v);
                 }
                 std::fprintf(f, "%.6g,small_source_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter, value);
+                std::fprintf(f, "%.6g,texel_estimate_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter, estimate);
             }
         }
         // The host float evaluation against the double one, at the peak, level 0 and level 9.
@@ -366,7 +394,7 @@ void grazing_bake(const std::string& dir) {
     std::vector<double> grazing_edges = {10, 20, 30, 40, 50, 60, 70, 80, 85, 86, 87, 88, 89, 90};
     struct Bin {
         double angle = 0, n = 0, mean = 0, q = 0, q_same = 0;
-        size_t texels = 0, differ = 0, tiny = 0;
+        size_t texels = 0, differ = 0, tiny = 0, integrated = 0;
     };
     std::vector<Bin> by_row(c.theta_d_res), by_grazing(grazing_edges.size());
     for (int j = 0; j < c.theta_d_res; ++j) by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res) * 180 / M_PI;
@@ -404,14 +432,15 @@ void grazing_bake(const std::string& dir) {
             if (same) bin->q_same = std::max(bin->q_same, dq);
             else ++bin->differ;
             if (tiny) ++bin->tiny;
+            if (ld.value(SPK_CH_SOURCE, t) != 0) ++bin->integrated;
         }
     }
     FILE* f = std::fopen((dir + "/grazing_bake.csv").c_str(), "w");
-    std::fprintf(f, "axis,angle_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30\n");
+    std::fprintf(f, "axis,angle_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30,source_integrated\n");
     for (const char* axis : {"theta_d", "grazing"})
         for (const Bin& bin : axis[0] == 't' ? by_row : by_grazing)
-            std::fprintf(f, "%s,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu\n", axis, bin.angle, bin.texels, bin.n, bin.mean, bin.q,
-                         bin.q_same, bin.differ, bin.tiny);
+            std::fprintf(f, "%s,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu,%zu\n", axis, bin.angle, bin.texels, bin.n, bin.mean,
+                         bin.q, bin.q_same, bin.differ, bin.tiny, bin.integrated);
     std::fclose(f);
     std::printf("grazing: default LUT baked in float and in double: %.1f s\n", seconds_since(t0));
 }

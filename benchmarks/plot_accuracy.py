@@ -107,6 +107,12 @@ def main():
             n, e = zip(*pts)
             ax.plot(n, np.maximum(e, FLOOR), "*", color=colour, markersize=10, markeredgecolor="black",
                     markeredgewidth=0.5, label="ground truth vs finer Panjer" if depth == depths[-1] else None)
+        pts = [(float(r["count"]), float(r["table_vs_panjer"])) for r in reference
+               if float(r["optical_depth"]) == depth and float(r["panjer_step"]) == 0.0025]
+        if pts:
+            n, e = zip(*pts)
+            ax.plot(n, np.maximum(e, FLOOR), "D", markerfacecolor="none", color=colour, markersize=7,
+                    label="exact table vs finer Panjer" if depth == depths[-1] else None)
     axes[0, 0].legend(fontsize=7, loc="upper right", ncol=2, title="line: double, ×: float", title_fontsize=7)
 
     # Cost per point.
@@ -190,14 +196,14 @@ def main():
         x, y, z = grid(small, "source_diameter_deg", "tilt_spread_deg", "relative_error",
                        lambda r, w=where: r["where"] == w)
         m = ax.pcolormesh(x, y, np.maximum(z, 1e-6), norm=norm, cmap="magma_r", shading="nearest")
-        _, _, est = grid(small, "source_diameter_deg", "tilt_spread_deg", "estimate",
-                         lambda r, w=where: r["where"] == w)
-        ax.contour(x, y, est, levels=[1e-3], colors="cyan", linewidths=1.5)
+        _, _, baked = grid(small, "source_diameter_deg", "tilt_spread_deg", "bake_integrates",
+                           lambda r, w=where: r["where"] == w)
+        ax.contour(x, y, baked, levels=[0.5], colors="cyan", linewidths=1.5)
         ax.set_xscale("log"); ax.set_yscale("log")
         ax.set_xlabel("source diameter (degrees)"); ax.set_ylabel("tilt spread σ (degrees)")
         ax.axvline(0.533, color="white", linestyle=":", linewidth=1)
         ax.set_title(f"small-source formula: |N error| vs the disk integral ({where}, θ = 45°)", fontsize=10)
-    fig.colorbar(m, ax=axes[3, 1], label="|relative error of N| (cyan: estimate 1e-3; integrated right of it)")
+    fig.colorbar(m, ax=axes[3, 1], label="|relative error of N| (cyan: the bake integrates the disk right of it)")
 
     ax = axes[3, 2]
     for key, colour, style in [("small_source_peak_0.533deg", COLOURS[0], "-"), ("small_source_flank_0.533deg", COLOURS[0], ":"),
@@ -209,14 +215,21 @@ def main():
             parts = key.split("_")
             ax.plot(t, np.maximum(v, 1e-7), style, marker="o", markersize=2.5, color=colour,
                     label=f"{parts[3].replace('deg', '°')} source, {parts[2]}")
-    ax.axhline(1e-3, color="cyan", linestyle="--", linewidth=1, label="1e-3 (the bake's threshold)")
+        est = [(90 - float(r["theta_d_deg"]), number(r["value"])) for r in line
+               if r["quantity"] == key.replace("small_source", "texel_estimate")]
+        est = [(t, v) for t, v in est if not math.isnan(v) and t > 0]
+        if est and "peak" in key:
+            t, v = zip(*est)
+            ax.plot(t, np.maximum(v, 1e-7), "--", color=colour, linewidth=0.9,
+                    label=f"  its per-texel estimate (bake integrates above 1e-3)")
+    ax.axhline(1e-3, color="cyan", linestyle="-", linewidth=1, label="1e-3 (the bake's threshold)")
     tolerance_line(ax)
     ax.set_xscale("log"); ax.set_yscale("log")
     ax.set_xlim(100, 0.08)
     ax.set_xlabel("90° − θ_d (degrees); σ = 12°")
     ax.set_ylabel("|relative error of N|")
     ax.set_title("small-source formula toward grazing (flank: β = σ, φ_d = 90°)", fontsize=10)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     ax.grid(True, which="major", alpha=0.3)
 
     fig.savefig(out, dpi=90)
