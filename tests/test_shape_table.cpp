@@ -161,7 +161,7 @@ TEST(ShapeTable, ToleranceChoosesWhereCornishFisherTakesOver) {
     ShapeTable tight = build_shape_table(law, 5.88, 5.88, 1, 0.002);
     EXPECT_LE(loose.switch_error, 0.01);
     EXPECT_LE(tight.switch_error, 0.002);
-    EXPECT_GT(tight.switch_count, 2 * loose.switch_count);  // measured: 28 and 95
+    EXPECT_GT(tight.switch_count, 2 * loose.switch_count);  // measured: 28 and 78
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
     // Just above the switch, at a count between rows, the error is still within the tolerance.
     for (const ShapeTable* t : {&loose, &tight}) {
@@ -191,4 +191,29 @@ TEST(ShapeTable, SingleSparkleLimitIsTheSquaredDiameterLaw) {
                 << "d = " << mean << " ± " << spread << ", level " << quantile_levels()[i];
         }
     }
+}
+
+// Deep layers crowd one sparkle's law near 0 (at Hκ = 30, 77 % of sparkles are below 0.032 mean
+// sparkles), which a lattice resolves badly: the exact law takes one sparkle from its CDF and only
+// the sum of two or more from the lattice, and refines the lattice per depth column until a
+// quarter of its step agrees. At Hκ = 30 (a paint 5 times denser than the default) the bake's law,
+// interpolated between rows, is within the tolerance of the exact law on a lattice of step
+// 0.0008 at every level; at Hκ = 110 no lattice of 2^20 points resolves it, and the table says so
+// (the bake warns).
+TEST(ShapeTable, DeepLayersMeetTheToleranceOrSaySo) {
+    BakeConfig c;
+    c.flake_density = 81600;
+    BakeSetup setup = prepare_bake(c);
+    ASSERT_NEAR(setup.shape.depth_min, 30, 0.1);
+    EXPECT_LE(setup.shape.lattice_error, c.tolerance / 4);
+    SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
+    for (double count : {1e-6, 0.047, 0.33, 1.1, 3.3, 9.0}) {
+        double q[kQuantileCount];
+        ref_double::spk_sum_quantiles(&setup.params_double, setup.shape.values.data(), count, setup.shape.depth_min, q);
+        auto fine = compound_poisson_quantiles(law, setup.shape.depth_min, count, levels_vector(), 0.0008);
+        EXPECT_LE(quantile_error(std::vector<double>(q, q + kQuantileCount), fine, count), c.tolerance) << "N = " << count;
+    }
+    c.flake_density = 300000;  // Hκ = 110
+    BakeSetup deep = prepare_bake(c);
+    EXPECT_GT(deep.shape.lattice_error, c.tolerance);
 }

@@ -391,10 +391,20 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                   "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
                   "in ln N and optical depth) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
                   "there %.2g of the 0.1-0.9 spread); 2 Gaussian from N = %.4g (worst error there %.2g); "
-                  "tolerance %.2g",
+                  "tolerance %.2g; the exact law's own lattice error %.2g",
                   setup.shape.switch_count, setup.shape.switch_error, setup.shape.gaussian_switch_count,
-                  setup.shape.gaussian_switch_error, config.tolerance);
+                  setup.shape.gaussian_switch_error, config.tolerance, setup.shape.lattice_error);
     lut.sum_method = method;
+    if (setup.shape.lattice_error > config.tolerance) {
+        char text[320];
+        std::snprintf(text, sizeof text,
+                      "--tolerance = %g is not met by the exact law itself at optical depths up to %.3g: "
+                      "its lattice resolves the sum of a few sparkles to %.2g of the spread only "
+                      "(one sparkle's law spans too many decades; docs/accuracy.md)",
+                      config.tolerance, setup.shape.depth_min + setup.shape.depth_step * (setup.shape.depth_count - 1),
+                      setup.shape.lattice_error);
+        report.warnings.push_back(text);
+    }
     if (setup.shape.switch_error > config.tolerance)
         report.warnings.push_back("--tolerance = " + format_number(config.tolerance) +
                                   " is not met above N = " + format_number(float(setup.shape.switch_count)) +

@@ -126,7 +126,7 @@ SparkleLaw sparkle_law(const DiameterLaw& diameters) {
 // The window [lo, lo + M h) holds X | K >= 1 but for ~1e-9 of its mass: from 10σ below the mean
 // (or 0) to 12σ above it plus 1.5 of the largest sparkle. The transform is circular, so a window
 // that does not start at 0 is unwrapped afterwards; lo is a whole number of steps.
-LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count) {
+LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count, double step_max) {
     double y_max = ref_double::spk_sparkle_max(&law.setup, depth);
     double m2 = law.size_moment2 * ref_double::spk_depth_mean(2 * depth) /
                 (ref_double::spk_depth_mean(depth) * ref_double::spk_depth_mean(depth));
@@ -137,7 +137,7 @@ LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count) {
     plan.size = kMinLatticeSize;
     // The step: 0.02 mean sparkles, or up to 0.1 where σ/500 is coarser (linear splitting adds at
     // most h²/4 to each sparkle's E[Y²] > 1: 0.25 % at h = 0.1, far below the spread's resolution).
-    double target = std::clamp(sigma / 500, kTargetStep, 0.1);
+    double target = step_max > 0 ? step_max : std::clamp(sigma / 500, kTargetStep, 0.1);
     while (plan.size < kMaxLatticeSize && (hi - lo) / plan.size > target) plan.size *= 2;
     plan.step = (hi - lo) / plan.size;
     plan.first = std::floor(lo / plan.step);
@@ -151,9 +151,16 @@ const std::array<double, kQuantileCount>& quantile_levels() {
     return levels;
 }
 
+// X | K ≥ 1 is one sparkle with probability w₁ = P(K = 1 | K ≥ 1) = N e^{−N} / (1 − e^{−N}) and a
+// sum of two or more otherwise: F_X = w₁ F_Y + (1 − w₁) F_{K≥2}. F_Y is exact (spk_sparkle_cdf);
+// only the K ≥ 2 part comes from the lattice, by the transform of its characteristic function
+// φ_{K≥2} = (e^{Nφ} − 1 − Nφ) e^{−N} / P(K ≥ 2). A lattice of step h cannot place quantiles of a
+// law crowded near 0 (at Hκ = 30, 77 % of sparkles are below 0.032 mean sparkles), and with the
+// whole law on the lattice that cost 5 % of the spread at small N; now the lattice's error is
+// weighted by 1 − w₁ ≈ N/2 there. The quantiles invert F_X by bisection.
 std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
-                                               const std::vector<double>& levels) {
-    LatticePlan plan = plan_lattice(law, depth, count);
+                                               const std::vector<double>& levels, double step_max) {
+    LatticePlan plan = plan_lattice(law, depth, count, step_max);
     const int M = plan.size;
     const double h = plan.step;
     int cells = std::min(M - 1, int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2);
@@ -165,20 +172,31 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
     std::fill(fft.real, fft.real + M, 0.0);
     std::copy(masses.begin(), masses.end(), fft.real);
     fftw_execute_dft_r2c(plans.forward, fft.real, fft.spectrum);
+    // P(K ≥ 2) = 1 − e^{−N}(1 + N), by its series where that cancels.
+    double e_n = std::exp(-count), w1 = count * e_n / -std::expm1(-count);
+    double p2 = count < 1e-2 ? count * count * (0.5 - count / 3 + count * count / 8) : -std::expm1(-count) - count * e_n;
     for (int k = 0; k <= M / 2; ++k) {
-        std::complex<double> phi(fft.spectrum[k][0], fft.spectrum[k][1]);
-        std::complex<double> cond;
-        if (count <= 1)
-            cond = expm1_complex(count * phi) / std::expm1(count);
-        else
-            cond = (std::exp(count * (phi - 1.0)) - std::exp(-count)) / -std::expm1(-count);
+        std::complex<double> z = count * std::complex<double>(fft.spectrum[k][0], fft.spectrum[k][1]);
+        std::complex<double> cond;  // (e^z − 1 − z) e^{−N} / P(K ≥ 2)
+        if (count > 1) {
+            cond = (std::exp(z - count) - e_n * (1.0 + z)) / p2;  // e^{−N} alone may underflow
+        } else if (std::abs(z) < 0.5) {
+            std::complex<double> term = z, rest = 0.0;
+            for (int j = 2; j < 30; ++j) {
+                term *= z / double(j);
+                rest += term;
+            }
+            cond = rest * (e_n / p2);
+        } else {
+            cond = (expm1_complex(z) - z) * (e_n / p2);
+        }
         fft.spectrum[k][0] = cond.real();
         fft.spectrum[k][1] = cond.imag();
     }
     fftw_execute_dft_c2r(plans.backward, fft.spectrum, fft.real);
 
     // Unwrap: lattice value x = (first + m) h sits at index (first + m) mod M. Its mass is spread
-    // uniformly over [x − h/2, x + h/2]; the quantiles invert that piecewise-linear CDF.
+    // uniformly over [x − h/2, x + h/2]: a piecewise-linear CDF of the K ≥ 2 part.
     std::vector<double> cdf(M);
     double total = 0;
     long first = long(plan.first);
@@ -186,14 +204,27 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
         total += std::max(fft.real[(first + m) % M] / M, 0.0);
         cdf[m] = total;
     }
+    auto cdf_rest = [&](double x) {
+        double pos = x / h - double(first) + 0.5;  // cell m spans [m, m + 1) in these units
+        if (pos <= 0) return 0.0;
+        if (pos >= M) return 1.0;
+        int m = int(pos);
+        double below = m > 0 ? cdf[m - 1] : 0.0;
+        return (below + (cdf[m] - below) * (pos - m)) / total;
+    };
+    auto cdf_x = [&](double x) {
+        double single = ref_double::spk_sparkle_cdf(&law.setup, law.integral.data(), x, depth, 0);
+        return w1 * single + (total > 0 ? (1 - w1) * cdf_rest(x) : 0.0);
+    };
+    double top = std::max((double(first) + M) * h, ref_double::spk_sparkle_max(&law.setup, depth));
     std::vector<double> q(levels.size());
     for (size_t i = 0; i < levels.size(); ++i) {
-        double p = levels[i] * total;
-        int m = int(std::lower_bound(cdf.begin(), cdf.end(), p) - cdf.begin());
-        m = std::min(m, M - 1);
-        double below = m > 0 ? cdf[m - 1] : 0.0, mass = cdf[m] - below;
-        double frac = mass > 0 ? (p - below) / mass : 0.5;
-        q[i] = std::max(0.0, (double(first + m) - 0.5 + frac) * h);
+        double lo = 0, hi = top;
+        for (int it = 0; it < 100 && hi - lo > 1e-12 * hi; ++it) {
+            double mid = 0.5 * (lo + hi);
+            (cdf_x(mid) < levels[i] ? lo : hi) = mid;
+        }
+        q[i] = 0.5 * (lo + hi);
     }
     return q;
 }
@@ -248,11 +279,40 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
     SparkleLaw law = sparkle_law(diameters);
     // Worst errors of Cornish–Fisher and the Gaussian over the depth columns at row i.
+    // Where one sparkle's law is crowded near 0 (deep layers, Hκ ≳ 40) the automatic step does not
+    // resolve the sum of a few sparkles: per depth column, the step at N = 0.3 and 1 is compared
+    // with a quarter of it and halved (up to 5 times) until they agree within tolerance/4; that
+    // step then serves the column's rows up to N = 10 (above, the sum is spread out and the
+    // automatic step suffices). What remains is reported as lattice_error.
+    std::vector<double> column_step(depth_count, 0.0), column_error(depth_count, 0.0);
+    parallel_for(depth_count, [&](int d) {
+        double depth = depth_min + d * t.depth_step, step = 0, last = INFINITY;
+        for (int refine = 0; refine <= 5; ++refine) {
+            double err = 0;
+            bool refinable = true;
+            for (double n : {0.3, 1.0}) {
+                double h = plan_lattice(law, depth, n, step).step;
+                refinable = refinable && plan_lattice(law, depth, n, h / 4).step < 0.5 * h;
+                err = std::max(err, quantile_error(compound_poisson_quantiles(law, depth, n, levels, step),
+                                                   compound_poisson_quantiles(law, depth, n, levels, h / 4), n));
+            }
+            if (!refinable) {  // 2^20 points reached: the last comparison that could refine stands
+                column_error[d] = std::isfinite(last) ? last : err;
+                break;
+            }
+            column_step[d] = step;
+            column_error[d] = last = err;
+            if (err <= tolerance / 4 || refine == 5) break;
+            step = plan_lattice(law, depth, 0.3, step).step / 2;
+        }
+    });
+    t.lattice_error = *std::max_element(column_error.begin(), column_error.end());
     auto row_errors = [&](int i, std::vector<float>* row) {
         double count = std::exp(t.log_n_min + i * t.log_n_step), cf = 0, gauss = 0;
         for (int d = 0; d < depth_count; ++d) {
             double depth = depth_min + d * t.depth_step;
-            std::vector<double> q = compound_poisson_quantiles(law, depth, count, levels);
+            double step = count <= 10 ? column_step[d] : 0.0;
+            std::vector<double> q = compound_poisson_quantiles(law, depth, count, levels, step);
             cf = std::max(cf, approximation_error(SPK_SUM_CORNISH_FISHER, diameters, depth, count, q));
             gauss = std::max(gauss, approximation_error(SPK_SUM_GAUSSIAN, diameters, depth, count, q));
             if (!row) continue;

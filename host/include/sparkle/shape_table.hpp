@@ -31,7 +31,8 @@ struct LatticePlan {
     int size = 0;
     double step = 0, first = 0;
 };
-LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count);
+// step_max > 0 asks for a step of at most that (within 2^20 points): for convergence checks.
+LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count, double step_max = 0);
 
 // Quantiles of X | K >= 1 at the given probability levels, by the discrete Fourier transform of
 // the compound Poisson law on a lattice: φ_X = exp(N(φ_Y − 1)); the K = 0 atom is removed in the
@@ -40,7 +41,7 @@ LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count);
 // The lattice (plan_lattice) spans all but ~1e-9 of the mass with a step of at most 0.02 mean
 // sparkles where 65536 points allow.
 std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
-                                               const std::vector<double>& levels);
+                                               const std::vector<double>& levels, double step_max = 0);
 
 struct ShapeTable {
     double log_n_min = 0, log_n_step = 1;
@@ -49,6 +50,7 @@ struct ShapeTable {
     double switch_error = 0;   // Cornish–Fisher's worst quantile error there (fraction of spread)
     double gaussian_switch_count = INFINITY;  // from here on the Gaussian meets the tolerance
     double gaussian_switch_error = 0;         // the Gaussian's worst quantile error there
+    double lattice_error = 0;  // the exact law's own discretisation error (a finer lattice's view)
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
