@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
+#include <vector>
 
 #include "sparkle/baker.hpp"
 #include "sparkle/consumer.hpp"
@@ -14,9 +16,11 @@ using namespace sparkle;
 
 namespace {
 
-void expect_sane(const BakeConfig& c, const char* what) {
+void expect_sane(const BakeConfig& c, const char* what, std::vector<std::string>* warnings = nullptr) {
     ASSERT_TRUE(validate(c).empty()) << what;
-    Lut lut = bake(c);
+    BakeReport report;
+    Lut lut = bake(c, BakeOptions{}, &report);
+    if (warnings) *warnings = report.warnings;
     size_t n = lut.texel_count();
     double max_count = 0;
     for (size_t t = 0; t < n; ++t) {
@@ -102,12 +106,22 @@ TEST(EdgeStability, IndexBarelyAboveOne) {
 }
 
 TEST(EdgeStability, OpticalDepthFromTinyToHuge) {
+    // Where the exact law cannot meet the tolerance (Hκ ≈ 1e3: one sparkle's law spans hundreds of
+    // decades) the bake says so; where it can, it does not.
+    auto tolerance_warned = [](const std::vector<std::string>& w) {
+        for (const auto& line : w)
+            if (line.find("is not met by the exact law") != std::string::npos) return true;
+        return false;
+    };
+    std::vector<std::string> warnings;
     BakeConfig thin = small();
     thin.flake_density = 2.7e-5;  // Hκ = 2 D<S>H ≈ 1e-8
-    expect_sane(thin, "H kappa ~ 1e-8");
+    expect_sane(thin, "H kappa ~ 1e-8", &warnings);
+    EXPECT_FALSE(tolerance_warned(warnings));
     BakeConfig deep = small();
     deep.flake_density = 2.7e6;  // Hκ ≈ 1e3
-    expect_sane(deep, "H kappa ~ 1e3");
+    expect_sane(deep, "H kappa ~ 1e3", &warnings);
+    EXPECT_TRUE(tolerance_warned(warnings));
     BakeConfig pearl = small();
     pearl.flake_kind = "interference";
     pearl.flake_density = 2.7e6;
