@@ -99,18 +99,35 @@ SPK_FN real spk_sparkle_cell_mass(const SumReferenceSetup* S, SPK_GLOBAL const r
 }
 
 /* One sparkle's masses f_k at the lattice points k·h, k = 0 … cells − 1, keeping its mean: the
- * law's masses on a sub-lattice of step h/sub (sub = ⌈h / 0.004⌉, sub-cells of at most 0.004 mean
- * sparkles) each split linearly between the two lattice points around it. Rounding to the nearest
- * point instead biases the mean by O(h) where Y's density is ~1/y near 0 (an optical depth of a
- * few), which at N = 1e5 (h ≈ 0.3) put 2 % errors into the spread of the compound law. */
+ * law's masses on a sub-lattice of step h/sub (sub = ⌈h / 0.01⌉, sub-cells of at most 0.01 mean
+ * sparkles, [ih_s − h_s/2, ih_s + h_s/2), the first from 0) each split linearly between the two
+ * lattice points around it. Rounding to the nearest point instead biases the mean by O(h) where
+ * Y's density is ~1/y near 0 (an optical depth of a few), which at N = 1e5 (h ≈ 0.3) put 2 %
+ * errors into the spread of the compound law. Each sub-cell edge is evaluated once: masses are
+ * differences of the CDF while it is at most ½, of the survival above, so float keeps the tails. */
 SPK_FN void spk_sparkle_lattice(const SumReferenceSetup* S, SPK_GLOBAL const real* table, real h, real depth,
                                 int cells, SPK_GLOBAL real* f) {
-    int k, i, sub = (int)ceil(h / RL(0.004));
+    int k, i, sub = (int)ceil(h / RL(0.01)), upper = 0;
     if (sub < 1) sub = 1;
-    real hs = h / (real)sub;
+    real hs = h / (real)sub, below = RL(0.0), above = RL(1.0);
     for (k = 0; k < cells; ++k) f[k] = RL(0.0);
     for (i = 0; i <= (cells - 1) * sub; ++i) {
-        real m = spk_sparkle_cell_mass(S, table, i, hs, depth);
+        real edge = ((real)i + RL(0.5)) * hs, m;
+        if (!upper) {
+            real cdf = spk_sparkle_cdf(S, table, edge, depth, 0);
+            if (cdf <= RL(0.5)) {
+                m = fmax(cdf - below, RL(0.0));
+                below = cdf;
+            } else {
+                upper = 1;
+                above = RL(1.0) - below;
+            }
+        }
+        if (upper) {
+            real survival = spk_sparkle_cdf(S, table, edge, depth, 1);
+            m = fmax(above - survival, RL(0.0));
+            above = survival;
+        }
         int j = i / sub, r = i - j * sub;
         real frac = (real)r / (real)sub;
         f[j] += m * (RL(1.0) - frac);

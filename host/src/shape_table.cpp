@@ -267,7 +267,7 @@ int shape_rows_per_octave(double tolerance) { return tolerance >= 0.008 ? 4 : to
 int shape_depth_columns(double tolerance) { return tolerance >= 0.004 ? 8 : 16; }
 
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count, double tolerance) {
+                             int depth_count, double tolerance, double count_max) {
     ShapeTable t;
     const int kRowsPerOctave = shape_rows_per_octave(tolerance);
     int max_rows = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * kRowsPerOctave)) + 1;
@@ -357,7 +357,10 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
     else i = max_rows - 1;
     int max_check = int(std::ceil(std::log2(kGaussianCheckNMax / kShapeNMin) * kRowsPerOctave));
     std::vector<int> checks;
-    for (int r = i + kRowsPerOctave; r <= max_check; r += kRowsPerOctave) checks.push_back(r);
+    for (int r = i + kRowsPerOctave; r <= max_check; r += kRowsPerOctave) {
+        if (std::exp(t.log_n_min + (r - kRowsPerOctave) * t.log_n_step) > count_max) break;  // no texel gets there
+        checks.push_back(r);
+    }
     for (size_t c = 0; good_gauss < 2 && c < checks.size(); c += batch) {
         int n = int(std::min(checks.size() - c, size_t(batch)));
         std::vector<std::array<double, 3>> errors(n);

@@ -65,9 +65,10 @@ int shape_depth_columns(double tolerance);
 // Cornish–Fisher's worst quantile error is within `tolerance` of the 0.1–0.9 spread at every
 // depth column, and at most to N = 65536; depth_count columns from depth_min to depth_max.
 // Beyond the table, exact check rows one octave apart (not stored) find where the Gaussian meets
-// the tolerance at two consecutive rows: gaussian_switch_count (infinite if not by N = 4.2e6).
+// the tolerance at two consecutive rows: gaussian_switch_count (infinite if not by N = 4.2e6, or
+// not below count_max, the largest N the bake can meet: the search stops an octave above it).
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count, double tolerance);
+                             int depth_count, double tolerance, double count_max = INFINITY);
 
 // The worst quantile error, as a fraction of the exact 0.1–0.9 spread, of an approximate law
 // (SPK_SUM_GAUSSIAN or SPK_SUM_CORNISH_FISHER, as the kernels compute it) against exact quantiles.
