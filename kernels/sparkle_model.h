@@ -353,7 +353,9 @@ SPK_FN real spk_sampled_mean(const real* u, const real* q) {
  * E[X | K≥1] = N / (1 − e^{−N}), which keeps E[L_pixel] = L_paint (§7) despite the finite nodes. */
 SPK_FN void spk_scale_to_conditional_mean(const SparkleParams* P, real count, real* q) {
     int i;
-    real scale = RL(1.0) / (spk_depth_mean(count) * spk_sampled_mean(P->quantile_level, q));
+    real sampled = spk_sampled_mean(P->quantile_level, q);
+    if (!(sampled > RL(0.0))) return; /* all zero: nothing to scale */
+    real scale = RL(1.0) / (spk_depth_mean(count) * sampled);
     for (i = 0; i < SPK_QUANTILES; ++i) q[i] *= scale;
 }
 
@@ -370,6 +372,10 @@ SPK_FN void spk_sum_gaussian(const SparkleParams* P, real count, real depth, rea
  * (standardised: γ₁ = κ₃/κ₂^{3/2}, γ₂ = κ₄/κ₂²); its error falls as 1/N. */
 SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real depth, real* q) {
     int i;
+    if (!(count > RL(0.0))) { /* no cumulants to expand (the bake serves N = 0 from the table) */
+        for (i = 0; i < SPK_QUANTILES; ++i) q[i] = RL(0.0);
+        return;
+    }
     real m2 = spk_sparkle_moment(P, 2, depth), m3 = spk_sparkle_moment(P, 3, depth);
     real m4 = spk_sparkle_moment(P, 4, depth);
     real sigma = sqrt(count * m2);

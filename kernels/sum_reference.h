@@ -12,8 +12,11 @@ typedef struct {
     real diameter_cut;    /* Φ(−mean/spread), the mass the truncation removes               */
     real cdf_log_min;     /* the table of G(t) = ∫_{−∞}^t F_s(e^τ) dτ at t = log_min + i·step  */
     real cdf_log_step;
+    real cdf_log_origin;  /* t at table point cdf_origin_index, the point nearest t = 0: offsets */
+                          /* from it keep float's resolution where most sparkles are           */
     real lattice_step_min;/* Panjer: the finest lattice step, mean sparkles                  */
     int cdf_count;        /* points of the G table                                          */
+    int cdf_origin_index;
     int lattice_max;      /* scratch reals per texel: Panjer's lattice, Monte Carlo's samples  */
     int samples;          /* Monte Carlo: sums drawn per texel (at most lattice_max)           */
     unsigned int seed;
@@ -44,11 +47,13 @@ SPK_FN real spk_size_integral(const SumReferenceSetup* S, SPK_GLOBAL const real*
     int n = S->cdf_count, last = n - 1;
     SPK_GLOBAL const real* G = upper ? table + n : table;
     SPK_GLOBAL const real* D = upper ? table + 3 * n : table + 2 * n;
-    real h = S->cdf_log_step, x = (t - S->cdf_log_min) / h, sign = upper ? RL(-1.0) : RL(1.0);
+    real h = S->cdf_log_step, sign = upper ? RL(-1.0) : RL(1.0);
+    real offset = (t - S->cdf_log_origin) / h, whole = floor(offset); /* x = origin index + offset */
+    real x = (real)S->cdf_origin_index + offset;
     if (x <= RL(0.0)) return upper ? G[0] - x * h : RL(0.0);
     if (x >= (real)last) return upper ? RL(0.0) : G[last] + (x - (real)last) * h;
-    int i = (int)floor(x);
-    real u = x - (real)i, d0 = sign * D[i] * h, d1 = sign * D[i + 1] * h;
+    int i = S->cdf_origin_index + (int)whole;
+    real u = offset - whole, d0 = sign * D[i] * h, d1 = sign * D[i + 1] * h;
     real u2 = u * u, u3 = u2 * u;
     return (RL(2.0) * u3 - RL(3.0) * u2 + RL(1.0)) * G[i] + (u3 - RL(2.0) * u2 + u) * d0 +
            (RL(-2.0) * u3 + RL(3.0) * u2) * G[i + 1] + (u3 - u2) * d1;
@@ -85,17 +90,6 @@ SPK_FN real spk_sparkle_cdf(const SumReferenceSetup* S, SPK_GLOBAL const real* t
         value = RL(0.5) * sum;
     }
     return fmin(fmax(value, RL(0.0)), RL(1.0));
-}
-
-/* The mass of lattice cell k, [kh − h/2, kh + h/2) (cell 0 from 0): a difference of the CDF in
- * the lower half of the law, of the survival in the upper half, so that float keeps the tails. */
-SPK_FN real spk_sparkle_cell_mass(const SumReferenceSetup* S, SPK_GLOBAL const real* table, int k, real h,
-                                  real depth) {
-    real lo = ((real)k - RL(0.5)) * h, hi = lo + h;
-    real f_hi = spk_sparkle_cdf(S, table, hi, depth, 0);
-    if (f_hi <= RL(0.5)) return k == 0 ? f_hi : fmax(f_hi - spk_sparkle_cdf(S, table, lo, depth, 0), RL(0.0));
-    real s_lo = k == 0 ? RL(1.0) : spk_sparkle_cdf(S, table, lo, depth, 1);
-    return fmax(s_lo - spk_sparkle_cdf(S, table, hi, depth, 1), RL(0.0));
 }
 
 /* One sparkle's masses f_k at the lattice points k·h, k = 0 … cells − 1, keeping its mean: the
@@ -187,6 +181,12 @@ SPK_FN void spk_sum_panjer(const SparkleParams* P, const SumReferenceSetup* S, S
     SPK_GLOBAL real* p = scratch;
     SPK_GLOBAL real* f = scratch + L;
     spk_sparkle_lattice(S, G, h, depth, J + 1, f);
+    if (count <= RL(0.0)) { /* N → 0: X | K ≥ 1 is one sparkle */
+        for (k = 0; k < L; ++k) p[k] = k <= J ? f[k] : RL(0.0);
+        spk_lattice_quantiles(P, p, L, h, q);
+        spk_scale_to_conditional_mean(P, count, q);
+        return;
+    }
     p[0] = RL(1.0);
     for (k = 1; k < L; ++k) {
         real sum = RL(0.0);

@@ -617,6 +617,7 @@ TEST(CliInspect, ShowsTheSumLawPerTexel) {
         expected += "\n  ";
         for (int i = 0; i < lut.config.theta_h_res; ++i) {
             int m = int(lut.value(SPK_CH_METHOD, lut.texel_index(8, 1, j, i)));
+            ASSERT_TRUE(m >= 0 && m < 3) << "method " << m;
             expected += letters[m];
             all_laws[m] = true;
         }

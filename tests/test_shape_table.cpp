@@ -92,22 +92,49 @@ TEST(ShapeTable, ExactQuantilesMatchDirectSimulation) {
     }
 }
 
-// One sparkle's exact law on the lattice: cell masses sum to 1 and have mean 1 (E[Y] = 1 in mean
-// sparkles) to the lattice's O(h²), at optical depths from 0 to 30 and either G branch.
-TEST(ShapeTable, SparkleLawHasUnitMassAndMean) {
+// One sparkle's exact law on the lattice (spk_sparkle_lattice, used by the FFT and by Panjer):
+// masses sum to 1 and have mean 1 (E[Y] = 1 in mean sparkles), at optical depths from 0 to 30
+// (either branch of the CDF) and steps from 0.005 (no sub-cells) to 0.3 (30 sub-cells), in double
+// and in float. The split keeps the sub-cells' mean; what is left is the first sub-cell's mass
+// placed at 0 instead of its own mean, ≤ h_s/2 · P(Y < h_s/2): 1.2e-4 at Hκ = 30, h_s = 0.005.
+TEST(ShapeTable, SparkleLatticeHasUnitMassAndMean) {
     SparkleLaw law = sparkle_law(DiameterLaw(15, 3));
-    for (double depth : {0.0, 0.3, 0.5, 5.88, 30.0}) {
-        double h = 0.005, mass = 0, mean = 0;
-        int cells = int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2;
-        for (int k = 0; k < cells; ++k) {
-            double m = ref_double::spk_sparkle_cell_mass(&law.setup, law.integral.data(), k, h, depth);
-            ASSERT_GE(m, 0) << "Hκ = " << depth << ", cell " << k;
-            mass += m;
-            mean += m * k * h;
+    ref_float::SumReferenceSetup sf{};
+    const auto& sd = law.setup;
+    sf.diameter_mean = float(sd.diameter_mean), sf.diameter_spread = float(sd.diameter_spread);
+    sf.diameter_cut = float(sd.diameter_cut), sf.cdf_log_min = float(sd.cdf_log_min);
+    sf.cdf_log_step = float(sd.cdf_log_step), sf.cdf_log_origin = float(sd.cdf_log_origin);
+    sf.cdf_count = sd.cdf_count, sf.cdf_origin_index = sd.cdf_origin_index;
+    std::vector<float> table_float(law.integral.begin(), law.integral.end());
+    for (double depth : {0.0, 0.3, 0.5, 5.88, 30.0})
+        for (double h : {0.005, 0.02, 0.3}) {
+            int cells = int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2;
+            std::vector<double> f(cells);
+            std::vector<float> ff(cells);
+            ref_double::spk_sparkle_lattice(&law.setup, law.integral.data(), h, depth, cells, f.data());
+            ref_float::spk_sparkle_lattice(&sf, table_float.data(), float(h), float(depth), cells, ff.data());
+            double mass = 0, mean = 0, mass_f = 0, mean_f = 0;
+            for (int k = 0; k < cells; ++k) {
+                ASSERT_GE(f[k], 0) << "Hκ = " << depth << ", cell " << k;
+                mass += f[k], mean += f[k] * k * h;
+                mass_f += ff[k], mean_f += double(ff[k]) * k * h;
+            }
+            EXPECT_NEAR(mass, 1.0, 1e-9) << "Hκ = " << depth << ", h = " << h;
+            EXPECT_NEAR(mean, 1.0, 2e-4) << "Hκ = " << depth << ", h = " << h;
+            EXPECT_NEAR(mass_f, 1.0, 1e-5) << "float, Hκ = " << depth << ", h = " << h;
+            EXPECT_NEAR(mean_f, 1.0, 3e-4) << "float, Hκ = " << depth << ", h = " << h;
         }
-        EXPECT_NEAR(mass, 1.0, 1e-9) << "Hκ = " << depth;
-        EXPECT_NEAR(mean, 1.0, 1e-4) << "Hκ = " << depth;
-    }
+}
+
+// The error measure the tolerance bounds does not take NaN for a match.
+TEST(ShapeTable, QuantileErrorOfNonFiniteValuesIsInfinite) {
+    SparkleLaw law = sparkle_law(DiameterLaw(15, 3));
+    auto exact = compound_poisson_quantiles(law, 5.88, 3.0, levels_vector());
+    EXPECT_EQ(quantile_error(exact, exact, 3.0), 0.0);
+    auto bad = exact;
+    bad[7] = NAN;
+    EXPECT_EQ(quantile_error(bad, exact, 3.0), INFINITY);
+    EXPECT_EQ(quantile_error(std::vector<double>(kQuantileCount, NAN), exact, 3.0), INFINITY);
 }
 
 // The kernels never see the exact method: they interpolate the table between rows (ln N) and
@@ -176,18 +203,18 @@ TEST(ShapeTable, ToleranceChoosesWhereCornishFisherTakesOver) {
 
 // A closed-form limit: as N → 0 with no depth attenuation (Hκ = 0), X | K ≥ 1 is one sparkle,
 // s = d²/E[d²], whose quantiles are the diameter law's squared. The exact method must place every
-// stored level there, the extreme 0.0001 and 0.9999 included, to within its lattice step (with the
-// law as 128 × 128 equal-probability atoms, the method before this test, the 0.9999 quantile came
-// out at 2.44 instead of 2.94 mean sparkles: half the 0.1–0.9 spread).
+// stored level there, the extreme 0.0001 and 0.9999 included: at N = 1e-6 it inverts one
+// sparkle's own CDF (the lattice's K ≥ 2 share is 5e-7), so within 5e-4 mean sparkles (measured
+// up to 1.5e-4). With the law as 128 × 128 equal-probability atoms, the method before this test,
+// the 0.9999 quantile came out at 2.44 instead of 2.94 mean sparkles: half the 0.1–0.9 spread.
 TEST(ShapeTable, SingleSparkleLimitIsTheSquaredDiameterLaw) {
     for (auto [mean, spread] : {std::pair{15.0, 3.0}, std::pair{10.0, 6.0}, std::pair{20.0, 1.0}}) {
         DiameterLaw law(mean, spread);
         SparkleLaw exact = sparkle_law(law);
         auto q = compound_poisson_quantiles(exact, 0.0, 1e-6, levels_vector());
-        double h = plan_lattice(exact, 0.0, 1e-6).step;
         for (int i = 0; i < kQuantileCount; ++i) {
             double d = law.quantile(quantile_levels()[i]);
-            EXPECT_NEAR(q[i], d * d / law.raw_moment(2), 1.5 * h)
+            EXPECT_NEAR(q[i], d * d / law.raw_moment(2), 5e-4)
                 << "d = " << mean << " ± " << spread << ", level " << quantile_levels()[i];
         }
     }
@@ -199,7 +226,7 @@ TEST(ShapeTable, SingleSparkleLimitIsTheSquaredDiameterLaw) {
 // quarter of its step agrees. At Hκ = 30 (a paint 5 times denser than the default) the bake's law,
 // interpolated between rows, is within the tolerance of the exact law on a lattice of step
 // 0.0008 at every level; at Hκ = 110 no lattice of 2^20 points resolves it, and the table says so
-// (the bake warns).
+// (the bake warns); at Hκ = 8000 not even the check can be made, which counts as a failure.
 TEST(ShapeTable, DeepLayersMeetTheToleranceOrSaySo) {
     BakeConfig c;
     c.flake_density = 81600;
@@ -216,4 +243,6 @@ TEST(ShapeTable, DeepLayersMeetTheToleranceOrSaySo) {
     c.flake_density = 300000;  // Hκ = 110
     BakeSetup deep = prepare_bake(c);
     EXPECT_GT(deep.shape.lattice_error, c.tolerance);
+    // Deeper still no finer lattice can be compared with: not verified is infinite, not 0.
+    EXPECT_EQ(check_lattice(law, 8000, c.tolerance).error, INFINITY);
 }

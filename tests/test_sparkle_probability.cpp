@@ -14,6 +14,8 @@
 #include <sstream>
 #include <string>
 
+#include "sparkle/bake_setup.hpp"
+#include "sparkle/baker.hpp"
 #include "sparkle/model.hpp"
 #include "sparkle/paint_laws.hpp"
 #include "test_support.hpp"
@@ -249,9 +251,6 @@ TEST(SparkleProbability, ConstantEightIsRejected) {
         EXPECT_NEAR(ratio8, 2.0, 0.05) << c->name;
     }
 }
-
-#include "sparkle/baker.hpp"
-#include "sparkle/bake_setup.hpp"
 
 // The per-texel choice of the source treatment: where a bake's `source` channel says the
 // small-source formula served, its N is within 2·kSourceErrorMax of the disk integrated finely

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
@@ -386,23 +387,36 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     Lut lut;
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
-    char method[480];
+    char gaussian[160];
+    if (std::isfinite(setup.shape.gaussian_switch_count))
+        std::snprintf(gaussian, sizeof gaussian, "2 Gaussian from N = %.4g (worst error there %.2g)",
+                      setup.shape.gaussian_switch_count, setup.shape.gaussian_switch_error);
+    else
+        std::snprintf(gaussian, sizeof gaussian,
+                      "2 Gaussian unused (it does not meet the tolerance below this bake's largest N)");
+    char method[560];
     std::snprintf(method, sizeof method,
                   "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
                   "in ln N and optical depth) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
-                  "there %.2g of the 0.1-0.9 spread); 2 Gaussian from N = %.4g (worst error there %.2g); "
-                  "tolerance %.2g; the exact law's own lattice error %.2g",
-                  setup.shape.switch_count, setup.shape.switch_error, setup.shape.gaussian_switch_count,
-                  setup.shape.gaussian_switch_error, config.tolerance, setup.shape.lattice_error);
+                  "there %.2g of the 0.1-0.9 spread); %s; tolerance %.2g; the exact law's own lattice "
+                  "error %.2g",
+                  setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
+                  setup.shape.lattice_error);
     lut.sum_method = method;
     if (setup.shape.lattice_error > config.tolerance) {
-        char text[320];
-        std::snprintf(text, sizeof text,
-                      "--tolerance = %g is not met by the exact law itself at optical depths up to %.3g: "
-                      "its lattice resolves the sum of a few sparkles to %.2g of the spread only "
-                      "(one sparkle's law spans too many decades; docs/accuracy.md)",
-                      config.tolerance, setup.shape.depth_min + setup.shape.depth_step * (setup.shape.depth_count - 1),
-                      setup.shape.lattice_error);
+        char text[400];
+        if (std::isfinite(setup.shape.lattice_error))
+            std::snprintf(text, sizeof text,
+                          "--tolerance = %g is not met by the exact law itself at optical depth %.3g: its "
+                          "lattice resolves the sum of a few sparkles to %.2g of the spread only (one "
+                          "sparkle's law spans too many decades; docs/accuracy.md)",
+                          config.tolerance, setup.shape.lattice_error_depth, setup.shape.lattice_error);
+        else
+            std::snprintf(text, sizeof text,
+                          "--tolerance = %g cannot be verified for the exact law at optical depth %.3g: no "
+                          "lattice of 2^20 points resolves one sparkle's law there (it spans too many "
+                          "decades; docs/accuracy.md)",
+                          config.tolerance, setup.shape.lattice_error_depth);
         report.warnings.push_back(text);
     }
     if (setup.shape.switch_error > config.tolerance)

@@ -101,6 +101,8 @@ SparkleLaw sparkle_law(const DiameterLaw& diameters) {
     st.cdf_count = n;
     st.cdf_log_min = log_min;
     st.cdf_log_step = (log_max - log_min) / (n - 1);
+    st.cdf_origin_index = std::clamp(int(std::lround(-log_min / st.cdf_log_step)), 0, n - 1);
+    st.cdf_log_origin = log_min + st.cdf_origin_index * st.cdf_log_step;
     // G(τ_min) from F_s(x) ~ c·√x near 0: ∫ F_s(e^τ) dτ = 2 F_s(e^τ_min); then Simpson per step,
     // upwards for G, downwards for its complement Ḡ (0 at the top, where 1 − F_s < 1e-16).
     auto f = [&](double t) { return ref_double::spk_size_cdf(&st, std::exp(t)); };
@@ -241,7 +243,11 @@ double quantile_error(const std::vector<double>& q, const std::vector<double>& e
     };
     std::vector<double> a = scaled(q), b = scaled(exact);
     double spread = b[14] - b[5], worst = 0;
-    for (int i = 0; i < kQuantileCount; ++i) worst = std::max(worst, std::fabs(a[i] - b[i]) / spread);
+    for (int i = 0; i < kQuantileCount; ++i) {
+        double d = std::fabs(a[i] - b[i]) / spread;
+        if (!std::isfinite(d)) return INFINITY;  // NaN or a vanished spread is no match
+        worst = std::max(worst, d);
+    }
     return worst;
 }
 
@@ -266,6 +272,36 @@ double approximation_error(int method, const DiameterLaw& diameters, double dept
 int shape_rows_per_octave(double tolerance) { return tolerance >= 0.008 ? 4 : tolerance >= 0.002 ? 8 : 16; }
 int shape_depth_columns(double tolerance) { return tolerance >= 0.004 ? 8 : 16; }
 
+// The step at N = 0.3 and 1 is compared with a quarter of it and halved (up to 5 times) until
+// they agree within tolerance/4. A comparison whose finer lattice is not at least twice as fine
+// (2^20 points reached) verifies nothing: if the first one cannot be made, the error is infinite.
+LatticeCheck check_lattice(const SparkleLaw& law, double depth, double tolerance) {
+    std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    LatticeCheck check;
+    check.depth = depth;
+    check.error = INFINITY;
+    double step = 0;
+    for (int refine = 0; refine <= 5; ++refine) {
+        double err = 0;
+        bool verified = true;
+        for (double n : {0.3, 1.0}) {
+            double h = plan_lattice(law, depth, n, step).step;
+            if (plan_lattice(law, depth, n, h / 4).step > 0.5 * h) {
+                verified = false;
+                break;
+            }
+            err = std::max(err, quantile_error(compound_poisson_quantiles(law, depth, n, levels, step),
+                                               compound_poisson_quantiles(law, depth, n, levels, h / 4), n));
+        }
+        if (!verified) break;  // the last verified step and error stand
+        check.step = step;
+        check.error = err;
+        if (err <= tolerance / 4) break;
+        step = plan_lattice(law, depth, 0.3, step).step / 2;
+    }
+    return check;
+}
+
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
                              int depth_count, double tolerance, double count_max) {
     ShapeTable t;
@@ -279,39 +315,15 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
     SparkleLaw law = sparkle_law(diameters);
     // Worst errors of Cornish–Fisher and the Gaussian over the depth columns at row i.
-    // Where one sparkle's law is crowded near 0 (deep layers, Hκ ≳ 40) the automatic step does not
-    // resolve the sum of a few sparkles: per depth column, the step at N = 0.3 and 1 is compared
-    // with a quarter of it and halved (up to 5 times) until they agree within tolerance/4; that
-    // step then serves the column's rows up to N = 10 (above, the sum is spread out and the
-    // automatic step suffices). What remains is reported as lattice_error.
-    std::vector<double> column_step(depth_count, 0.0), column_error(depth_count, 0.0);
-    parallel_for(depth_count, [&](int d) {
-        double depth = depth_min + d * t.depth_step, step = 0, last = INFINITY;
-        for (int refine = 0; refine <= 5; ++refine) {
-            double err = 0;
-            bool refinable = true;
-            for (double n : {0.3, 1.0}) {
-                double h = plan_lattice(law, depth, n, step).step;
-                refinable = refinable && plan_lattice(law, depth, n, h / 4).step < 0.5 * h;
-                err = std::max(err, quantile_error(compound_poisson_quantiles(law, depth, n, levels, step),
-                                                   compound_poisson_quantiles(law, depth, n, levels, h / 4), n));
-            }
-            if (!refinable) {  // 2^20 points reached: the last comparison that could refine stands
-                column_error[d] = std::isfinite(last) ? last : err;
-                break;
-            }
-            column_step[d] = step;
-            column_error[d] = last = err;
-            if (err <= tolerance / 4 || refine == 5) break;
-            step = plan_lattice(law, depth, 0.3, step).step / 2;
-        }
-    });
-    t.lattice_error = *std::max_element(column_error.begin(), column_error.end());
+    std::vector<LatticeCheck> checks_per_column(depth_count);
+    parallel_for(depth_count, [&](int d) { checks_per_column[d] = check_lattice(law, depth_min + d * t.depth_step, tolerance); });
+    for (const LatticeCheck& c : checks_per_column)
+        if (!(c.error <= t.lattice_error)) t.lattice_error = c.error, t.lattice_error_depth = c.depth;
     auto row_errors = [&](int i, std::vector<float>* row) {
         double count = std::exp(t.log_n_min + i * t.log_n_step), cf = 0, gauss = 0;
         for (int d = 0; d < depth_count; ++d) {
             double depth = depth_min + d * t.depth_step;
-            double step = count <= 10 ? column_step[d] : 0.0;
+            double step = count <= 10 ? checks_per_column[d].step : 0.0;
             std::vector<double> q = compound_poisson_quantiles(law, depth, count, levels, step);
             cf = std::max(cf, approximation_error(SPK_SUM_CORNISH_FISHER, diameters, depth, count, q));
             gauss = std::max(gauss, approximation_error(SPK_SUM_GAUSSIAN, diameters, depth, count, q));

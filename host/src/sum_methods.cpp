@@ -34,6 +34,8 @@ Setup make_reference_setup(const SparkleLaw& law, const SumMethodOptions& o) {
     s.cdf_log_min = R(l.cdf_log_min);
     s.cdf_log_step = R(l.cdf_log_step);
     s.cdf_count = l.cdf_count;
+    s.cdf_log_origin = R(l.cdf_log_origin);
+    s.cdf_origin_index = l.cdf_origin_index;
     s.lattice_step_min = R(o.lattice_step_min);
     s.lattice_max = o.lattice_max;
     s.samples = std::min(o.samples, o.lattice_max);

@@ -50,11 +50,22 @@ struct ShapeTable {
     double switch_error = 0;   // Cornish–Fisher's worst quantile error there (fraction of spread)
     double gaussian_switch_count = INFINITY;  // from here on the Gaussian meets the tolerance
     double gaussian_switch_error = 0;         // the Gaussian's worst quantile error there
-    double lattice_error = 0;  // the exact law's own discretisation error (a finer lattice's view)
+    double lattice_error = 0;        // the exact law's own discretisation error (check_lattice), worst
+    double lattice_error_depth = 0;  // column; infinite where no finer lattice could verify it
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
+
+// Where one sparkle's law is crowded near 0 (deep layers, Hκ ≳ 40) the automatic lattice step
+// does not resolve the sum of a few sparkles. check_lattice finds the step (0: automatic) that
+// agrees within tolerance/4 with a lattice 4 times finer at N = 0.3 and 1; build_shape_table uses it
+// for a column's rows up to N = 10 (above, the sum is spread out and the automatic step suffices).
+// error: that agreement, infinite where 2^20 points cannot give a finer lattice to compare with.
+struct LatticeCheck {
+    double depth = 0, step = 0, error = 0;
+};
+LatticeCheck check_lattice(const SparkleLaw& law, double depth, double tolerance);
 
 // Rows per octave of N and depth columns (where the optical depth varies) that keep the table's
 // own interpolation error within `tolerance`: 4 and 8 at the default 0.01, up to 16 and 16.
@@ -76,7 +87,8 @@ double approximation_error(int method, const DiameterLaw& diameters, double dept
                            const std::vector<double>& exact);
 
 // The worst quantile error of q against exact, as a fraction of exact's 0.1–0.9 spread, after
-// both are scaled to the conditional mean N / (1 − e^{−N}) as the kernels scale theirs.
+// both are scaled to the conditional mean N / (1 − e^{−N}) as the kernels scale theirs; infinite
+// when any value is not finite or the spread vanishes.
 double quantile_error(const std::vector<double>& q, const std::vector<double>& exact, double count);
 
 }  // namespace sparkle
