@@ -99,36 +99,44 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     s.texel_count = s.texels_per_level * c.levels;
     DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
     double coverage = c.flake_density * diameters.mean_area();
-    // One pass over the level-0 grid with the double reference (small-source formula): the range
-    // of the optical depth that shapes the sum (interference flakes: 8 or more table columns over
-    // it; metal flakes have one value, κ = 2D<S>) and the largest N, which bounds where the
-    // Gaussian is worth looking for (×4 per level, ×4 for the disk integral and the grid).
     ShapeTable flat;
     flat.n_count = 1;
     flat.depth_count = 1;
     flat.values.assign(kQuantileCount, 1.0f);
     auto probe = make_params<ref_double::SparkleParams>(c, flat);
-    double depth_min = INFINITY, depth_max = 0, count_max = 0;
-    for (size_t t = 0; t < s.texels_per_level; ++t) {
-        int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
-        int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
-        double l[3], v[3], depths[3], moments[kChannelCount];
-        ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
-                                         ref_double::spk_theta_d_of_index(j, c.theta_d_res),
-                                         ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
-        auto g = ref_double::spk_geometry(c.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
-        if (!g.valid) continue;
-        ref_double::spk_texel_moments(&probe, g, probe.base_footprint, moments, depths);
-        double depth = 0;
-        for (int ch = 0; ch < 3; ++ch) depth += probe.luminance_weight[ch] * depths[ch];
-        depth_min = std::min(depth_min, depth);
-        depth_max = std::max(depth_max, depth);
-        count_max = std::max(count_max, moments[SPK_CH_N]);
+    // The optical depth Hκ that shapes a texel's sum does not depend on the level. Metal flakes give
+    // one value for every direction (κ = 2D<S>); interference flakes a range, found by evaluating
+    // the level-0 grid with the double reference, over which the shape table gets 8 or more columns.
+    double depth_min = 2 * coverage, depth_max = 2 * coverage;
+    int depth_count = 1;
+    if (c.flake_kind != "metal") {
+        depth_min = INFINITY;
+        depth_max = 0;
+        for (size_t t = 0; t < s.texels_per_level; ++t) {
+            int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
+            int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
+            double l[3], v[3], depths[3], moments[kChannelCount];
+            ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
+                                             ref_double::spk_theta_d_of_index(j, c.theta_d_res),
+                                             ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+            auto g = ref_double::spk_geometry(c.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+            if (!g.valid) continue;
+            ref_double::spk_texel_moments(&probe, g, probe.base_footprint, moments, depths);
+            double depth = 0;
+            for (int ch = 0; ch < 3; ++ch) depth += probe.luminance_weight[ch] * depths[ch];
+            depth_min = std::min(depth_min, depth);
+            depth_max = std::max(depth_max, depth);
+        }
+        if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
+        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? shape_depth_columns(c.tolerance) : 1;
     }
-    if (!(depth_min <= depth_max)) depth_min = depth_max = 2 * coverage;
-    if (c.flake_kind == "metal") depth_min = depth_max = 2 * coverage;
-    int depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? shape_depth_columns(c.tolerance) : 1;
-    count_max *= 4 * std::pow(4.0, c.levels - 1);
+    // The largest N any texel can have, which bounds where the Gaussian is worth looking for: both
+    // refracted directions lie within the critical cone, so cos α and cos θ_l' are at least
+    // √(1 − 1/n²) and §3's Pr ≤ p(0)·A / (4(n² − 1)); the disk integral obeys the same bound with A
+    // the disk's solid angle. ×2 for rounding.
+    double n2 = c.resin_index * c.resin_index;
+    double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
+                       probe.tilt_density_norm / (4 * (n2 - 1));
     s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
     s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
