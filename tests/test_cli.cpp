@@ -623,6 +623,13 @@ TEST(CliInspect, ShowsTheSumLawPerTexel) {
         }
     }
     EXPECT_TRUE(contains(r.out, expected + "\n")) << "expected map:" << expected << "\n" << r.out;
+    std::string sources;
+    for (int j = 0; j < lut.config.theta_d_res; ++j) {
+        sources += "\n  ";
+        for (int i = 0; i < lut.config.theta_h_res; ++i)
+            sources += lut.value(SPK_CH_SOURCE, lut.texel_index(8, 1, j, i)) > 0.5f ? 'D' : 's';
+    }
+    EXPECT_TRUE(contains(r.out, "source map" ) && contains(r.out, sources + "\n")) << "expected source map:" << sources;
     EXPECT_TRUE(all_laws[0] && all_laws[1] && all_laws[2]) << "level 8 at a 3 mm base texel should need all three laws";
     for (const char* bad : {" --method-map 9", " --method-map 2 --phi-d 7"}) {
         CommandResult e = run_command(cli() + " inspect " + quote(output) + bad);
