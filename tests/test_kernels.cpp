@@ -40,6 +40,7 @@ BakeConfig random_config(const test::CounterRng& rng, uint32_t i) {
 struct Mismatch {
     double worst = 0;  // the largest error as a fraction of its tolerance
     std::string where;
+    size_t ties = 0;   // texels where float and double chose a different law or source treatment
 };
 
 Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double absolute) {
@@ -49,6 +50,13 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
     for (size_t t = 0; t < n; ++t)
         ref_double::spk_evaluate_texel(&setup.params_double, setup.shape.values.data(), int(t),
                                        &all[t * kChannelCount]);
+    // A texel whose N (or small-source estimate) sits on a switch point may take the other law in
+    // float than in double; both meet the tolerance there, so such ties are counted, not compared.
+    std::vector<bool> tie(n, false);
+    for (size_t t = 0; t < n; ++t)
+        for (int ch : {SPK_CH_METHOD, SPK_CH_SOURCE})
+            if (lut.value(ch, t) != float(all[t * kChannelCount + ch])) tie[t] = true;
+    m.ties = size_t(std::count(tie.begin(), tie.end(), true));
     for (int ch = 0; ch < kChannelCount; ++ch) {
         std::vector<double> reference(n);
         double scale = 0;
@@ -57,6 +65,7 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
             scale = std::max(scale, std::fabs(reference[t]));
         }
         for (size_t t = 0; t < n; ++t) {
+            if (tie[t]) continue;
             // Quantiles are in mean sparkles: their natural scale is E[X | K >= 1] = N/(1 − e^{−N}).
             double count = lut.value(SPK_CH_N, t);
             double local = ch >= SPK_CH_QUANTILE ? 1 / ref_double::spk_depth_mean(count) : scale;
@@ -83,6 +92,7 @@ TEST(Kernels, FloatMatchesDoubleReferenceAtRandomConfigurations) {
         BakeSetup setup = prepare_bake(c);
         Mismatch m = compare(lut, setup, 3e-4, 1e-6);
         EXPECT_EQ(m.worst, 0) << "configuration " << i << ": " << m.where << "\n" << to_toml(c);
+        EXPECT_LE(m.ties, std::max<size_t>(1, lut.texel_count() / 1000)) << "configuration " << i;
     }
 }
 
