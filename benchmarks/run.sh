@@ -12,8 +12,8 @@
 #
 # Environment: BUILD (build folder, default build, relative to the source tree unless absolute),
 # N (runs per CLI timing, default 7), HEAVY (TH,TD,PD,LEVELS of BM_HeavyBake, default
-# 768,64,32,10: about 4 s on one basic device, a 1.95 GB LUT in memory), HEAVY_CLI (the same for
-# step 4, default 256,64,16,10: a 0.33 GB LUT written to the temp folder), SKIP_CLI_HEAVY=1,
+# 768,64,32,10: about 5 s on one basic device, a 2.08 GB LUT in memory), HEAVY_CLI (the same for
+# step 4, default 256,64,16,10: a 0.35 GB LUT written to the temp folder), SKIP_CLI_HEAVY=1,
 # QUIET_WAIT (seconds, default 0: before each timed section wait at most this long for the CPUs to
 # be 95 % idle, for shared machines).
 #

@@ -225,7 +225,8 @@ vec3 spk_draw(SpkStats s, float u) {
 // docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
 // per unit irradiance; the pixel is L_pixel = L_paint + E*delta (step 7). l, v: unit vectors toward
 // the sun and the eye in the local frame (spk_to_local); footprint: Sigma in mm^2; pos_mm: the
-// surface position in mm; seed: a per-paint seed (non-zero: docs/lut-format.md sec. 11, last item).
+// surface position in mm; seed: a per-paint seed (any value, 0 included: the chain starts from
+// seed ^ 0x6a09e667, docs/lut-format.md sec. 11).
 vec3 spk_shade(SpkLutInfo info, vec3 l, vec3 v, float footprint, vec2 pos_mm, uint seed) {
     int k = spk_choose_level(info, spk_level_of_footprint(info, footprint), pos_mm, seed);
     float side = info.baseTexel * ldexp(1.0, k);

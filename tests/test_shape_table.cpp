@@ -138,8 +138,8 @@ TEST(ShapeTable, QuantileErrorOfNonFiniteValuesIsInfinite) {
 }
 
 // The kernels never see the exact method: they interpolate the table between rows (ln N) and
-// columns (Hκ), and use Cornish–Fisher above the table's last row and the Gaussian further up,
-// each where it meets --tolerance. Every law against the exact quantiles, all 20 levels, as a
+// columns (Hκ), and use Cornish–Fisher above the table's last row, where it meets --tolerance
+// (the Gaussian, which these N do not reach, is checked per texel in test_sum_methods). Every law against the exact quantiles, all 20 levels, as a
 // fraction of the conditional spread (the distance between the 0.1 and 0.9 quantiles), for the
 // default tolerance and two tighter ones (which get denser tables: shape_rows_per_octave).
 TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {

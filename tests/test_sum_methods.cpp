@@ -49,7 +49,7 @@ TEST(SumMethods, PanjerMatchesTheFft) {
     std::cout << "Panjer vs FFT: worst quantile error " << worst << " of the spread\n";
 }
 
-// The per-pixel algorithm draws K, diameters (truncated normal, not the atoms) and depths. Each
+// The per-pixel algorithm draws K, diameters (from the truncated normal itself) and depths. Each
 // sample quantile is within 5 standard errors √(u(1−u)/S)/f of the exact one, f the exact density
 // from neighbouring quantiles, plus 1.5 lattice steps (the exact law cannot place a quantile more
 // finely); S = 20000 sums, levels 0.01 … 0.99 (the extreme levels have too few samples at this S).

@@ -29,7 +29,9 @@ const char* kUnits =
     "mean: <L>/E, mean flake luminance per unit irradiance (sr^-1); sparkle: <L_1>/E, mean "
     "luminance of one sparkle spread over the footprint (sr^-1); var: variance of the texel's "
     "sparkle sum / E^2 (sr^-2); quantile: quantiles of the sum given at least one sparkle, in "
-    "units of one mean sparkle (1); footprints: mm^2; distances: m; angles: radians";
+    "units of one mean sparkle (1); method: the law of the sum that served the texel (code: 0 "
+    "exact table, 1 Cornish-Fisher, 2 Gaussian); source: how the source entered (code: 0 "
+    "small-source formula, 1 disk integrated); footprints: mm^2; distances: m; angles: radians";
 
 const char* kAxes =
     "x: i in [0, thetaHRes), theta_h = (pi/2) ((i + 0.5) / thetaHRes)^2; "

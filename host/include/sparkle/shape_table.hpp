@@ -38,8 +38,8 @@ LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count, doub
 // the compound Poisson law on a lattice: φ_X = exp(N(φ_Y − 1)); the K = 0 atom is removed in the
 // transform, φ_{X|K≥1} = (e^{Nφ_Y} − 1) e^{−N} / (1 − e^{−N}), with a complex expm1 for small N.
 // One sparkle's lattice masses come from its exact CDF (spk_sparkle_lattice: mean kept exactly).
-// The lattice (plan_lattice) spans all but ~1e-9 of the mass with a step of at most 0.02 mean
-// sparkles where 65536 points allow.
+// The lattice (plan_lattice) spans all but ~1e-9 of the mass with a step of 0.02 mean sparkles,
+// up to 0.1 where σ/500 is coarser, within 2^20 points.
 std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
                                                const std::vector<double>& levels, double step_max = 0);
 
