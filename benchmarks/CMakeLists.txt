@@ -9,3 +9,8 @@ target_compile_options(bench_bake PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 add_executable(accuracy_map accuracy_map.cpp)
 target_link_libraries(accuracy_map PRIVATE sparkle_lib)
 target_compile_options(accuracy_map PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# The drawn variance against var.RGB (docs/lut-format.md, sec. 11).
+add_executable(draw_variance draw_variance.cpp)
+target_link_libraries(draw_variance PRIVATE sparkle_lib)
+target_compile_options(draw_variance PRIVATE -Wall -Wextra -Wno-ignored-attributes)
