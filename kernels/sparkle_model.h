@@ -479,7 +479,8 @@ SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* 
     real l[3], v[3];
     spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
                          spk_phi_d_of_index(k, P->res_phi_d), l, v);
-    if (P->source_rings > 0 && spk_small_source_error(P, l, v) > P->source_error_max) {
+    if (P->source_rings > 0 &&
+        (P->source_error_max < RL(0.0) || spk_small_source_error(P, l, v) > P->source_error_max)) {
         spk_texel_moments_extended(P, l, v, P->base_footprint, base, depth);
         return 1;
     }

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/sum_methods.hpp"
 #include "test_support.hpp"
 
 using namespace sparkle;
@@ -98,13 +99,9 @@ TEST(ShapeTable, ExactQuantilesMatchDirectSimulation) {
 // and in float. The split keeps the sub-cells' mean; what is left is the first sub-cell's mass
 // placed at 0 instead of its own mean, ≤ h_s/2 · P(Y < h_s/2): 1.2e-4 at Hκ = 30, h_s = 0.005.
 TEST(ShapeTable, SparkleLatticeHasUnitMassAndMean) {
-    SparkleLaw law = sparkle_law(DiameterLaw(15, 3));
-    ref_float::SumReferenceSetup sf{};
-    const auto& sd = law.setup;
-    sf.diameter_mean = float(sd.diameter_mean), sf.diameter_spread = float(sd.diameter_spread);
-    sf.diameter_cut = float(sd.diameter_cut), sf.cdf_log_min = float(sd.cdf_log_min);
-    sf.cdf_log_step = float(sd.cdf_log_step), sf.cdf_log_origin = float(sd.cdf_log_origin);
-    sf.cdf_count = sd.cdf_count, sf.cdf_origin_index = sd.cdf_origin_index;
+    SparkleLaw law = sparkle_law(DiameterLaw(15, 3));  // the default paint's law
+    SumMethodInputs inputs = sum_method_inputs(BakeConfig{}, nullptr, SumMethodOptions{});
+    const ref_float::SumReferenceSetup& sf = inputs.setup_float;
     std::vector<float> table_float(law.integral.begin(), law.integral.end());
     for (double depth : {0.0, 0.3, 0.5, 5.88, 30.0})
         for (double h : {0.005, 0.02, 0.3}) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 namespace sparkle {
 namespace {
@@ -34,6 +35,23 @@ SourceQuadrature source_quadrature(const BakeConfig& c) {
     q.rings = std::clamp(int(std::ceil(4 * rho / sigma)) + 4, 4, 48);
     q.azimuths = 2 * q.rings + 8;
     return q;
+}
+
+std::string source_method_text(const SourceQuadrature& source) {
+    char text[360];
+    if (source.small_source_error > kSourceEstimateTrusted)
+        std::snprintf(text, sizeof text,
+                      "per texel, channel `source`: 1 the disk integrated with %d rings x %d azimuths at every "
+                      "texel (the small-source formula's estimated error at the specular peak, %.2g, is beyond "
+                      "where its per-texel estimate is trusted, %.2g)",
+                      source.rings, source.azimuths, source.small_source_error, kSourceEstimateTrusted);
+    else
+        std::snprintf(text, sizeof text,
+                      "per texel, channel `source`: 0 small-source formula where its estimated relative error "
+                      "on N is at most %.2g (%.2g at the specular peak), 1 the disk integrated with %d rings x "
+                      "%d azimuths elsewhere",
+                      kSourceErrorMax, source.small_source_error, source.rings, source.azimuths);
+    return text;
 }
 
 template <class Params>

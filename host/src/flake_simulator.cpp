@@ -139,14 +139,7 @@ FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[
 
     cl::Context context(device);
     cl::CommandQueue queue(context, device);
-    cl::Program program(context, flake_sim_source());
-    try {
-        program.build({device}, build_options(false).c_str());
-    } catch (const cl::BuildError& e) {
-        std::string log;
-        for (const auto& entry : e.getBuildLog()) log += entry.second;
-        throw std::runtime_error("flake simulation program build failed:\n" + log);
-    }
+    cl::Program program = build_program(context, device, flake_sim_source(), false, "flake simulation");
     cl::Kernel kernel(program, "simulate_flakes");
     cl::Buffer out(context, CL_MEM_WRITE_ONLY, size_t(texels) * SPK_SIM_OUTPUTS * sizeof(float));
     kernel.setArg(0, sizeof(pf), &pf);

@@ -53,23 +53,6 @@ const A& attribute(const Imf::Header& h, const char* name, const std::string& pa
 
 }  // namespace
 
-std::string source_method_text(const SourceQuadrature& source) {
-    char text[360];
-    if (source.small_source_error > kSourceEstimateTrusted)
-        std::snprintf(text, sizeof text,
-                      "per texel, channel `source`: 1 the disk integrated with %d rings x %d azimuths at every "
-                      "texel (the small-source formula's estimated error at the specular peak, %.2g, is beyond "
-                      "where its per-texel estimate is trusted, %.2g)",
-                      source.rings, source.azimuths, source.small_source_error, kSourceEstimateTrusted);
-    else
-        std::snprintf(text, sizeof text,
-                      "per texel, channel `source`: 0 small-source formula where its estimated relative error "
-                      "on N is at most %.2g (%.2g at the specular peak), 1 the disk integrated with %d rings x "
-                      "%d azimuths elsewhere",
-                      kSourceErrorMax, source.small_source_error, source.rings, source.azimuths);
-    return text;
-}
-
 const std::vector<std::string>& channel_names() {
     static const std::vector<std::string> names = [] {
         std::vector<std::string> n = {"N", "P0"};

@@ -124,6 +124,19 @@ std::string sum_methods_source() {
            kEmbeddedSumReferenceHeader + "\n" + kEmbeddedSumMethods;
 }
 
+cl::Program build_program(const cl::Context& context, const cl::Device& device, const std::string& source,
+                          bool double_precision, const std::string& what) {
+    cl::Program program(context, source);
+    try {
+        program.build({device}, build_options(double_precision).c_str());
+    } catch (const cl::BuildError& e) {
+        std::string log;
+        for (const auto& entry : e.getBuildLog()) log += entry.second;
+        throw std::runtime_error(what + " program build failed:\n" + log);
+    }
+    return program;
+}
+
 std::string build_options(bool double_precision) {
     return double_precision ? "-cl-std=CL1.2 -DSPARKLE_REAL_DOUBLE" : "-cl-std=CL1.2";
 }

@@ -174,23 +174,22 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
     std::fill(fft.real, fft.real + M, 0.0);
     std::copy(masses.begin(), masses.end(), fft.real);
     fftw_execute_dft_r2c(plans.forward, fft.real, fft.spectrum);
-    // P(K ≥ 2) = 1 − e^{−N}(1 + N), by its series where that cancels.
+    // The K ≥ 2 part up to its normalisation P(K ≥ 2), which the CDF below divides out (total).
     double e_n = std::exp(-count), w1 = count * e_n / -std::expm1(-count);
-    double p2 = count < 1e-2 ? count * count * (0.5 - count / 3 + count * count / 8) : -std::expm1(-count) - count * e_n;
     for (int k = 0; k <= M / 2; ++k) {
         std::complex<double> z = count * std::complex<double>(fft.spectrum[k][0], fft.spectrum[k][1]);
-        std::complex<double> cond;  // (e^z − 1 − z) e^{−N} / P(K ≥ 2)
+        std::complex<double> cond;  // (e^z − 1 − z) e^{−N}
         if (count > 1) {
-            cond = (std::exp(z - count) - e_n * (1.0 + z)) / p2;  // e^{−N} alone may underflow
+            cond = std::exp(z - count) - e_n * (1.0 + z);  // e^{−N} alone may underflow
         } else if (std::abs(z) < 0.5) {
             std::complex<double> term = z, rest = 0.0;
             for (int j = 2; j < 30; ++j) {
                 term *= z / double(j);
                 rest += term;
             }
-            cond = rest * (e_n / p2);
+            cond = rest * e_n;
         } else {
-            cond = (expm1_complex(z) - z) * (e_n / p2);
+            cond = (expm1_complex(z) - z) * e_n;
         }
         fft.spectrum[k][0] = cond.real();
         fft.spectrum[k][1] = cond.imag();
@@ -305,8 +304,8 @@ LatticeCheck check_lattice(const SparkleLaw& law, double depth, double tolerance
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
                              int depth_count, double tolerance, double count_max) {
     ShapeTable t;
-    const int kRowsPerOctave = shape_rows_per_octave(tolerance);
-    int max_rows = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * kRowsPerOctave)) + 1;
+    const int rows_per_octave = shape_rows_per_octave(tolerance);
+    int max_rows = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * rows_per_octave)) + 1;
     t.log_n_min = std::log(kShapeNMin);
     t.log_n_step = std::log(kShapeNMax / kShapeNMin) / (max_rows - 1);
     t.depth_count = depth_count;
@@ -367,10 +366,10 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
     }
     if (done) i -= batch;  // undo the loop's increment
     else i = max_rows - 1;
-    int max_check = int(std::ceil(std::log2(kGaussianCheckNMax / kShapeNMin) * kRowsPerOctave));
+    int max_check = int(std::ceil(std::log2(kGaussianCheckNMax / kShapeNMin) * rows_per_octave));
     std::vector<int> checks;
-    for (int r = i + kRowsPerOctave; r <= max_check; r += kRowsPerOctave) {
-        if (std::exp(t.log_n_min + (r - kRowsPerOctave) * t.log_n_step) > count_max) break;  // no texel gets there
+    for (int r = i + rows_per_octave; r <= max_check; r += rows_per_octave) {
+        if (std::exp(t.log_n_min + (r - rows_per_octave) * t.log_n_step) > count_max) break;  // no texel gets there
         checks.push_back(r);
     }
     for (size_t c = 0; good_gauss < 2 && c < checks.size(); c += batch) {

@@ -94,14 +94,7 @@ SumMethodKernels::SumMethodKernels(const SumMethodInputs& inputs, bool double_pr
         throw std::runtime_error(m.info.name + " has no cl_khr_fp64: the double-precision methods cannot run");
     m.context = cl::Context(m.info.device);
     m.queue = cl::CommandQueue(m.context, m.info.device, CL_QUEUE_PROFILING_ENABLE);
-    m.program = cl::Program(m.context, sum_methods_source());
-    try {
-        m.program.build({m.info.device}, build_options(double_precision).c_str());
-    } catch (const cl::BuildError& e) {
-        std::string log;
-        for (const auto& entry : e.getBuildLog()) log += entry.second;
-        throw std::runtime_error("sum-method program build failed:\n" + log);
-    }
+    m.program = build_program(m.context, m.info.device, sum_methods_source(), double_precision, "sum-method");
     m.kernel = cl::Kernel(m.program, "sum_quantiles");
 }
 

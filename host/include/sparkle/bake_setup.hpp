@@ -2,6 +2,7 @@
 // table of the sparkle sum, and the kernel parameters in both precisions.
 #pragma once
 #include <cstddef>
+#include <string>
 
 #include "sparkle/config.hpp"
 #include "sparkle/model.hpp"
@@ -28,6 +29,8 @@ struct SourceQuadrature {
     double small_source_error = 0;
 };
 SourceQuadrature source_quadrature(const BakeConfig& config);
+// How the source is treated, as text (the sparkleSourceMethod attribute, `sparkle inspect`).
+std::string source_method_text(const SourceQuadrature& source);
 
 // Fill kernel parameters of either precision from a configuration and a shape table.
 template <class Params>

@@ -40,10 +40,6 @@ using FloatBuffer = std::vector<float, UninitialisedAllocator<float>>;
 // source (0 small-source formula, 1 the disk integrated).
 const std::vector<std::string>& channel_names();
 
-struct SourceQuadrature;
-// The sparkleSourceMethod attribute: how the source was treated, per texel.
-std::string source_method_text(const SourceQuadrature& source);
-
 struct Lut {
     BakeConfig config;                  // the effective configuration it was baked with
     FloatBuffer data;                   // planar: data[channel * texel_count() + texel]

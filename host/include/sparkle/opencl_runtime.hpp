@@ -36,6 +36,11 @@ std::string flake_sim_source();
 // prelude.cl + sparkle_model.h + flake_sim.h + sum_reference.h + sum_methods.cl (embedded): every law of the sparkle sum.
 std::string sum_methods_source();
 
+// Builds `source` for `device` (build_options(double_precision)); a failed build throws
+// std::runtime_error "<what> program build failed:" followed by the build log.
+cl::Program build_program(const cl::Context& context, const cl::Device& device, const std::string& source,
+                          bool double_precision, const std::string& what);
+
 // "-cl-std=CL1.2" plus SPARKLE_REAL_DOUBLE for double precision.
 std::string build_options(bool double_precision);
 
