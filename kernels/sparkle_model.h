@@ -48,6 +48,12 @@
 
 #define SPK_FLAKE_METAL 0
 #define SPK_FLAKE_INTERFERENCE 1
+
+/* Occlusion readings (docs/model.md §4): the way in and the way out share their occluders, or
+ * (Ershov et al. 1999) are attenuated independently. */
+#define SPK_OCCLUSION_SHARED 0
+#define SPK_OCCLUSION_INDEPENDENT 1
+#define SPK_OVERLAP_NODES 32   /* nodes of the overlap table Ω (value and slope each) */
 #endif
 
 /* Everything a texel evaluation needs; filled by the host (make_params, host/src/bake_setup.cpp).
@@ -77,7 +83,12 @@ typedef struct {
     real source_error_max;    /* the small-source formula serves a texel where its estimate is below */
     real quantile_level[SPK_QUANTILES]; /* probability levels of the stored quantiles */
     real quantile_z[SPK_QUANTILES];     /* their standard normal quantiles */
+    real projected_area_factor; /* c̄ = E[cos β]: an occluder's mean footprint is c̄·S (§4) */
+    real overlap_step;        /* mm: spacing of the overlap table's nodes in x = zΔ */
+    float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; make_overlap_table) */
     int flake_kind;
+    int occlusion;            /* SPK_OCCLUSION_SHARED or SPK_OCCLUSION_INDEPENDENT */
+    int visibility_panels;    /* even number of depth panels of the visibility moments */
     int res_theta_h, res_theta_d, res_phi_d, levels;
     int shape_n_count, shape_depth_count;
     int source_rings, source_azimuths; /* the disk's quadrature where the small-source formula fails */
@@ -89,6 +100,7 @@ typedef struct {
     real cos_li, cos_vi;      /* internal cosines, cos θ' = sqrt(1 - sin²θ / n²) */
     real cos_alpha;           /* incidence on the fortunate flake, l'·h' */
     real beta;                /* its inclination */
+    real separation;          /* Δ = |l'_xy/l'_z − v'_xy/v'_z|: lateral gap of the two ways per depth */
     int valid;                /* both directions above the horizon */
 } SparkleGeometry;
 
@@ -186,7 +198,118 @@ SPK_FN SparkleGeometry spk_geometry(real n, real lx, real ly, real lz, real vx, 
     real hlen = sqrt(hx * hx + hy * hy + hz * hz);
     g.cos_alpha = (ilx * hx + ily * hy + g.cos_li * hz) / hlen;
     g.beta = atan2(sqrt(hx * hx + hy * hy), hz);
+    real sx = ilx / g.cos_li - ivx / g.cos_vi, sy = ily / g.cos_li - ivy / g.cos_vi;
+    g.separation = sqrt(sx * sx + sy * sy);
     return g;
+}
+
+/* Shared occluders (docs/model.md §4). A point of a flake at depth z sees the source along l' and
+ * is seen along v'. An occluder whose centre lies at height h above the point meets the way in if
+ * its centre falls in its footprint around the point + h·l'_xy/l'_z, and the way out likewise
+ * around the point + h·v'_xy/v'_z: two copies of one footprint, h·Δ apart. Footprints are taken as
+ * discs of the occluder's mean projected area c̄S (a tilted disc projects S|m·w|/w_z along w, whose
+ * azimuthal mean is S cos β). An occluder met once transmits 1 − ε_l (or 1 − ε_v), met twice
+ * (1 − ε_l)(1 − ε_v); ε = 1 for opaque metal, r for a lossless film. For a Poisson field of D
+ * occluders per volume the mean transmittance of both ways is then
+ *   V(z) = exp(−E(z)),  E(z) = D ∫₀^z [(ε_l + ε_v) c̄<S> − ε_l ε_v <lens(a, hΔ)>] dh
+ *        = μ [(ε_l + ε_v) z − ε_l ε_v Ω(zΔ)/Δ],   μ = D c̄<S>,
+ * lens(a, s) the overlap of two discs of radius a = (d/2)√c̄ at distance s, and
+ * Ω(x) = ∫₀^x <lens(a, s)> ds / (c̄<S>) (Ω(x) → x for x ≪ d: one way, hot spot; Ω → const for
+ * x ≫ d: the two ways independent, E = μ(ε_l + ε_v) z). Ω is tabulated per bake (Hermite, value
+ * and slope: make_overlap_table). */
+SPK_FN real spk_overlap(const SparkleParams* P, real x) {
+    real t = x / P->overlap_step;
+    int k = (int)floor(t);
+    if (k > SPK_OVERLAP_NODES - 2) k = SPK_OVERLAP_NODES - 2;
+    if (k < 0) k = 0;
+    real u = t - (real)k, h = P->overlap_step;
+    real v0 = (real)P->overlap_table[2 * k], d0 = (real)P->overlap_table[2 * k + 1];
+    real v1 = (real)P->overlap_table[2 * k + 2], d1 = (real)P->overlap_table[2 * k + 3];
+    if (u > RL(1.0)) return v1 + d1 * h * (u - RL(1.0)); /* beyond the table: Ω' there, ~0 */
+    real u2 = u * u, u3 = u2 * u;
+    return v0 * (RL(2.0) * u3 - RL(3.0) * u2 + RL(1.0)) + d0 * h * (u3 - RL(2.0) * u2 + u) +
+           v1 * (RL(3.0) * u2 - RL(2.0) * u3) + d1 * h * (u3 - u2);
+}
+
+/* <V> and <V²> over z ~ U[0, H] for one channel. E is convex and increasing in z; on each of K
+ * panels it is taken linear between its ends and e^{−E} (e^{−2E}) integrated exactly, which stays
+ * right for any optical depth; the panel rule's error is O(K⁻²) and smooth, so K and K/2 panels
+ * are combined (Richardson: (4 I_K − I_{K/2})/3). One expm1 per panel gives both moments:
+ * with w = e^{−rise}, (1 − e^{−2 rise})/(2 rise) = (1 − w)/rise · (1 + w)/2. Tests: against a
+ * fine quadrature. Independent reading: E = κz, the paper's closed forms. */
+/* Hκ of the independent reading, κ = D<S>(ε_l + ε_v). */
+SPK_FN real spk_independent_depth(const SparkleParams* P, real eps_l, real eps_v) {
+    real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness; /* D<S> */
+    return density_area * (eps_l + eps_v) * P->layer_thickness;
+}
+
+SPK_FN void spk_panel_step(real rise, real* decay, real* s1, real* s2) {
+    real em = expm1(-rise), w = RL(1.0) + em;
+    real dm = rise > RL(0.0) ? -em / rise : RL(1.0);
+    *s1 += *decay * dm;
+    *s2 += *decay * *decay * dm * RL(0.5) * (RL(1.0) + w);
+    *decay *= w;
+}
+SPK_FN void spk_visibility_moments(const SparkleParams* P, real eps_l, real eps_v, real separation,
+                                   real* mean, real* second) {
+    real cover = P->flakes_per_area * P->mean_flake_area; /* D<S>H */
+    if (P->occlusion == SPK_OCCLUSION_INDEPENDENT) {
+        real depth = spk_independent_depth(P, eps_l, eps_v);
+        *mean = spk_depth_mean(depth);
+        *second = spk_depth_mean(RL(2.0) * depth);
+        return;
+    }
+    cover *= P->projected_area_factor;          /* μH */
+    real gap = separation * P->layer_thickness; /* HΔ, mm */
+    real fine1 = RL(0.0), fine2 = RL(0.0), coarse1 = RL(0.0), coarse2 = RL(0.0);
+    real decay = RL(1.0), decay_c = RL(1.0), previous = RL(0.0), previous_c = RL(0.0);
+    int i;
+    /* E(ζ) ≥ μH(ε_l + ε_v − ε_l ε_v)ζ (Ω(x) ≤ x): beyond ζ = 28/that, e^{−E} < 1e-12. */
+    real floor_rate = cover * (eps_l + eps_v - eps_l * eps_v);
+    real extent = floor_rate > RL(28.0) ? RL(28.0) / floor_rate : RL(1.0);
+    for (i = 1; i <= P->visibility_panels; ++i) {
+        real zeta = extent * (real)i / (real)P->visibility_panels;
+        real shared = gap > RL(1e-12) ? spk_overlap(P, zeta * gap) / gap : zeta; /* Ω(ζHΔ)/(HΔ) */
+        real e = fmax(cover * ((eps_l + eps_v) * zeta - eps_l * eps_v * shared), previous);
+        spk_panel_step(e - previous, &decay, &fine1, &fine2);
+        previous = e;
+        if (i % 2 == 0) {
+            spk_panel_step(e - previous_c, &decay_c, &coarse1, &coarse2);
+            previous_c = e;
+            if (decay < RL(1e-12)) break; /* the rest of the layer adds less than that */
+        }
+    }
+    real k = (real)P->visibility_panels / extent;
+    *mean = (RL(4.0) * fine1 / k - RL(2.0) * coarse1 / k) / RL(3.0);
+    *second = (RL(4.0) * fine2 / k - RL(2.0) * coarse2 / k) / RL(3.0);
+}
+
+/* The optical depth x of the exponential depth profile (the independent reading's) whose g has the
+ * same E[g²] as the shared profile: E[g²] = <e^{−2zκ}>/<e^{−zκ}>² = y coth y with y = Hκ/2, an
+ * increasing convex function, y ≤ ratio; bisection. The shape table and the approximate sum laws
+ * take the sum's shape from that depth (docs/model.md §7). */
+SPK_FN real spk_equivalent_depth(real ratio) {
+    if (!(ratio > RL(1.0))) return RL(0.0);
+    real lo = RL(0.0), hi = ratio;
+    int i;
+    for (i = 0; i < 48; ++i) {
+        real y = RL(0.5) * (lo + hi);
+        real e = exp(RL(-2.0) * y);
+        real f = y * (RL(1.0) + e) / (-expm1(RL(-2.0) * y)); /* y coth y */
+        if (f > ratio) hi = y;
+        else lo = y;
+    }
+    return lo + hi; /* 2y */
+}
+
+/* Visibility of the fortunate flakes of one channel: <V> (`mean`), and the optical depth that
+ * shapes the sum (returned): Hκ itself in the independent reading, the equivalent depth in the
+ * shared one. */
+SPK_FN real spk_visibility(const SparkleParams* P, real eps_l, real eps_v, real separation, real* mean,
+                           real* second) {
+    spk_visibility_moments(P, eps_l, eps_v, separation, mean, second);
+    if (P->occlusion == SPK_OCCLUSION_INDEPENDENT) return spk_independent_depth(P, eps_l, eps_v);
+    return spk_equivalent_depth(*second / (*mean * *mean));
 }
 
 /* Directions of a texel's cell centre in the half/difference parameterisation (docs/lut-format.md):
@@ -221,10 +344,12 @@ SPK_FN real spk_phi_d_of_index(int k, int res) {
 /* The per-texel statistics that do not involve the shape of the distribution (§3–§7).
  *   Pr        = p(h') A cos θ_l / (4 n² cos α cos θ_l')                  (small source, §3)
  *   N         = D·H · Σ · Pr
- *   <L>/E     = D<S> r p T_l T_v / (4 n² cos θ_l' cos θ_v') · H (1 − e^{−Hκ})/(Hκ)      (§6)
- *   <L_1>/E   = cos α r <S> <e^{−zκ}> T_l T_v / (A Σ cos θ_l cos θ_v')     (§5, mean over S, z)
- *   Var       = N <L_1>² E[s²] E[g²],  E[g²] = <e^{−2zκ}> / <e^{−zκ}>²                   (§7)
- * `depth_out` receives Hκ per channel.  Everything is 0 (and P0 = 1) below the horizon. */
+ *   <L>/E     = D<S> r p T_l T_v / (4 n² cos θ_l' cos θ_v') · H <V>                      (§6)
+ *   <L_1>/E   = cos α r <S> <V> T_l T_v / (A Σ cos θ_l cos θ_v')           (§5, mean over S, z)
+ *   Var       = N <L_1>² E[s²] E[g²],  g = V(z)/<V>,  E[g²] = <V²>/<V>²                   (§7)
+ * with V(z) the visibility of §4 (spk_visibility: e^{−zκ} in the independent reading, so that
+ * <V> = (1 − e^{−Hκ})/(Hκ)). `depth_out` receives per channel the optical depth that shapes the
+ * sum (Hκ, or its equivalent for shared occluders). Everything is 0 (and P0 = 1) below the horizon. */
 SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real footprint, real* out,
                               real* depth_out) {
     int c;
@@ -240,20 +365,19 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     real A = P->source_solid_angle;
     real prob = p * A * g.cos_l / (RL(4.0) * n2 * g.cos_alpha * g.cos_li);
     real count = P->flakes_per_area * footprint * prob;
-    real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness; /* D<S> */
     out[SPK_CH_N] = count;
     out[SPK_CH_P0] = exp(-count);
+    real attenuation = RL(1.0), second = RL(1.0), depth = RL(0.0);
     for (c = 0; c < 3; ++c) {
         real r = spk_flake_reflectance(P, c, g.cos_alpha);
-        real kappa = density_area * (spk_extinction_factor(P, c, g.cos_li) +
-                                     spk_extinction_factor(P, c, g.cos_vi));
-        real depth = kappa * P->layer_thickness; /* Hκ */
-        real attenuation = spk_depth_mean(depth);   /* <e^{−zκ}> */
+        if (c == 0 || P->flake_kind != SPK_FLAKE_METAL) /* metal: every channel sees the same */
+            depth = spk_visibility(P, spk_extinction_factor(P, c, g.cos_li), spk_extinction_factor(P, c, g.cos_vi),
+                                   g.separation, &attenuation, &second);
         real mean = P->flakes_per_area * P->mean_flake_area * r * p * t_l * t_v * attenuation /
                     (RL(4.0) * n2 * g.cos_li * g.cos_vi);
         real sparkle = g.cos_alpha * r * P->mean_flake_area * attenuation * t_l * t_v /
                        (A * footprint * g.cos_l * g.cos_vi);
-        real g2 = spk_depth_mean(RL(2.0) * depth) / (attenuation * attenuation);
+        real g2 = second / (attenuation * attenuation);
         out[SPK_CH_MEAN + c] = mean;
         out[SPK_CH_SPARKLE + c] = sparkle;
         out[SPK_CH_VAR + c] = count * sparkle * sparkle * P->size_moment[2] * g2;
@@ -284,7 +408,6 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
     spk_orthonormal_frame(l, t1, t2);
     real d_omega = RL(6.283185307179586) * P->source_versine / (real)(P->source_rings * P->source_azimuths);
     real t_v = RL(1.0) - spk_fresnel_dielectric(v[2], n);
-    real density_area = P->flakes_per_area * P->mean_flake_area / P->layer_thickness;
     real irradiance = RL(0.0), prob = RL(0.0), mean[3], second[3], depth_w[3];
     for (c = 0; c < 3; ++c) mean[c] = second[c] = depth_w[c] = RL(0.0);
     for (ring = 0; ring < P->source_rings; ++ring) {
@@ -303,16 +426,17 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
             real w = p * sz / (RL(4.0) * n2 * g.cos_alpha * g.cos_li) * d_omega;
             irradiance += sz * d_omega;
             prob += w;
+            real attenuation = RL(1.0), visible2 = RL(1.0), depth = RL(0.0);
             for (c = 0; c < 3; ++c) {
                 real r = spk_flake_reflectance(P, c, g.cos_alpha);
-                real depth = density_area * P->layer_thickness *
-                             (spk_extinction_factor(P, c, g.cos_li) + spk_extinction_factor(P, c, g.cos_vi));
-                real attenuation = spk_depth_mean(depth);
+                if (c == 0 || P->flake_kind != SPK_FLAKE_METAL)
+                    depth = spk_visibility(P, spk_extinction_factor(P, c, g.cos_li),
+                                           spk_extinction_factor(P, c, g.cos_vi), g.separation, &attenuation,
+                                           &visible2);
                 mean[c] += P->flakes_per_area * P->mean_flake_area * r * p * t_s * t_v * attenuation /
                            (RL(4.0) * n2 * g.cos_li * g.cos_vi) * sz * d_omega;
                 real one = t_s * r * t_v * attenuation * P->mean_flake_area * g.cos_alpha / (footprint * g.cos_vi);
-                second[c] += w * one * one * P->size_moment[2] * spk_depth_mean(RL(2.0) * depth) /
-                             (attenuation * attenuation);
+                second[c] += w * one * one * P->size_moment[2] * visible2 / (attenuation * attenuation);
                 depth_w[c] += w * depth;
             }
         }

@@ -21,7 +21,7 @@ namespace {
 
 constexpr int kSamples = 80000;
 
-// §7 directly: Poisson count, then per sparkle L_1/E = cos α r S e^{−zκ} T_l T_v / (A Σ cos θ_l cos θ_v').
+// §7 directly: Poisson count, then per sparkle L_1/E = cos α r S V(z) T_l T_v / (A Σ cos θ_l cos θ_v').
 std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], const double v[3],
                                     double footprint, int channel, uint64_t seed) {
     BakeSetup setup = prepare_bake(c);
@@ -35,6 +35,16 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
     double t = (1 - ref_double::spk_fresnel_dielectric(g.cos_l, p.resin_index)) *
                (1 - ref_double::spk_fresnel_dielectric(g.cos_v, p.resin_index));
     double per_area = g.cos_alpha * r * t / (p.source_solid_angle * footprint * g.cos_l * g.cos_vi);
+    // The depth profile V(z) of §4: e^{−zκ}, or with shared occluders (metal, ε = 1)
+    // exp(−μ[2z − Ω(zΔ)/Δ]), evaluated directly; the LUT takes the sum's shape from the
+    // exponential profile of the same E[g²] (spk_equivalent_depth), which this checks.
+    double mu = p.flakes_per_area * p.mean_flake_area * p.projected_area_factor / p.layer_thickness;
+    double gap = g.separation;
+    auto visibility = [&](double z) {
+        if (p.occlusion == SPK_OCCLUSION_INDEPENDENT) return std::exp(-z * kappa);
+        double shared = gap > 1e-12 ? ref_double::spk_overlap(&p, z * gap) / gap : z;
+        return std::exp(-mu * (2 * z - shared));
+    };
     test::CounterRng rng(seed);
     std::vector<double> out(kSamples);
     for (int s = 0; s < kSamples; ++s) {
@@ -48,7 +58,7 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
                 draw += 2;
             } while (d <= 0);
             double z = p.layer_thickness * rng.uniform(1 + n, s, draw++);
-            sum += per_area * (M_PI / 4 * d * d) * std::exp(-z * kappa);
+            sum += per_area * (M_PI / 4 * d * d) * visibility(z);
         }
         out[s] = sum;
     }

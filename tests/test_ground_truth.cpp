@@ -70,7 +70,9 @@ void expect_agreement(const Outcome& o) {
     EXPECT_LT(o.largest_hit_fraction, 0.8) << "the normal cone is too narrow";
 }
 
+// The simulation multiplies each sparkle by e^{−zκ}: the independent reading of occlusion.
 BakeConfig grid(BakeConfig c) {
+    c.occlusion = "independent";
     c.theta_h_res = 32;
     c.theta_d_res = 8;
     c.phi_d_res = 4;

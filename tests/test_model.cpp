@@ -1,6 +1,9 @@
-// The model's closed-form checks (docs/model.md §6, §9) on the host's double-precision reference:
+// The model's closed-form checks (docs/model.md §4, §6, §9) on the host's double-precision reference:
 // the worked numbers, independence of <L> from A and Σ, N ∝ A·Σ, reciprocity, the thin and
-// semi-infinite limits, and the single-scatter albedo 1/2 of perfect horizontal mirrors.
+// semi-infinite limits, and the single-scatter albedo of perfect horizontal mirrors: 1/2 in the
+// independent reading of occlusion (the paper's), 1 with shared occluders (a dense layer of
+// horizontal mirrors is a mirror); the shared reading's hot-spot and independent limits and its
+// depth quadrature.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -41,12 +44,19 @@ Moments moments(const Params& p, const double l[3], const double v[3], double fo
 
 constexpr int G = 1;  // the green channel
 
+// The paper's reading of occlusion, whose closed forms §6 and §9 state.
+BakeConfig independent() {
+    BakeConfig c;
+    c.occlusion = "independent";
+    return c;
+}
+
 }  // namespace
 
 // §9: n = 1.5, θ_l = θ_v = 45° in the specular plane, σ = 12°, the sun, d ~ N(15, 3) µm,
 // 1.6e4 flakes/mm², H = 15 µm, Σ = 0.030 mm².
 TEST(Model, WorkedNumbersOfSection9) {
-    BakeConfig c;
+    BakeConfig c = independent();
     Params p = params_for(c);
     double l[3], v[3];
     direction(45, 0, l);
@@ -124,13 +134,13 @@ TEST(Model, SemiInfiniteAndThinLayerLimits) {
         return thick ? base / 2 : base * coverage;
     };
     for (double density : {1e5, 1e6}) {  // coverage ≈ 18 and 184: e^{−Hκ} negligible
-        BakeConfig c;
+        BakeConfig c = independent();
         c.flake_density = density;
         Params p = params_for(c);
         EXPECT_NEAR(moments(p, l, v, 0.01).values[SPK_CH_MEAN + G] / limit(p, 0, true), 1.0, 1e-12);
     }
     for (double density : {1.0, 10.0}) {  // coverage 1.8e-4, 1.8e-3: first-order correction Hκ/2
-        BakeConfig c;
+        BakeConfig c = independent();
         c.flake_density = density;
         Params p = params_for(c);
         double coverage = density * p.mean_flake_area;
@@ -145,12 +155,11 @@ TEST(Model, SemiInfiniteAndThinLayerLimits) {
 // grazing light the lobe's edge is totally reflected back and the single-scatter albedo is less). r and T are divided out of the
 // model's mean; the quadrature is a polar grid centred on the mirror direction, fine enough for
 // the ≈ 2° wide peak, plus a coarse grid for the rest (which contributes nothing).
-TEST(Model, SingleScatterAlbedoOfPerfectHorizontalMirrorsIsOneHalf) {
-    BakeConfig c;
+double mirror_albedo(BakeConfig c, double theta_l, int nr = 1500, int nphi = 720) {
     c.tilt_spread = 0.5;
     c.flake_density = 1e7;  // coverage ≈ 1800: semi-infinite
     Params p = params_for(c);
-    for (double theta_l : {0.0, 20.0, 45.0, 60.0}) {
+    {
         double l[3];
         direction(theta_l, 0, l);
         double mirror[3] = {-l[0], -l[1], l[2]};
@@ -158,7 +167,6 @@ TEST(Model, SingleScatterAlbedoOfPerfectHorizontalMirrorsIsOneHalf) {
         double a[3] = {mirror[2], 0, -mirror[0]};  // ⟂ mirror in the xz plane
         double b[3] = {0, 1, 0};
         double sum = 0;
-        const int nr = 1500, nphi = 720;
         const double radius = 25 * M_PI / 180;
         for (int ir = 0; ir < nr; ++ir) {
             double rho = (ir + 0.5) * radius / nr;
@@ -177,6 +185,77 @@ TEST(Model, SingleScatterAlbedoOfPerfectHorizontalMirrorsIsOneHalf) {
                 sum += f * v[2] * std::sin(rho) * (radius / nr) * (2 * M_PI / nphi);
             }
         }
-        EXPECT_NEAR(sum, 0.5, 0.005) << "theta_l = " << theta_l;
+        return sum;
+    }
+}
+
+TEST(Model, SingleScatterAlbedoOfPerfectHorizontalMirrorsIsOneHalf) {
+    for (double theta_l : {0.0, 20.0, 45.0, 60.0})
+        EXPECT_NEAR(mirror_albedo(independent(), theta_l), 0.5, 0.005) << "theta_l = " << theta_l;
+}
+
+// With shared occluders the reflected ray of a flake at depth z leaves z·Δ from where the light
+// came in, far less than a flake's width for the flakes of a dense layer that reflect anything
+// (depths ~1/μ): the way out is the way in, open by construction, and the albedo is 1, less only
+// the overlap's first-order loss (z Δ/d ~ 1e-3 here) and the tilt factor c̄ ≈ 1 − σ² (σ = 0.5°).
+TEST(Model, SingleScatterAlbedoOfPerfectHorizontalMirrorsIsOneWithSharedOccluders) {
+    for (double theta_l : {0.0, 20.0, 45.0, 60.0})
+        EXPECT_NEAR(mirror_albedo(BakeConfig{}, theta_l, 500, 240), 1.0, 0.01) << "theta_l = " << theta_l;
+}
+
+// Shared occluders, closed forms of §4 (metal, ε = 1, μH = c̄ D<S>H):
+//   Δ = 0 (light and eye along one direction): one way, <V> = (1 − e^{−μH})/(μH);
+//   flakes much smaller than HΔ: the two ways independent, <V> = (1 − e^{−2μH})/(2μH);
+//   always between the two, and <V²> likewise with doubled depths.
+TEST(Model, SharedOcclusionHotSpotAndIndependentLimits) {
+    BakeConfig c;
+    Params p = params_for(c);
+    double cover = p.flakes_per_area * p.mean_flake_area * p.projected_area_factor;
+    double mean, second;
+    double depth = ref_double::spk_visibility(&p, 1, 1, 0.0, &mean, &second);
+    EXPECT_NEAR(mean / ref_double::spk_depth_mean(cover), 1, 1e-5);
+    EXPECT_NEAR(second / ref_double::spk_depth_mean(2 * cover), 1, 1e-5);
+    EXPECT_NEAR(depth, cover, 1e-4 * cover);  // an exponential profile is its own equivalent
+    for (double sep : {0.3, 1.07, 1.78}) {
+        ref_double::spk_visibility(&p, 1, 1, sep, &mean, &second);
+        EXPECT_LT(mean, ref_double::spk_depth_mean(cover));
+        EXPECT_GT(mean, ref_double::spk_depth_mean(2 * cover));
+    }
+    BakeConfig tiny = c;  // d = 0.15 µm: HΔ/d = 100 at Δ = 1
+    tiny.diameter_mean = 0.15;
+    tiny.diameter_spread = 0.03;
+    tiny.flake_density = c.flake_density * 1e4;  // the same coverage
+    Params q = params_for(tiny);
+    double cover_q = q.flakes_per_area * q.mean_flake_area * q.projected_area_factor;
+    ref_double::spk_visibility(&q, 1, 1, 1.0, &mean, &second);
+    // Ω(∞)/(HΔ) = (8<a³>/3)/(<πa²> HΔ) ≈ 0.85 a/(HΔ): the relative excess is about cover·that.
+    EXPECT_NEAR(mean / ref_double::spk_depth_mean(2 * cover_q), 1, 0.02);
+    EXPECT_GT(mean, ref_double::spk_depth_mean(2 * cover_q));
+}
+
+// The panel rule of spk_visibility_moments against a 20000-point midpoint rule of the same
+// E(z), over separations 0 … Δ_max, for coverages 2.9 (default), 12, 55 and 1800.
+TEST(Model, SharedVisibilityQuadratureIsConverged) {
+    for (double density : {16000.0, 64000.0, 300000.0, 1e7}) {
+        BakeConfig c;
+        c.flake_density = density;
+        Params p = params_for(c);
+        double cover = p.flakes_per_area * p.mean_flake_area * p.projected_area_factor;
+        double gap_max = 2 / std::sqrt(p.resin_index * p.resin_index - 1);
+        for (double sep = 0; sep <= gap_max; sep += gap_max / 20) {
+            double mean, second, r1 = 0, r2 = 0, gap = sep * p.layer_thickness;
+            ref_double::spk_visibility_moments(&p, 1, 1, sep, &mean, &second);
+            const int M = 20000;
+            double extent = std::fmin(1.0, 40 / cover);  // e^{−E} < e^{−40} beyond
+            for (int i = 0; i < M; ++i) {
+                double z = extent * (i + 0.5) / M;
+                double shared = gap > 1e-12 ? ref_double::spk_overlap(&p, z * gap) / gap : z;
+                double e = cover * (2 * z - shared);
+                r1 += extent * std::exp(-e) / M;
+                r2 += extent * std::exp(-2 * e) / M;
+            }
+            EXPECT_NEAR(mean / r1, 1, 2e-5) << density << " " << sep;
+            EXPECT_NEAR(second / r2, 1, 1e-4) << density << " " << sep;
+        }
     }
 }

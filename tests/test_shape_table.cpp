@@ -140,9 +140,10 @@ TEST(ShapeTable, QuantileErrorOfNonFiniteValuesIsInfinite) {
 // fraction of the conditional spread (the distance between the 0.1 and 0.9 quantiles), for the
 // default tolerance and two tighter ones (which get denser tables: shape_rows_per_octave).
 TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
+    for (const char* kind : {"interference", "metal"})
     for (double tolerance : {0.01, 0.002, 0.001}) {
         BakeConfig c;
-        c.flake_kind = "interference";
+        c.flake_kind = kind;
         c.tolerance = tolerance;
         BakeSetup setup = prepare_bake(c);
         const auto& p = setup.params_double;
@@ -169,7 +170,7 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
                                           << ", law " << method;
             }
         }
-        std::cout << "tolerance " << tolerance << ": table " << shape_rows_per_octave(tolerance)
+        std::cout << kind << ", tolerance " << tolerance << ": " << setup.shape.depth_count << " columns, table " << shape_rows_per_octave(tolerance)
                   << " rows per octave to N = " << setup.shape.switch_count << ", worst interpolation error "
                   << worst_interp << ", approximations " << worst_approx
                   << "; largest bias of the uncorrected piecewise-linear mean " << worst_mean << "\n";
@@ -227,6 +228,7 @@ TEST(ShapeTable, SingleSparkleLimitIsTheSquaredDiameterLaw) {
 TEST(ShapeTable, DeepLayersMeetTheToleranceOrSaySo) {
     BakeConfig c;
     c.flake_density = 81600;
+    c.occlusion = "independent";  // one column at Hκ = 2D<S>H = 30
     BakeSetup setup = prepare_bake(c);
     ASSERT_NEAR(setup.shape.depth_min, 30, 0.1);
     EXPECT_LE(setup.shape.lattice_error, c.tolerance / 4);

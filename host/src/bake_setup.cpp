@@ -95,6 +95,25 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
         p.quantile_level[i] = R(quantile_levels()[i]);
         p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));
     }
+    // Shared occlusion (§4): the occluders' mean projected area factor and the overlap table over
+    // x = zΔ up to HΔ_max, Δ_max = 2/√(n² − 1) (both refracted ways at the critical angle, opposite
+    // azimuths), or only up to the largest diameter, beyond which Ω is constant.
+    double area_factor = tilt_mean_cosine(sigma);
+    double top = std::sqrt(area_factor) * diameters.quantile(1 - 1e-9);
+    double gap_max = c.layer_thickness * 1e-3 * 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+    double x_max = std::fmin(gap_max, top);
+    std::vector<double> overlap = overlap_table(diameters, area_factor, x_max, SPK_OVERLAP_NODES);
+    p.projected_area_factor = R(area_factor);
+    p.overlap_step = R(x_max / (SPK_OVERLAP_NODES - 1));
+    for (int k = 0; k < 2 * SPK_OVERLAP_NODES; ++k) p.overlap_table[k] = float(overlap[k]);
+    // Panels of the visibility moments: the Richardson-combined panel rule is within 2e-5 of a
+    // fine quadrature for the default coverage (2.9, 18 panels: 1.1e-5 on <V>, 5.3e-5 on <V²>); its
+    // error grows with the coverage D<S>H, so denser paints get proportionally more
+    // (tests/test_model.cpp).
+    // The panels span at most the depth where E reaches 28 (spk_visibility_moments), so the
+    // coverage that counts is capped at 30.
+    p.visibility_panels = 2 * std::clamp(int(std::ceil(2.8 * std::fmin(c.flake_density * diameters.mean_area(), 30.0))), 8, 84);
+    p.occlusion = c.occlusion == "independent" ? SPK_OCCLUSION_INDEPENDENT : SPK_OCCLUSION_SHARED;
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
     p.res_theta_h = c.theta_h_res;
     p.res_theta_d = c.theta_d_res;
@@ -127,7 +146,24 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     // the level-0 grid with the double reference, over which the shape table gets 8 or more columns.
     double depth_min = 2 * coverage, depth_max = 2 * coverage;
     int depth_count = 1;
-    if (c.flake_kind != "metal") {
+    if (c.flake_kind == "metal" && c.occlusion == "shared") {
+        // Shared occluders: the equivalent depth depends on the separation Δ alone, 0 … Δ_max.
+        double gap_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        depth_min = INFINITY;
+        depth_max = 0;
+        for (int k = 0; k <= 256; ++k) {
+            double mean, second;
+            double depth = ref_double::spk_visibility(&probe, 1.0, 1.0, gap_max * k / 256, &mean, &second);
+            depth_min = std::min(depth_min, depth);
+            depth_max = std::max(depth_max, depth);
+        }
+        // Columns at most 0.8·√(tolerance/0.01) apart: at 0.78 apart over 2.8 … 4.4 (the default
+        // paint) the worst quantile error between columns is 0.0044 at tolerance 0.01, and the
+        // error is quadratic in the spacing (tests/test_shape_table.cpp checks every tolerance).
+        double spacing = 0.8 * std::sqrt(c.tolerance / 0.01);
+        depth_count = std::clamp(int(std::ceil((depth_max - depth_min) / spacing)) + 1, 2,
+                                 shape_depth_columns(c.tolerance));
+    } else if (c.flake_kind != "metal") {
         depth_min = INFINITY;
         depth_max = 0;
         for (size_t t = 0; t < s.texels_per_level; ++t) {

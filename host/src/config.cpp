@@ -73,6 +73,10 @@ const std::vector<ParamSpec>& param_specs() {
              5, false, true, &C::film_index),
         real("film-thickness", "Paint", "nm", "thickness of an interference flake's film", 0, 5000,
              false, true, &C::film_thickness),
+        choice("occlusion", "Paint",
+               "shared: the way in and the way out to a flake are blocked by the same occluding flakes "
+               "(docs/model.md section 4); independent: attenuated independently (Ershov et al. 1999)",
+               {"shared", "independent"}, &C::occlusion),
         real("source-diameter", "Light", "degrees", "angular diameter of the light source", 0, 180,
              false, false, &C::source_diameter),
         integer("theta-h-res", "Grid", "texels along the warped half angle θ_h", 2, 1024,

@@ -1,6 +1,7 @@
 #include "sparkle/paint_laws.hpp"
 
 #include <cmath>
+#include <vector>
 
 namespace sparkle {
 
@@ -55,16 +56,57 @@ double DiameterLaw::quantile(double p) const {
     return mean_ + spread_ * normal_quantile(cut_ + p * (1.0 - cut_));
 }
 
-// Composite Simpson on [0, π/2], with at least 200 steps per σ.
-double tilt_normalisation(double sigma) {
+namespace {
+// Composite Simpson on [0, π/2], with at least 200 steps per σ, of f(β) exp(−β²/2σ²) sin β.
+template <class F>
+double tilt_integral(double sigma, const F& f) {
     int n = int(std::fmin(2e7, std::fmax(2e4, 200 * (M_PI / 2) / sigma))) / 2 * 2;
     double h = (M_PI / 2) / n, sum = 0;
     for (int i = 0; i <= n; ++i) {
         double b = i * h;
         double w = (i == 0 || i == n) ? 1 : (i % 2 ? 4 : 2);
-        sum += w * std::exp(-b * b / (2 * sigma * sigma)) * std::sin(b);
+        sum += w * f(b) * std::exp(-b * b / (2 * sigma * sigma)) * std::sin(b);
     }
-    return 2 * M_PI * sum * h / 3;
+    return sum * h / 3;
+}
+}  // namespace
+
+double tilt_normalisation(double sigma) {
+    return 2 * M_PI * tilt_integral(sigma, [](double) { return 1.0; });
+}
+
+double tilt_mean_cosine(double sigma) {
+    return tilt_integral(sigma, [](double b) { return std::cos(b); }) /
+           tilt_integral(sigma, [](double) { return 1.0; });
+}
+
+// Λ(x) = ∫₀^x lens(a, s) ds in closed form: with s = 2a t, lens = 2a²(acos t − t√(1 − t²)) and
+// ∫₀^T (acos t − t√(1 − t²)) dt = T acos T − √(1 − T²) + 1 + ((1 − T²)^{3/2} − 1)/3, so
+// Λ = 4a³ [that], T = min(x/2a, 1) (Λ(∞) = 8a³/3). The mean over the diameter law is a midpoint
+// rule in probability (kMidpoints quantiles), normalised by the same rule's <πa²> so that
+// Ω'(0) = 1 exactly.
+std::vector<double> overlap_table(const DiameterLaw& diameters, double area_factor, double x_max,
+                                  int nodes) {
+    constexpr int kMidpoints = 400;
+    std::vector<double> radius(kMidpoints);
+    double area = 0;
+    for (int i = 0; i < kMidpoints; ++i) {
+        radius[i] = 0.5 * std::sqrt(area_factor) * diameters.quantile((i + 0.5) / kMidpoints);
+        area += M_PI * radius[i] * radius[i] / kMidpoints;
+    }
+    std::vector<double> table(2 * size_t(nodes));
+    for (int k = 0; k < nodes; ++k) {
+        double x = x_max * k / (nodes - 1), integral = 0, lens = 0;
+        for (double a : radius) {
+            if (!(a > 0)) continue;
+            double t = std::fmin(x / (2 * a), 1.0), root = std::sqrt(std::fmax(1 - t * t, 0.0));
+            integral += 4 * a * a * a * (t * std::acos(t) - root + 1 + (root * root * root - 1) / 3) / kMidpoints;
+            lens += 2 * a * a * (std::acos(t) - t * root) / kMidpoints;
+        }
+        table[2 * size_t(k)] = integral / area;
+        table[2 * size_t(k) + 1] = lens / area;
+    }
+    return table;
 }
 
 double source_solid_angle(double diameter_deg) {

@@ -21,6 +21,7 @@ struct BakeConfig {
     std::array<double, 3> metal_k{7.82, 6.69, 5.47};
     double film_index = 2.5;          // interference flake: film index (TiO₂-like)
     double film_thickness = 160.0;    // nm
+    std::string occlusion = "shared";  // shared | independent (docs/model.md §4)
     // Light
     double source_diameter = 0.533;   // degrees (the sun)
     // Grid

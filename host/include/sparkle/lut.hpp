@@ -11,7 +11,7 @@
 
 namespace sparkle {
 
-constexpr int kLutFormatVersion = 2;  // 2: the per-texel `method` and `source` channels
+constexpr int kLutFormatVersion = 3;  // 2: the per-texel `method` and `source` channels; 3: `occlusion`
 
 // An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
 // gigabytes on one thread first would serialise what the devices then do in parallel.

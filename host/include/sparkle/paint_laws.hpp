@@ -2,6 +2,7 @@
 // tilt, light source size, and the standard normal functions they need.
 #pragma once
 #include <array>
+#include <vector>
 
 namespace sparkle {
 
@@ -28,6 +29,16 @@ private:
 
 // Z = 2π ∫₀^{π/2} exp(−β²/2σ²) sin β dβ, the normalisation of p(m) per steradian.
 double tilt_normalisation(double sigma_rad);
+
+// c̄ = E[cos β] under the tilt law: an occluder's mean projected footprint is c̄·S (docs/model.md §4).
+double tilt_mean_cosine(double sigma_rad);
+
+// The overlap function of shared occlusion (docs/model.md §4) at `nodes` equally spaced
+// x_k = x_max·k/(nodes − 1): pairs Ω(x_k), Ω'(x_k), with Ω(x) = ∫₀^x <lens(a, s)> ds / <πa²>,
+// lens(a, s) the overlap of two discs of radius a at distance s, a = (d/2)√area_factor over the
+// diameter law. Ω'(0) = 1, Ω → <8a³/3>/<πa²> for x beyond the largest diameter.
+std::vector<double> overlap_table(const DiameterLaw& diameters, double area_factor, double x_max,
+                                  int nodes);
 
 // Solid angle of a disk of the given angular diameter: A = 2π (1 − cos(δ/2)).
 double source_solid_angle(double diameter_deg);
