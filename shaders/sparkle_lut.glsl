@@ -1,4 +1,4 @@
-// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 2) in GLSL 4.50;
+// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 3) in GLSL 4.50;
 // the format's `method` and `source` channels are informational and not needed here.
 // The same recipe as the reference consumer, host/src/consumer.cpp (LutSampler::shade), in float.
 //
