@@ -7,10 +7,18 @@
 //   green luminance: |mean − <L>_LUT| <= 4 standard errors + 1 %;
 //   the distribution: two-sample KS against 40000 draws through the reference consumer, D below
 //   the 0.001 critical value (0.0138).
+// Occlusion: the LUT still reads docs/model.md §4 as independent exponentials e^{−zκ} (a
+// correction of the model is under way elsewhere), so these comparisons ask the simulation for
+// that same reading (Occlusion::Analytic): they check that the LUT agrees with its own reading of
+// attenuation and with exact geometry in everything else. The ground truth's explicit occluders
+// (Occlusion::Shared) are compared separately (ExplicitOccluders*): they print how far the LUT
+// is from them and assert what holds now, that shared occluders let more light through than
+// independent ones; tests/test_occluders.cpp checks the occluders against closed forms.
 #include <Random123/philox.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/baker.hpp"
@@ -24,21 +32,23 @@ namespace {
 
 constexpr unsigned kTexels = 40000;
 
+FlakeSimOptions with(Occlusion occlusion) {
+    FlakeSimOptions o;
+    o.occlusion = occlusion;
+    return o;
+}
+const FlakeSimOptions kAnalytic = with(Occlusion::Analytic);
+
 struct Outcome {
     double count_mean, lut_count, lum_mean, lum_se, lut_mean, ks, critical, largest_hit_fraction;
 };
 
-Outcome compare(const BakeConfig& c, int level, double target_count, unsigned seed) {
-    LutSampler sampler(bake(c));
-    test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
-    double l[3], v[3];
-    test::texel_directions(c, texel, l, v);
-    FlakeSimulation sim = simulate_flakes(c, l, v, level, kTexels, seed);
-    TexelStats stats = sampler.lookup(l, v, level);
+Outcome summarise(const FlakeSimulation& sim, const TexelStats& stats, int level, unsigned seed) {
+    const unsigned texels = unsigned(sim.luminance.size());
     const int G = 1;
-    std::vector<double> truth(kTexels), drawn(kTexels);
+    std::vector<double> truth(texels), drawn(texels);
     double count = 0, sum = 0, sum2 = 0;
-    for (unsigned t = 0; t < kTexels; ++t) {
+    for (unsigned t = 0; t < texels; ++t) {
         truth[t] = sim.luminance[t][G];
         count += sim.sparkles[t];
         sum += truth[t];
@@ -48,19 +58,30 @@ Outcome compare(const BakeConfig& c, int level, double target_count, unsigned se
         drawn[t] = rgb[G];
     }
     Outcome o;
-    o.count_mean = count / kTexels;
+    o.count_mean = count / texels;
     o.lut_count = stats.count;
-    o.lum_mean = sum / kTexels;
-    o.lum_se = std::sqrt(std::max(sum2 / kTexels - o.lum_mean * o.lum_mean, 0.0) / kTexels);
+    o.lum_mean = sum / texels;
+    o.lum_se = std::sqrt(std::max(sum2 / texels - o.lum_mean * o.lum_mean, 0.0) / texels);
     o.lut_mean = stats.mean[G];
     o.ks = test::ks_statistic(truth, drawn);
-    o.critical = test::ks_critical_001(kTexels, kTexels);
+    o.critical = test::ks_critical_001(texels, texels);
     o.largest_hit_fraction = sim.largest_hit_fraction;
     std::cout << "level " << level << ": sparkles/texel " << o.count_mean << " vs N " << o.lut_count
               << "; <L>/E " << o.lum_mean << " ± " << o.lum_se << " vs " << o.lut_mean << "; KS D " << o.ks
               << " (critical " << o.critical << "); hits within " << o.largest_hit_fraction
               << " of the cone\n";
     return o;
+}
+
+Outcome compare(const BakeConfig& c, int level, double target_count, unsigned seed,
+                const FlakeSimOptions& options) {
+    LutSampler sampler(bake(c));
+    test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
+    double l[3], v[3];
+    test::texel_directions(c, texel, l, v);
+    FlakeSimulation sim = simulate_flakes(c, l, v, level, kTexels, seed, options);
+    EXPECT_EQ(sim.truncated, 0);
+    return summarise(sim, sampler.lookup(l, v, level), level, seed);
 }
 
 void expect_agreement(const Outcome& o) {
@@ -101,9 +122,9 @@ TEST(GroundTruth, PhiloxKnownAnswersAndRandom123) {
     }
 }
 
-TEST(GroundTruth, SunSmallCount) { expect_agreement(compare(grid(BakeConfig{}), 2, 0.05, 11)); }
-TEST(GroundTruth, SunMediumCount) { expect_agreement(compare(grid(BakeConfig{}), 5, 3.0, 12)); }
-TEST(GroundTruth, SunLargeCount) { expect_agreement(compare(grid(BakeConfig{}), 7, 40.0, 13)); }
+TEST(GroundTruth, SunSmallCount) { expect_agreement(compare(grid(BakeConfig{}), 2, 0.05, 11, kAnalytic)); }
+TEST(GroundTruth, SunMediumCount) { expect_agreement(compare(grid(BakeConfig{}), 5, 3.0, 12, kAnalytic)); }
+TEST(GroundTruth, SunLargeCount) { expect_agreement(compare(grid(BakeConfig{}), 7, 40.0, 13, kAnalytic)); }
 
 TEST(GroundTruth, CoarseSparklyPaint) {
     BakeConfig c = grid(BakeConfig{});
@@ -112,14 +133,14 @@ TEST(GroundTruth, CoarseSparklyPaint) {
     c.diameter_spread = 8;
     c.tilt_spread = 6;
     c.layer_thickness = 30;
-    expect_agreement(compare(c, 4, 1.0, 14));
+    expect_agreement(compare(c, 4, 1.0, 14, kAnalytic));
 }
 
 TEST(GroundTruth, TwoDegreeSourceAndDenserResin) {
     BakeConfig c = grid(BakeConfig{});
     c.source_diameter = 2.0;
     c.resin_index = 1.6;
-    expect_agreement(compare(c, 3, 3.0, 15));
+    expect_agreement(compare(c, 3, 3.0, 15, kAnalytic));
 }
 
 TEST(GroundTruth, InterferencePearl) {
@@ -128,33 +149,118 @@ TEST(GroundTruth, InterferencePearl) {
     c.flake_density = 8000;
     c.diameter_spread = 5;
     c.layer_thickness = 20;
-    expect_agreement(compare(c, 5, 2.0, 16));
+    expect_agreement(compare(c, 5, 2.0, 16, kAnalytic));
 }
 
-// The OpenCL kernel (float) and the host (double) run the same flakes from the same counters. A
-// texel can still differ where float and double decide a comparison differently (a flake at the
-// source's edge, a rejection-sampling draw at its threshold, after which that texel's draws shift);
-// at most 1 % of texels may (5 of 200000 were seen), and the two samples must be one distribution
-// (KS at 0.001).
+// The OpenCL kernel (float) and the host (double) run the same flakes and the same occluder
+// fields from the same counters, in the default mode (explicit shared occluders). A texel can still
+// differ where float and double decide a comparison differently (a flake at the source's edge, a
+// rejection-sampling draw at its threshold, after which that texel's draws shift, a disc point at
+// an occluder's rim); at most 1 % of texels may (1 of 10000 was seen), and the two samples must be
+// one distribution (KS at 0.001). 10000 texels (about 42000 sparkles): the explicit occluders cost several times
+// the analytic reading per flake.
 TEST(GroundTruth, OpenClKernelAgreesWithHostDouble) {
     BakeConfig c;
     double l[3] = {std::sin(0.7), 0, std::cos(0.7)}, v[3] = {-std::sin(0.75), 0.05, 0};
     v[2] = std::sqrt(1 - v[0] * v[0] - v[1] * v[1]);
-    const unsigned texels = 100000;
+    const unsigned texels = 10000;
     FlakeSimulation host = simulate_flakes(c, l, v, 5, texels, 21);
     FlakeSimulation device = simulate_flakes_opencl(c, l, v, 5, texels, 21);
     unsigned differing = 0;
+    long sparkles = 0, visible = 0;
     std::vector<double> a(texels), b(texels);
     for (unsigned t = 0; t < texels; ++t) {
         a[t] = host.luminance[t][1];
         b[t] = device.luminance[t][1];
-        bool same = host.sparkles[t] == device.sparkles[t] && std::fabs(a[t] - b[t]) <= 1e-4 * a[t] + 1e-9;
+        bool same = host.sparkles[t] == device.sparkles[t] && host.visible[t] == device.visible[t] &&
+                    std::fabs(a[t] - b[t]) <= 1e-4 * a[t] + 1e-9;
         differing += !same;
+        sparkles += host.sparkles[t];
+        visible += host.visible[t];
     }
     EXPECT_LE(differing, texels / 100);
     EXPECT_LT(test::ks_statistic(a, b), test::ks_critical_001(texels, texels));
+    EXPECT_EQ(host.truncated, 0);
+    EXPECT_EQ(device.truncated, 0);
+    EXPECT_LT(visible, sparkles) << "no flake hidden: the occluders are not in effect";
     std::cout << differing << " of " << texels << " texels differ; " << host.cone_flakes * texels
-              << " flakes simulated\n";
+              << " flakes simulated, " << sparkles << " sparkles, " << visible << " visible\n";
+}
+
+// c. A thin layer: at D·H = 30 flakes/mm² the optical depth Hκ is 0.011, so every reading of
+// occlusion must give the LUT's <L> to within Hκ/2 = 0.55 % (no attenuation at all is the other
+// bound): the explicit occluders, shared and independent, as well as the analytic one.
+TEST(GroundTruth, ThinLayerEveryOcclusionModeAgreesWithLut) {
+    BakeConfig c = grid(BakeConfig{});
+    c.flake_density = 30;
+    c.levels = 10;
+    for (Occlusion mode : {Occlusion::Analytic, Occlusion::Shared, Occlusion::Independent})
+        expect_agreement(compare(c, 9, 1.0, 19, with(mode)));
+}
+
+namespace {
+
+// The LUT against explicit occluders: each case's flakes in the three modes (same flakes, same
+// seed), 10000 texels. Printed: the explicit means against the LUT, and on the same flakes against
+// the analytic reading, the visible and fully hidden fractions, P0, the KS distance to the LUT's
+// draws. Asserted: shared occluders give more light than independent ones by more than 4
+// standard errors (Harris–FKG: both rays' transmittances fall as occluders are added, so they are
+// positively correlated in a Poisson field; strictly, since nearby occluders cross both rays).
+void explicit_report(const BakeConfig& c, int level, double target_count, unsigned seed) {
+    LutSampler sampler(bake(c));
+    test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
+    double l[3], v[3];
+    test::texel_directions(c, texel, l, v);
+    TexelStats stats = sampler.lookup(l, v, level);
+    const unsigned texels = 10000;
+    FlakeSimulation a = simulate_flakes(c, l, v, level, texels, seed, kAnalytic);
+    FlakeSimulation s = simulate_flakes(c, l, v, level, texels, seed, with(Occlusion::Shared));
+    FlakeSimulation i = simulate_flakes(c, l, v, level, texels, seed, with(Occlusion::Independent));
+    EXPECT_EQ(s.truncated + i.truncated, 0);
+    std::printf("θ_l %.1f°, θ_v %.1f°, φ %.1f°; shared occluders, ", std::acos(l[2]) * 180 / M_PI,
+                std::acos(v[2]) * 180 / M_PI,
+                std::fabs(std::remainder(std::atan2(l[1], l[0]) - std::atan2(v[1], v[0]), 2 * M_PI)) * 180 / M_PI);
+    std::fflush(stdout);
+    Outcome o = summarise(s, stats, level, seed);
+    auto green = [](const FlakeSimulation& f) {
+        std::vector<double> g(f.luminance.size());
+        for (size_t t = 0; t < g.size(); ++t) g[t] = f.luminance[t][1];
+        return g;
+    };
+    test::RatioEstimate sa = test::ratio_of_sums(green(s), green(a)), ia = test::ratio_of_sums(green(i), green(a)),
+                        si = test::ratio_of_sums(green(s), green(i));
+    long sparkles = 0, visible = 0, dark = 0;
+    for (unsigned t = 0; t < texels; ++t)
+        sparkles += s.sparkles[t], visible += s.visible[t], dark += s.visible[t] == 0;
+    std::printf("  shared/LUT %.4f ± %.4f; same flakes: shared/analytic %.4f ± %.4f, independent/analytic %.4f ± %.4f, "
+                "shared/independent %.4f ± %.4f\n  visible %.4f of the sparkles, fully hidden %.4f; P0 LUT %.4f, "
+                "shared %.4f\n",
+                o.lum_mean / o.lut_mean, o.lum_se / o.lut_mean, sa.value, sa.se, ia.value, ia.se, si.value, si.se,
+                double(visible) / sparkles, 1 - double(visible) / sparkles, stats.p0, double(dark) / texels);
+    EXPECT_GT(si.value - 1, 4 * si.se);
+}
+
+}  // namespace
+
+TEST(GroundTruth, ExplicitOccludersSunMediumCount) { explicit_report(grid(BakeConfig{}), 5, 3.0, 12); }
+
+TEST(GroundTruth, ExplicitOccludersCoarseSparklyPaint) {
+    BakeConfig c = grid(BakeConfig{});
+    c.flake_density = 2000;
+    c.diameter_mean = 35;
+    c.diameter_spread = 8;
+    c.tilt_spread = 6;
+    c.layer_thickness = 30;
+    explicit_report(c, 4, 1.0, 14);
+}
+
+TEST(GroundTruth, ExplicitOccludersInterferencePearl) {
+    BakeConfig c = grid(BakeConfig{});
+    c.flake_kind = "interference";
+    c.flake_density = 8000;
+    c.diameter_spread = 5;
+    c.layer_thickness = 20;
+    explicit_report(c, 5, 2.0, 16);
 }
 
 // N at the texel `compare` picks, with §3's small-source formula instead of the disk's integral.
@@ -177,14 +283,14 @@ TEST(GroundTruth, OvercastSourceIsIntegrated) {
     BakeConfig c = grid(BakeConfig{});
     c.source_diameter = 20;
     ASSERT_GT(source_quadrature(c).rings, 0);
-    expect_agreement(compare(c, 0, 3.0, 17));
+    expect_agreement(compare(c, 0, 3.0, 17, kAnalytic));
 }
 
 TEST(GroundTruth, WideSourceNarrowTiltWhereTheSmallSourceFormulaFails) {
     BakeConfig c = grid(BakeConfig{});
     c.source_diameter = 30;
     c.tilt_spread = 5;
-    Outcome o = compare(c, 0, 2.0, 18);
+    Outcome o = compare(c, 0, 2.0, 18, kAnalytic);
     expect_agreement(o);
     double small = small_source_count(c, 0, 2.0);
     std::cout << "small-source N " << small << " vs exact flakes " << o.count_mean << "\n";

@@ -100,6 +100,14 @@ int CounterRng::poisson(double mean, uint64_t stream, uint32_t index, uint32_t k
     return n;
 }
 
+RatioEstimate ratio_of_sums(const std::vector<double>& x, const std::vector<double>& y) {
+    double sx = 0, sy = 0;
+    for (size_t t = 0; t < x.size(); ++t) sx += x[t], sy += y[t];
+    double q = sx / sy, var = 0;
+    for (size_t t = 0; t < x.size(); ++t) var += (x[t] - q * y[t]) * (x[t] - q * y[t]);
+    return {q, std::sqrt(var) / sy};
+}
+
 double ks_statistic(std::vector<double> a, std::vector<double> b) {
     std::sort(a.begin(), a.end());
     std::sort(b.begin(), b.end());

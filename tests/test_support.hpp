@@ -44,6 +44,13 @@ private:
     r123::Philox4x32::key_type key_;
 };
 
+// Σx/Σy of two paired samples (the same texels under two treatments) and its standard error by
+// the delta method, sqrt(Σ(x − q y)²)/Σy.
+struct RatioEstimate {
+    double value, se;
+};
+RatioEstimate ratio_of_sums(const std::vector<double>& x, const std::vector<double>& y);
+
 // sup |F_a − F_b| of two samples (copied and sorted inside).
 double ks_statistic(std::vector<double> a, std::vector<double> b);
 // The two-sample KS critical value at significance 0.001: 1.949 sqrt((n + m) / (n m)).

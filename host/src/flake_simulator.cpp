@@ -52,7 +52,7 @@ double cone_probability(const Params& p, const double axis[3], double c) {
 
 // Everything a texel's simulation needs for one (light, view) pair and level.
 Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], const double v[3],
-                 int level, unsigned seed) {
+                 int level, unsigned seed, const FlakeSimOptions& options) {
     double n = config.resin_index;
     auto g = ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]);
     double li[3] = {l[0] / n, l[1] / n, g.cos_li}, vi[3] = {v[0] / n, v[1] / n, g.cos_vi};
@@ -71,7 +71,50 @@ Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], c
     s.diameter_mean = config.diameter_mean * 1e-3;
     s.diameter_spread = config.diameter_spread * 1e-3;
     s.seed = seed;
+
+    const OccluderOverrides& o = options.occluders;
+    double H = config.layer_thickness * 1e-3;
+    s.occluders_per_area = o.per_area.value_or(config.flake_density);
+    s.occluder_top = o.top.value_or(0.0);
+    s.occluder_bottom = o.bottom.value_or(o.top ? s.occluder_top : H);
+    double tilt = o.tilt_spread.value_or(config.tilt_spread);
+    if (!(s.occluders_per_area >= 0) || !(s.occluder_bottom >= s.occluder_top) ||
+        !(tilt >= 0 && tilt < 90) || options.disc_points < 1)
+        throw std::invalid_argument("flake simulation: occluder overrides out of range");
+    s.occluder_diameter_max = (config.diameter_mean + 6 * config.diameter_spread) * 1e-3;
+    s.occluder_tilt_sigma = tilt * M_PI / 180;
+    double var = s.occluder_tilt_sigma * s.occluder_tilt_sigma;
+    s.occluder_tilt_cut = tilt > 0 ? -std::expm1(-(M_PI / 2) * (M_PI / 2) / (2 * var)) : 0.0;
+    s.occlusion = options.occlusion == Occlusion::Analytic  ? SPK_OCCLUSION_ANALYTIC
+                  : options.occlusion == Occlusion::Shared ? SPK_OCCLUSION_SHARED
+                                                           : SPK_OCCLUSION_INDEPENDENT;
+    s.disc_points = options.disc_points;
     return s;
+}
+
+// The float copy of a setup (the kernel's argument).
+ref_float::FlakeSimSetup to_float(const Setup& d) {
+    ref_float::FlakeSimSetup f{};
+    for (int i = 0; i < 3; ++i)
+        f.l[i] = float(d.l[i]), f.v[i] = float(d.v[i]), f.cone_axis[i] = float(d.cone_axis[i]);
+    f.cone_versine = float(d.cone_versine);
+    f.source_chord2 = float(d.source_chord2);
+    f.cone_flakes = float(d.cone_flakes);
+    f.cone_density_max = float(d.cone_density_max);
+    f.irradiance_per_radiance = float(d.irradiance_per_radiance);
+    f.footprint = float(d.footprint);
+    f.diameter_mean = float(d.diameter_mean);
+    f.diameter_spread = float(d.diameter_spread);
+    f.occluders_per_area = float(d.occluders_per_area);
+    f.occluder_top = float(d.occluder_top);
+    f.occluder_bottom = float(d.occluder_bottom);
+    f.occluder_diameter_max = float(d.occluder_diameter_max);
+    f.occluder_tilt_sigma = float(d.occluder_tilt_sigma);
+    f.occluder_tilt_cut = float(d.occluder_tilt_cut);
+    f.seed = d.seed;
+    f.occlusion = d.occlusion;
+    f.disc_points = d.disc_points;
+    return f;
 }
 
 // The simulation needs no shape table.
@@ -82,31 +125,54 @@ P flat_params(const BakeConfig& config) {
     return make_params<P>(config, flat);
 }
 
-}  // namespace
-
-FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
-                                int level, unsigned texels, unsigned seed) {
-    Params p = flat_params<Params>(config);
-    Setup s = make_setup(config, p, l, v, level, seed);
-    FlakeSimulation sim;
+void resize(FlakeSimulation& sim, unsigned texels) {
     sim.luminance.resize(texels);
     sim.sparkles.resize(texels);
+    sim.visible.resize(texels);
+    sim.transmitted.resize(texels);
+}
+
+// One texel's outputs (SPK_SIM_*) into the simulation's record.
+void store(FlakeSimulation& sim, unsigned t, const double* out) {
+    sim.luminance[t] = {out[SPK_SIM_LUMINANCE], out[SPK_SIM_LUMINANCE + 1], out[SPK_SIM_LUMINANCE + 2]};
+    sim.sparkles[t] = int(out[SPK_SIM_SPARKLES]);
+    sim.visible[t] = int(out[SPK_SIM_VISIBLE]);
+    sim.transmitted[t] = out[SPK_SIM_TRANSMITTED];
+}
+
+}  // namespace
+
+ref_double::SparkleParams flake_sim_params(const BakeConfig& config) { return flat_params<Params>(config); }
+
+ref_double::FlakeSimSetup flake_sim_setup(const BakeConfig& config, const double l[3], const double v[3],
+                                          int level, unsigned seed, const FlakeSimOptions& options) {
+    return make_setup(config, flake_sim_params(config), l, v, level, seed, options);
+}
+
+FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
+                                int level, unsigned texels, unsigned seed, const FlakeSimOptions& options) {
+    Params p = flat_params<Params>(config);
+    Setup s = make_setup(config, p, l, v, level, seed, options);
+    FlakeSimulation sim;
+    resize(sim, texels);
     sim.cone_flakes = s.cone_flakes;
     unsigned workers = std::max(1u, std::thread::hardware_concurrency());
     std::vector<double> largest(workers, 0.0);
+    std::vector<long> truncated(workers, 0);
     std::vector<std::thread> threads;
     for (unsigned w = 0; w < workers; ++w)
         threads.emplace_back([&, w] {
             for (unsigned t = w; t < texels; t += workers) {
                 double out[SPK_SIM_OUTPUTS];
                 ref_double::spk_simulate_texel(&p, &s, t, out);
-                sim.luminance[t] = {out[0], out[1], out[2]};
-                sim.sparkles[t] = int(out[3]);
-                largest[w] = std::max(largest[w], out[4]);
+                store(sim, t, out);
+                largest[w] = std::max(largest[w], out[SPK_SIM_HIT_ANGLE]);
+                truncated[w] += long(out[SPK_SIM_TRUNCATED]);
             }
         });
     for (auto& t : threads) t.join();
     sim.largest_hit_fraction = *std::max_element(largest.begin(), largest.end());
+    for (long n : truncated) sim.truncated += n;
     return sim;
 }
 
@@ -118,24 +184,14 @@ namespace sparkle {
 // work-item per texel, the same counter-based random numbers.
 FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3],
                                        int level, unsigned texels, unsigned seed,
-                                       const std::vector<std::string>& devices) {
+                                       const std::vector<std::string>& devices, const FlakeSimOptions& options) {
     auto chosen = select_devices(list_devices(), devices);
     if (chosen.empty()) throw std::runtime_error("no OpenCL device for the flake simulation");
     const cl::Device& device = chosen.front().device;
     Params pd = flat_params<Params>(config);
-    Setup sd = make_setup(config, pd, l, v, level, seed);
+    Setup sd = make_setup(config, pd, l, v, level, seed, options);
     auto pf = flat_params<ref_float::SparkleParams>(config);
-    ref_float::FlakeSimSetup sf{};
-    for (int d = 0; d < 3; ++d) sf.l[d] = float(sd.l[d]), sf.v[d] = float(sd.v[d]), sf.cone_axis[d] = float(sd.cone_axis[d]);
-    sf.cone_versine = float(sd.cone_versine);
-    sf.source_chord2 = float(sd.source_chord2);
-    sf.cone_flakes = float(sd.cone_flakes);
-    sf.cone_density_max = float(sd.cone_density_max);
-    sf.irradiance_per_radiance = float(sd.irradiance_per_radiance);
-    sf.footprint = float(sd.footprint);
-    sf.diameter_mean = float(sd.diameter_mean);
-    sf.diameter_spread = float(sd.diameter_spread);
-    sf.seed = sd.seed;
+    ref_float::FlakeSimSetup sf = to_float(sd);
 
     cl::Context context(device);
     cl::CommandQueue queue(context, device);
@@ -153,12 +209,13 @@ FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[
 
     FlakeSimulation sim;
     sim.cone_flakes = sd.cone_flakes;
-    sim.luminance.resize(texels);
-    sim.sparkles.resize(texels);
+    resize(sim, texels);
     for (unsigned t = 0; t < texels; ++t) {
-        sim.luminance[t] = {host[t], host[size_t(texels) + t], host[2 * size_t(texels) + t]};
-        sim.sparkles[t] = int(host[3 * size_t(texels) + t]);
-        sim.largest_hit_fraction = std::max(sim.largest_hit_fraction, double(host[4 * size_t(texels) + t]));
+        double values[SPK_SIM_OUTPUTS];
+        for (int c = 0; c < SPK_SIM_OUTPUTS; ++c) values[c] = host[c * size_t(texels) + t];
+        store(sim, t, values);
+        sim.largest_hit_fraction = std::max(sim.largest_hit_fraction, values[SPK_SIM_HIT_ANGLE]);
+        sim.truncated += long(values[SPK_SIM_TRUNCATED]);
     }
     return sim;
 }
