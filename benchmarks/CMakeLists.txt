@@ -14,3 +14,8 @@ target_compile_options(accuracy_map PRIVATE -Wall -Wextra -Wno-ignored-attribute
 add_executable(draw_variance draw_variance.cpp)
 target_link_libraries(draw_variance PRIVATE sparkle_lib)
 target_compile_options(draw_variance PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# The LUT against the explicit-occluder ground truth (docs/accuracy.md, occlusion).
+add_executable(occlusion_accuracy occlusion_accuracy.cpp)
+target_link_libraries(occlusion_accuracy PRIVATE sparkle_lib)
+target_compile_options(occlusion_accuracy PRIVATE -Wall -Wextra -Wno-ignored-attributes)

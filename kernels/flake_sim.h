@@ -13,11 +13,11 @@
  * internal reflection kills it), and a sparkle if it leaves within the source disk. Its luminance
  * per unit irradiance: T(θ_out) r(α) T(θ_v) · F · cos α / (Σ cos θ_v') / ∫_disk cos θ dω, where F is
  * the flake's visible flux (per unit of the unoccluded flux per area), by the setup's `occlusion`:
- *   SPK_OCCLUSION_ANALYTIC:    F = S e^{−zκ}, the model's own reading (§4), κ = D<S>(ε_l + ε_v);
- *   SPK_OCCLUSION_SHARED:      F = S · mean over points of the flake of the transmittance of the
+ *   SPK_SIM_ANALYTIC:    F = S e^{−zκ}, the model's own reading (§4), κ = D<S>(ε_l + ε_v);
+ *   SPK_SIM_SHARED:      F = S · mean over points of the flake of the transmittance of the
  *                              exact rays toward the source and the eye through ONE field of
  *                              explicit occluders (spk_candidate_transmittance), the default;
- *   SPK_OCCLUSION_INDEPENDENT: the same with two independent fields, one per ray (the limit in
+ *   SPK_SIM_INDEPENDENT: the same with two independent fields, one per ray (the limit in
  *                              which §4's product of two exponentials is the right reading).
  * Random numbers: Philox4x32-10 keyed by the seed, counter (texel, flake, draw, stream): independent
  * of how texels are split between devices or threads. The candidate flakes use the same counters
@@ -41,9 +41,9 @@
 #define SPK_SIM_TRUNCATED 7   /* flakes whose occluder field was cut short (SPK_SIM_MAX_OCCLUDERS, a draw
                                  budget): must stay 0 */
 #define SPK_SIM_OUTPUTS 8
-#define SPK_OCCLUSION_ANALYTIC 0
-#define SPK_OCCLUSION_SHARED 1
-#define SPK_OCCLUSION_INDEPENDENT 2
+#define SPK_SIM_ANALYTIC 0
+#define SPK_SIM_SHARED 1
+#define SPK_SIM_INDEPENDENT 2
 /* Philox streams (the counter's last word): the candidate flakes, an occluder field's count and
  * its occluders (field k adds 16·k), the points on a candidate. */
 #define SPK_STREAM_FLAKES 0x5EEDu
@@ -94,7 +94,7 @@ typedef struct {
     real occluder_tilt_sigma;
     real occluder_tilt_cut;      /* 1 − exp(−(π/2)²/2σ²): the Rayleigh mass on [0, π/2] */
     unsigned int seed;
-    int occlusion;               /* SPK_OCCLUSION_* */
+    int occlusion;               /* SPK_SIM_* */
     int disc_points;             /* points per candidate flake (shared and independent modes) */
     int pad_;
 } FlakeSimSetup;
@@ -321,7 +321,7 @@ SPK_FN void spk_ray_transmittance(const SparkleParams* P, const SpkOccluder* occ
 /* The visible fraction F/S per channel of a candidate flake (centre C, unit normal m, radius a)
  * whose exact rays to the source and the eye are w[0..2] and w[3..5]: the mean over
  * S->disc_points points of the disc of the product of both rays' transmittances, through one
- * occluder field (SPK_OCCLUSION_SHARED) or one per ray (SPK_OCCLUSION_INDEPENDENT). A point above
+ * occluder field (SPK_SIM_SHARED) or one per ray (SPK_SIM_INDEPENDENT). A point above
  * the resin surface (a tilted flake near it) is unoccluded.
  * Points: point i of N at radius a·√((i + u)/N), angle 2π·frac(u' + i·φ⁻²) (φ the golden ratio),
  * with u, u' uniform, one pair per flake. Each point is then uniform over its own annulus of area
@@ -343,7 +343,7 @@ SPK_FN void spk_candidate_transmittance(const SparkleParams* P, const FlakeSimSe
     int c, i;
     real reach = -centre[2] + radius * sqrt(fmax(RL(1.0) - m[2] * m[2], RL(0.0)));
     int count = 0;
-    if (S->occlusion == SPK_OCCLUSION_INDEPENDENT) {
+    if (S->occlusion == SPK_SIM_INDEPENDENT) {
         count = spk_occluder_field(P, S, texel, flake, 0, centre, radius, reach, w, 1, occ, count, truncated);
         count = spk_occluder_field(P, S, texel, flake, 1, centre, radius, reach, w, 2, occ, count, truncated);
     } else {
@@ -438,7 +438,7 @@ SPK_FN void spk_simulate_texel(const SparkleParams* P, const FlakeSimSetup* S, u
         real t_out = RL(1.0) - spk_fresnel_dielectric(oz, n);
         real area = RL(0.7853981633974483) * d * d;
         real trans[3];
-        if (S->occlusion == SPK_OCCLUSION_ANALYTIC) {
+        if (S->occlusion == SPK_SIM_ANALYTIC) {
             for (c = 0; c < 3; ++c)
                 trans[c] = exp(-depth * density_area *
                                (spk_extinction_factor(P, c, rz) + spk_extinction_factor(P, c, viz)));

@@ -54,6 +54,7 @@
 #define SPK_OCCLUSION_SHARED 0
 #define SPK_OCCLUSION_INDEPENDENT 1
 #define SPK_OVERLAP_NODES 32   /* nodes of the overlap table Ω (value and slope each) */
+#define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-fraction table (hidden share, moment) */
 #endif
 
 /* Everything a texel evaluation needs; filled by the host (make_params, host/src/bake_setup.cpp).
@@ -85,10 +86,13 @@ typedef struct {
     real quantile_z[SPK_QUANTILES];     /* their standard normal quantiles */
     real projected_area_factor; /* c̄ = E[cos β]: an occluder's mean footprint is c̄·S (§4) */
     real overlap_step;        /* mm: spacing of the overlap table's nodes in x = zΔ */
-    float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; make_overlap_table) */
+    real hidden_step;         /* spacing in Δ of the visible-fraction table's nodes */
+    float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
+    float hidden_table[3 * SPK_HIDDEN_NODES];   /* h, E[s²φ²]/E[sφ]², equivalent depth at Δ_k (§4; visible_fraction_table) */
     int flake_kind;
     int occlusion;            /* SPK_OCCLUSION_SHARED or SPK_OCCLUSION_INDEPENDENT */
     int visibility_panels;    /* even number of depth panels of the visibility moments */
+    int visible_fraction;     /* 1: metal flakes under shared occluders, whose visible fraction is random */
     int res_theta_h, res_theta_d, res_phi_d, levels;
     int shape_n_count, shape_depth_count;
     int source_rings, source_azimuths; /* the disk's quadrature where the small-source formula fails */
@@ -312,6 +316,22 @@ SPK_FN real spk_visibility(const SparkleParams* P, real eps_l, real eps_v, real 
     return spk_equivalent_depth(*second / (*mean * *mean));
 }
 
+/* The random visible fraction φ of an aligned opaque flake under shared occluders (§4): the share
+ * h of aligned flakes that occluders hide wholly, one sparkle's second moment E[s²φ²]/E[sφ]² (size
+ * and visible fraction) and the equivalent depth of one visible sparkle (E[g²] = that moment ·
+ * (1 − h)/E[s²]), at separation Δ, linear between the table's nodes. */
+SPK_FN void spk_hidden_share(const SparkleParams* P, real separation, real* hidden, real* ratio, real* depth) {
+    real t = separation / P->hidden_step;
+    int k = (int)floor(t);
+    if (k > SPK_HIDDEN_NODES - 2) k = SPK_HIDDEN_NODES - 2;
+    if (k < 0) k = 0;
+    real u = fmin(fmax(t - (real)k, RL(0.0)), RL(1.0));
+    const float* a = P->hidden_table + 3 * k;
+    *hidden = (real)a[0] + u * ((real)a[3] - (real)a[0]);
+    *ratio = (real)a[1] + u * ((real)a[4] - (real)a[1]);
+    *depth = (real)a[2] + u * ((real)a[5] - (real)a[2]);
+}
+
 /* Directions of a texel's cell centre in the half/difference parameterisation (docs/lut-format.md):
  * θ_h = (π/2)·u², u = (i + ½)/res (squared warp: fine steps at the specular peak), θ_d and φ_d
  * linear on [0, π/2] and [0, π].  l is d rotated from the half-vector frame by θ_h about y; v is l
@@ -365,8 +385,14 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     real A = P->source_solid_angle;
     real prob = p * A * g.cos_l / (RL(4.0) * n2 * g.cos_alpha * g.cos_li);
     real count = P->flakes_per_area * footprint * prob;
-    out[SPK_CH_N] = count;
-    out[SPK_CH_P0] = exp(-count);
+    /* Opaque flakes under shared occluders: N counts the visible sparkles, N(1 − h); the mean
+     * stays N_aligned·<L₁>, so one visible sparkle is <L₁>/(1 − h), and the variance
+     * N_aligned <L₁>² E[s²φ²]/E[sφ]²; the sum's shape takes one visible sparkle's E[g²]. */
+    real hidden = RL(0.0), ratio = RL(0.0), shape_depth = RL(0.0);
+    if (P->visible_fraction) spk_hidden_share(P, g.separation, &hidden, &ratio, &shape_depth);
+    real visible = RL(1.0) - hidden;
+    out[SPK_CH_N] = count * visible;
+    out[SPK_CH_P0] = exp(-out[SPK_CH_N]);
     real attenuation = RL(1.0), second = RL(1.0), depth = RL(0.0);
     for (c = 0; c < 3; ++c) {
         real r = spk_flake_reflectance(P, c, g.cos_alpha);
@@ -379,9 +405,14 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
                        (A * footprint * g.cos_l * g.cos_vi);
         real g2 = second / (attenuation * attenuation);
         out[SPK_CH_MEAN + c] = mean;
-        out[SPK_CH_SPARKLE + c] = sparkle;
-        out[SPK_CH_VAR + c] = count * sparkle * sparkle * P->size_moment[2] * g2;
-        depth_out[c] = depth;
+        out[SPK_CH_SPARKLE + c] = sparkle / visible;
+        if (P->visible_fraction) {
+            out[SPK_CH_VAR + c] = count * sparkle * sparkle * ratio;
+            depth_out[c] = shape_depth;
+        } else {
+            out[SPK_CH_VAR + c] = count * sparkle * sparkle * P->size_moment[2] * g2;
+            depth_out[c] = depth;
+        }
     }
 }
 
@@ -424,8 +455,10 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
             real t_s = RL(1.0) - spk_fresnel_dielectric(sz, n);
             real p = spk_tilt_density(P, g.beta);
             real w = p * sz / (RL(4.0) * n2 * g.cos_alpha * g.cos_li) * d_omega;
+            real hidden = RL(0.0), ratio = RL(0.0), shape_depth = RL(0.0);
+            if (P->visible_fraction) spk_hidden_share(P, g.separation, &hidden, &ratio, &shape_depth);
             irradiance += sz * d_omega;
-            prob += w;
+            prob += w * (RL(1.0) - hidden); /* visible sparkles */
             real attenuation = RL(1.0), visible2 = RL(1.0), depth = RL(0.0);
             for (c = 0; c < 3; ++c) {
                 real r = spk_flake_reflectance(P, c, g.cos_alpha);
@@ -436,8 +469,13 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
                 mean[c] += P->flakes_per_area * P->mean_flake_area * r * p * t_s * t_v * attenuation /
                            (RL(4.0) * n2 * g.cos_li * g.cos_vi) * sz * d_omega;
                 real one = t_s * r * t_v * attenuation * P->mean_flake_area * g.cos_alpha / (footprint * g.cos_vi);
-                second[c] += w * one * one * P->size_moment[2] * visible2 / (attenuation * attenuation);
-                depth_w[c] += w * depth;
+                if (P->visible_fraction) {
+                    second[c] += w * one * one * ratio;
+                    depth_w[c] += w * (RL(1.0) - hidden) * shape_depth;
+                } else {
+                    second[c] += w * one * one * P->size_moment[2] * visible2 / (attenuation * attenuation);
+                    depth_w[c] += w * depth;
+                }
             }
         }
     }

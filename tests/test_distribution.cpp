@@ -13,6 +13,7 @@
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/baker.hpp"
 #include "sparkle/consumer.hpp"
+#include "sparkle/visible_fraction.hpp"
 #include "test_support.hpp"
 
 using namespace sparkle;
@@ -45,11 +46,46 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
         double shared = gap > 1e-12 ? ref_double::spk_overlap(&p, z * gap) / gap : z;
         return std::exp(-mu * (2 * z - shared));
     };
+    // Opaque flakes under shared occluders: N counts visible sparkles, and each aligned flake shows
+    // a random visible fraction φ of its area (§4). The per-pixel algorithm then draws aligned
+    // flakes, K ~ Poisson(N/(1 − h)), and each one's φ from its own explicit occluder field
+    // (visible_fraction_sample) — through a pool of 2^16 (diameter, depth, φ) draws at this
+    // texel's Δ, scaled to the model's mean <V> (the LUT's mean is <V>; the simulation's own
+    // mean agrees within its noise: test_occluders).
+    std::vector<std::array<double, 2>> pool;  // (d, φ·<V>/E[sφ]) with z folded in
+    if (p.visible_fraction) {
+        double hidden, ratio, shape_depth;
+        ref_double::spk_hidden_share(&p, g.separation, &hidden, &ratio, &shape_depth);
+        count /= 1 - hidden;
+        DiameterLaw law(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+        test::CounterRng pool_rng(seed ^ 0xB00Lu);
+        double first = 0, mean_d2 = law.raw_moment(2);
+        for (uint32_t i = 0; i < 65536; ++i) {
+            double d = law.quantile(pool_rng.uniform(0, i, 0));
+            double z = p.layer_thickness * pool_rng.uniform(0, i, 1);
+            double phi = visible_fraction_sample(law, c.flake_density, p.layer_thickness, p.projected_area_factor, d,
+                                                 z, g.separation, uint32_t(seed), i);
+            pool.push_back({d, phi});
+            first += d * d / mean_d2 * phi / 65536;
+        }
+        double mean_v, second_v;
+        ref_double::spk_visibility_moments(&p, 1, 1, g.separation, &mean_v, &second_v);
+        for (auto& e : pool) e[1] *= mean_v / first;
+    }
     test::CounterRng rng(seed);
     std::vector<double> out(kSamples);
     for (int s = 0; s < kSamples; ++s) {
         uint32_t draw = 0;
         int k = rng.poisson(count, 0, s, draw++);
+        if (!pool.empty()) {
+            double sum = 0;
+            for (int n = 0; n < k; ++n) {
+                const auto& e = pool[std::min<size_t>(pool.size() - 1, size_t(rng.uniform(1 + n, s, draw++) * pool.size()))];
+                sum += per_area * (M_PI / 4 * e[0] * e[0]) * e[1];
+            }
+            out[s] = sum;
+            continue;
+        }
         double sum = 0;
         for (int n = 0; n < k; ++n) {
             double d;

@@ -165,7 +165,7 @@ TEST(Occluders, OneHorizontalLayerClosedForms) {
 }
 
 // b. The independent limit, from a point (a candidate of radius 0, one disc point) at depth z,
-// through spk_candidate_transmittance in SPK_OCCLUSION_INDEPENDENT: E[T_l T_v] = E[T_l] E[T_v],
+// through spk_candidate_transmittance in SPK_SIM_INDEPENDENT: E[T_l T_v] = E[T_l] E[T_v],
 // E[T] = exp(−Λ) for opaque occluders, Λ the mean number of occluders a ray meets.
 // Λ for a ray w from depth z to the surface: the centres o of discs (radius b, normal n) that the
 // segment meets are o = q − u, q = p + t w on the segment, u in the disc: a volume

@@ -1,14 +1,38 @@
 #include "sparkle/bake_setup.hpp"
 
+#include "sparkle/visible_fraction.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <mutex>
 
 namespace sparkle {
 namespace {
 
 constexpr double kWavelengths[3] = {650.0, 550.0, 450.0};
 constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
+
+// Simulated flakes per separation node of the visible-fraction table: the hidden share's standard
+// error is √(h(1 − h)/4096) ≤ 0.008 (h ≈ 0.38 at the default paint's peak).
+constexpr int kVisibleFractionFlakes = 4096;
+
+// The table depends on the paint alone, and make_params runs for both precisions (and for
+// probes): computed once per paint, kept for the process.
+const VisibleFractionTable& visible_fraction_of(const BakeConfig& c, const DiameterLaw& diameters,
+                                                double area_factor, double separation_max) {
+    static std::mutex mutex;
+    static std::map<std::array<double, 5>, VisibleFractionTable> tables;
+    std::array<double, 5> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
+                              area_factor * 1e3 + separation_max};
+    std::lock_guard<std::mutex> lock(mutex);
+    auto found = tables.find(key);
+    if (found != tables.end()) return found->second;
+    if (tables.size() > 64) tables.clear();  // long-lived processes that bake many paints
+    return tables[key] = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
+                                                separation_max, SPK_HIDDEN_NODES, kVisibleFractionFlakes);
+}
 
 }  // namespace
 
@@ -114,6 +138,20 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     // coverage that counts is capped at 30.
     p.visibility_panels = 2 * std::clamp(int(std::ceil(2.8 * std::fmin(c.flake_density * diameters.mean_area(), 30.0))), 8, 84);
     p.occlusion = c.occlusion == "independent" ? SPK_OCCLUSION_INDEPENDENT : SPK_OCCLUSION_SHARED;
+    // Opaque flakes under shared occluders: the law of the visible fraction, simulated once per
+    // paint (visible_fraction.cpp) at SPK_HIDDEN_NODES separations 0 … Δ_max.
+    p.visible_fraction = metal && p.occlusion == SPK_OCCLUSION_SHARED;
+    double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+    p.hidden_step = R(separation_max / (SPK_HIDDEN_NODES - 1));
+    if (p.visible_fraction) {
+        const VisibleFractionTable& visible = visible_fraction_of(c, diameters, area_factor, separation_max);
+        for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
+            p.hidden_table[3 * k] = float(visible.hidden[k]);
+            p.hidden_table[3 * k + 1] = float(visible.ratio[k]);
+            p.hidden_table[3 * k + 2] = float(ref_double::spk_equivalent_depth(
+                visible.ratio[k] * (1 - visible.hidden[k]) / diameters.size_moment(2)));
+        }
+    }
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
     p.res_theta_h = c.theta_h_res;
     p.res_theta_d = c.theta_d_res;
@@ -148,14 +186,11 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     int depth_count = 1;
     if (c.flake_kind == "metal" && c.occlusion == "shared") {
         // Shared occluders: the equivalent depth depends on the separation Δ alone, 0 … Δ_max.
-        double gap_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
         depth_min = INFINITY;
         depth_max = 0;
-        for (int k = 0; k <= 256; ++k) {
-            double mean, second;
-            double depth = ref_double::spk_visibility(&probe, 1.0, 1.0, gap_max * k / 256, &mean, &second);
-            depth_min = std::min(depth_min, depth);
-            depth_max = std::max(depth_max, depth);
+        for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {  // the kernels interpolate between these
+            depth_min = std::min(depth_min, double(probe.hidden_table[3 * k + 2]));
+            depth_max = std::max(depth_max, double(probe.hidden_table[3 * k + 2]));
         }
         // Columns at most 0.8·√(tolerance/0.01) apart: at 0.78 apart over 2.8 … 4.4 (the default
         // paint) the worst quantile error between columns is 0.0044 at tolerance 0.01, and the

@@ -85,9 +85,9 @@ Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], c
     s.occluder_tilt_sigma = tilt * M_PI / 180;
     double var = s.occluder_tilt_sigma * s.occluder_tilt_sigma;
     s.occluder_tilt_cut = tilt > 0 ? -std::expm1(-(M_PI / 2) * (M_PI / 2) / (2 * var)) : 0.0;
-    s.occlusion = options.occlusion == Occlusion::Analytic  ? SPK_OCCLUSION_ANALYTIC
-                  : options.occlusion == Occlusion::Shared ? SPK_OCCLUSION_SHARED
-                                                           : SPK_OCCLUSION_INDEPENDENT;
+    s.occlusion = options.occlusion == Occlusion::Analytic  ? SPK_SIM_ANALYTIC
+                  : options.occlusion == Occlusion::Shared ? SPK_SIM_SHARED
+                                                           : SPK_SIM_INDEPENDENT;
     s.disc_points = options.disc_points;
     return s;
 }

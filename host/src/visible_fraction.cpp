@@ -1,0 +1,170 @@
+#include "sparkle/visible_fraction.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <thread>
+
+#include "sparkle/model.hpp"
+
+namespace sparkle {
+namespace {
+
+constexpr double kGoldenAngle = 2.399963229728653;  // π(3 − √5)
+
+struct Occluder {
+    double x, y, height, radius;
+};
+
+// The Boolean model, in the frame where the two copies of an occluder's footprint lie on the x
+// axis: an occluder centred at c, height h above the flake, blocks the way in for the flake's
+// points within its radius of c − h·t_l and the way out within its radius of c − h·t_v. Shifting
+// every centre by h(t_l + t_v)/2 keeps a Poisson field Poisson, so the copies sit at c ∓ (hΔ/2)x̂.
+// The occluders that can touch a flake of radius a at depth z at any Δ ≤ Δ_max lie in the box
+// |x| ≤ zΔ_max/2 + r, |y| ≤ r, 0 < h < z, r = a + the largest occluder radius (diameter mean + 6
+// spreads: the law beyond it has mass 1e-9).
+class BooleanModel {
+public:
+    BooleanModel(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness, double area_factor,
+                 int points)
+        : diameters_(diameters), density_(flakes_per_area / layer_thickness), shrink_(0.5 * std::sqrt(area_factor)),
+          largest_(shrink_ * (diameters.mean() + 6 * diameters.spread())), points_(std::clamp(points, 1, 64)) {}
+
+    int points() const { return points_; }
+
+    // The flake's points: a sunflower pattern of equal-area points turned by `turn`; the occluders
+    // of stream (key, index) for a flake of radius a at depth z, up to separation Δ_max.
+    void place(double a, double z, double separation_max, double turn, uint32_t key, uint32_t index) {
+        a_ = a;
+        for (int i = 0; i < points_; ++i) {
+            double rho = a * std::sqrt((i + 0.5) / points_), angle = turn + i * kGoldenAngle;
+            px_[i] = rho * std::cos(angle);
+            py_[i] = rho * std::sin(angle);
+        }
+        double u[4];
+        uint32_t draw = 1;
+        double reach = a + largest_, half_x = 0.5 * z * separation_max + reach;
+        double expected = density_ * 2 * half_x * 2 * reach * z;
+        int count = 0;  // Poisson(expected) by inversion in parts of mean <= 64 (e^{−64} stays normal)
+        for (double left = expected; left > 0; left -= 64) {
+            double m = std::min(left, 64.0), term = std::exp(-m), cdf = term;
+            uniforms(key, index, draw++, u);
+            for (int j = 1; u[0] > cdf && j < 100000; ++j) {
+                term *= m / j;
+                cdf += term;
+                ++count;
+            }
+        }
+        occluders_.clear();
+        for (int o = 0; o < count; ++o) {
+            uniforms(key, index, draw++, u);
+            Occluder c{(2 * u[0] - 1) * half_x, (2 * u[1] - 1) * reach, z * u[2], 0};
+            double d = -1;
+            for (int tries = 0; tries < 64 && !(d > 0); ++tries) {  // truncated normal (Box–Muller)
+                double w[4];
+                uniforms(key, index, draw++, w);
+                d = diameters_.mean() + diameters_.spread() * std::sqrt(-2 * std::log(w[0])) * std::cos(2 * M_PI * w[1]);
+            }
+            c.radius = shrink_ * std::max(d, 0.0);
+            occluders_.push_back(c);
+        }
+    }
+
+    // Points of the placed flake that no footprint covers at separation Δ.
+    int seen(double separation) const {
+        uint64_t full = points_ == 64 ? ~uint64_t(0) : (uint64_t(1) << points_) - 1, blocked = 0;
+        for (const Occluder& c : occluders_) {
+            for (double side : {-1.0, 1.0}) {
+                double cx = c.x + side * 0.5 * c.height * separation, cy = c.y;
+                double reach2 = (a_ + c.radius) * (a_ + c.radius), r2 = c.radius * c.radius;
+                if (cx * cx + cy * cy >= reach2) continue;
+                for (int i = 0; i < points_; ++i) {
+                    double dx = px_[i] - cx, dy = py_[i] - cy;
+                    if (dx * dx + dy * dy < r2) blocked |= uint64_t(1) << i;
+                }
+            }
+            if (blocked == full) break;
+        }
+        return points_ - __builtin_popcountll(blocked);
+    }
+
+    // Four uniforms in (0, 1) from Philox4x32-10, counter (index, draw), keyed apart from every
+    // other stream of the project.
+    static void uniforms(uint32_t key, uint32_t index, uint32_t draw, double* u) {
+        unsigned int counter[4] = {index, draw, 0x0CC1u, 0x5EEDu}, k[2] = {0x7A11F1A4u ^ key, 0x0B5C0DE5u}, out[4];
+        ref_double::spk_philox(counter, k, out);
+        for (int i = 0; i < 4; ++i) u[i] = (double(out[i] >> 8) + 0.5) * 5.9604644775390625e-8;
+    }
+
+private:
+    const DiameterLaw& diameters_;
+    double density_, shrink_, largest_;
+    int points_;
+    double a_ = 0, px_[64] = {}, py_[64] = {};
+    std::vector<Occluder> occluders_;
+};
+
+}  // namespace
+
+// Depths are stratified over [0, z_max], z_max = H·min(1, 28/μH): deeper flakes are hidden but
+// for e^{−28} (a point's visibility is at most e^{−μz}, §4), and count as hidden; diameters are
+// stratified by an odd-multiplier permutation of the same strata.
+VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
+                                            double layer_thickness, double area_factor,
+                                            double separation_max, int nodes, int flakes, int points) {
+    VisibleFractionTable t;
+    int power = 1;
+    while (power < flakes) power *= 2;  // the diameter strata permute by an odd multiplier mod 2^k
+    t.flakes = flakes = power;
+    t.points = std::clamp(points, 1, 64);
+    for (int k = 0; k < nodes; ++k) t.separation.push_back(separation_max * k / std::max(1, nodes - 1));
+    double cover = flakes_per_area * diameters.mean_area() * area_factor;  // μH
+    double extent = cover > 28 ? 28 / cover : 1.0;
+    double mean_d2 = diameters.raw_moment(2);
+    std::vector<int> visible(size_t(nodes) * flakes, 0);  // [node][flake]: points seen
+    std::vector<double> size(flakes, 0.0);                 // s = d²/<d²>
+    int workers = std::max(1, std::min(int(std::thread::hardware_concurrency()), flakes));
+    std::vector<std::thread> threads;
+    for (int w = 0; w < workers; ++w)
+        threads.emplace_back([&, w] {
+            BooleanModel model(diameters, flakes_per_area, layer_thickness, area_factor, points);
+            for (int f = w; f < flakes; f += workers) {
+                double u[4];
+                BooleanModel::uniforms(0, uint32_t(f), 0, u);
+                double z = extent * layer_thickness * (f + u[0]) / flakes;
+                uint32_t strata = (uint32_t(f) * 0x9E3779B1u) % uint32_t(flakes);
+                double d = diameters.quantile((strata + u[1]) / flakes);
+                size[f] = d * d / mean_d2;
+                model.place(0.5 * d, z, separation_max, 2 * M_PI * u[2], 0, uint32_t(f));
+                for (int k = 0; k < nodes; ++k) visible[size_t(k) * flakes + f] = model.seen(t.separation[k]);
+            }
+        });
+    for (auto& th : threads) th.join();
+    // Sums in a fixed order: the table does not depend on the number of threads.
+    for (int k = 0; k < nodes; ++k) {
+        double hidden = 0, first = 0, second = 0;
+        for (int f = 0; f < flakes; ++f) {
+            int seen = visible[size_t(k) * flakes + f];
+            double phi = double(seen) / t.points;
+            hidden += seen == 0;
+            first += size[f] * phi;
+            second += size[f] * size[f] * phi * phi;
+        }
+        t.hidden.push_back(1 - extent + extent * hidden / flakes);
+        t.mean.push_back(extent * first / flakes);
+        t.ratio.push_back(first > 0 ? second * flakes / (extent * first * first) : 1.0);
+    }
+    return t;
+}
+
+double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,
+                               double area_factor, double diameter, double depth, double separation,
+                               uint32_t key, uint32_t index, int points) {
+    BooleanModel model(diameters, flakes_per_area, layer_thickness, area_factor, points);
+    double u[4];
+    BooleanModel::uniforms(key, index, 0, u);
+    model.place(0.5 * diameter, depth, separation, 2 * M_PI * u[2], key, index);
+    return double(model.seen(separation)) / model.points();
+}
+
+}  // namespace sparkle
