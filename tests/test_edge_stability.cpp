@@ -120,8 +120,13 @@ TEST(EdgeStability, OpticalDepthFromTinyToHuge) {
     EXPECT_FALSE(tolerance_warned(warnings));
     BakeConfig deep = small();
     deep.flake_density = 2.7e6;  // Hκ ≈ 1e3
+    deep.occlusion = "independent";
     expect_sane(deep, "H kappa ~ 1e3", &warnings);
     EXPECT_TRUE(tolerance_warned(warnings));
+    // Shared occluders at the same density: only flakes near the top are seen, and one visible
+    // sparkle's law is narrow again (the visible-fraction table resolves the top 28/μH of the layer).
+    deep.occlusion = "shared";
+    expect_sane(deep, "H kappa ~ 1e3, shared occluders");
     BakeConfig pearl = small();
     pearl.flake_kind = "interference";
     pearl.flake_density = 2.7e6;
