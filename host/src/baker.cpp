@@ -262,7 +262,9 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
             f.read_done.wait();
             int status = f.read_done.getInfo<CL_EVENT_COMMAND_EXECUTION_STATUS>();
             if (status < 0) throw cl::Error(status, "chunk failed on the device");
-            const Chunk& c = f.chunk;
+            // A copy: `f` is destroyed by pop_front below, and the progress report after it
+            // still needs the chunk (a reference read freed memory once the deque released a block).
+            const Chunk c = f.chunk;
             for (int level = 0; level < levels; ++level)
                 for (int ch = 0; ch < kChannelCount; ++ch) {
                     auto src = w.staging[f.buffer].begin() + (size_t(level) * kChannelCount + ch) * c.count;

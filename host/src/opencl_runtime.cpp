@@ -82,6 +82,12 @@ std::vector<DeviceInfo> select_devices(const std::vector<DeviceInfo>& devices,
                                        const std::vector<std::string>& selectors) {
     std::vector<bool> taken(devices.size(), false);
     for (const std::string& raw : selectors) {
+        // An empty selector is a substring of every name: it would select every device.
+        if (raw.find_first_not_of(" \t") == std::string::npos)
+            throw std::invalid_argument(
+                "--devices = \"" + raw + "\" is empty: allowed are all, an index 0.." +
+                std::to_string(devices.empty() ? 0 : devices.size() - 1) +
+                ", cpu, gpu, accelerator or part of a device name, separated by commas (see `sparkle devices`)");
         std::string sel = lower(raw);
         bool matched = false;
         bool numeric = !sel.empty() && sel.size() < 10 && std::all_of(sel.begin(), sel.end(), ::isdigit);

@@ -23,7 +23,7 @@ std::vector<DeviceInfo> list_devices();
 
 // Selectors: "all", a device index, a type (cpu, gpu, accelerator) or a name substring
 // (case-insensitive). A device is taken once even if several selectors match it. Throws
-// std::invalid_argument naming a selector that matches nothing.
+// std::invalid_argument naming a selector that matches nothing or is empty (blank).
 std::vector<DeviceInfo> select_devices(const std::vector<DeviceInfo>& devices,
                                        const std::vector<std::string>& selectors);
 
