@@ -10,11 +10,25 @@
 #include <ImfRgbaFile.h>
 #include <ImfStringAttribute.h>
 #include <gtest/gtest.h>
+#include <ImfMultiPartOutputFile.h>
+#include <ImfOutputFile.h>
+#include <ImfOutputPart.h>
+#include <ImfPartType.h>
+#include <ImfTiledOutputFile.h>
+#include <signal.h>
 #include <sys/mount.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <new>
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/baker.hpp"
@@ -47,6 +61,47 @@ Lut synthetic_lut() {
     lut.data.resize(lut.texel_count() * kChannelCount);
     for (size_t i = 0; i < lut.data.size(); ++i) lut.data[i] = float(std::sin(double(i)) * 1e-7 * (i % 97));
     return lut;
+}
+
+// A configuration text with one key's value replaced (the key must be in the text).
+std::string with_value(std::string toml, const std::string& key, const std::string& value) {
+    size_t at = toml.find("\n" + key + " = ");
+    if (at == std::string::npos) throw std::invalid_argument("no key " + key);
+    size_t start = at + key.size() + 4, end = toml.find("    #", start);
+    return toml.replace(start, end - start, value);
+}
+
+// read_lut(path) must throw a std::runtime_error (not std::bad_alloc, not a crash) whose message
+// names the file and contains every one of `parts`.
+void expect_refused(const std::string& path, const std::vector<std::string>& parts) {
+    try {
+        Lut lut = read_lut(path);
+        ADD_FAILURE() << path << " was read (levels " << lut.config.levels << ", phi-d-res "
+                      << lut.config.phi_d_res << ")";
+    } catch (const std::bad_alloc&) {
+        ADD_FAILURE() << "std::bad_alloc instead of a message";
+    } catch (const std::runtime_error& e) {
+        std::string what = e.what();
+        EXPECT_NE(what.find(path), std::string::npos) << what;
+        for (const auto& part : parts) EXPECT_NE(what.find(part), std::string::npos) << "no \"" << part << "\" in: " << what;
+    } catch (const std::exception& e) {
+        ADD_FAILURE() << "not a std::runtime_error (read_lut's contract): " << e.what();
+    }
+}
+
+long peak_rss_kib() {
+    rusage usage{};
+    getrusage(RUSAGE_SELF, &usage);
+    return usage.ru_maxrss;
+}
+
+// A process id that is not running: a child that has exited and been reaped.
+pid_t dead_pid() {
+    pid_t pid = fork();
+    if (pid == 0) _exit(0);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return pid;
 }
 
 }  // namespace
@@ -199,6 +254,309 @@ TEST(LutIo, StandardToolsReadTheFile) {
         auto info = test::run_command("oiiotool --info -v " + path);
         EXPECT_EQ(info.exit_code, 0) << info.err;
         EXPECT_NE(info.out.find(std::to_string(kChannelCount) + " channel"), std::string::npos) << info.out;
+    }
+    fs::remove_all(dir);
+}
+
+// ------------------------------------------------------------------------------------------------
+// The reader does not trust the file (issue 9): the embedded configuration is validated, the
+// image's structure and size are checked against it before anything is allocated.
+// ------------------------------------------------------------------------------------------------
+
+TEST(LutIo, ReaderRefusesAnInvalidEmbeddedConfiguration) {
+    std::string dir = test::make_temp_dir("craft");
+    const std::string base = test::small_config_text();  // 16 x 8 x 4, 4 levels
+    struct Case {
+        std::string name, config;
+        int width, height;  // the data window, made to agree with the lie where the reader computed it
+        std::vector<std::string> parts;
+    };
+    std::vector<Case> cases = {
+        // levels = phi-d-res = -1: the product levels * phi * theta_d is theta_d, the window check
+        // passed, and inspect overflowed its buffers.
+        {"negative-levels", with_value(with_value(base, "levels", "-1"), "phi-d-res", "-1"), 16, 8,
+         {"--levels = -1", "--phi-d-res = -1", "sparkleConfig"}},
+        // 715827883 * 3 * 2 wraps to 2 in 32-bit int: the window check passed, then bad_alloc.
+        {"overflowing-levels",
+         with_value(with_value(with_value(base, "levels", "715827883"), "phi-d-res", "3"), "theta-d-res", "2"),
+         16, 2, {"--levels = 715827883", "sparkleConfig"}},
+        {"nan-tilt", with_value(base, "tilt-spread", "nan"), 16, 128, {"--tilt-spread = nan"}},
+        {"unknown-kind", with_value(base, "flake-kind", "\"plastic\""), 16, 128, {"--flake-kind", "plastic"}},
+        {"negative-theta-h", with_value(base, "theta-h-res", "-16"), 16, 128, {"--theta-h-res = -16"}},
+        {"zero-density", with_value(base, "flake-density", "0"), 16, 128, {"--flake-density = 0"}},
+        {"unparseable", with_value(base, "levels", "four"), 16, 128, {"sparkleConfig", "levels"}},
+    };
+    for (const Case& c : cases) {
+        SCOPED_TRACE(c.name);
+        std::string path = dir + "/" + c.name + ".exr";
+        test::write_crafted_lut(path, c.config, c.width, c.height);
+        expect_refused(path, c.parts);
+    }
+    fs::remove_all(dir);
+}
+
+// Every single-byte change of a value in the embedded configuration: the file is either refused
+// with a message or read as a LUT whose configuration is valid and whose data match its grid.
+TEST(LutIo, SingleByteCorruptionsOfTheConfigurationAreReadOnlyWhenValid) {
+    std::string dir = test::make_temp_dir("corrupt");
+    const std::string base = test::small_config_text();
+    size_t tried = 0, refused = 0, invalid = 0, other = 0;
+    for (size_t at = 0; at < base.size(); ++at) {
+        // Only the values: from after "key = " to the comment.
+        size_t line = base.rfind('\n', at == 0 ? 0 : at - 1);
+        line = line == std::string::npos ? 0 : line + 1;
+        size_t eq = base.find(" = ", line), comment = base.find("    #", line), end = base.find('\n', line);
+        if (base[line] == '#' || eq == std::string::npos || eq > end || at < eq + 3 || at >= comment) continue;
+        for (char replacement : {'-', '9', '0', 'x', '.', 'e'}) {
+            if (base[at] == replacement) continue;
+            std::string text = base;
+            text[at] = replacement;
+            std::string path = dir + "/c.exr";
+            test::write_crafted_lut(path, text, 16, 128);
+            ++tried;
+            try {
+                Lut lut = read_lut(path);
+                if (!validate(lut.config).empty()) {
+                    ++invalid;
+                    ADD_FAILURE() << "read an invalid configuration: " << validate(lut.config).front();
+                }
+                EXPECT_EQ(lut.data.size(), lut.texel_count() * kChannelCount);
+            } catch (const std::runtime_error& e) {
+                ++refused;
+                EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+            } catch (const std::exception& e) {
+                ++other;
+                ADD_FAILURE() << "not a std::runtime_error (read_lut's contract): " << e.what();
+            }
+        }
+    }
+    std::printf("%zu single-byte corruptions: %zu refused, %zu read with an invalid configuration, %zu other "
+                "exceptions, %zu read as valid LUTs\n",
+                tried, refused, invalid, other, tried - refused - invalid - other);
+    EXPECT_GT(tried, 300u);
+    EXPECT_GT(refused, 0u);
+    fs::remove_all(dir);
+}
+
+// A header claiming 2^24 texels (2.2 GB of pixels) in a 38 kB file: a complete offset table
+// whose every entry points at the one block of pixel data the file holds. The reader must refuse
+// it from its size before it allocates, not zero 2.2 GB and then fail on the second block.
+TEST(LutIo, HugeGridInATinyFileIsRefusedBeforeAllocating) {
+    std::string dir = test::make_temp_dir("huge");
+    BakeConfig c = test::small_config();
+    c.theta_h_res = 1024;
+    c.theta_d_res = 1024;
+    c.phi_d_res = 16;
+    c.levels = 1;
+    ASSERT_TRUE(validate(c).empty());
+    const int width = c.theta_h_res, height = c.levels * c.phi_d_res * c.theta_d_res, chunks = height / 16;
+    std::string huge = dir + "/huge.exr", block = dir + "/block.exr", path = dir + "/crafted.exr";
+    test::write_crafted_lut(huge, to_toml(c), width, height, false);   // header + zero offset table
+    test::write_crafted_lut(block, to_toml(c), width, 16, true);       // one ZIP block of that width
+    std::string header = read_bytes(huge), one = read_bytes(block);
+    ASSERT_GT(header.size(), size_t(8) * chunks);
+    header.resize(header.size() - size_t(8) * chunks);  // the offset table is last
+    // Both files have the same header (same configuration, same-sized window attribute): the block
+    // file is that header, its one-entry offset table, then the block.
+    uint64_t first = 0;
+    ASSERT_GT(one.size(), header.size() + 8);
+    std::memcpy(&first, one.data() + header.size(), 8);
+    ASSERT_EQ(first, header.size() + 8) << "unexpected layout of " << block;
+    std::string chunk = one.substr(first);
+    uint64_t chunk_at = header.size() + size_t(8) * chunks;
+    std::string crafted = header;
+    for (int i = 0; i < chunks; ++i) crafted.append(reinterpret_cast<const char*>(&chunk_at), 8);
+    crafted += chunk;
+    { std::ofstream(path, std::ios::binary) << crafted; }
+    ASSERT_LT(fs::file_size(path), 64u * 1024);
+    long before = peak_rss_kib();
+    expect_refused(path, {});
+    long grown_mib = (peak_rss_kib() - before) / 1024;
+    EXPECT_LT(grown_mib, 256) << "reading a " << fs::file_size(path) << "-byte file raised the peak memory by "
+                              << grown_mib << " MiB";
+    fs::remove_all(dir);
+}
+
+TEST(LutIo, ReaderRefusesAStructureThatDoesNotMatchTheFormat) {
+    std::string dir = test::make_temp_dir("structure");
+    Lut lut = synthetic_lut();
+    std::string good = dir + "/good.exr";
+    write_lut(good, lut);
+    Imf::Header header = Imf::InputFile(good.c_str()).header();
+    int width = lut.config.theta_h_res, height = int(lut.texel_count() / width);
+    std::vector<float> zeros(size_t(width) * height, 0.0f);
+    // Zero pixels in the header's own channel types (a zero HALF is two zero bytes).
+    auto frame = [&](const Imf::Header& h) {
+        Imf::FrameBuffer f;
+        const Imath::Box2i& window = h.dataWindow();
+        for (auto it = h.channels().begin(); it != h.channels().end(); ++it) {
+            size_t size = it.channel().type == Imf::HALF ? 2 : 4;
+            char* base = (char*)zeros.data() - (window.min.x + size_t(window.min.y) * width) * size;
+            f.insert(it.name(), Imf::Slice(it.channel().type, base, size, size * width));
+        }
+        return f;
+    };
+    {  // the right size, shifted: the format's data window starts at (0, 0)
+        Imf::Header h = header;
+        Imath::Box2i window({5, 7}, {5 + width - 1, 7 + height - 1});
+        h.dataWindow() = window;
+        std::string path = dir + "/shifted.exr";
+        Imf::OutputFile out(path.c_str(), h);
+        out.setFrameBuffer(frame(h));
+        out.writePixels(height);
+    }
+    expect_refused(dir + "/shifted.exr", {"data window"});
+    {  // an attribute that contradicts the configuration
+        Imf::Header h = header;
+        h.insert("sparkleLevels", Imf::IntAttribute(lut.config.levels + 1));
+        std::string path = dir + "/levels.exr";
+        Imf::OutputFile out(path.c_str(), h);
+        out.setFrameBuffer(frame(h));
+        out.writePixels(height);
+    }
+    expect_refused(dir + "/levels.exr", {"sparkleLevels"});
+    {  // a channel stored as HALF
+        Imf::Header h = header;
+        h.channels()["mean.G"].type = Imf::HALF;
+        std::string path = dir + "/half.exr";
+        Imf::OutputFile out(path.c_str(), h);
+        out.setFrameBuffer(frame(h));
+        out.writePixels(height);
+    }
+    expect_refused(dir + "/half.exr", {"mean.G", "FLOAT"});
+    {  // tiled
+        Imf::Header h = header;
+        h.setTileDescription(Imf::TileDescription(16, 16, Imf::ONE_LEVEL));
+        std::string path = dir + "/tiled.exr";
+        Imf::TiledOutputFile out(path.c_str(), h);
+        out.setFrameBuffer(frame(h));
+        out.writeTiles(0, out.numXTiles() - 1, 0, out.numYTiles() - 1);
+    }
+    expect_refused(dir + "/tiled.exr", {"tiled"});
+    {  // two parts, the first a valid LUT
+        Imf::Header a = header, b = header;
+        a.setName("lut");
+        a.setType(Imf::SCANLINEIMAGE);
+        b.setName("other");
+        b.setType(Imf::SCANLINEIMAGE);
+        std::string path = dir + "/parts.exr";
+        Imf::MultiPartOutputFile out(path.c_str(), std::vector<Imf::Header>{a, b}.data(), 2);
+        for (int p = 0; p < 2; ++p) {
+            Imf::OutputPart part(out, p);
+            part.setFrameBuffer(frame(header));
+            part.writePixels(height);
+        }
+    }
+    expect_refused(dir + "/parts.exr", {"part"});
+    {  // a compression the format does not use, whose size bound the reader does not know
+        Imf::Header h = header;
+        h.compression() = Imf::PIZ_COMPRESSION;
+        std::string path = dir + "/piz.exr";
+        Imf::OutputFile out(path.c_str(), h);
+        out.setFrameBuffer(frame(h));
+        out.writePixels(height);
+    }
+    expect_refused(dir + "/piz.exr", {"compression", "ZIP"});
+    for (Imf::Compression ok : {Imf::NO_COMPRESSION, Imf::RLE_COMPRESSION, Imf::ZIPS_COMPRESSION}) {
+        Imf::Header h = header;
+        h.compression() = ok;
+        std::string path = dir + "/other-compression.exr";
+        {
+            Imf::FrameBuffer f;
+            size_t plane = lut.texel_count();
+            for (size_t ch = 0; ch < channel_names().size(); ++ch)
+                f.insert(channel_names()[ch], Imf::Slice(Imf::FLOAT, (char*)(lut.data.data() + ch * plane),
+                                                         sizeof(float), sizeof(float) * width));
+            Imf::OutputFile out(path.c_str(), h);
+            out.setFrameBuffer(f);
+            out.writePixels(height);
+        }
+        EXPECT_EQ(read_lut(path).data, lut.data) << "compression " << int(ok);
+    }
+    // Cut short: its blocks lie past the end of the file.
+    std::string bytes = read_bytes(good);
+    { std::ofstream(dir + "/cut.exr", std::ios::binary) << bytes.substr(0, bytes.size() - 100); }
+    expect_refused(dir + "/cut.exr", {});
+    fs::remove_all(dir);
+}
+
+TEST(LutIo, ReaderRefusesWhatIsNotARegularFile) {
+    std::string dir = test::make_temp_dir("nonregular");
+    expect_refused(dir, {"not a regular file", "folder"});
+    expect_refused("/dev/null", {"not a regular file", "device"});
+    fs::remove_all(dir);
+}
+
+TEST(LutIo, ReadCanBeCancelled) {
+    std::string dir = test::make_temp_dir("cancel");
+    write_lut(dir + "/a.exr", synthetic_lut());
+    std::atomic<bool> cancel{true};
+    EXPECT_THROW(read_lut(dir + "/a.exr", &cancel), LutReadCancelled);
+    fs::remove_all(dir);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Writing: only a regular file is replaced; temporaries of dead writers are removed; long names.
+// ------------------------------------------------------------------------------------------------
+
+TEST(LutIo, WriteRefusesATargetThatIsNotARegularFile) {
+    std::string dir = test::make_temp_dir("target");
+    Lut lut = synthetic_lut();
+    std::string fifo = dir + "/fifo.exr", link = dir + "/link.exr", target = dir + "/target.txt",
+                node = dir + "/null.exr";
+    ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
+    { std::ofstream(target) << "the symlink's target\n"; }
+    fs::create_symlink("target.txt", link);
+    bool have_node = mknod(node.c_str(), S_IFCHR | 0666, makedev(1, 3)) == 0;
+    for (const std::string& path : {fifo, link, node}) {
+        if (path == node && !have_node) continue;
+        SCOPED_TRACE(path);
+        try {
+            write_lut(path, lut);
+            ADD_FAILURE() << "wrote over " << path;
+        } catch (const std::runtime_error& e) {
+            EXPECT_NE(std::string(e.what()).find("not a regular file"), std::string::npos) << e.what();
+            EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+        }
+    }
+    EXPECT_TRUE(fs::is_fifo(fs::symlink_status(fifo)));
+    EXPECT_TRUE(fs::is_symlink(fs::symlink_status(link)));
+    if (fs::is_symlink(fs::symlink_status(link))) EXPECT_EQ(fs::read_symlink(link), fs::path("target.txt"));
+    EXPECT_EQ(read_bytes(target), "the symlink's target\n");
+    if (have_node) EXPECT_TRUE(fs::is_character_file(fs::symlink_status(node)));
+    size_t expected = have_node ? 4 : 3;
+    EXPECT_EQ(folder_entries(dir).size(), expected) << "left behind a temporary";
+    fs::remove_all(dir);
+}
+
+TEST(LutIo, WriteRemovesStaleTemporariesOfDeadWriters) {
+    std::string dir = test::make_temp_dir("stale");
+    pid_t dead = dead_pid();
+    ASSERT_EQ(kill(dead, 0), -1);
+    std::string stale = dir + "/.a.exr.tmp-" + std::to_string(dead);
+    std::string alive = dir + "/.a.exr.tmp-1";                              // pid 1 runs
+    std::string other = dir + "/.b.exr.tmp-" + std::to_string(dead);        // another output's
+    std::string unlike = dir + "/.a.exr.tmp-" + std::to_string(dead) + "x";  // not a temporary's name
+    for (const std::string& p : {stale, alive, other, unlike}) std::ofstream(p) << "partial LUT";
+    write_lut(dir + "/a.exr", synthetic_lut());
+    EXPECT_FALSE(fs::exists(stale)) << "the dead writer's temporary is still there";
+    EXPECT_TRUE(fs::exists(alive));
+    EXPECT_TRUE(fs::exists(other));
+    EXPECT_TRUE(fs::exists(unlike));
+    EXPECT_EQ(read_lut(dir + "/a.exr").data, synthetic_lut().data);
+    fs::remove_all(dir);
+}
+
+// Names up to the file system's 255 bytes are written; the temporary's name (".NAME.tmp-PID",
+// longer than NAME) is shortened to fit.
+TEST(LutIo, LongFileNamesAreWritten) {
+    std::string dir = test::make_temp_dir("long");
+    for (size_t length : {250u, 255u}) {
+        std::string name = std::string(length - 4, 'n') + ".exr";
+        write_lut(dir + "/" + name, synthetic_lut());
+        EXPECT_EQ(read_lut(dir + "/" + name).data, synthetic_lut().data);
+        EXPECT_EQ(folder_entries(dir), std::vector<std::string>{name});
+        fs::remove(dir + "/" + name);
     }
     fs::remove_all(dir);
 }

@@ -154,3 +154,52 @@ void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v
 }
 
 }  // namespace sparkle::test
+
+#include <ImfChannelList.h>
+#include <ImfFrameBuffer.h>
+#include <ImfHeader.h>
+#include <ImfInputFile.h>
+#include <ImfIntAttribute.h>
+#include <ImfOutputFile.h>
+#include <ImfStringAttribute.h>
+
+namespace sparkle::test {
+
+std::string small_config_text() { return to_toml(small_config()); }
+
+void write_crafted_lut(const std::string& path, const std::string& config_text, int width, int height,
+                       bool pixels) {
+    // The header write_lut makes, taken from a real file of the small grid.
+    std::string dir = make_temp_dir("craft");
+    Lut lut;
+    lut.config = small_config();
+    lut.software = "sparkle test";
+    lut.devices = "none";
+    lut.data.assign(lut.texel_count() * kChannelCount, 0.0f);
+    write_lut(dir + "/base.exr", lut);
+    Imf::Header header = Imf::InputFile((dir + "/base.exr").c_str()).header();
+    std::filesystem::remove_all(dir);
+
+    Imath::Box2i window({0, 0}, {width - 1, height - 1});
+    header.dataWindow() = window;
+    header.displayWindow() = window;
+    header.insert("sparkleConfig", Imf::StringAttribute(config_text));
+    try {
+        BakeConfig c = config_from_toml(config_text);
+        header.insert("sparkleThetaHRes", Imf::IntAttribute(c.theta_h_res));
+        header.insert("sparkleThetaDRes", Imf::IntAttribute(c.theta_d_res));
+        header.insert("sparklePhiDRes", Imf::IntAttribute(c.phi_d_res));
+        header.insert("sparkleLevels", Imf::IntAttribute(c.levels));
+    } catch (const std::exception&) {
+    }
+    Imf::OutputFile out(path.c_str(), header);
+    if (!pixels) return;  // the destructor writes the (zero) offset table
+    std::vector<float> zeros(size_t(width) * height, 0.0f);
+    Imf::FrameBuffer frame;
+    for (const std::string& name : channel_names())
+        frame.insert(name, Imf::Slice(Imf::FLOAT, (char*)zeros.data(), sizeof(float), sizeof(float) * width));
+    out.setFrameBuffer(frame);
+    out.writePixels(height);
+}
+
+}  // namespace sparkle::test

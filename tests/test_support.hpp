@@ -69,3 +69,15 @@ Texel find_texel(const Lut& lut, int level, double target);
 // The air directions of a texel's cell centre (docs/lut-format.md).
 void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]);
 }  // namespace sparkle::test
+
+namespace sparkle::test {
+// A file that lies about its grid: the header of a LUT written by write_lut (every sparkle
+// attribute) with `config_text` as its sparkleConfig, a data window of width x height and, where
+// `config_text` parses, the sparkleThetaHRes/ThetaDRes/PhiDRes/Levels attributes of that
+// configuration. With `pixels`, every pixel is written (0); without, none is (the offset table
+// stays zero: an incomplete file).
+void write_crafted_lut(const std::string& path, const std::string& config_text, int width, int height,
+                       bool pixels = true);
+// The sparkleConfig text of a small valid LUT (small_config()).
+std::string small_config_text();
+}  // namespace sparkle::test

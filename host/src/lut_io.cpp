@@ -1,3 +1,4 @@
+#include <IexBaseExc.h>
 #include <ImfChannelList.h>
 #include <ImfFloatAttribute.h>
 #include <ImfFloatVectorAttribute.h>
@@ -7,12 +8,21 @@
 #include <ImfIntAttribute.h>
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
+#include <ImfIO.h>
 #include <ImfThreading.h>
+#include <ImfVersion.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <climits>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <new>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
@@ -49,6 +59,288 @@ const A& attribute(const Imf::Header& h, const char* name, const std::string& pa
     const A* a = h.findTypedAttribute<A>(name);
     if (!a) throw std::runtime_error(path + ": not a sparkle LUT (missing attribute " + name + ")");
     return *a;
+}
+
+namespace fs = std::filesystem;
+
+std::string errno_text(int err) { return std::strerror(err); }
+
+// What a path that is not a regular file is, for messages ("a FIFO").
+std::string file_kind(mode_t mode) {
+    if (S_ISDIR(mode)) return "a folder";
+    if (S_ISFIFO(mode)) return "a FIFO";
+    if (S_ISLNK(mode)) return "a symbolic link";
+    if (S_ISCHR(mode)) return "a character device";
+    if (S_ISBLK(mode)) return "a block device";
+    if (S_ISSOCK(mode)) return "a socket";
+    return "not a regular file";
+}
+
+// The target of write_lut must not exist or be a regular file: rename() would replace a FIFO, a
+// device node or a symbolic link (not the file it points to) with the LUT.
+void check_target(const std::string& path) {
+    struct stat st;
+    if (::lstat(path.c_str(), &st) != 0) {
+        if (errno == ENOENT) return;
+        throw std::runtime_error("cannot write " + path + ": " + errno_text(errno));
+    }
+    if (!S_ISREG(st.st_mode))
+        throw std::runtime_error(path + " exists and is " + file_kind(st.st_mode) +
+                                 ", not a regular file: a LUT only replaces a regular file");
+}
+
+fs::path folder_of(const fs::path& target) {
+    return target.has_parent_path() ? target.parent_path() : fs::path(".");
+}
+
+// The temporary's name up to the PID: ".NAME.tmp-". Where that and a 10-digit PID would exceed
+// the folder's limit on a name (NAME_MAX, 255 bytes on Linux file systems), NAME is cut and
+// followed by "~" and a hash of the whole name, so that one output's temporaries always share a
+// prefix that no other output's have.
+std::string temporary_prefix(const fs::path& target) {
+    std::string name = target.filename().string();
+    std::string prefix = "." + name + ".tmp-";
+    long name_max = ::pathconf(folder_of(target).c_str(), _PC_NAME_MAX);
+    if (name_max <= 0) name_max = 255;
+    const size_t pid_digits = 10;
+    if (prefix.size() + pid_digits <= size_t(name_max)) return prefix;
+    uint64_t hash = 14695981039346656037ull;  // FNV-1a
+    for (unsigned char ch : name) hash = (hash ^ ch) * 1099511628211ull;
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", (unsigned long long)hash);
+    size_t fixed = std::strlen(".~.tmp-") + 16 + pid_digits;
+    size_t keep = size_t(name_max) > fixed ? size_t(name_max) - fixed : 0;
+    return "." + name.substr(0, keep) + "~" + hex + ".tmp-";
+}
+
+// An OpenEXR output stream on a file descriptor: write errors carry the system's reason (EFBIG
+// under a file size limit, ENOSPC, EIO), and one the library swallows (it writes the offset table
+// from a destructor that must not throw) is still remembered in `error`.
+class FdOStream : public Imf::OStream {
+public:
+    FdOStream(int fd, const std::string& name) : Imf::OStream(name.c_str()), fd_(fd), name_(name) {}
+    void write(const char c[], int n) override {
+        size_t done = 0;
+        while (done < size_t(n)) {
+            ssize_t w = ::pwrite(fd_, c + done, size_t(n) - done, off_t(pos_ + done));
+            if (w < 0 && errno == EINTR) continue;
+            if (w <= 0) {
+                error = name_ + ": " + errno_text(w < 0 ? errno : EIO);
+                throw Iex::IoExc(error);
+            }
+            done += size_t(w);
+        }
+        pos_ += uint64_t(n);
+    }
+    uint64_t tellp() override { return pos_; }
+    void seekp(uint64_t pos) override { pos_ = pos; }
+    std::string error;
+
+private:
+    int fd_;
+    std::string name_;
+    uint64_t pos_ = 0;
+};
+
+// An OpenEXR input stream on a file descriptor opened by read_lut (which has checked that it is
+// a regular file).
+class FdIStream : public Imf::IStream {
+public:
+    FdIStream(int fd, const std::string& name, uint64_t size)
+        : Imf::IStream(name.c_str()), fd_(fd), name_(name), size_(size) {}
+    ~FdIStream() override { ::close(fd_); }
+    bool read(char c[], int n) override {
+        if (n < 0) throw Iex::InputExc("negative read size");
+        size_t done = 0;
+        while (done < size_t(n)) {
+            ssize_t r = ::pread(fd_, c + done, size_t(n) - done, off_t(pos_ + done));
+            if (r < 0 && errno == EINTR) continue;
+            if (r < 0) throw Iex::IoExc(name_ + ": " + errno_text(errno));
+            if (r == 0) throw Iex::InputExc("Unexpected end of file.");
+            done += size_t(r);
+        }
+        pos_ += uint64_t(n);
+        return pos_ < size_;
+    }
+    uint64_t tellg() override { return pos_; }
+    void seekg(uint64_t pos) override { pos_ = pos; }
+    uint64_t size() const { return size_; }
+
+private:
+    int fd_;
+    std::string name_;
+    uint64_t size_;
+    uint64_t pos_ = 0;
+};
+
+uint32_t little_endian_u32(const unsigned char* b) {
+    return uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24;
+}
+
+// Before OpenEXR reads the header (it allocates what an attribute's size field says) and the
+// offset table (as many entries as the data window has blocks): the file is a single-part
+// scanline image whose every attribute lies within the file. Returns the version field.
+int check_file_structure(FdIStream& in, const std::string& path) {
+    unsigned char head[8];
+    if (in.size() < 8) throw std::runtime_error(path + ": not an OpenEXR file (" + std::to_string(in.size()) + " bytes)");
+    in.read(reinterpret_cast<char*>(head), 8);
+    if (!Imf::isImfMagic(reinterpret_cast<const char*>(head))) throw std::runtime_error(path + ": not an OpenEXR file");
+    int version = int(little_endian_u32(head + 4));
+    if (Imf::getVersion(version) != 2 || !Imf::supportsFlags(Imf::getFlags(version)))
+        throw std::runtime_error(path + ": OpenEXR version field " + std::to_string(version) + " is not supported");
+    if (Imf::isMultiPart(version))
+        throw std::runtime_error(path + ": a multi-part OpenEXR file; a sparkle LUT is one single-part scanline "
+                                        "image (docs/lut-format.md §1)");
+    if (Imf::isNonImage(version))
+        throw std::runtime_error(path + ": deep OpenEXR data; a sparkle LUT is one single-part scanline image "
+                                        "(docs/lut-format.md §1)");
+    if (Imf::isTiled(version))
+        throw std::runtime_error(path + ": a tiled OpenEXR image; a sparkle LUT is one single-part scanline "
+                                        "image (docs/lut-format.md §1)");
+    const size_t max_name = (version & Imf::LONG_NAMES_FLAG) ? 255 : 31;
+    auto read_name = [&](const char* what) {
+        std::string name;
+        for (;;) {
+            char ch;
+            in.read(&ch, 1);
+            if (ch == '\0') return name;
+            if (name.size() == max_name)
+                throw std::runtime_error(path + ": damaged header: an attribute " + what + " longer than " +
+                                         std::to_string(max_name) + " bytes");
+            name += ch;
+        }
+    };
+    for (;;) {
+        std::string name = read_name("name");
+        if (name.empty()) return version;
+        std::string type = read_name("type");
+        unsigned char size_bytes[4];
+        in.read(reinterpret_cast<char*>(size_bytes), 4);
+        int32_t size = int32_t(little_endian_u32(size_bytes));
+        if (size < 0 || uint64_t(size) > in.size() - in.tellg())
+            throw std::runtime_error(path + ": damaged header: attribute " + name + " claims " + std::to_string(size) +
+                                     " bytes, beyond the end of the file (" + std::to_string(in.size()) + " bytes)");
+        in.seekg(in.tellg() + uint64_t(size));
+    }
+}
+
+// The most a compressed block of this codec can expand, and its block height in scanlines; 0
+// for a codec a LUT is not written with, whose bound is not known here.
+struct Codec {
+    const char* name;
+    int lines;
+    uint64_t max_expansion;
+};
+Codec codec_of(Imf::Compression c) {
+    switch (c) {
+    case Imf::NO_COMPRESSION: return {"none", 1, 1};
+    // OpenEXR's RLE: a run of at most 127 bytes takes 2 bytes.
+    case Imf::RLE_COMPRESSION: return {"RLE", 1, 64};
+    // zlib's deflate: at most 258 bytes per match of at least 2 bits, 1032-fold.
+    case Imf::ZIPS_COMPRESSION: return {"ZIPS", 1, 1032};
+    case Imf::ZIP_COMPRESSION: return {"ZIP", 16, 1032};
+    default: return {"", 0, 0};
+    }
+}
+
+// a * b, or a runtime_error when it exceeds `limit` (or size_t).
+size_t checked_product(size_t a, size_t b, size_t limit, const std::string& what) {
+    size_t r;
+    if (__builtin_mul_overflow(a, b, &r) || r > limit) throw std::runtime_error(what);
+    return r;
+}
+
+// The largest LUT a bake makes (validate(): at most 2^26 texels).
+constexpr size_t kMaxTexels = size_t(1) << 26;
+
+// Checks a header OpenEXR has read against the sparkle format and its own configuration;
+// returns the configuration. Nothing is allocated for the pixels yet.
+void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdIStream& in,
+                  uint64_t table_start) {
+    int version = attribute<Imf::IntAttribute>(h, "sparkleFormatVersion", path).value();
+    if (version != kLutFormatVersion)
+        throw std::runtime_error(path + ": LUT format version " + std::to_string(version) +
+                                 " is not supported (this build reads version " +
+                                 std::to_string(kLutFormatVersion) + ")");
+    const std::string& toml = attribute<Imf::StringAttribute>(h, "sparkleConfig", path).value();
+    try {
+        lut.config = config_from_toml(toml);
+    } catch (const std::exception& e) {
+        throw std::runtime_error(path + ": its configuration (attribute sparkleConfig) does not parse: " + e.what());
+    }
+    auto errors = validate(lut.config);
+    if (!errors.empty()) {
+        std::string all;
+        for (const auto& e : errors) all += "\n  " + e;
+        throw std::runtime_error(path + ": its configuration (attribute sparkleConfig) is not one a bake makes:" + all);
+    }
+    lut.software = attribute<Imf::StringAttribute>(h, "sparkleSoftware", path).value();
+    lut.devices = attribute<Imf::StringAttribute>(h, "sparkleDevices", path).value();
+    lut.sum_method = attribute<Imf::StringAttribute>(h, "sparkleSumMethod", path).value();
+    const BakeConfig& c = lut.config;
+    const std::pair<const char*, int> grid[] = {{"sparkleThetaHRes", c.theta_h_res},
+                                                {"sparkleThetaDRes", c.theta_d_res},
+                                                {"sparklePhiDRes", c.phi_d_res},
+                                                {"sparkleLevels", c.levels}};
+    for (const auto& [name, value] : grid) {
+        int stated = attribute<Imf::IntAttribute>(h, name, path).value();
+        if (stated != value)
+            throw std::runtime_error(path + ": attribute " + name + " = " + std::to_string(stated) +
+                                     " contradicts its configuration (" + std::to_string(value) + ")");
+    }
+    // Sizes in size_t: validate() bounds them, and so does kMaxTexels, whatever validate allows.
+    const std::string too_big = path + ": its grid exceeds the largest LUT (" + std::to_string(kMaxTexels) + " texels)";
+    size_t rows = checked_product(checked_product(size_t(c.levels), size_t(c.phi_d_res), kMaxTexels, too_big),
+                                  size_t(c.theta_d_res), kMaxTexels, too_big);
+    size_t texels = checked_product(rows, size_t(c.theta_h_res), kMaxTexels, too_big);
+    if (texels != lut.texel_count()) throw std::logic_error("read_lut: texel count");
+    const Imath::Box2i& w = h.dataWindow();
+    if (w.min.x != 0 || w.min.y != 0 || int64_t(w.max.x) + 1 != c.theta_h_res || int64_t(w.max.y) + 1 != int64_t(rows))
+        throw std::runtime_error(path + ": data window (" + std::to_string(w.min.x) + ", " + std::to_string(w.min.y) +
+                                 ")-(" + std::to_string(w.max.x) + ", " + std::to_string(w.max.y) +
+                                 ") does not match its configuration: it must be (0, 0)-(" +
+                                 std::to_string(c.theta_h_res - 1) + ", " + std::to_string(rows - 1) + ")");
+    for (const std::string& name : channel_names()) {
+        const Imf::Channel* channel = h.channels().findChannel(name);
+        if (!channel || channel->type != Imf::FLOAT || channel->xSampling != 1 || channel->ySampling != 1)
+            throw std::runtime_error(path + ": channel " + name + " is missing or not FLOAT (unsubsampled)");
+    }
+    Codec codec = codec_of(h.compression());
+    if (codec.lines == 0)
+        throw std::runtime_error(path + ": compression " + std::to_string(int(h.compression())) +
+                                 " is not one a sparkle LUT is stored with: allowed ZIP (the writer's), ZIPS, RLE "
+                                 "or none (docs/lut-format.md §1)");
+    // The offset table: every block must start inside the file.
+    size_t blocks = (rows + codec.lines - 1) / codec.lines;
+    uint64_t table_end = table_start + 8 * uint64_t(blocks);
+    if (table_end > in.size())
+        throw std::runtime_error(path + ": truncated: its " + std::to_string(blocks) +
+                                 "-entry block offset table ends past the end of the file (" +
+                                 std::to_string(in.size()) + " bytes)");
+    std::vector<char> table(std::min<size_t>(blocks, 8192) * 8);
+    in.seekg(table_start);
+    for (size_t first = 0; first < blocks; first += table.size() / 8) {
+        size_t count = std::min(blocks - first, table.size() / 8);
+        in.read(table.data(), int(count * 8));
+        for (size_t i = 0; i < count; ++i) {
+            uint64_t offset = 0;
+            for (int b = 7; b >= 0; --b) offset = offset << 8 | uint8_t(table[i * 8 + b]);
+            if (offset < table_end || offset > in.size() - 8)
+                throw std::runtime_error(path + ": truncated or damaged: pixel block " + std::to_string(first + i) +
+                                         " is said to start at byte " + std::to_string(offset) +
+                                         ", outside the file's blocks (bytes " + std::to_string(table_end) + " to " +
+                                         std::to_string(in.size()) + ")");
+        }
+    }
+    // Enough bytes for the pixels: a block of this codec expands at most max_expansion-fold.
+    size_t pixel_bytes = texels * kChannelCount * sizeof(float);
+    uint64_t payload = in.size() - table_end;
+    if (pixel_bytes / codec.max_expansion > payload)
+        throw std::runtime_error(path + ": " + std::to_string(in.size()) + " bytes cannot hold its " +
+                                 std::to_string(c.theta_h_res) + " x " + std::to_string(rows) + " pixels of " +
+                                 std::to_string(kChannelCount) + " FLOAT channels (" + std::to_string(pixel_bytes) +
+                                 " bytes; " + codec.name + " expands at most " + std::to_string(codec.max_expansion) +
+                                 "-fold): truncated or damaged");
 }
 
 }  // namespace
@@ -127,13 +419,22 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     }();
     (void)threads_set;
 
-    namespace fs = std::filesystem;
-    fs::path target(path);
-    fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
-    fs::path temp = folder / ("." + target.filename().string() + ".tmp-" + std::to_string(getpid()));
+    check_target(path);
+    remove_stale_temporaries(path);
+    std::string temp = lut_temporary_path(path, getpid());
+    // O_EXCL: never through a link or over another file planted at the name. One that exists
+    // has our PID in its name, so it is a dead process's leftover.
+    int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd < 0 && errno == EEXIST) {
+        struct stat st;
+        if (::lstat(temp.c_str(), &st) == 0 && S_ISREG(st.st_mode)) ::unlink(temp.c_str());
+        fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    }
+    if (fd < 0) throw std::runtime_error("cannot create the temporary file " + temp + ": " + errno_text(errno));
     try {
+        FdOStream stream(fd, temp);
         {
-            Imf::OutputFile file(temp.string().c_str(), header);
+            Imf::OutputFile file(stream, header);
             file.setFrameBuffer(frame);
             // Blocks of 256 rows (16 ZIP blocks for the thread pool): a cancel request is seen
             // within one block.
@@ -142,47 +443,106 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
                 file.writePixels(std::min(256, height - y));
             }
         }
+        if (!stream.error.empty()) throw std::runtime_error(stream.error);
+        // Errors a file system reports late (delayed allocation: ENOSPC, EDQUOT, EIO) come here,
+        // before the rename, not after the old LUT is gone.
+        if (::fsync(fd) != 0) throw std::runtime_error(temp + ": " + errno_text(errno));
+        int closed = ::close(fd);
+        fd = -1;
+        if (closed != 0) throw std::runtime_error(temp + ": " + errno_text(errno));
         if (cancel && *cancel) throw LutWriteCancelled();
-        fs::rename(temp, target);
+        check_target(path);
+        if (::rename(temp.c_str(), path.c_str()) != 0)
+            throw std::runtime_error("cannot rename " + temp + " to " + path + ": " + errno_text(errno));
     } catch (...) {
-        std::error_code ignored;
-        fs::remove(temp, ignored);
+        if (fd >= 0) ::close(fd);
+        ::unlink(temp.c_str());
         throw;
     }
 }
 
-Lut read_lut(const std::string& path) {
-    Imf::InputFile file(path.c_str());
-    const Imf::Header& h = file.header();
-    int version = attribute<Imf::IntAttribute>(h, "sparkleFormatVersion", path).value();
-    if (version != kLutFormatVersion)
-        throw std::runtime_error(path + ": LUT format version " + std::to_string(version) +
-                                 " is not supported (this build reads version " +
-                                 std::to_string(kLutFormatVersion) + ")");
-    Lut lut;
-    lut.config = config_from_toml(attribute<Imf::StringAttribute>(h, "sparkleConfig", path).value());
-    lut.software = attribute<Imf::StringAttribute>(h, "sparkleSoftware", path).value();
-    lut.devices = attribute<Imf::StringAttribute>(h, "sparkleDevices", path).value();
-    lut.sum_method = attribute<Imf::StringAttribute>(h, "sparkleSumMethod", path).value();
-    const BakeConfig& c = lut.config;
-    Imath::Box2i window = h.dataWindow();
-    int width = window.max.x - window.min.x + 1, height = window.max.y - window.min.y + 1;
-    if (width != c.theta_h_res || height != c.levels * c.phi_d_res * c.theta_d_res)
-        throw std::runtime_error(path + ": image size does not match its configuration");
-    lut.data.assign(lut.texel_count() * channel_names().size(), 0.0f);
-    Imf::FrameBuffer frame;
-    size_t plane = lut.texel_count();
-    for (size_t ch = 0; ch < channel_names().size(); ++ch) {
-        const std::string& name = channel_names()[ch];
-        const Imf::Channel* channel = h.channels().findChannel(name);
-        if (!channel || channel->type != Imf::FLOAT)
-            throw std::runtime_error(path + ": channel " + name + " is missing or not FLOAT");
-        char* base = (char*)(lut.data.data() + ch * plane) -
-                     (window.min.x + size_t(window.min.y) * width) * sizeof(float);
-        frame.insert(name, Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * width));
+std::string lut_temporary_path(const std::string& path, long pid) {
+    fs::path target(path);
+    return (folder_of(target) / (temporary_prefix(target) + std::to_string(pid))).string();
+}
+
+size_t remove_stale_temporaries(const std::string& path) {
+    fs::path target(path);
+    std::string prefix = temporary_prefix(target);
+    size_t removed = 0;
+    std::error_code ec;
+    for (fs::directory_iterator it(folder_of(target), ec), end; !ec && it != end; it.increment(ec)) {
+        std::string name = it->path().filename().string();
+        if (name.compare(0, prefix.size(), prefix) != 0) continue;
+        std::string digits = name.substr(prefix.size());
+        if (digits.empty() || digits.size() > 10 || digits.find_first_not_of("0123456789") != std::string::npos)
+            continue;
+        long long pid = std::stoll(digits);
+        if (pid <= 0 || pid > INT_MAX || pid == getpid()) continue;
+        // Only where the writer is gone: EPERM means it runs under another user.
+        if (::kill(pid_t(pid), 0) == 0 || errno != ESRCH) continue;
+        struct stat st;
+        if (::lstat(it->path().c_str(), &st) != 0 || !S_ISREG(st.st_mode)) continue;
+        if (::unlink(it->path().c_str()) == 0) ++removed;
     }
-    file.setFrameBuffer(frame);
-    file.readPixels(window.min.y, window.max.y);
+    return removed;
+}
+
+Lut read_lut(const std::string& path, const std::atomic<bool>* cancel) {
+    // O_NONBLOCK: opening a FIFO does not wait for a writer; it is then refused below.
+    int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) throw std::runtime_error(path + ": cannot open: " + errno_text(errno));
+    struct stat st;
+    if (::fstat(fd, &st) != 0) {
+        int err = errno;
+        ::close(fd);
+        throw std::runtime_error(path + ": " + errno_text(err));
+    }
+    if (!S_ISREG(st.st_mode)) {
+        ::close(fd);
+        throw std::runtime_error(path + " is " + file_kind(st.st_mode) +
+                                 ", not a regular file: a LUT is read from a regular file");
+    }
+    FdIStream in(fd, path, uint64_t(st.st_size));
+    Lut lut;
+    try {
+        int version = check_file_structure(in, path);
+        uint64_t header_end = in.tellg();
+        Imf::Header h;
+        in.seekg(8);
+        h.readFrom(in, version);
+        if (in.tellg() != header_end) throw std::runtime_error(path + ": damaged header");
+        check_header(h, path, lut, in, header_end);
+        in.seekg(0);
+        Imf::InputFile file(in);
+        if (!file.isComplete()) throw std::runtime_error(path + ": incomplete: pixel blocks are missing");
+        size_t plane = lut.texel_count();
+        try {
+            lut.data.resize(plane * channel_names().size());  // every value is read below
+        } catch (const std::bad_alloc&) {
+            throw std::runtime_error(path + ": not enough memory for its " +
+                                     format_number(plane * channel_names().size() * 4.0 / (1 << 30)) +
+                                     " GiB of pixels");
+        }
+        const int width = lut.config.theta_h_res, height = int(plane / width);
+        Imf::FrameBuffer frame;
+        for (size_t ch = 0; ch < channel_names().size(); ++ch)
+            frame.insert(channel_names()[ch], Imf::Slice(Imf::FLOAT, (char*)(lut.data.data() + ch * plane),
+                                                         sizeof(float), sizeof(float) * width));
+        file.setFrameBuffer(frame);
+        for (int y = 0; y < height; y += 256) {
+            if (cancel && *cancel) throw LutReadCancelled();
+            file.readPixels(y, std::min(height, y + 256) - 1);
+        }
+    } catch (const LutReadCancelled&) {
+        throw;
+    } catch (const std::runtime_error&) {
+        throw;
+    } catch (const std::exception& e) {
+        // OpenEXR's own (Iex) exceptions and std::invalid_argument: read_lut throws runtime_error.
+        std::string what = e.what();
+        throw std::runtime_error(what.find(path) == std::string::npos ? path + ": " + what : what);
+    }
     return lut;
 }
 

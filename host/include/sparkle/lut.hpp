@@ -44,7 +44,7 @@ struct Lut {
     BakeConfig config;                  // the effective configuration it was baked with
     FloatBuffer data;                   // planar: data[channel * texel_count() + texel]
     std::string software = "";          // "sparkle x.y.z"
-    std::string devices = "";           // the devices that baked it
+    std::string devices = "";           // the devices that computed texels (the data do not depend on them)
     std::string sum_method = "";        // which law of the sum served which N (the bake fills it)
 
     size_t texels_per_level() const {
@@ -64,12 +64,37 @@ public:
     LutWriteCancelled() : std::runtime_error("writing the LUT was cancelled") {}
 };
 
-// Writes atomically: a temporary file in the target folder, renamed over `path` only once it is
-// complete; on any error the temporary is removed and `path` is untouched. Throws std::exception;
-// LutWriteCancelled when `cancel` is set and becomes true before the rename.
+class LutReadCancelled : public std::runtime_error {
+public:
+    LutReadCancelled() : std::runtime_error("reading the LUT was cancelled") {}
+};
+
+// Writes atomically: a temporary file in the target folder (lut_temporary_path), renamed over
+// `path` only once it is complete and synced to disk; on any error the temporary is removed and
+// `path` is untouched. Refuses a `path` that exists and is not a regular file (a FIFO, a device, a
+// symbolic link: the rename would replace it). First removes the temporaries of `path` that
+// writers killed during their write left behind (remove_stale_temporaries). Throws
+// std::exception; LutWriteCancelled when `cancel` is set and becomes true before the rename.
+// Two writes of the same path at once in one process are not supported (they share a temporary).
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr);
 
-// Reads a LUT written by write_lut; throws std::runtime_error naming what is wrong.
-Lut read_lut(const std::string& path);
+// The temporary that process `pid` writes `path` through: ".NAME.tmp-PID" in the same folder;
+// where that would exceed the folder's limit on a name (255 bytes), NAME is cut and followed by a
+// hash of the whole name.
+std::string lut_temporary_path(const std::string& path, long pid);
+
+// Removes the temporaries of `path` (lut_temporary_path of any PID) whose process no longer
+// exists (kill(pid, 0) fails with ESRCH): the leftovers of a writer killed by SIGKILL or a crash.
+// Those of running processes, this one's included, are kept. Returns how many it removed.
+size_t remove_stale_temporaries(const std::string& path);
+
+// Reads a LUT written by write_lut; throws std::runtime_error naming the file and what is wrong.
+// Nothing in the file is trusted: a path that is not a regular file (a FIFO, a folder, a device)
+// is refused without waiting on it; the file must be one single-part scanline image; its embedded
+// configuration must pass validate() and agree with the header's grid attributes, its data window
+// and channels; and the file must be large enough to hold that many pixels (every block offset
+// inside the file, no more than the codec's largest expansion) — all before the pixels are
+// allocated. LutReadCancelled when `cancel` is set and becomes true (checked every 256 rows).
+Lut read_lut(const std::string& path, const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace sparkle
