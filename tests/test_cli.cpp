@@ -6,7 +6,10 @@
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
 #include <ImfOutputFile.h>
+#include <sys/mount.h>
 #include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -262,6 +265,51 @@ TEST(CliValidation, MissingKernelDirIsReportedNotACrash) {
     EXPECT_TRUE(contains(r.err, "--kernel-dir")) << describe(r);
     EXPECT_TRUE(contains(r.err, kernels)) << describe(r);
     EXPECT_FALSE(fs::exists(output));
+}
+
+// CLI11 takes the next word as an option's value even when it is another option: `--config -q`
+// read "-q" as a file name. A path option's value that starts with '-' is refused as missing.
+TEST(CliValidation, PathOptionWithoutAValueIsRefused) {
+    TempDir dir("no-value");
+    std::string output = dir / "lut.exr";
+    struct Case {
+        std::string args, option;
+    };
+    for (const Case& c : std::vector<Case>{{"--config -q -o " + quote(output), "--config"},
+                                           {"-q --kernel-dir --levels 2 -o " + quote(output), "--kernel-dir"},
+                                           {"-o -q", "--output"},
+                                           {"-o --quiet", "--output"}}) {
+        SCOPED_TRACE(c.args);
+        CommandResult r = run_command("cd " + quote(dir.path()) + " && " + cli() + " bake" +
+                                      grid({"levels"}) + " " + c.args);
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.option + " needs a value")) << describe(r);
+        EXPECT_TRUE(contains(r.err, "./-")) << "the message should say how to name such a file\n" << describe(r);
+        EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+    }
+}
+
+TEST(CliValidation, UnknownSubcommandIsNamed) {
+    CommandResult r = run_command(cli() + " frobnicate");
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "frobnicate")) << describe(r);
+    for (const char* name : {"bake", "inspect", "devices"}) EXPECT_TRUE(contains(r.err, name)) << describe(r);
+}
+
+// An empty --devices selected every device (every name contains ""); it is refused, and so is a
+// blank one. (CLI11 drops the empty items of a list like "0,", which then means "0".)
+TEST(CliValidation, EmptyDevicesIsRefused) {
+    TempDir dir("devices-empty");
+    std::string output = dir / "lut.exr";
+    for (const std::string& value : {std::string("''"), std::string("' '")}) {
+        SCOPED_TRACE(value);
+        CommandResult r = run_command(bake_command("--devices " + value, output));
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, "--devices")) << describe(r);
+        EXPECT_TRUE(contains(r.err, "empty")) << describe(r);
+        EXPECT_TRUE(contains(r.err, "allowed")) << describe(r);
+        EXPECT_FALSE(fs::exists(output));
+    }
 }
 
 TEST(CliValidation, NoSubcommandIsRefused) {
@@ -521,6 +569,122 @@ TEST(CliOutput, OutputThatIsAFolderIsRefused) {
     }
 }
 
+// What exists at the output path and is not a regular file is not replaced: a FIFO, a symlink (to
+// a regular file: both stay as they were), a device node.
+TEST(CliOutput, NonRegularOutputIsRefused) {
+    TempDir dir("out-nonregular");
+    std::string fifo = dir / "fifo.exr", link = dir / "link.exr", target = dir / "target.txt",
+                node = dir / "null.exr";
+    ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
+    write_text(target, "the symlink's target\n");
+    fs::create_symlink("target.txt", link);
+    bool have_node = mknod(node.c_str(), S_IFCHR | 0666, makedev(1, 3)) == 0;
+    struct Case {
+        std::string path, kind;
+    };
+    std::vector<Case> cases = {{fifo, "FIFO"}, {link, "symbolic link"}};
+    if (have_node) cases.push_back({node, "device"});
+    for (const Case& c : cases) {
+        SCOPED_TRACE(c.path);
+        CommandResult r = run_command(bake_command("", c.path));
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.path)) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.kind)) << describe(r);
+        EXPECT_TRUE(contains(r.err, "not a regular file")) << describe(r);
+    }
+    EXPECT_TRUE(fs::is_fifo(fs::symlink_status(fifo)));
+    EXPECT_TRUE(fs::is_symlink(fs::symlink_status(link)));
+    if (fs::is_symlink(fs::symlink_status(link))) EXPECT_EQ(fs::read_symlink(link), fs::path("target.txt"));
+    EXPECT_EQ(read_text(target), "the symlink's target\n");
+    if (have_node) EXPECT_TRUE(fs::is_character_file(fs::symlink_status(node)));
+    EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+}
+
+// `-o -` wrote a file named "-": a LUT cannot go to standard output (it is renamed into place),
+// so it is refused, saying how to name such a file.
+TEST(CliOutput, DashOutputIsRefused) {
+    TempDir dir("out-dash");
+    CommandResult r = run_command("cd " + quote(dir.path()) + " && " + cli() + " bake" + grid() + " -q -o -");
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--output = -")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "standard output")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "./-")) << describe(r);
+    EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
+}
+
+// A bake killed while writing (SIGKILL) leaves its temporary; the next bake to the same output
+// removes it, since its process is gone, and keeps a live process's one.
+TEST(CliOutput, StaleTemporaryOfAKilledBakeIsRemoved) {
+    TempDir dir("out-stale");
+    std::string output = dir / "lut.exr";
+    pid_t dead = fork();
+    if (dead == 0) _exit(0);
+    waitpid(dead, nullptr, 0);
+    std::string stale = dir / (".lut.exr.tmp-" + std::to_string(dead)), live = dir / ".lut.exr.tmp-1";
+    write_text(stale, "half a LUT");
+    write_text(live, "a LUT being written by process 1");
+    CommandResult r = run_command(bake_command("", output));
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_FALSE(fs::exists(stale)) << "the killed bake's temporary is still there";
+    EXPECT_TRUE(fs::exists(live));
+    EXPECT_TRUE(fs::is_regular_file(output));
+}
+
+// A file size limit (ulimit -f): SIGXFSZ killed the bake mid-write and left its temporary. Now
+// the write fails with EFBIG like a full disk: a message, exit 2, no temporary, the old LUT kept.
+TEST(CliOutput, FileSizeLimitIsReportedAndNothingIsLost) {
+    TempDir dir("out-fsize");
+    std::string output = dir / "lut.exr";
+    // 35 MB of LUT; first baked without a limit (it also fills the kernel cache, which the limited
+    // run then only reads).
+    std::string bake = cli() + " bake --theta-h-res 128 --theta-d-res 32 --phi-d-res 16 --levels 6 -q -o " +
+                       quote(output);
+    CommandResult first = run_command(bake);
+    ASSERT_EQ(first.exit_code, 0) << describe(first);
+    std::string before = read_text(output);
+    CommandResult r = run_command("ulimit -f 2048; " + bake);  // 1 MiB in 512-byte blocks (dash)
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "writing " + output + " failed")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "File too large")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "nothing was written")) << describe(r);
+    EXPECT_TRUE(read_text(output) == before) << "the previous LUT was changed";
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"}) << "left behind: " << join(entries(dir.path()));
+}
+
+// A folder that cannot take a new file for another reason than permissions reports the system's
+// reason (here a file system with no free inode: "No space left on device").
+TEST(CliOutput, FullFolderReportsTheRealError) {
+    TempDir dir("out-full");
+    std::string mount_point = dir / "full";
+    fs::create_directory(mount_point);
+    if (mount("tmpfs", mount_point.c_str(), "tmpfs", 0, "size=64k,nr_inodes=1") != 0)
+        GTEST_SKIP() << "cannot mount a small tmpfs here (needs CAP_SYS_ADMIN)";
+    std::string output = mount_point + "/lut.exr";
+    CommandResult r = run_command(bake_command("", output));
+    umount(mount_point.c_str());
+    EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--output")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "No space left on device")) << describe(r);
+    EXPECT_FALSE(contains(r.err, "not writable")) << describe(r);
+}
+
+// A 250-byte file name is valid (the limit is 255): it was refused as "not writable" because the
+// probe and temporary names add a prefix and suffix. One over the limit names the real error.
+TEST(CliOutput, LongFileNames) {
+    TempDir dir("out-long");
+    std::string name = std::string(246, 'n') + ".exr";
+    CommandResult r = run_command(bake_command("", dir / name));
+    EXPECT_EQ(r.exit_code, 0) << describe(r);
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{name});
+    std::string too_long = std::string(252, 'n') + ".exr";
+    CommandResult t = run_command(bake_command("", dir / too_long));
+    EXPECT_TRUE(refused(t.exit_code)) << describe(t);
+    EXPECT_TRUE(contains(t.err, "--output")) << describe(t);
+    EXPECT_TRUE(contains(t.err, "File name too long")) << describe(t);
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{name});
+}
+
 // An existing output file is left byte-identical by every failing bake.
 TEST(CliOutput, ExistingOutputUntouchedWhenBakeFails) {
     TempDir dir("out-sentinel");
@@ -635,6 +799,69 @@ TEST(CliInspect, ShowsTheSumLawPerTexel) {
         CommandResult e = run_command(cli() + " inspect " + quote(output) + bad);
         EXPECT_TRUE(refused(e.exit_code)) << bad << describe(e);
         EXPECT_TRUE(contains(e.err, "allowed")) << bad << describe(e);
+    }
+}
+
+// --method-map takes a level (0 .. levels - 1): a negative one printed no map and exited 0;
+// --phi-d means nothing without --method-map and was ignored.
+TEST(CliInspect, MethodMapOptionsAreChecked) {
+    TempDir dir("inspect-options");
+    std::string output = dir / "lut.exr";
+    CommandResult b = run_command(bake_command("", output));
+    ASSERT_EQ(b.exit_code, 0) << describe(b);
+    struct Case {
+        std::string args, option, value, allowed;
+    };
+    for (const Case& c : std::vector<Case>{{" --method-map -5", "--method-map", "-5", "allowed 0..1"},
+                                           {" --phi-d 99", "--phi-d", "99", "--method-map"},
+                                           {" --phi-d 0", "--phi-d", "0", "--method-map"},
+                                           {" --method-map 0 --phi-d -1", "--phi-d", "-1", "allowed 0..1"}}) {
+        SCOPED_TRACE(c.args);
+        CommandResult r = run_command(cli() + " inspect " + quote(output) + c.args);
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.option + " = " + c.value)) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.allowed)) << describe(r);
+    }
+}
+
+// A LUT whose embedded configuration says levels = phi-d-res = -1 (its image 8 rows, which the
+// old size check took as (-1)(-1)(8)): inspect overflowed a heap buffer; now it is refused.
+TEST(CliInspect, LyingConfigurationIsRefusedNotACrash) {
+    TempDir dir("inspect-lie");
+    std::string file = dir / "lie.exr";
+    std::string text = sparkle::to_toml(sparkle::test::small_config());
+    auto set = [&](const std::string& key, const std::string& value) {
+        size_t at = text.find("\n" + key + " = ") + key.size() + 4;
+        text.replace(at, text.find("    #", at) - at, value);
+    };
+    set("levels", "-1");
+    set("phi-d-res", "-1");
+    sparkle::test::write_crafted_lut(file, text, 16, 8);
+    for (const char* args : {"", " --config", " --method-map 0"}) {
+        SCOPED_TRACE(args);
+        CommandResult r = run_command(cli() + " inspect " + quote(file) + args);
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, file)) << describe(r);
+        EXPECT_TRUE(contains(r.err, "--levels = -1")) << describe(r);
+    }
+}
+
+// A FIFO blocked inspect forever; a folder or a device is not a LUT either.
+TEST(CliInspect, NonRegularFilesAreRefused) {
+    TempDir dir("inspect-nonregular");
+    std::string fifo = dir / "fifo.exr";
+    ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
+    struct Case {
+        std::string path, kind;
+    };
+    for (const Case& c : std::vector<Case>{{fifo, "FIFO"}, {dir.path(), "folder"}, {"/dev/null", "device"}}) {
+        SCOPED_TRACE(c.path);
+        CommandResult r = run_command("timeout 20 " + cli() + " inspect " + quote(c.path));
+        EXPECT_NE(r.exit_code, 124) << "inspect blocked";
+        EXPECT_TRUE(refused(r.exit_code)) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.path)) << describe(r);
+        EXPECT_TRUE(contains(r.err, "not a regular file")) << describe(r);
+        EXPECT_TRUE(contains(r.err, c.kind)) << describe(r);
     }
 }
 
@@ -774,6 +1001,28 @@ TEST(CliInterrupt, SigintDuringWriteWritesNothing) {
     CommandResult r = run_command(script);
     ASSERT_TRUE(contains(r.out, "saw-temp")) << "the write phase was not observed\n" << describe(r);
     expect_interrupted(r, dir, output);
+}
+
+// A SIGINT before the bake's handler was installed (while the command line and the --config files
+// were read) killed the process silently with status 130. Twenty 39 MB configuration files take
+// about 3 s to read, so a SIGINT after 0.5 s lands there.
+TEST(CliInterrupt, SigintWhileReadingTheConfigurationIsReported) {
+    TempDir dir("interrupt-config");
+    std::string config = dir / "big.toml", output = dir / "lut.exr";
+    {
+        std::ofstream out(config);
+        for (int i = 0; i < 1000000; ++i) out << "# padding line of a configuration file\n";
+        out << "tilt-spread = 12\n";
+    }
+    std::string configs;
+    for (int i = 0; i < 20; ++i) configs += " --config " + quote(config);
+    auto start = std::chrono::steady_clock::now();
+    CommandResult r = run_command("timeout --preserve-status -s INT 0.5 " + bake_command(configs, output));
+    double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
+    EXPECT_LT(seconds, 2.5) << "the interrupt should stop the reading of the remaining files";
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"big.toml"}) << "left behind: " << join(entries(dir.path()));
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -1,13 +1,16 @@
 // sparkle — the command-line tool: a thin layer over the library (bake, devices, inspect).
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -33,11 +36,41 @@ int fail(const std::string& command, const std::string& message) {
     return 2;
 }
 
-// The output folder must exist and take a new file; checked before any computation by creating
-// and removing a probe file (permission bits alone do not tell for root or read-only mounts).
+// A path option's value that starts with '-': CLI11 takes the next word as the value even when it
+// is another option (`--config -q` read "-q" as a file), and "-" is no file either (standard
+// input or output). `what` names what the option takes; "" when the value is fine.
+std::string dash_value_problem(const std::string& option, const std::string& value, const std::string& what,
+                               const std::string& why_not_stdio) {
+    if (value == "-") return option + " = -: " + why_not_stdio + "; write ./- for a " + what + " named -";
+    if (!value.empty() && value[0] == '-')
+        return option + " needs a value (" + what + "), not the option " + value + "; write ./" + value +
+               " for a " + what + " whose name starts with '-'";
+    return "";
+}
+
+const char* kNoStdout =
+    "a LUT cannot be written to standard output (it is written to a temporary file beside the "
+    "output and renamed into place)";
+
+std::string describe_mode(mode_t mode) {
+    if (S_ISFIFO(mode)) return "a FIFO";
+    if (S_ISLNK(mode)) return "a symbolic link";
+    if (S_ISCHR(mode)) return "a character device";
+    if (S_ISBLK(mode)) return "a block device";
+    if (S_ISSOCK(mode)) return "a socket";
+    return "not a regular file";
+}
+
+// The output folder must exist and take a new file, and the output path must not exist or be a
+// regular file (the atomic rename would replace a FIFO, a device node or a symbolic link itself).
+// Checked before any computation by creating and removing the temporary the write will use (the
+// permission bits alone do not tell for root or read-only mounts); failures give the system's
+// reason. Stale temporaries of this output (a killed bake's) are removed first.
 std::string check_output(const std::string& path) {
     fs::path target(path);
     if (path.empty()) return "--output is empty: it must name the LUT file to write";
+    std::string dash = dash_value_problem("--output", path, "file", kNoStdout);
+    if (!dash.empty()) return dash;
     if (target.filename().empty()) return "--output = " + path + " names a folder, not a file";
     fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
     std::error_code ec;
@@ -45,12 +78,38 @@ std::string check_output(const std::string& path) {
         return "--output = " + path + ": " + folder.string() + " is not a folder";
     if (!fs::is_directory(folder, ec))
         return "--output = " + path + ": folder " + folder.string() + " does not exist";
-    if (fs::is_directory(target, ec)) return "--output = " + path + " is a folder";
-    fs::path probe = folder / ("." + target.filename().string() + ".probe-" + std::to_string(getpid()));
-    int fd = ::open(probe.c_str(), O_CREAT | O_EXCL | O_WRONLY, 0644);
-    if (fd < 0) return "--output = " + path + ": folder " + folder.string() + " is not writable";
+    struct stat st;
+    if (::lstat(path.c_str(), &st) == 0) {
+        if (S_ISDIR(st.st_mode)) return "--output = " + path + " is a folder";
+        if (!S_ISREG(st.st_mode))
+            return "--output = " + path + " exists and is " + describe_mode(st.st_mode) +
+                   ", not a regular file: a bake only replaces a regular file (remove it or choose another path)";
+    } else if (errno != ENOENT) {
+        return "--output = " + path + ": " + std::strerror(errno);
+    }
+    long name_max = ::pathconf(folder.c_str(), _PC_NAME_MAX);
+    size_t name_length = target.filename().string().size();
+    if (name_max > 0 && name_length > size_t(name_max))
+        return "--output = " + path + ": cannot create a file in folder " + folder.string() + ": " +
+               std::strerror(ENAMETOOLONG) + " (the name has " + std::to_string(name_length) +
+               " bytes, the folder allows " + std::to_string(name_max) + ")";
+    remove_stale_temporaries(path);
+    std::string probe = lut_temporary_path(path, getpid());
+    int fd = ::open(probe.c_str(), O_CREAT | O_EXCL | O_WRONLY | O_CLOEXEC, 0644);
+    if (fd < 0 && errno == EEXIST) {  // our PID in its name: a dead process's leftover
+        ::unlink(probe.c_str());
+        fd = ::open(probe.c_str(), O_CREAT | O_EXCL | O_WRONLY | O_CLOEXEC, 0644);
+    }
+    if (fd < 0) {
+        int err = errno;
+        if (err == EACCES || err == EPERM || err == EROFS || err == ENOENT)
+            return "--output = " + path + ": folder " + folder.string() + " is not writable (" +
+                   std::strerror(err) + ")";
+        return "--output = " + path + ": cannot create a file in folder " + folder.string() + ": " +
+               std::strerror(err);
+    }
     ::close(fd);
-    fs::remove(probe, ec);
+    ::unlink(probe.c_str());
     return "";
 }
 
@@ -115,6 +174,9 @@ void add_bake_options(CLI::App& cmd, BakeConfig& config,
 // its parameter unless its option was given.
 std::string merge_config_file(const CLI::App& cmd, const std::string& path, BakeConfig& config,
                               std::map<std::string, std::vector<double>>& triplets) {
+    std::string dash = dash_value_problem("--config", path, "TOML file",
+                                          "a configuration is not read from standard input");
+    if (!dash.empty()) return dash;
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) return "--config = " + path + ": not a readable file";
     std::ifstream in(path);
@@ -147,6 +209,10 @@ std::string merge_config_file(const CLI::App& cmd, const std::string& path, Bake
 
 int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>& triplets,
              const std::string& output, BakeOptions options, bool quiet) {
+    if (interrupted) return fail("bake", "interrupted; nothing was written");
+    std::string dash = dash_value_problem("--kernel-dir", options.kernel_dir, "folder",
+                                          "kernel sources are not read from standard input");
+    if (!dash.empty()) return fail("bake", dash);
     for (const ParamSpec& s : param_specs())
         if (s.type == ParamType::Triplet) {
             const auto& v = triplets.at(s.key);
@@ -162,8 +228,6 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     std::string problem = check_output(output);
     if (!problem.empty()) return fail("bake", problem);
 
-    std::signal(SIGINT, on_signal);
-    std::signal(SIGTERM, on_signal);
     ProgressBar bar(!quiet, isatty(STDERR_FILENO));
     options.progress = [&](size_t done, size_t total) { bar.update(done, total); };
     options.cancel = &interrupted;
@@ -229,6 +293,7 @@ int run_devices() {
     } catch (const cl::Error& e) {
         return fail("devices", std::string("OpenCL error ") + std::to_string(e.err()) + " in " + e.what());
     }
+    if (interrupted) return fail("devices", "interrupted");
     if (devices.empty()) {
         std::printf("no OpenCL platform found (for the CPU install the Debian package pocl-opencl-icd)\n");
         return 1;
@@ -260,13 +325,7 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
         std::printf("  %5d %11.1f%% %14.1f%% %8.1f%%\n", level, 100.0 * counts[0] / per_level,
                     100.0 * counts[1] / per_level, 100.0 * counts[2] / per_level);
     }
-    if (map_level < 0) return 0;
-    if (map_level >= c.levels)
-        return fail("inspect", "--method-map = " + std::to_string(map_level) + " is not a level: allowed 0.." +
-                                   std::to_string(c.levels - 1));
-    if (map_phi < 0 || map_phi >= c.phi_d_res)
-        return fail("inspect", "--phi-d = " + std::to_string(map_phi) + " is not a phi_d slice: allowed 0.." +
-                                   std::to_string(c.phi_d_res - 1));
+    if (map_level < 0) return 0;  // no --method-map (run_inspect checked the values)
     std::printf("method map, level %d, phi_d slice %d (E exact table, C Cornish-Fisher, G Gaussian; "
                 "rows theta_d from 0, columns theta_h from 0):\n", map_level, map_phi);
     for (int j = 0; j < c.theta_d_res; ++j) {
@@ -287,13 +346,23 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
     return 0;
 }
 
-int run_inspect(const std::string& path, bool config_only, int map_level, int map_phi) {
+// `map_given`: --method-map was given (`map_level`, any value, is then checked against the file).
+int run_inspect(const std::string& path, bool config_only, bool map_given, int map_level, int map_phi) {
     Lut lut;
     try {
-        lut = read_lut(path);
+        lut = read_lut(path, &interrupted);
+    } catch (const LutReadCancelled&) {
+        return fail("inspect", "interrupted");
     } catch (const std::exception& e) {
         return fail("inspect", e.what());
     }
+    if (map_given && (map_level < 0 || map_level >= lut.config.levels))
+        return fail("inspect", "--method-map = " + std::to_string(map_level) + " is not a level: allowed 0.." +
+                                   std::to_string(lut.config.levels - 1));
+    if (map_given && (map_phi < 0 || map_phi >= lut.config.phi_d_res))
+        return fail("inspect", "--phi-d = " + std::to_string(map_phi) + " is not a phi_d slice: allowed 0.." +
+                                   std::to_string(lut.config.phi_d_res - 1));
+    if (interrupted) return fail("inspect", "interrupted");
     if (config_only) {
         std::cout << to_toml(lut.config);
         return 0;
@@ -319,7 +388,7 @@ int run_inspect(const std::string& path, bool config_only, int map_level, int ma
                 format_number(c.source_diameter).c_str(), source_method_text(source).c_str(),
                 100.0 * disk / per_level);
     std::printf("sum: %s\n", lut.sum_method.c_str());
-    if (int rc = print_methods(lut, map_level, map_phi)) return rc;
+    if (int rc = print_methods(lut, map_given ? map_level : -1, map_phi)) return rc;
     std::printf("channels (FLOAT):          min            max\n");
     size_t plane = lut.texel_count();
     for (size_t ch = 0; ch < channel_names().size(); ++ch) {
@@ -334,9 +403,53 @@ int run_inspect(const std::string& path, bool config_only, int map_level, int ma
     return 0;
 }
 
+// `sparkle frobnicate`: CLI11 says only "A subcommand is required". The top-level options take
+// no value, so the first word that is not an option is the subcommand.
+std::string unknown_subcommand(int argc, char** argv) {
+    for (int i = 1; i < argc; ++i) {
+        std::string word = argv[i];
+        if (!word.empty() && word[0] == '-') continue;
+        if (word == "bake" || word == "inspect" || word == "devices") return "";
+        return "unknown subcommand \"" + word + "\": allowed are bake, inspect and devices (see sparkle --help)";
+    }
+    return "";
+}
+
+// After CLI11 refused `bake`'s command line: a path option followed by another option (`-o -q`,
+// `--kernel-dir --levels 2`) is told as a missing value rather than as CLI11's "argument not
+// expected".
+std::string missing_path_value(int argc, char** argv) {
+    bool bake = false;
+    for (int i = 1; i + 1 < argc; ++i) {
+        std::string word = argv[i], next = argv[i + 1];
+        bake = bake || word == "bake";
+        if (!bake) continue;
+        std::string option = word == "-o" ? "--output" : word;
+        std::string problem;
+        if (option == "--output") problem = dash_value_problem(option, next, "file", kNoStdout);
+        if (option == "--config") problem = dash_value_problem(option, next, "TOML file", "a configuration is not read from standard input");
+        if (option == "--kernel-dir") problem = dash_value_problem(option, next, "folder", "kernel sources are not read from standard input");
+        if (!problem.empty()) return problem;
+    }
+    return "";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+    // First of all: from here on a SIGINT or SIGTERM is reported (a bake stops and writes nothing,
+    // inspect stops reading) instead of killing the process silently with status 130.
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    // A file size limit (ulimit -f): the write then fails with EFBIG, reported and cleaned up like
+    // a full disk, instead of SIGXFSZ killing the process and leaving its temporary file.
+    std::signal(SIGXFSZ, SIG_IGN);
+
+    std::string unknown = unknown_subcommand(argc, argv);
+    if (!unknown.empty()) {
+        std::cerr << "sparkle: error: " << unknown << "\n";
+        return 2;
+    }
     CLI::App app{"sparkle: bakes sparkle-statistics LUTs for metallic car paint (OpenCL)", "sparkle"};
     app.set_version_flag("--version", std::string("sparkle ") + kVersion);
     app.require_subcommand(1);
@@ -372,15 +485,17 @@ int main(int argc, char** argv) {
     inspect_cmd->add_option("FILE", inspect_path, "a LUT written by `sparkle bake`")->required();
     inspect_cmd->add_flag("--config", config_only, "print only the TOML configuration it was baked with");
     int map_level = -1, map_phi = 0;
-    inspect_cmd->add_option("--method-map", map_level,
-                            "print which sum law served each texel of this level (theta_d x theta_h)");
-    inspect_cmd->add_option("--phi-d", map_phi, "the phi_d slice of --method-map (default 0)");
+    CLI::Option* map_option = inspect_cmd->add_option(
+        "--method-map", map_level, "print which sum law served each texel of this level (theta_d x theta_h)");
+    CLI::Option* phi_option = inspect_cmd->add_option("--phi-d", map_phi, "the phi_d slice of --method-map (default 0)");
 
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
 
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
+        std::string missing = e.get_exit_code() != 0 ? missing_path_value(argc, argv) : "";
+        if (!missing.empty()) return fail("bake", missing);
         return app.exit(e);
     }
     if (const char* fault = std::getenv("SPARKLE_INJECT_FAULT")) {
@@ -389,12 +504,19 @@ int main(int argc, char** argv) {
     }
     if (bake_cmd->parsed()) {
         for (const std::string& path : config_paths) {
+            if (interrupted) break;  // run_bake reports it
             std::string error = merge_config_file(*bake_cmd, path, config, triplets);
             if (!error.empty()) return fail("bake", error);
         }
         return run_bake(config, triplets, output, options, quiet);
     }
-    if (inspect_cmd->parsed()) return run_inspect(inspect_path, config_only, map_level, map_phi);
+    if (inspect_cmd->parsed()) {
+        if (phi_option->count() > 0 && map_option->count() == 0)
+            return fail("inspect", "--phi-d = " + std::to_string(map_phi) +
+                                       " is given without --method-map: it chooses the phi_d slice of the method "
+                                       "map (give --method-map LEVEL too)");
+        return run_inspect(inspect_path, config_only, map_option->count() > 0, map_level, map_phi);
+    }
     if (devices_cmd->parsed()) return run_devices();
     return 0;
 }
