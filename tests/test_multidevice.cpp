@@ -1,7 +1,7 @@
 // Multi-device bakes. CTest runs MultiDeviceSet.* once per PoCL device set (POCL_DEVICES =
 // pthread | pthread pthread | basic basic basic | pthread basic, POCL_MAX_PTHREAD_COUNT=1), each
 // writing its LUT to $SPARKLE_MULTIDEVICE_OUT; MultiDeviceCompare.* then requires every set's LUT
-// to be bit-identical. Within a process: every selected device does work, an injected mid-bake
+// pixel data to be bit-identical (the sparkleDevices attribute names each set's devices). Within a process: every selected device does work, an injected mid-bake
 // failure or build failure of one device changes nothing in the LUT, and a failure of every
 // device is a clear error.
 #include <gtest/gtest.h>

@@ -51,8 +51,8 @@ public:
 
 // Validates the configuration (BakeError listing every problem), builds the program on every
 // selected device (a device whose build fails is reported and left out), and evaluates every
-// texel; a device that fails mid-bake has its chunk re-queued on the others. The result does not
-// depend on which devices ran which chunks.
+// texel; a device that fails mid-bake has its chunk re-queued on the others. The result's pixel
+// data do not depend on which devices ran which chunks; Lut::devices names those that did work.
 Lut bake(const BakeConfig& config, const BakeOptions& options = {}, BakeReport* report = nullptr);
 
 }  // namespace sparkle
