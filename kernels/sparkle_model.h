@@ -53,7 +53,7 @@
  * (Ershov et al. 1999) are attenuated independently. */
 #define SPK_OCCLUSION_SHARED 0
 #define SPK_OCCLUSION_INDEPENDENT 1
-#define SPK_OVERLAP_NODES 32   /* nodes of the overlap table Ω (value and slope each) */
+#define SPK_OVERLAP_NODES 24   /* nodes of the overlap table Ω (value and slope each) */
 #define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-fraction table (hidden share, moment) */
 #endif
 

@@ -259,3 +259,25 @@ TEST(Model, SharedVisibilityQuadratureIsConverged) {
         }
     }
 }
+
+// The overlap table's Hermite interpolation (spk_overlap) against Ω evaluated directly at the
+// same x (overlap_table with its last node there), between the nodes, for the default and the
+// coarse paint and a narrow diameter law.
+TEST(Model, OverlapTableInterpolationIsExact) {
+    for (int paint = 0; paint < 3; ++paint) {
+        BakeConfig c;
+        if (paint == 1) c.diameter_mean = 35, c.diameter_spread = 8, c.layer_thickness = 30, c.flake_density = 2000;
+        if (paint == 2) c.diameter_spread = 0.3;
+        Params p = params_for(c);
+        DiameterLaw law(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+        double top = p.overlap_step * (SPK_OVERLAP_NODES - 1), omega_max = 0, worst = 0;
+        for (int i = 0; i < 200; ++i) {
+            double x = top * (i + 0.37) / 200;
+            double direct = overlap_table(law, p.projected_area_factor, x, 2)[2];
+            omega_max = std::max(omega_max, direct);
+            worst = std::max(worst, std::fabs(ref_double::spk_overlap(&p, x) - direct));
+        }
+        // Ω enters the exponent as μHε²Ω/(HΔ) ≤ μH·Ω/Ω_max: 1e-4 of Ω_max is 3e-4 in the exponent at most.
+        EXPECT_LT(worst, 1e-4 * omega_max) << "paint " << paint;
+    }
+}

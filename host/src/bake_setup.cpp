@@ -78,6 +78,9 @@ std::string source_method_text(const SourceQuadrature& source) {
     return text;
 }
 
+// The parameters travel as one kernel argument: OpenCL 1.2 guarantees 1024 bytes for all of them.
+static_assert(sizeof(ref_double::SparkleParams) <= 1024, "kernel parameters beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
+
 template <class Params>
 Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     using R = decltype(Params{}.resin_index);
@@ -195,6 +198,9 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         // Columns at most 0.8·√(tolerance/0.01) apart: at 0.78 apart over 2.8 … 4.4 (the default
         // paint) the worst quantile error between columns is 0.0044 at tolerance 0.01, and the
         // error is quadratic in the spacing (tests/test_shape_table.cpp checks every tolerance).
+        // Never one column for a range, however narrow: the 0.9999 quantile at small N moves by
+        // 3 % of the spread between Hκ = 2.90 and 2.94, which nearest-column lookup would keep
+        // and linear interpolation removes (the default paint's texels meet 2.90 … 2.98).
         double spacing = 0.8 * std::sqrt(c.tolerance / 0.01);
         depth_count = std::clamp(int(std::ceil((depth_max - depth_min) / spacing)) + 1, 2,
                                  shape_depth_columns(c.tolerance));
@@ -227,6 +233,8 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
                        probe.tilt_density_norm / (4 * (n2 - 1));
     s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
+    s.shape.depth_met_min = depth_min;
+    s.shape.depth_met_max = depth_max;
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
     s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
     return s;
