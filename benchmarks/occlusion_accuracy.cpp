@@ -5,7 +5,9 @@
 // independent). The model is evaluated at the exact direction (the double reference, no grid
 // interpolation) and drawn through the reference consumer's recipe. Printed per case: the ground
 // truth's mean, variance and P0 against the model's, and the two-sample KS distance of the
-// footprint sums with its 0.001 critical value. Usage: occlusion_accuracy [texels per case]
+// footprint sums with its 0.001 critical value. The truth twice: the flake layer's top is the resin
+// surface (parts of tilted flakes sticking out of it block nothing), or a clear coat lies above it
+// (they block, as the model's full footprints assume). Usage: occlusion_accuracy [texels per case]
 // (default 20000). docs/accuracy.md quotes its output.
 #include <algorithm>
 #include <cmath>
@@ -102,8 +104,8 @@ int main(int argc, char** argv) {
     const double critical = 1.949 * std::sqrt(2.0 / texels);  // two-sample KS at 0.001, n = m
     std::printf("texels per case %u; KS critical %.4f; level 3; G channel; truth = explicit occluders (64 points per flake)\n",
                 texels, critical);
-    std::printf("| paint | where | reading | N | truth/model mean | truth/model var | P0 truth | P0 model | KS D |\n");
-    std::printf("|---|---|---|---|---|---|---|---|---|\n");
+    std::printf("| paint | where | truth's layer top | reading | N | truth/model mean | truth/model var | P0 truth | P0 model | KS D |\n");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
     unsigned seed = 1;
     for (const Paint& paint : paints)
         for (const Where& w : places) {
@@ -111,17 +113,18 @@ int main(int argc, char** argv) {
             direction(w.theta_l, 0, l);
             direction(w.theta_v, w.phi, v);
             const int level = 3;
+            for (const char* top : {"resin", "clear coat"}) {
             FlakeSimOptions truth_options;
             truth_options.occlusion = Occlusion::Shared;
+            if (std::string(top) == "clear coat") truth_options.occluders.clear_coat = 0.1;  // 100 µm: all of it
             FlakeSimulation truth = simulate_flakes(paint.config, l, v, level, texels, seed, truth_options);
             std::vector<double> t(texels);
             for (unsigned i = 0; i < texels; ++i) t[i] = truth.luminance[i][1];
             Moments mt = moments_of(t);
-            for (std::string reading : {"shared", "shared-meanvis", "independent"}) {
+            for (std::string reading : {"shared", "independent"}) {
                 BakeConfig c = paint.config;
                 c.occlusion = reading == "independent" ? "independent" : "shared";
                 BakeSetup setup = prepare_bake(c);
-                if (reading == "shared-meanvis") setup.params_double.visible_fraction = 0;
                 TexelStats s = model_stats(setup, l, v, level);
                 std::vector<double> drawn(texels);
                 for (unsigned i = 0; i < texels; ++i) {
@@ -129,9 +132,10 @@ int main(int argc, char** argv) {
                     LutSampler::draw(s, cell_uniform(int32_t(i % 1000), int32_t(i / 1000), uint32_t(level), seed + 7), rgb);
                     drawn[i] = rgb[1];
                 }
-                std::printf("| %s | %s | %s | %.3f | %.3f | %.3f | %.4f | %.4f | %.4f |\n", paint.name, w.name,
+                std::printf("| %s | %s | %s | %s | %.3f | %.3f | %.3f | %.4f | %.4f | %.4f |\n", paint.name, w.name, top,
                             reading.c_str(), s.count, mt.mean / s.mean[1], mt.var / s.var[1], mt.zero, s.p0, ks_distance(t, drawn));
                 std::fflush(stdout);
+            }
             }
             ++seed;
         }

@@ -93,6 +93,9 @@ typedef struct {
     real occluder_diameter_max;
     real occluder_tilt_sigma;
     real occluder_tilt_cut;      /* 1 − exp(−(π/2)²/2σ²): the Rayleigh mass on [0, π/2] */
+    real clear_coat;             /* mm of clear resin above the flake layer, in which the parts of
+                                  * tilted flakes that stick out of the layer still block (0: the
+                                  * layer's top is the resin surface, and they do not) */
     unsigned int seed;
     int occlusion;               /* SPK_SIM_* */
     int disc_points;             /* points per candidate flake (shared and independent modes) */
@@ -184,7 +187,7 @@ SPK_FN int spk_occluder_field(const SparkleParams* P, const FlakeSimSetup* S, un
     real spread = RL(0.0);
     int k;
     for (k = 0; k < 2; ++k) {
-        len[k] = reach / w[3 * k + 2];
+        len[k] = (reach + S->clear_coat) / w[3 * k + 2];
         if (rays & (1 << k))
             spread = fmax(spread, len[k] * sqrt(w[3 * k] * w[3 * k] + w[3 * k + 1] * w[3 * k + 1]));
     }
@@ -292,12 +295,12 @@ SPK_FN int spk_occluder_field(const SparkleParams* P, const FlakeSimSetup* S, un
     return count;
 }
 
-/* Multiplies T[0..2] by the transmittance of the ray p + t·wk, t > 0, up to the resin surface
- * (height 0), through the occluders serving ray k: the exact ray–disc intersection
+/* Multiplies T[0..2] by the transmittance of the ray p + t·wk, t > 0, up to height `ceiling`
+ * (0: the resin surface; the clear coat's top), through the occluders serving ray k: the exact ray–disc intersection
  * t = (n·o − n·p)/(n·w), hit inside the resin and within the disc. An opaque (metal) occluder
  * blocks; an interference one transmits 1 − R_film(|n·w|) per channel (lossless film). */
 SPK_FN void spk_ray_transmittance(const SparkleParams* P, const SpkOccluder* occ, int count, int k,
-                                  const real* p, const real* wk, real* T) {
+                                  const real* p, const real* wk, real ceiling, real* T) {
     int j, c;
     for (j = 0; j < count; ++j) {
         const SpkOccluder* q = occ + j;
@@ -307,7 +310,7 @@ SPK_FN void spk_ray_transmittance(const SparkleParams* P, const SpkOccluder* occ
         real t = (q->no - (q->n[0] * p[0] + q->n[1] * p[1] + q->n[2] * p[2])) / nw;
         if (!(t > RL(0.0))) continue;
         real hz = p[2] + t * wk[2];
-        if (hz > RL(0.0)) continue;
+        if (hz > ceiling) continue; /* above the resin (ceiling 0) or the clear coat */
         real dx = p[0] + t * wk[0] - q->o[0], dy = p[1] + t * wk[1] - q->o[1], dz = hz - q->o[2];
         if (dx * dx + dy * dy + dz * dz > q->radius2) continue;
         if (P->flake_kind == SPK_FLAKE_METAL) {
@@ -363,10 +366,10 @@ SPK_FN void spk_candidate_transmittance(const SparkleParams* P, const FlakeSimSe
             p[c] = centre[c] + rho * (ca * e1[c] + sa * e2[c]);
             T[c] = RL(1.0);
         }
-        if (p[2] < RL(0.0)) {
-            spk_ray_transmittance(P, occ, count, 0, p, w, T);
+        if (p[2] < S->clear_coat) {
+            spk_ray_transmittance(P, occ, count, 0, p, w, S->clear_coat, T);
             if (T[0] > RL(0.0) || T[1] > RL(0.0) || T[2] > RL(0.0))
-                spk_ray_transmittance(P, occ, count, 1, p, w + 3, T);
+                spk_ray_transmittance(P, occ, count, 1, p, w + 3, S->clear_coat, T);
         }
         for (c = 0; c < 3; ++c) trans[c] += T[c];
     }

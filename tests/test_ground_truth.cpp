@@ -298,3 +298,71 @@ TEST(GroundTruth, WideSourceNarrowTiltWhereTheSmallSourceFormulaFails) {
     std::cout << "small-source N " << small << " vs exact flakes " << o.count_mean << "\n";
     EXPECT_GT(std::fabs(small / o.count_mean - 1), 0.1);
 }
+
+namespace {
+
+// The default reading (--occlusion shared) against the ground truth that assumes nothing about
+// occlusion: explicit occluders shared by both rays (40000 texels at a texel centre), with the
+// flake layer's top the resin surface (parts of tilted flakes sticking out block nothing) and
+// under a clear coat (they block). The model counts every occluder's whole footprint and sits
+// between the two: benchmarks/occlusion_accuracy measured the truth's mean 3–9 % above the
+// model's for the first and 4 % below for the second (docs/accuracy.md). Tolerances, for both:
+// the mean within 4 standard errors + 12 %, the visible sparkles per texel within 4 standard
+// errors + 10 %, and the drawn sums' KS distance at most 0.02 (the 0.001 critical value is
+// 0.0138; the residual mean bias alone gives up to 0.016). The independent reading fails the
+// same mean check by far (measured 1.5–1.9×), so the check can fail.
+void expect_shared_agreement(BakeConfig c, int level, double target_count, unsigned seed, bool against_independent) {
+    c = grid(c);
+    c.occlusion = "shared";
+    LutSampler sampler(bake(c));
+    test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
+    double l[3], v[3];
+    test::texel_directions(c, texel, l, v);
+    for (double coat : {0.0, 0.1}) {
+        FlakeSimOptions options = with(Occlusion::Shared);
+        options.occluders.clear_coat = coat;
+        FlakeSimulation sim = simulate_flakes(c, l, v, level, kTexels, seed, options);
+        EXPECT_EQ(sim.truncated, 0);
+        Outcome o = summarise(sim, sampler.lookup(l, v, level), level, seed);
+        double visible = 0;
+        for (int n : sim.visible) visible += n;
+        visible /= kTexels;
+        std::cout << "  " << (coat > 0 ? "clear coat" : "resin top") << ": visible sparkles/texel " << visible
+                  << " vs N " << o.lut_count << "; mean truth/LUT " << o.lum_mean / o.lut_mean << "\n";
+        EXPECT_NEAR(o.lum_mean, o.lut_mean, 4 * o.lum_se + 0.12 * o.lut_mean);
+        EXPECT_NEAR(visible, o.lut_count, 4 * std::sqrt(o.lut_count / kTexels) + 0.10 * o.lut_count);
+        EXPECT_LE(o.ks, 0.02);
+        if (!against_independent) continue;
+        BakeConfig paper = c;
+        paper.occlusion = "independent";
+        double ratio = o.lum_mean / LutSampler(bake(paper)).lookup(l, v, level).mean[1];
+        std::cout << "  the independent reading: truth/LUT " << ratio << "\n";
+        EXPECT_GT(ratio, 1.3);
+    }
+}
+
+}  // namespace
+
+TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersDefaultPaint) {
+    expect_shared_agreement(BakeConfig{}, 3, 0.2, 31, true);
+}
+
+TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersCoarsePaint) {
+    BakeConfig c;
+    c.flake_density = 2000;
+    c.diameter_mean = 35;
+    c.diameter_spread = 8;
+    c.tilt_spread = 6;
+    c.layer_thickness = 30;
+    expect_shared_agreement(c, 3, 0.1, 32, false);
+}
+
+TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersPearl) {
+    BakeConfig c;
+    c.flake_kind = "interference";
+    c.flake_density = 8000;
+    c.diameter_spread = 5;
+    c.tilt_spread = 10;
+    c.layer_thickness = 20;
+    expect_shared_agreement(c, 3, 0.2, 33, false);
+}

@@ -145,7 +145,7 @@ TEST(Occluders, OneHorizontalLayerClosedForms) {
             bool ok[2];
             for (int k = 0; k < 2; ++k) {
                 double T[3] = {1, 1, 1};
-                ref_double::spk_ray_transmittance(&P, occ.data(), count, k, centre, w + 3 * k, T);
+                ref_double::spk_ray_transmittance(&P, occ.data(), count, k, centre, w + 3 * k, 0.0, T);
                 ok[k] = T[1] > 0;
                 clear[k] += ok[k];
             }

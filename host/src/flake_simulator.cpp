@@ -78,6 +78,8 @@ Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], c
     s.occluder_top = o.top.value_or(0.0);
     s.occluder_bottom = o.bottom.value_or(o.top ? s.occluder_top : H);
     double tilt = o.tilt_spread.value_or(config.tilt_spread);
+    s.clear_coat = o.clear_coat.value_or(0.0);
+    if (!(s.clear_coat >= 0)) throw std::invalid_argument("flake simulation: clear coat out of range");
     if (!(s.occluders_per_area >= 0) || !(s.occluder_bottom >= s.occluder_top) ||
         !(tilt >= 0 && tilt < 90) || options.disc_points < 1)
         throw std::invalid_argument("flake simulation: occluder overrides out of range");
@@ -111,6 +113,7 @@ ref_float::FlakeSimSetup to_float(const Setup& d) {
     f.occluder_diameter_max = float(d.occluder_diameter_max);
     f.occluder_tilt_sigma = float(d.occluder_tilt_sigma);
     f.occluder_tilt_cut = float(d.occluder_tilt_cut);
+    f.clear_coat = float(d.clear_coat);
     f.seed = d.seed;
     f.occlusion = d.occlusion;
     f.disc_points = d.disc_points;

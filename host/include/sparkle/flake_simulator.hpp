@@ -29,6 +29,9 @@ struct OccluderOverrides {
                                         // only the part of a disc inside the resin blocks: with
                                         // top = −(largest occluder radius) the field near the
                                         // surface is that of an unbounded layer (no edge effect)
+    std::optional<double> clear_coat;   // mm of clear resin above the flake layer (default 0): the
+                                        // parts of tilted flakes sticking out of the layer block
+                                        // inside it, as in a base coat under a clear coat
 };
 
 struct FlakeSimOptions {
