@@ -311,13 +311,19 @@ namespace {
 // errors + 10 %, and the drawn sums' KS distance at most 0.02 (the 0.001 critical value is
 // 0.0138; the residual mean bias alone gives up to 0.016). The independent reading fails the
 // same mean check by far (measured 1.5–1.9×), so the check can fail.
-void expect_shared_agreement(BakeConfig c, int level, double target_count, unsigned seed, bool against_independent) {
+void expect_shared_agreement(BakeConfig c, int level, double theta_l, double theta_v, unsigned seed,
+                             bool against_independent) {
     c = grid(c);
     c.occlusion = "shared";
+    c.theta_d_res = 9;  // θ_d = 45° and 75° on cell centres
+    c.phi_d_res = 8;
     LutSampler sampler(bake(c));
-    test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
-    double l[3], v[3];
+    double l[3], v[3], tl = theta_l * M_PI / 180, tv = theta_v * M_PI / 180;
+    double lt[3] = {-std::sin(tl), 0, std::cos(tl)}, vt[3] = {std::sin(tv), 0, std::cos(tv)};  // φ = 180°, h toward +x
+    test::Texel texel = test::find_texel_near(sampler.lut(), level, lt, vt);
     test::texel_directions(c, texel, l, v);
+    std::printf("texel nearest to %.0f°/%.0f°: %.1f°/%.1f°\n", theta_l, theta_v, std::acos(l[2]) * 180 / M_PI,
+                std::acos(v[2]) * 180 / M_PI);
     for (double coat : {0.0, 0.1}) {
         FlakeSimOptions options = with(Occlusion::Shared);
         options.occluders.clear_coat = coat;
@@ -343,26 +349,41 @@ void expect_shared_agreement(BakeConfig c, int level, double target_count, unsig
 
 }  // namespace
 
-TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersDefaultPaint) {
-    expect_shared_agreement(BakeConfig{}, 3, 0.2, 31, true);
-}
-
-TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersCoarsePaint) {
+// At the specular peak, off it and toward grazing (the texel centres nearest to 45°/45°, 30°/60°
+// and 75°/75° in the specular plane), level 3.
+BakeConfig coarse_paint() {
     BakeConfig c;
     c.flake_density = 2000;
     c.diameter_mean = 35;
     c.diameter_spread = 8;
     c.tilt_spread = 6;
     c.layer_thickness = 30;
-    expect_shared_agreement(c, 3, 0.1, 32, false);
+    return c;
 }
-
-TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersPearl) {
+BakeConfig pearl_paint() {
     BakeConfig c;
     c.flake_kind = "interference";
     c.flake_density = 8000;
     c.diameter_spread = 5;
     c.tilt_spread = 10;
     c.layer_thickness = 20;
-    expect_shared_agreement(c, 3, 0.2, 33, false);
+    return c;
+}
+
+TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersDefaultPaint) {
+    expect_shared_agreement(BakeConfig{}, 3, 45, 45, 31, true);
+    expect_shared_agreement(BakeConfig{}, 3, 30, 60, 32, false);
+    expect_shared_agreement(BakeConfig{}, 3, 75, 75, 33, false);
+}
+
+TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersCoarsePaint) {
+    expect_shared_agreement(coarse_paint(), 3, 45, 45, 34, true);
+    expect_shared_agreement(coarse_paint(), 3, 30, 60, 35, false);
+    expect_shared_agreement(coarse_paint(), 3, 75, 75, 36, false);
+}
+
+TEST(GroundTruth, SharedOcclusionMatchesExplicitOccludersPearl) {
+    expect_shared_agreement(pearl_paint(), 3, 45, 45, 37, false);
+    expect_shared_agreement(pearl_paint(), 3, 30, 60, 38, false);
+    expect_shared_agreement(pearl_paint(), 3, 75, 75, 39, false);
 }

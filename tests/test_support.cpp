@@ -155,6 +155,22 @@ Texel find_texel(const Lut& lut, int level, double target) {
     return best;
 }
 
+Texel find_texel_near(const Lut& lut, int level, const double l[3], const double v[3]) {
+    const BakeConfig& c = lut.config;
+    Texel best;
+    double best_score = -INFINITY;
+    for (int k = 0; k < c.phi_d_res; ++k)
+        for (int j = 0; j < c.theta_d_res; ++j)
+            for (int i = 0; i < c.theta_h_res; ++i) {
+                Texel t{level, k, j, i, lut.value(SPK_CH_N, lut.texel_index(level, k, j, i))};
+                double lc[3], vc[3];
+                texel_directions(c, t, lc, vc);
+                double score = l[0] * lc[0] + l[1] * lc[1] + l[2] * lc[2] + v[0] * vc[0] + v[1] * vc[1] + v[2] * vc[2];
+                if (score > best_score) best = t, best_score = score;
+            }
+    return best;
+}
+
 void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]) {
     ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(t.i, c.theta_h_res),
                                      ref_double::spk_theta_d_of_index(t.j, c.theta_d_res),

@@ -73,6 +73,9 @@ struct Texel {
 };
 // The level-`level` texel whose N is closest to `target` in ratio.
 Texel find_texel(const Lut& lut, int level, double target);
+// The level-`level` texel whose cell centre is nearest to the air directions l and v (largest
+// l·l_c + v·v_c).
+Texel find_texel_near(const Lut& lut, int level, const double l[3], const double v[3]);
 // The air directions of a texel's cell centre (docs/lut-format.md).
 void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]);
 }  // namespace sparkle::test
