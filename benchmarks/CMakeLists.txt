@@ -19,3 +19,8 @@ target_compile_options(draw_variance PRIVATE -Wall -Wextra -Wno-ignored-attribut
 add_executable(occlusion_accuracy occlusion_accuracy.cpp)
 target_link_libraries(occlusion_accuracy PRIVATE sparkle_lib)
 target_compile_options(occlusion_accuracy PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# Multiply scattered light of an explicit flake layer, which the sparkle model leaves out.
+add_executable(multi_bounce multi_bounce.cpp)
+target_link_libraries(multi_bounce PRIVATE sparkle_lib)
+target_compile_options(multi_bounce PRIVATE -Wall -Wextra -Wno-ignored-attributes)
