@@ -93,9 +93,9 @@ Box make_box(const MultiBounceSetup& s, std::mt19937_64& rng) {
 }
 
 // Nearest flake along p + t·w, 0 < t < t_max, other than `skip`, whose hit lies inside the resin
-// (−H < height < 0). Walks the lateral grid cell by cell (Amanatides–Woo), with periodic images.
+// (bottom < height < top). Walks the lateral grid cell by cell (Amanatides–Woo), with periodic images.
 // Returns the flake's index in box.discs (−1: none) and its t.
-int nearest_flake(const Box& box, double H, const double* p, const double* w, double t_max, int skip,
+int nearest_flake(const Box& box, double top, double bottom, const double* p, const double* w, double t_max, int skip,
                   double* t_hit) {
     double cell = box.cell;
     long long ci = (long long)std::floor(p[0] / cell), cj = (long long)std::floor(p[1] / cell);
@@ -119,7 +119,7 @@ int nearest_flake(const Box& box, double H, const double* p, const double* w, do
             double t = (d.m[0] * qx + d.m[1] * qy + d.m[2] * qz) / mw;
             if (!(t > 0) || t >= best) continue;
             double hz = p[2] + t * w[2];
-            if (hz >= 0 || hz <= -H) continue;
+            if (hz >= top || hz <= bottom) continue;
             double dx = t * w[0] - qx, dy = t * w[1] - qy, dz = t * w[2] - qz;
             if (dx * dx + dy * dy + dz * dz > d.radius2) continue;
             best = t;
@@ -146,11 +146,11 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
     std::uniform_real_distribution<double> U(0.0, 1.0);
     Box box = make_box(s, rng);
     flakes = double(box.flakes);
-    const double n = s.resin_index, H = s.layer_thickness;
+    const double n = s.resin_index, top = s.clear_coat, bottom = -(s.layer_thickness + s.substrate_gap);
     const double sl = std::sin(theta_l), cl = std::cos(theta_l);
     const double mirror[3] = {-sl, 0.0, cl};
-    const double cos_edges[kAngleClasses - 1] = {std::cos(kAngleEdges[0] * kPi / 180),
-                                                 std::cos(kAngleEdges[1] * kPi / 180)};
+    double cos_edges[kAngleClasses - 1];
+    for (int a = 0; a < kAngleClasses - 1; ++a) cos_edges[a] = std::cos(kAngleEdges[a] * kPi / 180);
     const double F0 = ref_double::spk_fresnel_dielectric(cl, n);
     const double wz_in = -std::sqrt(1 - sl * sl / (n * n));
     auto reflectance = [&](int c, double cos_a) {
@@ -162,13 +162,13 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
     tally.by_internal[0] += F0;
     for (long long ph = 0; ph < photons; ++ph) {
         double wgt[3] = {(1 - F0) * scale, (1 - F0) * scale, (1 - F0) * scale};
-        double p[3] = {U(rng) * s.box_side, U(rng) * s.box_side, 0.0};
+        double p[3] = {U(rng) * s.box_side, U(rng) * s.box_side, top};
         double w[3] = {-sl / n, 0.0, wz_in};
         int k = 0, internal = 0, sub = 0, skip = -1, segments = 0;
         for (; segments < kMaxSegments; ++segments) {
-            double t_max = w[2] < 0 ? (-H - p[2]) / w[2] : w[2] > 0 ? -p[2] / w[2] : 1e3;
+            double t_max = w[2] < 0 ? (bottom - p[2]) / w[2] : w[2] > 0 ? (top - p[2]) / w[2] : 1e3;
             double t;
-            int e = nearest_flake(box, H, p, w, t_max, skip, &t);
+            int e = nearest_flake(box, top, bottom, p, w, t_max, skip, &t);
             for (int i = 0; i < 3; ++i) p[i] += t * w[i];
             if (e >= 0) {
                 const Disc& d = box.discs[size_t(e)];
@@ -186,13 +186,14 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
                 ++k;
                 tally.reflections += scale;
             } else if (w[2] > 0) {  // the resin surface from below
-                p[2] = 0;
+                p[2] = top;
                 double F = ref_double::spk_fresnel_dielectric(w[2], 1 / n);
                 if (F < 1) {
                     double ox = n * w[0], oy = n * w[1];
                     double oz = std::sqrt(std::max(1 - ox * ox - oy * oy, 0.0));
                     double cm = ox * mirror[0] + oy * mirror[1] + oz * mirror[2];
-                    int a = cm > cos_edges[0] ? 0 : cm > cos_edges[1] ? 1 : 2;
+                    int a = 0;
+                    while (a < kAngleClasses - 1 && cm <= cos_edges[a]) ++a;
                     int kc = std::min(k, kBounceClasses - 1);
                     for (int c = 0; c < 3; ++c) tally.energy[kc][internal > 0][sub][a][c] += wgt[c] * (1 - F);
                     tally.by_internal[std::min(internal, kInternalCounts - 1)] += wgt[1] * (1 - F);
@@ -202,7 +203,7 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
                 ++internal;
                 skip = -1;
             } else if (w[2] < 0) {  // the substrate
-                p[2] = -H;
+                p[2] = bottom;
                 for (int c = 0; c < 3; ++c) {
                     tally.absorbed_substrate[c] += wgt[c] * (1 - s.substrate_albedo);
                     wgt[c] *= s.substrate_albedo;

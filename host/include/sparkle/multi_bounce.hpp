@@ -7,8 +7,9 @@
 // periodic wrap in x and y), each flake an opaque metal disc with its own diameter (truncated
 // normal), normal (tilt law p(m) ∝ exp(−β²/2σ²) per steradian, uniform azimuth) and centre depth
 // (uniform on [0, H]). The resin fills 0 < depth < H: the parts of tilted flakes that stick out of
-// it above (depth < 0) or below (depth > H) are cut off. At depth H lies the substrate, Lambertian
-// with the given albedo (0: black, absorbing). Each batch draws its own box.
+// it above (depth < 0) or below (depth > H) are cut off (clear_coat and substrate_gap move the
+// surface and the substrate away from the layer). At depth H lies the substrate, Lambertian with
+// the given albedo (0: black, absorbing). Each batch draws its own box.
 //
 // A photon (RGB weight) enters at a uniform point of the surface: the surface's Fresnel reflection
 // F(θ_l) leaves at once (k = 0), the rest refracts in (Snell). It then travels in straight lines:
@@ -39,7 +40,14 @@ struct MultiBounceSetup {
     std::array<double, 3> metal_n{1.49, 0.96, 0.62};
     std::array<double, 3> metal_k{7.82, 6.69, 5.47};
     double flake_reflectance = -1.0;   // >= 0: every flake reflects this at any incidence (checks)
-    double substrate_albedo = 0.0;     // Lambertian substrate at depth H; 0: black
+    double substrate_albedo = 0.0;     // Lambertian substrate; 0: black
+    // The resin surface lies clear_coat above the flake layer's top (depth 0), the substrate
+    // substrate_gap below its bottom (depth H); flakes are cut by both. 0, 0: the brief's paint,
+    // surface at depth 0 and substrate at H, so tilted flakes near either are partly cut off (their
+    // parts outside the resin do not exist); a few µm each keep (nearly) every flake whole, as the
+    // model's <L> (D<S> of flake area per depth) assumes.
+    double clear_coat = 0.0;           // mm
+    double substrate_gap = 0.0;        // mm
     double box_side = 0.5;             // mm, the periodic box
     double cell_side = 0.02;           // mm, the lateral grid that finds flakes along a ray
 };
@@ -49,10 +57,10 @@ MultiBounceSetup multi_bounce_setup(const BakeConfig& config);
 
 // Classes of the energy that leaves: flake reflections k (0, 1, 2, 3+), whether the resin surface
 // reflected the photon back down at least once (0/1), whether it met the substrate (0/1), and the
-// angle of the exit direction from the mirror direction of the beam (< 5°, 5°–15°, > 15°).
+// angle of the exit direction from the mirror direction of the beam (< 5°, 5°–15°, 15°–30°, > 30°).
 constexpr int kBounceClasses = 4;
-constexpr int kAngleClasses = 3;
-constexpr double kAngleEdges[kAngleClasses - 1] = {5.0, 15.0};  // degrees
+constexpr int kAngleClasses = 4;
+constexpr double kAngleEdges[kAngleClasses - 1] = {5.0, 15.0, 30.0};  // degrees
 constexpr int kInternalCounts = 16;  // exits tallied by internal reflections j = 0 … 15+
 
 struct MultiBounceTally {
