@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/multi_bounce.hpp"
@@ -138,6 +139,8 @@ TEST(MultiBounce, SparseLayerSingleScatterIsTheModelsAlbedo) {
         albedo *= (1.0 / nu) * (2 * M_PI / nphi);
         auto r = trace_multi_bounce(s, theta, 8, 20000, 9, 2);
         auto single = r.estimate([](const MultiBounceTally& t) { return t.sum(1, 0, 0, -1, 1); });
+        std::printf("θ_l %.0f°: single scatter %.5f ± %.5f, model (shared) %.5f\n", theta, single.value, single.error,
+                    albedo);
         EXPECT_NEAR(single.value, albedo, 4 * single.error + 0.01 * albedo) << theta;
     }
 }
