@@ -34,6 +34,7 @@ sparkle_test(test_glsl)
 sparkle_test(test_edge_stability)
 sparkle_test(test_sum_methods)
 sparkle_test(test_baker)
+sparkle_test(test_ranges)
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set
 # writes its LUT (and checks work sharing and injected faults), then one compares them all.

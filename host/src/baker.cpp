@@ -294,6 +294,63 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
     }
 }
 
+// The parameters that most likely drove a channel out of float's range (the probes of
+// docs/robustness.md: a very narrow tilt law makes N, P0, mean and var NaN; a tiny source or
+// footprint makes the one-sparkle luminance and the variance overflow).
+std::vector<const char*> likely_options(int channel) {
+    if (channel == SPK_CH_N || channel == SPK_CH_P0)
+        return {"tilt-spread", "flake-density", "diameter-mean", "base-texel", "levels"};
+    if (channel < SPK_CH_SPARKLE) return {"tilt-spread", "source-diameter", "metal-n", "metal-k", "film-index"};
+    if (channel < SPK_CH_QUANTILE)
+        return {"base-texel", "source-diameter", "tilt-spread", "flake-density", "diameter-mean"};
+    return {"tolerance", "flake-density", "base-texel", "tilt-spread"};
+}
+
+// A bake's every value must be finite: a non-finite one is an error naming where it is and the
+// options to change, and nothing is returned to be written.
+void check_finite(const Lut& lut) {
+    struct {
+        size_t count = 0, texel = 0;
+        int channel = 0;
+        float value = 0;
+    } bad;
+    const size_t plane = lut.texel_count();
+    for (size_t i = 0; i < lut.data.size(); ++i)
+        if (!std::isfinite(lut.data[i]) && bad.count++ == 0)
+            bad.channel = int(i / plane), bad.texel = i % plane, bad.value = lut.data[i];
+    if (bad.count == 0) return;
+    const BakeConfig& c = lut.config;
+    size_t rest = bad.texel / c.theta_h_res, j = rest % c.theta_d_res;
+    rest /= c.theta_d_res;
+    std::string where = "level " + std::to_string(rest / c.phi_d_res) + ", phi_d " +
+                        std::to_string(rest % c.phi_d_res) + ", theta_d " + std::to_string(j) + ", theta_h " +
+                        std::to_string(bad.texel % c.theta_h_res);
+    std::string options;
+    for (const char* key : likely_options(bad.channel)) {
+        for (const ParamSpec& s : param_specs()) {
+            if (key != std::string(s.key)) continue;
+            std::string value;
+            switch (s.type) {
+            case ParamType::Real: value = format_number(lut.config.*s.real_field); break;
+            case ParamType::Integer: value = std::to_string(lut.config.*s.int_field); break;
+            case ParamType::Choice: value = lut.config.*s.text_field; break;
+            case ParamType::Triplet: {
+                const auto& v = lut.config.*s.triplet_field;
+                value = format_number(v[0]) + " " + format_number(v[1]) + " " + format_number(v[2]);
+                break;
+            }
+            }
+            options += (options.empty() ? "--" : ", --") + std::string(key) + " = " + value;
+        }
+    }
+    throw BakeError("the bake computed a non-finite value, channel " + channel_names()[bad.channel] + " = " +
+                    format_number(bad.value) + " at texel " + std::to_string(bad.texel) + " (" +
+                    where + ")" +
+                    (bad.count > 1 ? ", and " + std::to_string(bad.count - 1) + " more non-finite values" : "") +
+                    "; nothing was written. These parameters are beyond what the model computes in float "
+                    "arithmetic; the likely ones for this channel: " + options);
+}
+
 }  // namespace
 
 Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
@@ -466,6 +523,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         throw BakeError(ready == 0 ? "no selected OpenCL device could build the kernels:" + why
                                    : "every selected OpenCL device failed; no LUT was written:" + why);
     }
+    check_finite(lut);
     return lut;
 }
 

@@ -3,7 +3,10 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <cctype>
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <limits>
 #include <sstream>
@@ -38,8 +41,15 @@ ParamSpec triplet(const char* key, const char* group, const char* help, double l
     return s;
 }
 
+// Gives a spec with lo = 0 inclusive a gap: 0, or at least `min_nonzero`.
+ParamSpec zero_or_from(ParamSpec s, double min_nonzero) {
+    s.min_nonzero = min_nonzero;
+    return s;
+}
+
 bool in_range(const ParamSpec& s, double x) {
     if (!std::isfinite(x)) return false;
+    if (s.min_nonzero > 0 && x != 0 && std::fabs(x) < s.min_nonzero) return false;
     bool lo_ok = s.lo_inclusive ? x >= s.lo : x > s.lo;
     bool hi_ok = s.hi_inclusive ? x <= s.hi : x < s.hi;
     return lo_ok && hi_ok;
@@ -50,35 +60,39 @@ bool in_range(const ParamSpec& s, double x) {
 const std::vector<ParamSpec>& param_specs() {
     using C = BakeConfig;
     static const std::vector<ParamSpec> specs = {
-        real("flake-density", "Paint", "flakes/mm²", "flakes per unit paint surface (D·H)", 0,
-             1e9, false, true, &C::flake_density),
-        real("diameter-mean", "Paint", "µm", "mean flake diameter", 0, 1000, false, true,
+        real("flake-density", "Paint", "flakes/mm²", "flakes per unit paint surface (D·H)", 1e-12,
+             1e9, true, true, &C::flake_density),
+        real("diameter-mean", "Paint", "µm", "mean flake diameter", 0.1, 1000, true, true,
              &C::diameter_mean),
-        real("diameter-spread", "Paint", "µm", "standard deviation of the flake diameter", 0, 1000,
-             true, true, &C::diameter_spread),
-        real("tilt-spread", "Paint", "degrees", "σ of the flake tilt (2-D normal law of normals)", 0,
-             90, false, false, &C::tilt_spread),
-        real("layer-thickness", "Paint", "µm", "thickness H of the flake layer", 0, 10000, false,
+        zero_or_from(real("diameter-spread", "Paint", "µm", "standard deviation of the flake diameter",
+                          0, 1000, true, true, &C::diameter_spread),
+                     1e-3),
+        real("tilt-spread", "Paint", "degrees", "σ of the flake tilt (2-D normal law of normals)", 0.01,
+             90, true, false, &C::tilt_spread),
+        real("layer-thickness", "Paint", "µm", "thickness H of the flake layer", 0.01, 10000, true,
              true, &C::layer_thickness),
-        real("resin-index", "Paint", "", "refractive index n of the resin", 1, 3, false, true,
+        real("resin-index", "Paint", "", "refractive index n of the resin", 1.0001, 3, true, true,
              &C::resin_index),
         choice("flake-kind", "Paint",
                "metal: opaque flake with a complex index per RGB; interference: lossless thin film",
                {"metal", "interference"}, &C::flake_kind),
-        triplet("metal-n", "Paint", "real part of the metal's index at 650, 550, 450 nm", 0, 100,
-                &C::metal_n),
-        triplet("metal-k", "Paint", "imaginary part of the metal's index at 650, 550, 450 nm", 0,
-                100, &C::metal_k),
+        zero_or_from(triplet("metal-n", "Paint", "real part of the metal's index at 650, 550, 450 nm",
+                             0, 100, &C::metal_n),
+                     1e-6),
+        zero_or_from(triplet("metal-k", "Paint",
+                             "imaginary part of the metal's index at 650, 550, 450 nm", 0, 100,
+                             &C::metal_k),
+                     1e-6),
         real("film-index", "Paint", "", "index of an interference flake's film (> resin-index)", 1,
              5, false, true, &C::film_index),
-        real("film-thickness", "Paint", "nm", "thickness of an interference flake's film", 0, 5000,
-             false, true, &C::film_thickness),
+        real("film-thickness", "Paint", "nm", "thickness of an interference flake's film", 0.1, 5000,
+             true, true, &C::film_thickness),
         choice("occlusion", "Paint",
                "shared: the way in and the way out to a flake are blocked by the same occluding flakes "
                "(docs/model.md section 4); independent: attenuated independently (Ershov et al. 1999)",
                {"shared", "independent"}, &C::occlusion),
-        real("source-diameter", "Light", "degrees", "angular diameter of the light source", 0, 180,
-             false, false, &C::source_diameter),
+        real("source-diameter", "Light", "degrees", "angular diameter of the light source", 0.001, 180,
+             true, false, &C::source_diameter),
         integer("theta-h-res", "Grid", "texels along the warped half angle θ_h", 2, 1024,
                 &C::theta_h_res),
         integer("theta-d-res", "Grid", "texels along the difference angle θ_d", 2, 1024,
@@ -87,10 +101,10 @@ const std::vector<ParamSpec>& param_specs() {
                 &C::phi_d_res),
         integer("levels", "Grid", "distance levels (footprint ×4, distance ×2 per level)", 1, 24,
                 &C::levels),
-        real("base-texel", "Grid", "mm", "side of a level-0 texel's square footprint", 0, 1e4, false,
+        real("base-texel", "Grid", "mm", "side of a level-0 texel's square footprint", 1e-4, 1e4, true,
              true, &C::base_texel),
         real("pixel-angle", "Grid", "arcmin",
-             "camera pixel angle used to state each level's distance", 0, 600, false, true,
+             "camera pixel angle used to state each level's distance", 0.001, 600, true, true,
              &C::pixel_angle),
         choice("precision", "Numerics", "kernel arithmetic (double needs cl_khr_fp64)",
                {"float", "double"}, &C::precision),
@@ -125,7 +139,10 @@ std::string allowed_range(const ParamSpec& s) {
         return out.str();
     }
     if (s.type == ParamType::Triplet) out << "three finite numbers, each ";
-    out << format_number(s.lo) << (s.lo_inclusive ? " <= " : " < ") << s.key;
+    if (s.min_nonzero > 0)
+        out << "0 or " << format_number(s.min_nonzero) << " <= " << s.key;
+    else
+        out << format_number(s.lo) << (s.lo_inclusive ? " <= " : " < ") << s.key;
     if (std::isfinite(s.hi)) out << (s.hi_inclusive ? " <= " : " < ") << format_number(s.hi);
     if (*s.unit) out << " (" << s.unit << ")";
     return out.str();
@@ -170,7 +187,58 @@ std::vector<std::string> validate(const BakeConfig& c) {
     if (texels > 1 << 26)
         errors.push_back("--theta-h-res × --theta-d-res × --phi-d-res × --levels = " +
                          format_number(texels) + " texels is not allowed: must be <= 67108864");
+    if (errors.empty()) {
+        // What a LUT's header stores must read back: a configuration whose TOML does not is refused.
+        std::string problem = toml_round_trip_problem(c);
+        if (!problem.empty()) errors.push_back("the configuration is not allowed: " + problem);
+    }
     return errors;
+}
+
+std::vector<std::string> config_differences(const BakeConfig& a, const BakeConfig& b) {
+    std::vector<std::string> out;
+    auto differ = [&](const ParamSpec& s, const std::string& x, const std::string& y) {
+        out.push_back(std::string(s.key) + ": " + x + " vs " + y);
+    };
+    auto same = [](double x, double y) { return x == y || (std::isnan(x) && std::isnan(y)); };
+    for (const ParamSpec& s : param_specs()) {
+        switch (s.type) {
+        case ParamType::Real:
+            if (!same(a.*s.real_field, b.*s.real_field))
+                differ(s, format_number(a.*s.real_field), format_number(b.*s.real_field));
+            break;
+        case ParamType::Integer:
+            if (a.*s.int_field != b.*s.int_field)
+                differ(s, std::to_string(a.*s.int_field), std::to_string(b.*s.int_field));
+            break;
+        case ParamType::Choice:
+            if (a.*s.text_field != b.*s.text_field) differ(s, a.*s.text_field, b.*s.text_field);
+            break;
+        case ParamType::Triplet:
+            for (int i = 0; i < 3; ++i)
+                if (!same((a.*s.triplet_field)[i], (b.*s.triplet_field)[i])) {
+                    differ(s, format_number((a.*s.triplet_field)[i]), format_number((b.*s.triplet_field)[i]));
+                    break;
+                }
+            break;
+        }
+    }
+    return out;
+}
+
+std::string toml_round_trip_problem(const BakeConfig& config) {
+    std::string text = to_toml(config);
+    BakeConfig back;
+    try {
+        back = config_from_toml(text);
+    } catch (const std::exception& e) {
+        return std::string("its TOML text does not read back: ") + e.what();
+    }
+    auto differences = config_differences(config, back);
+    if (differences.empty()) return "";
+    std::string all;
+    for (const auto& d : differences) all += (all.empty() ? "" : "; ") + d;
+    return "its TOML text reads back to another configuration (written vs read: " + all + ")";
 }
 
 std::string to_toml(const BakeConfig& c) {
@@ -230,15 +298,18 @@ BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
             return std::invalid_argument("configuration key " + key + " = " + shown +
                                          ": malformed value, expected " + expected);
         };
+        // strtod, not std::stod: stod throws out_of_range for a subnormal (below 2.2e-308), which
+        // format_number writes and must read back; only an overflow (1e400) is refused here.
         auto number = [&](const std::string& v) {
-            std::size_t used = 0;
-            double x;
-            try {
-                x = std::stod(v, &used);
-            } catch (const std::exception&) {
-                throw malformed("a number");
-            }
-            if (used != v.size()) throw malformed("a number");
+            if (v.empty() || std::isspace(static_cast<unsigned char>(v[0]))) throw malformed("a number");
+            char* end = nullptr;
+            errno = 0;
+            double x = std::strtod(v.c_str(), &end);
+            if (end != v.c_str() + v.size()) throw malformed("a number");
+            if (errno == ERANGE && std::isinf(x))
+                throw std::invalid_argument("configuration key " + key + " = " + shown +
+                                            ": out of the range of a double (magnitude at most " +
+                                            format_number(std::numeric_limits<double>::max()) + ")");
             return x;
         };
         switch (spec->type) {

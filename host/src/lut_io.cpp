@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <climits>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -362,12 +363,61 @@ const std::vector<std::string>& channel_names() {
     return names;
 }
 
+namespace {
+
+// The non-finite values of a LUT's data: how many, and the first one's channel, texel and value.
+struct NonFiniteValues {
+    size_t count = 0;
+    int channel = 0;
+    size_t texel = 0;
+    float value = 0;
+};
+
+NonFiniteValues find_non_finite(const Lut& lut) {
+    NonFiniteValues found;
+    const size_t plane = lut.texel_count();
+    for (size_t i = 0; i < lut.data.size(); ++i) {
+        if (std::isfinite(lut.data[i])) continue;
+        if (found.count++ == 0) {
+            found.channel = int(plane ? i / plane : 0);
+            found.texel = plane ? i % plane : 0;
+            found.value = lut.data[i];
+        }
+    }
+    return found;
+}
+
+std::string describe_texel(const Lut& lut, size_t texel) {
+    const BakeConfig& c = lut.config;
+    size_t i = texel % c.theta_h_res, rest = texel / c.theta_h_res;
+    size_t j = rest % c.theta_d_res;
+    rest /= c.theta_d_res;
+    size_t k = rest % c.phi_d_res, level = rest / c.phi_d_res;
+    return "level " + std::to_string(level) + ", phi_d " + std::to_string(k) + ", theta_d " + std::to_string(j) +
+           ", theta_h " + std::to_string(i);
+}
+
+}  // namespace
+
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel) {
     const BakeConfig& c = lut.config;
     int width = c.theta_h_res;
     int height = c.levels * c.phi_d_res * c.theta_d_res;
     if (lut.data.size() != lut.texel_count() * channel_names().size())
         throw std::logic_error("write_lut: data size does not match the configuration");
+    // What read_lut will refuse is not written: a header whose configuration reads back to another
+    // one (or not at all), or a non-finite value.
+    std::string round_trip = toml_round_trip_problem(c);
+    if (!round_trip.empty())
+        throw std::runtime_error("cannot write " + path + ": the LUT's configuration is not stored faithfully: " +
+                                 round_trip + "; nothing was written");
+    NonFiniteValues bad = find_non_finite(lut);
+    if (bad.count)
+        throw std::runtime_error("cannot write " + path + ": channel " + channel_names()[bad.channel] + " = " +
+                                 format_number(bad.value) + " at texel " + std::to_string(bad.texel) + " (" +
+                                 describe_texel(lut, bad.texel) + ")" +
+                                 (bad.count > 1 ? ", and " + std::to_string(bad.count - 1) + " more non-finite values" : "") +
+                                 ": a LUT holds finite values only; nothing was written");
 
     Imf::Header header(width, height);
     header.compression() = Imf::ZIP_COMPRESSION;

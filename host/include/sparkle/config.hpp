@@ -46,6 +46,9 @@ struct ParamSpec {
     double lo, hi;                 // allowed range of a number (each element of a triplet)
     bool lo_inclusive, hi_inclusive;
     std::vector<std::string> choices;
+    // Where lo is an inclusive 0: 0 itself is allowed, and any other value must be at least this
+    // (0 here: no such gap). Values between would not bake (diameter-spread) or are subnormal.
+    double min_nonzero = 0;
     double BakeConfig::*real_field = nullptr;
     int BakeConfig::*int_field = nullptr;
     std::string BakeConfig::*text_field = nullptr;
@@ -66,6 +69,14 @@ std::string to_toml(const BakeConfig& config);
 
 // Shortest decimal text that reads back to the same double.
 std::string format_number(double value);
+
+// The keys whose values differ between two configurations, each as "key: A vs B" (reals compared
+// exactly); empty when they are the same configuration.
+std::vector<std::string> config_differences(const BakeConfig& a, const BakeConfig& b);
+
+// "" when to_toml(config) reads back (config_from_toml) to exactly `config`; otherwise what does
+// not, naming the key. A LUT's header must read back to the configuration it was baked with.
+std::string toml_round_trip_problem(const BakeConfig& config);
 
 // Parses TOML configuration text (the spelling of to_toml and of `sparkle bake --config`) over
 // `base`; the keys it sets are appended to `keys`. Throws std::invalid_argument for an unknown,
