@@ -242,6 +242,47 @@ TEST(CliValidation, EmptyValueIsRefused) {
     EXPECT_FALSE(fs::exists(output));
 }
 
+// A numeric option followed by another option (issue 9): CLI11 took the option as the value and
+// said "Could not convert: --tilt-spread = -q", exit 104, not saying what was wrong.
+TEST(CliValidation, NumericOptionWithoutAValueIsNamed) {
+    TempDir dir("numeric-no-value");
+    std::string output = dir / "lut.exr";
+    struct Case {
+        std::string args, message;
+    };
+    for (const Case& c : std::vector<Case>{
+             {"--tilt-spread= -q", "--tilt-spread needs a value (a number), not the option -q"},
+             {"--tilt-spread -q", "--tilt-spread needs a value (a number), not the option -q"},
+             {"--flake-density --quiet", "--flake-density needs a value (a number), not the option --quiet"},
+             {"--metal-n -q", "--metal-n needs a value (a number), not the option -q"},
+             {"--tilt-spread=-q", "--tilt-spread = -q: \"-q\" is not a number"}}) {
+        CommandResult r = run_command(bake_command(c.args, output));
+        EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << describe(r);
+        EXPECT_TRUE(contains(r.err, c.message)) << c.args << "\n" << describe(r);
+        EXPECT_FALSE(fs::exists(output));
+    }
+    CommandResult r = run_command(bake_command("--levels --quiet", output, {"levels"}));
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "--levels needs a value (a whole number), not the option --quiet")) << describe(r);
+    EXPECT_TRUE(contains(r.err, range_of("levels"))) << describe(r);
+    // A negative number is a value, checked against the range as before.
+    r = run_command(bake_command("--tilt-spread -5", output));
+    EXPECT_TRUE(contains(r.err, "--tilt-spread = -5 is not allowed")) << describe(r);
+}
+
+// A key given twice in a --config file (issue 9): was "tilt-spread = 3, 4: malformed value".
+TEST(CliConfig, RepeatedKeyIsNamedWithItsLines) {
+    TempDir dir("cfg-repeated");
+    std::string output = dir / "lut.exr";
+    std::string config = dir / "paint.toml";
+    write_text(config, "# paint\ntilt-spread = 3\nlevels = 2\n  tilt-spread = 4\n");
+    CommandResult r = run_command(bake_command("--config " + quote(config), output));
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "configuration key tilt-spread is given twice (lines 2 and 4)")) << describe(r);
+    EXPECT_TRUE(contains(r.err, config)) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+}
+
 TEST(CliValidation, UnknownDeviceIsRefused) {
     TempDir dir("devices");
     std::string output = dir / "lut.exr";

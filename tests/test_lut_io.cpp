@@ -178,6 +178,16 @@ TEST(LutIo, UnknownOrMalformedTomlKeysAreRejected) {
     EXPECT_THROW(config_from_toml("metal-n = [1, 2]\n"), std::invalid_argument);
     EXPECT_THROW(config_from_toml("[paint]\ntilt-spread = 3\n"), std::invalid_argument);
     EXPECT_EQ(config_from_toml("tilt-spread = 3\n").tilt_spread, 3.0);
+    // A repeated key names the key and both lines (was "malformed value, expected one number").
+    try {
+        config_from_toml("metal-n = [1, 2, 3]\nlevels = 2\nmetal-n = [1, 2, 3]\n");
+        ADD_FAILURE() << "a repeated key was read";
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("configuration key metal-n is given twice (lines 1 and 3)"),
+                  std::string::npos) << e.what();
+    }
+    // Not a repetition: a key inside a value, a comment.
+    EXPECT_EQ(config_from_toml("# levels = 3\nlevels = 2\n").levels, 2);
 }
 
 TEST(LutIo, FailedWriteLeavesNoFileAndKeepsTheExistingOne) {

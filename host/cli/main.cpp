@@ -430,6 +430,32 @@ std::string missing_path_value(int argc, char** argv) {
         if (option == "--config") problem = dash_value_problem(option, next, "TOML file", "a configuration is not read from standard input");
         if (option == "--kernel-dir") problem = dash_value_problem(option, next, "folder", "kernel sources are not read from standard input");
         if (!problem.empty()) return problem;
+        // A numeric option whose value is missing (`--tilt-spread -q`, `--tilt-spread= -q`): CLI11
+        // took the next option as its value and said "Could not convert: --tilt-spread = -q".
+        std::string key = word.size() > 2 && word.back() == '=' ? word.substr(0, word.size() - 1) : word;
+        for (const ParamSpec& s : param_specs()) {
+            if (s.type == ParamType::Choice || key != std::string("--") + s.key) continue;
+            char* end = nullptr;
+            std::strtod(next.c_str(), &end);
+            bool is_number = !next.empty() && end == next.c_str() + next.size();
+            if (!next.empty() && next[0] == '-' && !is_number)
+                return key + " needs a value (" + (s.type == ParamType::Integer ? "a whole number" : "a number") +
+                       "), not the option " + next + ": allowed " + allowed_range(s);
+        }
+    }
+    // `--tilt-spread=-q`: one word, the value not a number.
+    for (int i = 1; i < argc; ++i) {
+        std::string word = argv[i];
+        size_t eq = word.find('=');
+        if (word.rfind("--", 0) != 0 || eq == std::string::npos) continue;
+        std::string key = word.substr(0, eq), value = word.substr(eq + 1);
+        for (const ParamSpec& s : param_specs()) {
+            if (s.type == ParamType::Choice || key != std::string("--") + s.key || value.empty()) continue;
+            char* end = nullptr;
+            std::strtod(value.c_str(), &end);
+            if (end != value.c_str() + value.size())
+                return key + " = " + value + ": \"" + value + "\" is not a number; allowed " + allowed_range(s);
+        }
     }
     return "";
 }

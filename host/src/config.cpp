@@ -274,6 +274,29 @@ std::string to_toml(const BakeConfig& c) {
 BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
                             std::vector<std::string>* keys) {
     BakeConfig config = base;
+    // TOML forbids a key twice; CLI11's reader merges the values of both ("3, 4"), which would be
+    // reported as a malformed value. So the lines are scanned for their keys first.
+    {
+        std::istringstream lines(text);
+        std::string line;
+        std::vector<std::pair<std::string, int>> first_line;
+        for (int number = 1; std::getline(lines, line); ++number) {
+            size_t start = line.find_first_not_of(" \t");
+            if (start == std::string::npos || line[start] == '#' || line[start] == '[') continue;
+            size_t end = line.find_first_not_of(
+                "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-", start);
+            if (end == start || end == std::string::npos) continue;
+            size_t eq = line.find_first_not_of(" \t", end);
+            if (eq == std::string::npos || line[eq] != '=') continue;
+            std::string key = line.substr(start, end - start);
+            for (const auto& [earlier, at] : first_line)
+                if (earlier == key)
+                    throw std::invalid_argument("configuration key " + key + " is given twice (lines " +
+                                                std::to_string(at) + " and " + std::to_string(number) +
+                                                "): TOML allows each key once");
+            first_line.emplace_back(key, number);
+        }
+    }
     CLI::ConfigTOML parser;
     std::istringstream in(text);
     std::vector<std::string> seen;
