@@ -7,6 +7,7 @@
 #include <ImfHeader.h>
 #include <ImfOutputFile.h>
 #include <sys/mount.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
 #include <sys/wait.h>
@@ -674,6 +675,47 @@ TEST(CliOutput, StaleTemporaryOfAKilledBakeIsRemoved) {
 
 // A file size limit (ulimit -f): SIGXFSZ killed the bake mid-write and left its temporary. Now
 // the write fails with EFBIG like a full disk: a message, exit 2, no temporary, the old LUT kept.
+// Runs `command` through /bin/sh in a forked child whose address space is limited to `bytes`
+// (setrlimit RLIMIT_AS), capturing stderr into `err_path`; returns the exit status.
+int run_with_address_limit(const std::string& command, rlim_t bytes, const std::string& err_path) {
+    pid_t pid = fork();
+    if (pid == 0) {
+        struct rlimit rl{bytes, bytes};
+        if (setrlimit(RLIMIT_AS, &rl) != 0) _exit(126);
+        std::string line = command + " 2>" + quote(err_path);
+        execl("/bin/sh", "sh", "-c", line.c_str(), static_cast<char*>(nullptr));
+        _exit(127);
+    }
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+// The largest grids need GiBs: under an address-space limit the bake ended in std::bad_alloc
+// after computing (issue 9). It now estimates what it needs before allocating and refuses with
+// the estimate, the limit and the options that shrink it; a grid that fits still bakes.
+TEST(CliMemory, BakeThatDoesNotFitTheAddressSpaceIsRefusedUpFront) {
+    TempDir dir("memory");
+    std::string output = dir / "lut.exr", err = dir / "err.txt";
+    write_text(output, "previous LUT");
+    const rlim_t limit = rlim_t(2000) << 20;  // 2000 MiB; the grid below needs 2.06 GiB for its LUT alone
+    int rc = run_with_address_limit(cli() + " bake --theta-h-res 1024 --theta-d-res 1024 --phi-d-res 16 "
+                                             "--levels 1 -q -o " + quote(output),
+                                    limit, err);
+    std::string message = read_text(err);
+    EXPECT_EQ(rc, 2) << message;
+    EXPECT_TRUE(contains(message, "this bake needs about")) << message;
+    EXPECT_TRUE(contains(message, "RLIMIT_AS")) << message;
+    EXPECT_TRUE(contains(message, "1.95 GiB")) << message;  // the limit
+    EXPECT_TRUE(contains(message, "--theta-h-res × --theta-d-res × --phi-d-res × --levels")) << message;
+    EXPECT_EQ(read_text(output), "previous LUT");
+    fs::remove(err);
+    EXPECT_EQ(entries(dir.path()).size(), 1u) << join(entries(dir.path()));
+    rc = run_with_address_limit(bake_command("", output), limit, err);
+    EXPECT_EQ(rc, 0) << read_text(err);
+    EXPECT_NE(read_text(output), "previous LUT");
+}
+
 TEST(CliOutput, FileSizeLimitIsReportedAndNothingIsLost) {
     TempDir dir("out-fsize");
     std::string output = dir / "lut.exr";

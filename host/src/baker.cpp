@@ -1,6 +1,7 @@
 #include "sparkle/baker.hpp"
 
 #include <pthread.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -8,6 +9,9 @@
 #include <condition_variable>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
 #include <deque>
 #include <exception>
 #include <mutex>
@@ -294,6 +298,68 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
     }
 }
 
+// Bytes a field of /proc (kB values: "VmSize:  1234 kB"), or 0 when it is not there.
+uint64_t proc_kib_field(const char* file, const char* field) {
+    std::FILE* f = std::fopen(file, "r");
+    if (!f) return 0;
+    char line[256];
+    uint64_t value = 0;
+    size_t n = std::strlen(field);
+    while (std::fgets(line, sizeof line, f))
+        if (std::strncmp(line, field, n) == 0 && line[n] == ':') {
+            value = std::strtoull(line + n + 1, nullptr, 10) * 1024;
+            break;
+        }
+    std::fclose(f);
+    return value;
+}
+
+std::string gib(double bytes) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.2f GiB", bytes / (1u << 30));
+    return text;
+}
+
+// Before anything large is allocated: the memory the bake needs (the LUT, each device's two
+// chunk buffers and their host copies, OpenEXR's write buffers, a margin for the setup and the
+// OpenCL driver) against what this process may still use: the room left under RLIMIT_AS and
+// RLIMIT_DATA (their soft limits, less what is mapped now) and MemAvailable.
+void check_memory(const BakeConfig& c, const std::vector<Worker>& workers) {
+    const double lut = double(c.theta_h_res) * c.theta_d_res * c.phi_d_res * c.levels * kChannelCount * sizeof(float);
+    double chunks = 0;
+    for (const Worker& w : workers) chunks += 4.0 * w.max_chunk * c.levels * kChannelCount * sizeof(float);
+    // OpenEXR compresses 16-row ZIP blocks on its threads; 256 rows of every channel in flight, twice.
+    const double write = 2.0 * 256 * c.theta_h_res * kChannelCount * sizeof(float) *
+                         std::max(1u, std::thread::hardware_concurrency());
+    const double margin = 256.0 * (1 << 20);
+    const double need = lut + chunks + write + margin;
+    double available = std::numeric_limits<double>::infinity();
+    std::string limit;
+    struct rlimit rl;
+    auto consider = [&](double room, const std::string& what) {
+        if (room < available) available = room, limit = what;
+    };
+    if (::getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
+        consider(double(rl.rlim_cur) - double(proc_kib_field("/proc/self/status", "VmSize")),
+                 "the address-space limit (RLIMIT_AS, ulimit -v) of " + gib(double(rl.rlim_cur)) +
+                     ", less the " + gib(double(proc_kib_field("/proc/self/status", "VmSize"))) + " mapped now");
+    if (::getrlimit(RLIMIT_DATA, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
+        consider(double(rl.rlim_cur) - double(proc_kib_field("/proc/self/status", "VmData")),
+                 "the data limit (RLIMIT_DATA, ulimit -d) of " + gib(double(rl.rlim_cur)) + ", less the " +
+                     gib(double(proc_kib_field("/proc/self/status", "VmData"))) + " in use now");
+    if (uint64_t mem = proc_kib_field("/proc/meminfo", "MemAvailable"))
+        consider(double(mem), "the memory available on this machine (MemAvailable in /proc/meminfo)");
+    if (need <= available) return;
+    throw BakeError("this bake needs about " + gib(need) + " of memory (the LUT " + gib(lut) +
+                    ", the devices' chunk buffers " + gib(chunks) + ", writing " + gib(write) +
+                    ", setup and drivers " + gib(margin) + ") but only " + gib(std::max(available, 0.0)) +
+                    " is available: " + limit + "; nothing was computed or written. The LUT grows with "
+                    "--theta-h-res × --theta-d-res × --phi-d-res × --levels (" +
+                    std::to_string(c.theta_h_res) + " × " + std::to_string(c.theta_d_res) + " × " +
+                    std::to_string(c.phi_d_res) + " × " + std::to_string(c.levels) +
+                    " now): lower them, or raise the limit");
+}
+
 // The parameters that most likely drove a channel out of float's range (the probes of
 // docs/robustness.md: a very narrow tilt law makes N, P0, mean and var NaN; a tiny source or
 // footprint makes the one-sparkle luminance and the variance overflow).
@@ -398,6 +464,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         workers[i].max_chunk = std::min(cap, (total + kGranule - 1) / kGranule * kGranule);
         workers[i].fixed_launch_width = pocl;
     }
+    check_memory(config, workers);
     auto t1 = Clock::now();
     BakeSetup setup;
     {
