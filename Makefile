@@ -6,7 +6,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 export POCL_CACHE_DIR ?= $(CURDIR)/$(BUILD)/pocl-cache
 
-.PHONY: all deps build bake test test-sanitize bench clean
+.PHONY: all deps build bake test test-sanitize fuzz bench clean
 all: build
 
 deps:
@@ -47,6 +47,24 @@ test-sanitize: deps
 	  if [ -n "$$(ls -A $(SANITIZE_LOGS))" ]; then \
 	    echo "sanitizer reports ($(SANITIZE_LOGS)):"; cat $(SANITIZE_LOGS)/*; exit 1; fi; \
 	  exit $$status
+
+# libFuzzer (clang) on the configuration parser and the LUT reader, each for FUZZ_SECONDS, in
+# build-fuzz/ with ASan + UBSan; the seed corpus of tests/fuzz/corpus is copied to
+# build-fuzz/corpus so that what the fuzzers find stays out of the tree (crashes: build-fuzz/crash-*).
+# Not part of `make test`. A longer run: docs/robustness.md.
+FUZZ_BUILD ?= build-fuzz
+FUZZ_SECONDS ?= 60
+FUZZ_CXX ?= $(shell command -v clang++-14 || command -v clang++)
+FUZZ_FLAGS = -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -g
+fuzz:
+	@test -n "$(FUZZ_CXX)" || { echo "make fuzz needs clang++ with libFuzzer (Debian: clang-14 libclang-rt-14-dev)"; exit 1; }
+	cmake -S . -B $(FUZZ_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=$(FUZZ_CXX) \
+	  -DSPARKLE_FUZZ=ON -DSPARKLE_BENCHMARKS=OFF "-DCMAKE_CXX_FLAGS=$(FUZZ_FLAGS)"
+	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_config fuzz_lut
+	@for t in config lut; do mkdir -p $(FUZZ_BUILD)/corpus/$$t && cp -n tests/fuzz/corpus/$$t/* $(FUZZ_BUILD)/corpus/$$t/; done
+	cd $(FUZZ_BUILD) && ./tests/fuzz/fuzz_config -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
+	  -dict=../tests/fuzz/config.dict corpus/config
+	cd $(FUZZ_BUILD) && ./tests/fuzz/fuzz_lut -max_total_time=$(FUZZ_SECONDS) -max_len=65536 -rss_limit_mb=2048 corpus/lut
 
 bench: build
 	BUILD=$(BUILD) benchmarks/run.sh

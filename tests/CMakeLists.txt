@@ -1,3 +1,10 @@
+# make fuzz: only the libFuzzer targets of tests/fuzz, in their own clang build (off by default).
+option(SPARKLE_FUZZ "Build only the libFuzzer targets (tests/fuzz; needs clang)" OFF)
+if(SPARKLE_FUZZ)
+  add_subdirectory(fuzz)
+  return()
+endif()
+
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
