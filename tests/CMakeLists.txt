@@ -1,3 +1,10 @@
+# make fuzz: only the libFuzzer targets of tests/fuzz, in their own clang build (off by default).
+option(SPARKLE_FUZZ "Build only the libFuzzer targets (tests/fuzz; needs clang)" OFF)
+if(SPARKLE_FUZZ)
+  add_subdirectory(fuzz)
+  return()
+endif()
+
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
@@ -35,6 +42,7 @@ sparkle_test(test_edge_stability)
 sparkle_test(test_sum_methods)
 sparkle_test(test_baker)
 sparkle_test(test_multi_bounce)
+sparkle_test(test_ranges)
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set
 # writes its LUT (and checks work sharing and injected faults), then one compares them all.
