@@ -6,7 +6,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 export POCL_CACHE_DIR ?= $(CURDIR)/$(BUILD)/pocl-cache
 
-.PHONY: all deps build bake test test-sanitize fuzz bench clean
+.PHONY: all deps build bake test test-sanitize fuzz fuzz-deps bench clean
 all: build
 
 deps:
@@ -56,7 +56,10 @@ FUZZ_BUILD ?= build-fuzz
 FUZZ_SECONDS ?= 60
 FUZZ_CXX ?= $(shell command -v clang++-14 || command -v clang++)
 FUZZ_FLAGS = -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -g
-fuzz:
+fuzz-deps:
+	@scripts/install-deps.sh fuzz
+# FUZZ_CXX is looked up when this recipe is expanded, after fuzz-deps may have installed clang.
+fuzz: fuzz-deps
 	@test -n "$(FUZZ_CXX)" || { echo "make fuzz needs clang++ with libFuzzer (Debian: clang-14 libclang-rt-14-dev)"; exit 1; }
 	cmake -S . -B $(FUZZ_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=$(FUZZ_CXX) \
 	  -DSPARKLE_FUZZ=ON -DSPARKLE_BENCHMARKS=OFF "-DCMAKE_CXX_FLAGS=$(FUZZ_FLAGS)"
@@ -70,4 +73,4 @@ bench: build
 	BUILD=$(BUILD) benchmarks/run.sh
 
 clean:
-	rm -rf $(BUILD) $(SANITIZE_BUILD) out
+	rm -rf $(BUILD) $(SANITIZE_BUILD) $(FUZZ_BUILD) out

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages the build, the bake and the tests need, if any is missing.
+# Installs the Debian 12 packages the build, the bake and the tests need, if any is missing;
+# `install-deps.sh fuzz` also clang with libFuzzer for `make fuzz`.
 set -euo pipefail
 packages=(
   cmake make g++ pkg-config
@@ -8,6 +9,7 @@ packages=(
   libgtest-dev libbenchmark-dev librandom123-dev
   glslang-tools
 )
+[ "${1:-}" = fuzz ] && packages+=(clang-14 libclang-rt-14-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
