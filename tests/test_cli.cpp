@@ -695,6 +695,11 @@ int run_with_address_limit(const std::string& command, rlim_t bytes, const std::
 // after computing (issue 9). It now estimates what it needs before allocating and refuses with
 // the estimate, the limit and the options that shrink it; a grid that fits still bakes.
 TEST(CliMemory, BakeThatDoesNotFitTheAddressSpaceIsRefusedUpFront) {
+#if defined(__SANITIZE_ADDRESS__)
+    // AddressSanitizer reserves ~15 TB of shadow address space at start-up, which any RLIMIT_AS
+    // forbids: the child could not even start. The Release suite (make test) runs this test.
+    GTEST_SKIP() << "not under AddressSanitizer: RLIMIT_AS leaves no room for its shadow memory";
+#endif
     TempDir dir("memory");
     std::string output = dir / "lut.exr", err = dir / "err.txt";
     write_text(output, "previous LUT");
