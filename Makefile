@@ -51,7 +51,9 @@ test-sanitize: deps
 # libFuzzer (clang) on the configuration parser and the LUT reader, each for FUZZ_SECONDS, in
 # build-fuzz/ with ASan + UBSan; the seed corpus of tests/fuzz/corpus is copied to
 # build-fuzz/corpus so that what the fuzzers find stays out of the tree (crashes: build-fuzz/crash-*).
-# Not part of `make test`. A longer run: docs/robustness.md.
+# Not part of `make test`. A longer run: docs/robustness.md. ASan's quarantine of freed memory is
+# capped at 64 MiB for the reader's target: with ASan's default a 60 s run was stopped by
+# libFuzzer's 2048 MiB RSS limit at 2175 MiB, 25 MiB of it live and 1.98 GB quarantined.
 FUZZ_BUILD ?= build-fuzz
 FUZZ_SECONDS ?= 60
 FUZZ_CXX ?= $(shell command -v clang++-14 || command -v clang++)
@@ -67,7 +69,8 @@ fuzz: fuzz-deps
 	@for t in config lut; do mkdir -p $(FUZZ_BUILD)/corpus/$$t && cp -n tests/fuzz/corpus/$$t/* $(FUZZ_BUILD)/corpus/$$t/; done
 	cd $(FUZZ_BUILD) && ./tests/fuzz/fuzz_config -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
 	  -dict=../tests/fuzz/config.dict corpus/config
-	cd $(FUZZ_BUILD) && ./tests/fuzz/fuzz_lut -max_total_time=$(FUZZ_SECONDS) -max_len=65536 -rss_limit_mb=2048 corpus/lut
+	cd $(FUZZ_BUILD) && ASAN_OPTIONS=quarantine_size_mb=64 ./tests/fuzz/fuzz_lut -max_total_time=$(FUZZ_SECONDS) \
+	  -max_len=65536 -rss_limit_mb=2048 corpus/lut
 
 bench: build
 	BUILD=$(BUILD) benchmarks/run.sh
