@@ -39,6 +39,7 @@ add_library(sparkle_lib STATIC
   host/src/flake_simulator.cpp
   host/src/sum_methods.cpp
   host/src/visible_fraction.cpp
+  host/src/statistics.cpp
   host/src/multi_bounce.cpp
   ${EMBEDDED_KERNELS})
 target_include_directories(sparkle_lib PUBLIC host/include kernels)

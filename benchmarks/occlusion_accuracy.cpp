@@ -19,6 +19,7 @@
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/consumer.hpp"
 #include "sparkle/flake_simulator.hpp"
+#include "sparkle/statistics.hpp"
 
 using namespace sparkle;
 
@@ -48,20 +49,6 @@ TexelStats model_stats(const BakeSetup& setup, const double l[3], const double v
     }
     for (int q = 0; q < kQuantileCount; ++q) s.quantile[q] = out[SPK_CH_QUANTILE + q];
     return s;
-}
-
-double ks_distance(std::vector<double> a, std::vector<double> b) {
-    std::sort(a.begin(), a.end());
-    std::sort(b.begin(), b.end());
-    size_t i = 0, j = 0;
-    double d = 0;
-    while (i < a.size() && j < b.size()) {
-        double x = std::min(a[i], b[j]);
-        while (i < a.size() && a[i] <= x) ++i;
-        while (j < b.size() && b[j] <= x) ++j;
-        d = std::max(d, std::fabs(double(i) / a.size() - double(j) / b.size()));
-    }
-    return d;
 }
 
 struct Moments {
@@ -101,7 +88,7 @@ int main(int argc, char** argv) {
         double theta_l, theta_v, phi;
     };
     const Where places[] = {{"peak 45/45", 45, 45, 180}, {"off peak 30/60", 30, 60, 180}, {"grazing 75/75", 75, 75, 180}};
-    const double critical = 1.949 * std::sqrt(2.0 / texels);  // two-sample KS at 0.001, n = m
+    const double critical = ks_critical_001(texels, texels);
     std::printf("texels per case %u; KS critical %.4f; level 3; G channel; truth = explicit occluders (64 points per flake)\n",
                 texels, critical);
     std::printf("| paint | where | truth's layer top | reading | N | truth/model mean | truth/model var | P0 truth | P0 model | KS D |\n");
@@ -133,7 +120,7 @@ int main(int argc, char** argv) {
                     drawn[i] = rgb[1];
                 }
                 std::printf("| %s | %s | %s | %s | %.3f | %.3f | %.3f | %.4f | %.4f | %.4f |\n", paint.name, w.name, top,
-                            reading.c_str(), s.count, mt.mean / s.mean[1], mt.var / s.var[1], mt.zero, s.p0, ks_distance(t, drawn));
+                            reading.c_str(), s.count, mt.mean / s.mean[1], mt.var / s.var[1], mt.zero, s.p0, ks_statistic(t, drawn));
                 std::fflush(stdout);
             }
             }

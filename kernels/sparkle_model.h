@@ -396,9 +396,12 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     real attenuation = RL(1.0), second = RL(1.0), depth = RL(0.0);
     for (c = 0; c < 3; ++c) {
         real r = spk_flake_reflectance(P, c, g.cos_alpha);
-        if (c == 0 || P->flake_kind != SPK_FLAKE_METAL) /* metal: every channel sees the same */
+        if (P->visible_fraction) { /* metal: every channel the same; the table shapes the sum */
+            if (c == 0) spk_visibility_moments(P, RL(1.0), RL(1.0), g.separation, &attenuation, &second);
+        } else {
             depth = spk_visibility(P, spk_extinction_factor(P, c, g.cos_li), spk_extinction_factor(P, c, g.cos_vi),
                                    g.separation, &attenuation, &second);
+        }
         real mean = P->flakes_per_area * P->mean_flake_area * r * p * t_l * t_v * attenuation /
                     (RL(4.0) * n2 * g.cos_li * g.cos_vi);
         real sparkle = g.cos_alpha * r * P->mean_flake_area * attenuation * t_l * t_v /
@@ -462,10 +465,13 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
             real attenuation = RL(1.0), visible2 = RL(1.0), depth = RL(0.0);
             for (c = 0; c < 3; ++c) {
                 real r = spk_flake_reflectance(P, c, g.cos_alpha);
-                if (c == 0 || P->flake_kind != SPK_FLAKE_METAL)
+                if (P->visible_fraction) {
+                    if (c == 0) spk_visibility_moments(P, RL(1.0), RL(1.0), g.separation, &attenuation, &visible2);
+                } else {
                     depth = spk_visibility(P, spk_extinction_factor(P, c, g.cos_li),
                                            spk_extinction_factor(P, c, g.cos_vi), g.separation, &attenuation,
                                            &visible2);
+                }
                 mean[c] += P->flakes_per_area * P->mean_flake_area * r * p * t_s * t_v * attenuation /
                            (RL(4.0) * n2 * g.cos_li * g.cos_vi) * sz * d_omega;
                 real one = t_s * r * t_v * attenuation * P->mean_flake_area * g.cos_alpha / (footprint * g.cos_vi);

@@ -51,7 +51,7 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
     // flakes, K ~ Poisson(N/(1 − h)), and each one's φ from its own explicit occluder field
     // (visible_fraction_sample) — through a pool of 2^16 (diameter, depth, φ) draws at this
     // texel's Δ, scaled to the model's mean <V> (the LUT's mean is <V>; the simulation's own
-    // mean agrees within its noise: test_occluders).
+    // mean agrees within its noise: Model.VisibleFractionSimulationHasTheClosedFormMeanVisibility).
     std::vector<std::array<double, 2>> pool;  // (d, φ·<V>/E[sφ]) with z folded in
     if (p.visible_fraction) {
         double hidden, ratio, shape_depth;

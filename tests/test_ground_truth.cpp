@@ -101,6 +101,17 @@ BakeConfig grid(BakeConfig c) {
     return c;
 }
 
+// The coarse sparkly silver of examples/silver-coarse-sparkly.toml.
+BakeConfig coarse_paint() {
+    BakeConfig c;
+    c.flake_density = 2000;
+    c.diameter_mean = 35;
+    c.diameter_spread = 8;
+    c.tilt_spread = 6;
+    c.layer_thickness = 30;
+    return c;
+}
+
 }  // namespace
 
 TEST(GroundTruth, PhiloxKnownAnswersAndRandom123) {
@@ -129,12 +140,7 @@ TEST(GroundTruth, SunMediumCount) { expect_agreement(compare(grid(BakeConfig{}),
 TEST(GroundTruth, SunLargeCount) { expect_agreement(compare(grid(BakeConfig{}), 7, 40.0, 13, kAnalytic)); }
 
 TEST(GroundTruth, CoarseSparklyPaint) {
-    BakeConfig c = grid(BakeConfig{});
-    c.flake_density = 2000;
-    c.diameter_mean = 35;
-    c.diameter_spread = 8;
-    c.tilt_spread = 6;
-    c.layer_thickness = 30;
+    BakeConfig c = grid(coarse_paint());
     expect_agreement(compare(c, 4, 1.0, 14, kAnalytic));
 }
 
@@ -247,12 +253,7 @@ void explicit_report(const BakeConfig& c, int level, double target_count, unsign
 TEST(GroundTruth, ExplicitOccludersSunMediumCount) { explicit_report(grid(BakeConfig{}), 5, 3.0, 12); }
 
 TEST(GroundTruth, ExplicitOccludersCoarseSparklyPaint) {
-    BakeConfig c = grid(BakeConfig{});
-    c.flake_density = 2000;
-    c.diameter_mean = 35;
-    c.diameter_spread = 8;
-    c.tilt_spread = 6;
-    c.layer_thickness = 30;
+    BakeConfig c = grid(coarse_paint());
     explicit_report(c, 4, 1.0, 14);
 }
 
@@ -350,16 +351,7 @@ void expect_shared_agreement(BakeConfig c, int level, double theta_l, double the
 }  // namespace
 
 // At the specular peak, off it and toward grazing (the texel centres nearest to 45°/45°, 30°/60°
-// and 75°/75° in the specular plane), level 3.
-BakeConfig coarse_paint() {
-    BakeConfig c;
-    c.flake_density = 2000;
-    c.diameter_mean = 35;
-    c.diameter_spread = 8;
-    c.tilt_spread = 6;
-    c.layer_thickness = 30;
-    return c;
-}
+// and 75°/75° in the specular plane), level 3. The pearl of examples/pearl-interference.toml.
 BakeConfig pearl_paint() {
     BakeConfig c;
     c.flake_kind = "interference";

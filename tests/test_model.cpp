@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/visible_fraction.hpp"
 #include "test_support.hpp"
 
 using namespace sparkle;
@@ -279,5 +280,27 @@ TEST(Model, OverlapTableInterpolationIsExact) {
         }
         // Ω enters the exponent as μHε²Ω/(HΔ) ≤ μH·Ω/Ω_max: 1e-4 of Ω_max is 3e-4 in the exponent at most.
         EXPECT_LT(worst, 1e-4 * omega_max) << "paint " << paint;
+    }
+}
+
+// Two derivations of one Boolean model: the visible-fraction simulation (explicit footprints,
+// 64 points per flake, 16384 stratified flakes) must have the closed form's mean visibility <V>
+// (the lens integral Ω through spk_visibility_moments) at every separation. The simulation's
+// standard error is about 0.8 % of <V> here (seen: 1.0 % off at Δ = 0.89 and 1.12, correlated
+// across Δ by the common random numbers); 3 % is about 4 of them. The independent reading's
+// <V> is 1.5–2× smaller, so a wrong overlap would fail.
+TEST(Model, VisibleFractionSimulationHasTheClosedFormMeanVisibility) {
+    BakeConfig c;
+    Params p = params_for(c);
+    DiameterLaw law(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+    VisibleFractionTable t = visible_fraction_table(law, c.flake_density, c.layer_thickness * 1e-3,
+                                                    p.projected_area_factor, separation_max, 5, 16384);
+    for (size_t k = 0; k < t.separation.size(); ++k) {
+        double mean, second;
+        ref_double::spk_visibility_moments(&p, 1, 1, t.separation[k], &mean, &second);
+        EXPECT_NEAR(t.mean[k] / mean, 1, 0.03) << "separation " << t.separation[k];
+        EXPECT_GT(t.hidden[k], 0.1);  // occluders do hide whole flakes (0.22 … 0.44 measured)
+        EXPECT_LT(t.hidden[k], 0.6);
     }
 }

@@ -147,16 +147,14 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
         c.tolerance = tolerance;
         BakeSetup setup = prepare_bake(c);
         const auto& p = setup.params_double;
-        // Depths across what the texels meet, whether one column or several serve them.
-        double met_lo = setup.shape.depth_met_min, met_hi = setup.shape.depth_met_max;
-        ASSERT_LT(met_lo, met_hi);
+        ASSERT_GT(setup.shape.depth_count, 1);
         SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
         double worst_interp = 0, worst_approx = 0, worst_mean = 0;
         // 26 octaves at 3 points each, none on a table row; three depths, none on a column.
         for (int step = 0; step < 78; ++step) {
             double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
             for (double f : {0.06, 0.5, 0.93}) {
-                double depth = met_lo + f * (met_hi - met_lo);
+                double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
                 double q[kQuantileCount];
                 int method = ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
                 auto exact = compound_poisson_quantiles(law, depth, count, levels_vector());

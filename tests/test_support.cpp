@@ -1,5 +1,7 @@
 #include "test_support.hpp"
 
+#include "sparkle/statistics.hpp"
+
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -109,22 +111,10 @@ RatioEstimate ratio_of_sums(const std::vector<double>& x, const std::vector<doub
 }
 
 double ks_statistic(std::vector<double> a, std::vector<double> b) {
-    std::sort(a.begin(), a.end());
-    std::sort(b.begin(), b.end());
-    size_t i = 0, j = 0;
-    double d = 0;
-    while (i < a.size() && j < b.size()) {
-        double x = std::min(a[i], b[j]);
-        while (i < a.size() && a[i] <= x) ++i;
-        while (j < b.size() && b[j] <= x) ++j;
-        d = std::max(d, std::fabs(double(i) / a.size() - double(j) / b.size()));
-    }
-    return d;
+    return sparkle::ks_statistic(std::move(a), std::move(b));
 }
 
-double ks_critical_001(size_t n, size_t m) {
-    return 1.949 * std::sqrt(double(n + m) / (double(n) * m));
-}
+double ks_critical_001(size_t n, size_t m) { return sparkle::ks_critical_001(n, m); }
 
 }  // namespace sparkle::test
 

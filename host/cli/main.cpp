@@ -52,15 +52,6 @@ const char* kNoStdout =
     "a LUT cannot be written to standard output (it is written to a temporary file beside the "
     "output and renamed into place)";
 
-std::string describe_mode(mode_t mode) {
-    if (S_ISFIFO(mode)) return "a FIFO";
-    if (S_ISLNK(mode)) return "a symbolic link";
-    if (S_ISCHR(mode)) return "a character device";
-    if (S_ISBLK(mode)) return "a block device";
-    if (S_ISSOCK(mode)) return "a socket";
-    return "not a regular file";
-}
-
 // The output folder must exist and take a new file, and the output path must not exist or be a
 // regular file (the atomic rename would replace a FIFO, a device node or a symbolic link itself).
 // Checked before any computation by creating and removing the temporary the write will use (the
@@ -82,7 +73,7 @@ std::string check_output(const std::string& path) {
     if (::lstat(path.c_str(), &st) == 0) {
         if (S_ISDIR(st.st_mode)) return "--output = " + path + " is a folder";
         if (!S_ISREG(st.st_mode))
-            return "--output = " + path + " exists and is " + describe_mode(st.st_mode) +
+            return "--output = " + path + " exists and is " + file_kind(st.st_mode) +
                    ", not a regular file: a bake only replaces a regular file (remove it or choose another path)";
     } else if (errno != ENOENT) {
         return "--output = " + path + ": " + std::strerror(errno);

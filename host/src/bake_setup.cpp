@@ -23,9 +23,9 @@ constexpr int kVisibleFractionFlakes = 4096;
 const VisibleFractionTable& visible_fraction_of(const BakeConfig& c, const DiameterLaw& diameters,
                                                 double area_factor, double separation_max) {
     static std::mutex mutex;
-    static std::map<std::array<double, 5>, VisibleFractionTable> tables;
-    std::array<double, 5> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
-                              area_factor * 1e3 + separation_max};
+    static std::map<std::array<double, 6>, VisibleFractionTable> tables;
+    std::array<double, 6> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
+                              area_factor, separation_max};
     std::lock_guard<std::mutex> lock(mutex);
     auto found = tables.find(key);
     if (found != tables.end()) return found->second;
@@ -126,25 +126,22 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     // x = zΔ up to HΔ_max, Δ_max = 2/√(n² − 1) (both refracted ways at the critical angle, opposite
     // azimuths), or only up to the largest diameter, beyond which Ω is constant.
     double area_factor = tilt_mean_cosine(sigma);
+    double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
     double top = std::sqrt(area_factor) * diameters.quantile(1 - 1e-9);
-    double gap_max = c.layer_thickness * 1e-3 * 2 / std::sqrt(c.resin_index * c.resin_index - 1);
-    double x_max = std::fmin(gap_max, top);
+    double x_max = std::fmin(c.layer_thickness * 1e-3 * separation_max, top);
     std::vector<double> overlap = overlap_table(diameters, area_factor, x_max, SPK_OVERLAP_NODES);
     p.projected_area_factor = R(area_factor);
     p.overlap_step = R(x_max / (SPK_OVERLAP_NODES - 1));
     for (int k = 0; k < 2 * SPK_OVERLAP_NODES; ++k) p.overlap_table[k] = float(overlap[k]);
-    // Panels of the visibility moments: the Richardson-combined panel rule is within 2e-5 of a
-    // fine quadrature for the default coverage (2.9, 18 panels: 1.1e-5 on <V>, 5.3e-5 on <V²>); its
-    // error grows with the coverage D<S>H, so denser paints get proportionally more
-    // (tests/test_model.cpp).
-    // The panels span at most the depth where E reaches 28 (spk_visibility_moments), so the
-    // coverage that counts is capped at 30.
+    // Panels of the visibility moments, in proportion to the coverage D<S>H, which the panels'
+    // error grows with; they span at most the depth where E reaches 28 (spk_visibility_moments),
+    // so the coverage that counts is capped at 30. Against a fine quadrature the default paint's
+    // 18 panels are within 1.1e-5 on <V> and 5.3e-5 on <V²> (tests/test_model.cpp checks 2.9–1800).
     p.visibility_panels = 2 * std::clamp(int(std::ceil(2.8 * std::fmin(c.flake_density * diameters.mean_area(), 30.0))), 8, 84);
     p.occlusion = c.occlusion == "independent" ? SPK_OCCLUSION_INDEPENDENT : SPK_OCCLUSION_SHARED;
     // Opaque flakes under shared occluders: the law of the visible fraction, simulated once per
     // paint (visible_fraction.cpp) at SPK_HIDDEN_NODES separations 0 … Δ_max.
     p.visible_fraction = metal && p.occlusion == SPK_OCCLUSION_SHARED;
-    double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
     p.hidden_step = R(separation_max / (SPK_HIDDEN_NODES - 1));
     if (p.visible_fraction) {
         const VisibleFractionTable& visible = visible_fraction_of(c, diameters, area_factor, separation_max);
@@ -195,9 +192,9 @@ BakeSetup prepare_bake(const BakeConfig& c) {
             depth_min = std::min(depth_min, double(probe.hidden_table[3 * k + 2]));
             depth_max = std::max(depth_max, double(probe.hidden_table[3 * k + 2]));
         }
-        // Columns at most 0.8·√(tolerance/0.01) apart: at 0.78 apart over 2.8 … 4.4 (the default
-        // paint) the worst quantile error between columns is 0.0044 at tolerance 0.01, and the
-        // error is quadratic in the spacing (tests/test_shape_table.cpp checks every tolerance).
+        // Columns at most 0.8·√(tolerance/0.01) apart: at 0.78 apart over Hκ = 2.8 … 4.4 the worst
+        // quantile error between columns was 0.0044 at tolerance 0.01, and the error is quadratic in
+        // the spacing (tests/test_shape_table.cpp checks every tolerance).
         // Never one column for a range, however narrow: the 0.9999 quantile at small N moves by
         // 3 % of the spread between Hκ = 2.90 and 2.94, which nearest-column lookup would keep
         // and linear interpolation removes (the default paint's texels meet 2.90 … 2.98).
@@ -233,8 +230,6 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
                        probe.tilt_density_norm / (4 * (n2 - 1));
     s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
-    s.shape.depth_met_min = depth_min;
-    s.shape.depth_met_max = depth_max;
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
     s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
     return s;

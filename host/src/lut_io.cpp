@@ -36,9 +36,9 @@ namespace sparkle {
 namespace {
 
 const char* kUnits =
-    "N: mean sparkle count in the texel footprint (1); P0: probability of no sparkle (1); "
+    "N: mean count of visible sparkles in the texel footprint (1); P0: probability of no sparkle (1); "
     "mean: <L>/E, mean flake luminance per unit irradiance (sr^-1); sparkle: <L_1>/E, mean "
-    "luminance of one sparkle spread over the footprint (sr^-1); var: variance of the texel's "
+    "luminance of one visible sparkle spread over the footprint (sr^-1); var: variance of the texel's "
     "sparkle sum / E^2 (sr^-2); quantile: quantiles of the sum given at least one sparkle, in "
     "units of one mean sparkle (1); method: the law of the sum that served the texel (code: 0 "
     "exact table, 1 Cornish-Fisher, 2 Gaussian); source: how the source entered (code: 0 "
@@ -66,8 +66,9 @@ namespace fs = std::filesystem;
 
 std::string errno_text(int err) { return std::strerror(err); }
 
-// What a path that is not a regular file is, for messages ("a FIFO").
-std::string file_kind(mode_t mode) {
+}  // namespace
+
+std::string file_kind(unsigned int mode) {
     if (S_ISDIR(mode)) return "a folder";
     if (S_ISFIFO(mode)) return "a FIFO";
     if (S_ISLNK(mode)) return "a symbolic link";
@@ -76,6 +77,8 @@ std::string file_kind(mode_t mode) {
     if (S_ISSOCK(mode)) return "a socket";
     return "not a regular file";
 }
+
+namespace {
 
 // The target of write_lut must not exist or be a regular file: rename() would replace a FIFO, a
 // device node or a symbolic link (not the file it points to) with the LUT.

@@ -83,6 +83,10 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
 // hash of the whole name.
 std::string lut_temporary_path(const std::string& path, long pid);
 
+// What a path that is not a regular file is, for messages ("a FIFO", "a symbolic link", …), from
+// its lstat mode.
+std::string file_kind(unsigned int mode);
+
 // Removes the temporaries of `path` (lut_temporary_path of any PID) whose process no longer
 // exists (kill(pid, 0) fails with ESRCH): the leftovers of a writer killed by SIGKILL or a crash.
 // Those of running processes, this one's included, are kept. Returns how many it removed.

@@ -54,7 +54,6 @@ struct ShapeTable {
     double lattice_error_depth = 0;  // column; infinite where no finer lattice could verify it
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
-    double depth_met_min = 0, depth_met_max = 0;  // the depths the bake's texels meet (prepare_bake)
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
 
