@@ -56,6 +56,9 @@ test-sanitize: deps
 # libFuzzer's 2048 MiB RSS limit at 2175 MiB, 25 MiB of it live and 1.98 GB quarantined.
 FUZZ_BUILD ?= build-fuzz
 FUZZ_SECONDS ?= 60
+# A fixed seed: a run is the same sequence of inputs on every machine (CI's run is reproducible);
+# FUZZ_SEED=0 draws one.
+FUZZ_SEED ?= 1
 FUZZ_CXX ?= $(shell command -v clang++-14 || command -v clang++)
 FUZZ_FLAGS = -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -g
 fuzz-deps:
@@ -67,9 +70,9 @@ fuzz: fuzz-deps
 	  -DSPARKLE_FUZZ=ON -DSPARKLE_BENCHMARKS=OFF "-DCMAKE_CXX_FLAGS=$(FUZZ_FLAGS)"
 	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_config fuzz_lut
 	@for t in config lut; do mkdir -p $(FUZZ_BUILD)/corpus/$$t && cp -n tests/fuzz/corpus/$$t/* $(FUZZ_BUILD)/corpus/$$t/; done
-	cd $(FUZZ_BUILD) && ./tests/fuzz/fuzz_config -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
+	cd $(FUZZ_BUILD) && ./tests/fuzz/fuzz_config -seed=$(FUZZ_SEED) -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
 	  -dict=../tests/fuzz/config.dict corpus/config
-	cd $(FUZZ_BUILD) && ASAN_OPTIONS=quarantine_size_mb=64 ./tests/fuzz/fuzz_lut -max_total_time=$(FUZZ_SECONDS) \
+	cd $(FUZZ_BUILD) && ASAN_OPTIONS=quarantine_size_mb=64 ./tests/fuzz/fuzz_lut -seed=$(FUZZ_SEED) -max_total_time=$(FUZZ_SECONDS) \
 	  -max_len=65536 -rss_limit_mb=2048 corpus/lut
 
 bench: build

@@ -691,6 +691,28 @@ int run_with_address_limit(const std::string& command, rlim_t bytes, const std::
     return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
+// A file of a few kB must not make the reader allocate much: OpenEXR allocates what a header's
+// size fields say (a 6.8 kB file found by the fuzzer had it allocate 1.9 GB). Every seed of the
+// reader's fuzzer is inspected in a 512 MiB address space (std::bad_alloc would come back as a
+// message naming memory); RSS would not show it, since an allocation is not touched.
+TEST(CliMemory, FuzzCorpusIsInspectedInASmallAddressSpace) {
+#if defined(__SANITIZE_ADDRESS__)
+    GTEST_SKIP() << "not under AddressSanitizer: RLIMIT_AS leaves no room for its shadow memory";
+#endif
+    TempDir dir("corpus");
+    std::string err = dir / "err.txt";
+    int files = 0;
+    for (const auto& entry : fs::directory_iterator(sparkle::test::source_dir() + "/tests/fuzz/corpus/lut")) {
+        ++files;
+        int rc = run_with_address_limit(cli() + " inspect " + quote(entry.path().string()) + " >/dev/null",
+                                        rlim_t(512) << 20, err);
+        std::string message = read_text(err);
+        EXPECT_TRUE(rc == 0 || rc == 2) << entry.path() << ": exit " << rc << ": " << message;
+        EXPECT_FALSE(contains(message, "alloc") || contains(message, "memory")) << entry.path() << ": " << message;
+    }
+    EXPECT_GE(files, 5);
+}
+
 // The largest grids need GiBs: under an address-space limit the bake ended in std::bad_alloc
 // after computing (issue 9). It now estimates what it needs before allocating and refuses with
 // the estimate, the limit and the options that shrink it; a grid that fits still bakes.
@@ -849,6 +871,11 @@ TEST(CliInspect, ListsChannelsAndLevels) {
     EXPECT_TRUE(contains(r.out, "theta_h 8 texels")) << r.out;
     EXPECT_TRUE(contains(r.out, std::string("sparkle ") + sparkle::kVersion)) << r.out;
     EXPECT_TRUE(contains(r.out, "configuration:")) << r.out;
+    EXPECT_TRUE(contains(r.out, "\nocclusion: shared: ")) << r.out;
+    b = run_command(bake_command("--occlusion independent", output));
+    ASSERT_EQ(b.exit_code, 0) << describe(b);
+    r = run_command(cli() + " inspect " + quote(output));
+    EXPECT_TRUE(contains(r.out, "\nocclusion: independent: ")) << r.out;
 }
 
 // Which law of the sum served which texel: shares per level and, with --method-map, one level's

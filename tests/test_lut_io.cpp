@@ -570,3 +570,57 @@ TEST(LutIo, LongFileNamesAreWritten) {
     }
     fs::remove_all(dir);
 }
+
+// OpenEXR reads most attribute types by their own structure, not by their size field; a value
+// whose size field disagrees would make OpenEXR read the next attribute from elsewhere than the
+// reader's own check (the fuzzer found a chlist with a long size field, then an opaque attribute
+// that OpenEXR allocated 1.9 GB for). Each such value is refused before OpenEXR reads it.
+TEST(LutIo, AttributeWhoseSizeFieldDisagreesWithItsContentsIsRefused) {
+    std::string dir = test::make_temp_dir("sizes");
+    std::string good = dir + "/good.exr";
+    write_lut(good, synthetic_lut());
+    const std::string bytes = read_bytes(good);
+    // The file with the size field of attribute `name` (type `type`) grown by `extra` bytes, and
+    // `extra` bytes inserted after its value: every attribute still lies within the file.
+    auto grown = [&](const std::string& name, const std::string& type, int extra) {
+        std::string key = name + std::string(1, '\0') + type + std::string(1, '\0');
+        size_t at = bytes.find(key);
+        EXPECT_NE(at, std::string::npos) << name;
+        if (at == std::string::npos) return std::string();
+        int32_t size = 0;
+        std::memcpy(&size, bytes.data() + at + key.size(), 4);
+        std::string out = bytes;
+        int32_t bigger = size + extra;
+        std::memcpy(&out[at + key.size()], &bigger, 4);
+        out.insert(at + key.size() + 4 + size, std::string(extra, '\x7f'));
+        std::string path = dir + "/" + name + "-" + std::to_string(extra) + ".exr";
+        std::ofstream(path, std::ios::binary) << out;
+        return path;
+    };
+    expect_refused(grown("channels", "chlist", 17), {"channels", "chlist", "size field"});
+    expect_refused(grown("dataWindow", "box2i", 4), {"dataWindow", "box2i", "16"});
+    expect_refused(grown("sparkleLevels", "int", 4), {"sparkleLevels", "int", "size field"});
+    expect_refused(grown("sparkleDistances", "floatvector", 3), {"sparkleDistances", "whole number of floats"});
+    // A grown string is still a string (its reader uses the size field); its value then has
+    // trailing bytes, which the configuration check refuses.
+    expect_refused(grown("sparkleConfig", "string", 5), {"sparkleConfig"});
+    fs::remove_all(dir);
+}
+
+// Every seed of the reader's fuzzer (tests/fuzz/corpus/lut: hand-made damage and what the fuzzer
+// found) is read or refused with a std::runtime_error; under the sanitizers, without a memory
+// error. (That none allocates much: CliMemory.FuzzCorpusIsInspectedInASmallAddressSpace.)
+TEST(LutIo, FuzzCorpusIsReadOrRefused) {
+    int files = 0;
+    for (const auto& entry : fs::directory_iterator(test::source_dir() + "/tests/fuzz/corpus/lut")) {
+        ++files;
+        try {
+            Lut lut = read_lut(entry.path().string());
+            EXPECT_TRUE(validate(lut.config).empty()) << entry.path();
+        } catch (const std::runtime_error&) {
+        } catch (const std::exception& e) {
+            ADD_FAILURE() << entry.path() << ": not a std::runtime_error: " << e.what();
+        }
+    }
+    EXPECT_GE(files, 5);
+}

@@ -378,6 +378,12 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
     std::printf("source: %s deg disk, %s; disk integrated at %.1f%% of the angular texels\n",
                 format_number(c.source_diameter).c_str(), source_method_text(source).c_str(),
                 100.0 * disk / per_level);
+    std::printf("occlusion: %s\n",
+                c.occlusion == "independent"
+                    ? "independent: the way in and the way out to a flake attenuated independently, "
+                      "e^-(tau_l + tau_v) z (Ershov et al. 1999; docs/model.md section 4)"
+                    : "shared: the way in and the way out to a flake cross the same occluding flakes "
+                      "(docs/model.md section 4); N counts visible sparkles");
     std::printf("sum: %s\n", lut.sum_method.c_str());
     if (int rc = print_methods(lut, map_given ? map_level : -1, map_phi)) return rc;
     std::printf("channels (FLOAT):          min            max\n");

@@ -23,6 +23,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <new>
 #include <sstream>
 #include <stdexcept>
@@ -181,6 +182,67 @@ uint32_t little_endian_u32(const unsigned char* b) {
     return uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24;
 }
 
+// OpenEXR's readers of most attribute types do not stop where the size field says: a chlist is
+// read up to its empty channel name, a box2i is 16 bytes, a stringvector's strings carry their own
+// lengths, a preview its own width and height. When such a value disagrees with its size field,
+// OpenEXR goes on reading the next attribute somewhere else than the check below did, where it may
+// find a size of gigabytes (found by fuzzing: a chlist whose size field was longer than its list,
+// then an opaque attribute read as 1.9 GB). So a value must have exactly the length its own
+// contents give. Types whose reader uses the size field (string, and any type OpenEXR does not
+// know, kept opaque) need nothing more; idmanifest is refused: its reader's layout changed
+// between OpenEXR releases and a LUT has no use for it. Returns "" or what is wrong.
+std::string value_length_problem(const std::string& type, const std::vector<unsigned char>& v) {
+    static const std::map<std::string, size_t> fixed = {
+        {"box2i", 16}, {"box2f", 16}, {"chromaticities", 32}, {"compression", 1}, {"deepImageState", 1},
+        {"double", 8}, {"envmap", 1}, {"float", 4}, {"int", 4}, {"keycode", 28}, {"lineOrder", 1},
+        {"m33f", 36}, {"m33d", 72}, {"m44f", 64}, {"m44d", 128}, {"rational", 8}, {"tiledesc", 9},
+        {"timecode", 8}, {"v2i", 8}, {"v2f", 8}, {"v2d", 16}, {"v3i", 12}, {"v3f", 12}, {"v3d", 24}};
+    const size_t size = v.size();
+    auto length = [&](size_t expected) {
+        return expected == size ? std::string()
+                                : "has a size field of " + std::to_string(size) + " bytes but its contents take " +
+                                      std::to_string(expected);
+    };
+    if (auto it = fixed.find(type); it != fixed.end()) return length(it->second);
+    if (type == "floatvector")
+        return size % 4 == 0 ? "" : "has a size field of " + std::to_string(size) + " bytes, not a whole number of floats";
+    if (type == "idmanifest") return "is not read: a sparkle LUT has no ID manifest";
+    if (type == "chlist") {
+        // Channels: a name of 1 to 255 bytes and its NUL, then 16 bytes; an empty name ends the list.
+        size_t at = 0;
+        for (;;) {
+            size_t name = 0;
+            while (at + name < size && v[at + name] != 0) ++name;
+            if (at + name >= size)
+                return "has a channel list that runs past its size field (" + std::to_string(size) + " bytes)";
+            if (name == 0) return length(at + 1);
+            if (name > 255) return "has a channel name longer than 255 bytes";
+            at += name + 1 + 16;
+        }
+    }
+    if (type == "stringvector") {
+        // Strings, each a 4-byte length and its bytes, up to the size field.
+        size_t at = 0;
+        while (at < size) {
+            if (size - at < 4) return length(at + 4);
+            uint32_t n = little_endian_u32(&v[at]);
+            if (n > size - at - 4) return "has a string of " + std::to_string(n) + " bytes that runs past its size field";
+            at += 4 + n;
+        }
+        return "";
+    }
+    if (type == "preview") {
+        // Width and height (4 bytes each), then 4 bytes per pixel.
+        if (size < 8) return length(8);
+        uint64_t w = little_endian_u32(&v[0]), h = little_endian_u32(&v[4]), pixels = 0;
+        if (__builtin_mul_overflow(w, h, &pixels) || pixels > (size - 8) / 4)
+            return "has a preview of " + std::to_string(w) + " x " + std::to_string(h) +
+                   " pixels, more than its size field (" + std::to_string(size) + " bytes) holds";
+        return length(size_t(8 + 4 * pixels));
+    }
+    return "";
+}
+
 // Before OpenEXR reads the header (it allocates what an attribute's size field says) and the
 // offset table (as many entries as the data window has blocks): the file is a single-part
 // scanline image whose every attribute lies within the file. Returns the version field.
@@ -224,7 +286,11 @@ int check_file_structure(FdIStream& in, const std::string& path) {
         if (size < 0 || uint64_t(size) > in.size() - in.tellg())
             throw std::runtime_error(path + ": damaged header: attribute " + name + " claims " + std::to_string(size) +
                                      " bytes, beyond the end of the file (" + std::to_string(in.size()) + " bytes)");
-        in.seekg(in.tellg() + uint64_t(size));
+        std::vector<unsigned char> value(static_cast<size_t>(size));  // within the file
+        if (size > 0) in.read(reinterpret_cast<char*>(value.data()), size);
+        std::string problem = value_length_problem(type, value);
+        if (!problem.empty())
+            throw std::runtime_error(path + ": damaged header: attribute " + name + " (" + type + ") " + problem);
     }
 }
 
