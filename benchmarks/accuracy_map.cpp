@@ -25,11 +25,15 @@
 // Costs are measured on one CPU thread: POCL_MAX_PTHREAD_COUNT is set to 1 unless it is set
 // already, so that a point's cost does not depend on how many points share a launch.
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -37,11 +41,21 @@
 #include "sparkle/baker.hpp"
 #include "sparkle/shape_table.hpp"
 #include "sparkle/sum_methods.hpp"
+#include "sparkle/visible_fraction.hpp"
 
 using namespace sparkle;
 using Params = ref_double::SparkleParams;
 
 namespace {
+
+// A CSV table of the map in `dir` (created if missing); a clear error, not a null FILE*.
+FILE* open_csv(const std::string& dir, const std::string& name) {
+    std::filesystem::create_directories(dir);
+    std::string path = dir + "/" + name;
+    FILE* f = std::fopen(path.c_str(), "w");
+    if (!f) throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
+    return f;
+}
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -83,7 +97,7 @@ void sum_law_maps(const std::string& dir) {
     for (size_t d = 0; d < depths.size(); ++d)
         for (double n : counts) exact[d].push_back(compound_poisson_quantiles(law, depths[d], n, levels));
     std::printf("  ground truth (host FFT): %zu points, %.1f s\n", depths.size() * counts.size(), seconds_since(t0));
-    FILE* fg = std::fopen((dir + "/ground_truth.csv").c_str(), "w");
+    FILE* fg = open_csv(dir, "ground_truth.csv");
     std::fprintf(fg, "count,optical_depth,lattice_size,lattice_step\n");
     for (double depth : depths)
         for (double n : counts) {
@@ -94,7 +108,7 @@ void sum_law_maps(const std::string& dir) {
 
     // Where a bake would switch, per depth (one-column tables, as a metal-flake bake builds them).
     std::vector<ShapeTable> tables;
-    FILE* sw = std::fopen((dir + "/bake_switch.csv").c_str(), "w");
+    FILE* sw = open_csv(dir, "bake_switch.csv");
     std::fprintf(sw, "optical_depth,table_last_row,cornish_fisher_error_there,gaussian_from,gaussian_error_there,"
                      "table_rows,build_seconds\n");
     for (double depth : depths) {
@@ -147,7 +161,7 @@ void sum_law_maps(const std::string& dir) {
         std::printf("  exact-table %s: %.1f s\n", dbl ? "double" : "float", seconds_since(tm));
     }
 
-    FILE* f = std::fopen((dir + "/sum_law.csv").c_str(), "w");
+    FILE* f = open_csv(dir, "sum_law.csv");
     std::fprintf(f, "method,precision,count,optical_depth,error,seconds_per_point,note\n");
     for (const SumRow& r : rows)
         std::fprintf(f, "%s,%s,%.6g,%.6g,%.6g,%.6g,%s\n", sum_method_name(r.method), r.dbl ? "double" : "float",
@@ -155,7 +169,7 @@ void sum_law_maps(const std::string& dir) {
     std::fclose(f);
 
     // Float against double, point by point.
-    FILE* fd = std::fopen((dir + "/float_double.csv").c_str(), "w");
+    FILE* fd = open_csv(dir, "float_double.csv");
     std::fprintf(fd, "method,count,optical_depth,difference\n");
     for (const SumRow& a : rows) {
         if (a.dbl || a.q.empty()) continue;
@@ -168,7 +182,7 @@ void sum_law_maps(const std::string& dir) {
 
     // Monte Carlo's error against its number of sums: 8 independent estimates per setting (the
     // replicas of a point draw different random numbers).
-    FILE* fm = std::fopen((dir + "/mc_samples.csv").c_str(), "w");
+    FILE* fm = open_csv(dir, "mc_samples.csv");
     std::fprintf(fm, "precision,count,optical_depth,samples,replica,error,seconds_per_point\n");
     auto tm = std::chrono::steady_clock::now();
     for (bool dbl : {false, true})
@@ -197,7 +211,7 @@ void sum_law_maps(const std::string& dir) {
     // against the exact table (N = 0.05 and 0.0604 straddle the FFT's switch from 16384 to 32768
     // points at Hκ = 30).
     tm = std::chrono::steady_clock::now();
-    FILE* fr = std::fopen((dir + "/reference_check.csv").c_str(), "w");
+    FILE* fr = open_csv(dir, "reference_check.csv");
     std::fprintf(fr, "count,optical_depth,fft_step,panjer_step,error_vs_fft,table_vs_fft,table_vs_panjer,spread,q_9999,"
                      "sparkles_below_0.032,sparkle_max\n");
     for (size_t d = 0; d < depths.size(); ++d)
@@ -274,7 +288,7 @@ double count(const Params& p, const double l[3], const double v[3]) {
 
 void small_source_map(const std::string& dir) {
     auto t0 = std::chrono::steady_clock::now();
-    FILE* f = std::fopen((dir + "/small_source.csv").c_str(), "w");
+    FILE* f = open_csv(dir, "small_source.csv");
     std::fprintf(f, "source_diameter_deg,tilt_spread_deg,where,relative_error,estimate,texel_estimate,bake_integrates\n");
     for (int i = 0; i <= 24; ++i) {
         double diameter = 0.1 * std::pow(900.0, i / 24.0);  // 0.1° .. 90°
@@ -329,7 +343,7 @@ double theta_h_for_beta(double beta, double theta_d, double n) {
 
 void grazing_line(const std::string& dir) {
     auto t0 = std::chrono::steady_clock::now();
-    FILE* f = std::fopen((dir + "/grazing_line.csv").c_str(), "w");
+    FILE* f = open_csv(dir, "grazing_line.csv");
     std::fprintf(f, "theta_d_deg,quantity,value\n");
     std::vector<double> thetas;
     for (int t = 0; t <= 80; t += 5) thetas.push_back(t);
@@ -435,7 +449,7 @@ void grazing_bake(const std::string& dir) {
             if (ld.value(SPK_CH_SOURCE, t) != 0) ++bin->integrated;
         }
     }
-    FILE* f = std::fopen((dir + "/grazing_bake.csv").c_str(), "w");
+    FILE* f = open_csv(dir, "grazing_bake.csv");
     std::fprintf(f, "axis,angle_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30,source_integrated\n");
     for (const char* axis : {"theta_d", "grazing"})
         for (const Bin& bin : axis[0] == 't' ? by_row : by_grazing)
@@ -446,6 +460,62 @@ void grazing_bake(const std::string& dir) {
 }
 
 // The machine's load average, so that a reader can tell whether the costs had the CPUs alone.
+// ---- 4. shared occlusion: the shape of one sparkle's visible flux ------------------------------
+// Under shared occluders a metal sparkle's flux is its flake's random visible fraction φ times its
+// size. The bake's shape table takes it from the Boolean model simulated with 4096 flakes per node
+// of Δ (visible_sparkle_law: φ histograms in 64 size classes, each class's size law exact); before
+// it took the independent-depth law of the same E[Y²] (an "equivalent depth"). Both against the
+// same estimator from 262 144 flakes: the worst quantile error as a fraction of the 0.1–0.9 spread;
+// `noise`: the 131 072-flake estimator against the 262 144 one (the reference's own sampling error
+// is about 1/√2 of it). The raw pairs of size and φ are not the reference: their size strata end
+// at a quantile of 1 − 1/flakes, whose tail the 0.9999 level feels (2 % of the spread at N = 0.3
+// for the independent law), where each class's exact size law does not.
+void occlusion_shape(const std::string& dir) {
+    FILE* f = open_csv(dir, "occlusion_shape.csv");
+    std::fprintf(f, "paint,separation,hidden,count,table_error,equivalent_depth_error,noise\n");
+    struct Paint {
+        const char* name;
+        double density, mean, spread, tilt, thickness;
+    };
+    BakeConfig defaults;
+    const Paint paints[] = {{"default", defaults.flake_density, defaults.diameter_mean, defaults.diameter_spread,
+                             defaults.tilt_spread, defaults.layer_thickness},
+                            {"coarse", 2000, 35, 8, 6, 30}};
+    const std::vector<double> levels = levels_vector();
+    const double counts[] = {1e-3, 0.01, 0.03, 0.1, 0.3, 1, 3, 10, 30};
+    const int nodes = SPK_HIDDEN_NODES;
+    for (const Paint& paint : paints) {
+        DiameterLaw diameters(paint.mean * 1e-3, paint.spread * 1e-3);
+        double area_factor = tilt_mean_cosine(paint.tilt * M_PI / 180);
+        double separation_max = 2 / std::sqrt(defaults.resin_index * defaults.resin_index - 1);
+        auto table_of = [&](int flakes) {
+            return visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3, area_factor,
+                                          separation_max, nodes, flakes);
+        };
+        VisibleFractionTable baked = table_of(4096), half = table_of(131072), reference = table_of(262144);
+        SparkleLaw law = sparkle_law(diameters);
+        for (int k = 0; k < nodes; ++k) {
+            VisibleSparkleLaw column = visible_sparkle_law(diameters, baked, k, 0.01);
+            VisibleSparkleLaw truth = visible_sparkle_law(diameters, reference, k, 0.01);
+            VisibleSparkleLaw halved = visible_sparkle_law(diameters, half, k, 0.01);
+            double depth = ref_double::spk_equivalent_depth(baked.ratio[k] * (1 - baked.hidden[k]) /
+                                                            diameters.size_moment(2));
+            for (double n : counts) {
+                auto exact = compound_poisson_quantiles_of_lattice(truth.masses, truth.step, n, levels);
+                double table = quantile_error(compound_poisson_quantiles_of_lattice(column.masses, column.step, n, levels),
+                                              exact, n);
+                double equivalent = quantile_error(compound_poisson_quantiles(law, depth, n, levels), exact, n);
+                double noise = quantile_error(compound_poisson_quantiles_of_lattice(halved.masses, halved.step, n, levels),
+                                              exact, n);
+                std::fprintf(f, "%s,%.4f,%.5f,%g,%.5g,%.5g,%.5g\n", paint.name, baked.separation[k], baked.hidden[k], n,
+                             table, equivalent, noise);
+            }
+        }
+        std::printf("occlusion shape: %s paint done\n", paint.name);
+    }
+    std::fclose(f);
+}
+
 std::string load_average() {
     FILE* f = std::fopen("/proc/loadavg", "r");
     if (!f) return "unknown";
@@ -465,16 +535,23 @@ int main(int argc, char** argv) {
     std::printf("costs on one thread: POCL_MAX_PTHREAD_COUNT=%s\n", std::getenv("POCL_MAX_PTHREAD_COUNT"));
     auto t0 = std::chrono::steady_clock::now();
     try {
-        sum_law_maps(dir);
-        small_source_map(dir);
-        grazing_line(dir);
-        grazing_bake(dir);
+        // Sections named after DIR run alone (e.g. `accuracy_map /tmp/acc occlusion_shape`).
+        const std::pair<const char*, void (*)(const std::string&)> sections[] = {
+            {"sum_law", sum_law_maps},   {"small_source", small_source_map}, {"grazing_line", grazing_line},
+            {"grazing_bake", grazing_bake}, {"occlusion_shape", occlusion_shape}};
+        for (int a = 2; a < argc; ++a)
+            if (std::none_of(std::begin(sections), std::end(sections),
+                             [&](const auto& s) { return std::string(argv[a]) == s.first; }))
+                throw std::runtime_error(std::string("unknown section ") + argv[a]);
+        for (const auto& [name, run] : sections)
+            if (argc <= 2 || std::any_of(argv + 2, argv + argc, [&](const char* a) { return std::string(a) == name; }))
+                run(dir);
     } catch (const std::exception& e) {
         std::fprintf(stderr, "accuracy_map: %s\n", e.what());
         return 1;
     }
     std::printf("load average after: %s\n", load_average().c_str());
-    std::printf("wrote %s/{sum_law,ground_truth,float_double,bake_switch,mc_samples,reference_check,small_source,grazing_line,grazing_bake}.csv"
+    std::printf("wrote %s/{sum_law,ground_truth,float_double,bake_switch,mc_samples,reference_check,small_source,grazing_line,grazing_bake,occlusion_shape}.csv"
                 " in %.1f s\n", dir.c_str(), seconds_since(t0));
     return 0;
 }

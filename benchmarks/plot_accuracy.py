@@ -88,10 +88,11 @@ def main():
     line = read(folder, "grazing_line.csv")
     bake = read(folder, "grazing_bake.csv")
     reference = read(folder, "reference_check.csv")
+    occlusion = read(folder, "occlusion_shape.csv")
     depths = sorted({float(r["optical_depth"]) for r in law})
     default_depth = depths[3] if len(depths) > 3 else depths[0]
 
-    fig, axes = plt.subplots(4, 3, figsize=(16, 19), constrained_layout=True)
+    fig, axes = plt.subplots(5, 3, figsize=(16, 23.5), constrained_layout=True)
     fig.suptitle("Where each method breaks (build/benchmarks/accuracy_map; 2-core Xeon, PoCL 3.1 CPU)", fontsize=13)
 
     # Rows 1–2: the five laws of the sum against the ground truth; dotted verticals: where the
@@ -231,6 +232,40 @@ def main():
     ax.set_title("small-source formula toward grazing (flank: β = σ, φ_d = 90°)", fontsize=10)
     ax.legend(fontsize=7)
     ax.grid(True, which="major", alpha=0.3)
+
+    # Row 5: shared occlusion, one visible sparkle's law (the random visible fraction φ): the bake's
+    # simulated columns and the former equivalent-depth law against a 64× larger simulation.
+    separations = sorted({float(r["separation"]) for r in occlusion})
+    shown = [separations[0], separations[len(separations) // 2], separations[-1]]
+    for ax, paint in zip(axes[4, :2], ["default", "coarse"]):
+        for colour, delta in zip(COLOURS, shown):
+            rows = [r for r in occlusion if r["paint"] == paint and float(r["separation"]) == delta]
+            n = [float(r["count"]) for r in rows]
+            ax.plot(n, [float(r["table_error"]) for r in rows], "-o", markersize=3, color=colour,
+                    label=f"bake's table (4096 flakes), Δ = {delta:.2f}")
+            ax.plot(n, [float(r["equivalent_depth_error"]) for r in rows], "--", color=colour, linewidth=1,
+                    label=f"former equivalent depth, Δ = {delta:.2f}")
+            ax.plot(n, [float(r["noise"]) for r in rows], ":", color=colour, linewidth=1,
+                    label=f"reference's own noise, Δ = {delta:.2f}")
+        tolerance_line(ax)
+        ax.set_xscale("log"); ax.set_yscale("log")
+        ax.set_ylim(1e-4, 2)
+        ax.set_xlabel("mean visible-sparkle count N")
+        ax.set_ylabel("worst quantile error / (q0.9 − q0.1)")
+        ax.set_title(f"shared occlusion, {paint} paint: one sparkle's visible-fraction law\n"
+                     "against 262144 simulated flakes (the same Boolean model)", fontsize=10)
+        ax.legend(fontsize=6.5, ncol=1)
+        ax.grid(True, which="major", alpha=0.3)
+    ax = axes[4, 2]
+    for colour, paint in zip(COLOURS, ["default", "coarse"]):
+        rows = [r for r in occlusion if r["paint"] == paint and float(r["count"]) == 1.0]
+        ax.plot([float(r["separation"]) for r in rows], [float(r["hidden"]) for r in rows], "-o", markersize=3,
+                color=colour, label=f"{paint} paint")
+    ax.set_xlabel("separation Δ of the ways in and out per unit depth")
+    ax.set_ylabel("share h of aligned flakes wholly hidden")
+    ax.set_title("shared occlusion: hidden share (N counts the visible, N(1 − h))", fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(True, alpha=0.3)
 
     fig.savefig(out, dpi=90)
 

@@ -54,7 +54,7 @@
 #define SPK_OCCLUSION_SHARED 0
 #define SPK_OCCLUSION_INDEPENDENT 1
 #define SPK_OVERLAP_NODES 24   /* nodes of the overlap table Ω (value and slope each) */
-#define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-fraction table (hidden share, moment) */
+#define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-sparkle law (hidden share, moments; shape columns) */
 #endif
 
 /* Everything a texel evaluation needs; filled by the host (make_params, host/src/bake_setup.cpp).
@@ -78,7 +78,7 @@ typedef struct {
     real base_footprint;      /* Σ₀, mm², footprint of a level-0 texel; level k has Σ₀·4^k */
     real shape_log_n_min;     /* shape table: ln N of its first row, row step in ln N */
     real shape_log_n_step;
-    real shape_depth_min;     /* shape table: optical depth Hκ of its first column, step */
+    real shape_depth_min;     /* shape table: its columns' coordinate (Hκ; Δ for visible_fraction), first, step */
     real shape_depth_step;
     real gaussian_switch_count; /* N from which the Gaussian meets the tolerance (inf: nowhere) */
     real source_error_max;    /* the small-source formula serves a texel where its estimate is below */
@@ -88,7 +88,7 @@ typedef struct {
     real overlap_step;        /* mm: spacing of the overlap table's nodes in x = zΔ */
     real hidden_step;         /* spacing in Δ of the visible-fraction table's nodes */
     float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
-    float hidden_table[3 * SPK_HIDDEN_NODES];   /* h, E[s²φ²]/E[sφ]², equivalent depth at Δ_k (§4; visible_fraction_table) */
+    float visible_law[4 * SPK_HIDDEN_NODES];    /* h, E[Y²], E[Y³], E[Y⁴] of one visible sparkle at Δ_k (§4; visible_sparkle_law) */
     int flake_kind;
     int occlusion;            /* SPK_OCCLUSION_SHARED or SPK_OCCLUSION_INDEPENDENT */
     int visibility_panels;    /* even number of depth panels of the visibility moments */
@@ -317,19 +317,20 @@ SPK_FN real spk_visibility(const SparkleParams* P, real eps_l, real eps_v, real 
 }
 
 /* The random visible fraction φ of an aligned opaque flake under shared occluders (§4): the share
- * h of aligned flakes that occluders hide wholly, one sparkle's second moment E[s²φ²]/E[sφ]² (size
- * and visible fraction) and the equivalent depth of one visible sparkle (E[g²] = that moment ·
- * (1 − h)/E[s²]), at separation Δ, linear between the table's nodes. */
-SPK_FN void spk_hidden_share(const SparkleParams* P, real separation, real* hidden, real* ratio, real* depth) {
+ * h of aligned flakes that occluders hide wholly and the moments E[Y^k], k = 2 … 4, of one visible
+ * sparkle Y = sφ/E[sφ | φ > 0] (size and visible fraction), at separation Δ, linear between the
+ * table's nodes. The sum's shape is then looked up by Δ itself: the shape table's columns are the
+ * simulated law of Y at the same nodes (shape_table.cpp). */
+SPK_FN void spk_visible_law(const SparkleParams* P, real separation, real* hidden, real* moment) {
     real t = separation / P->hidden_step;
     int k = (int)floor(t);
     if (k > SPK_HIDDEN_NODES - 2) k = SPK_HIDDEN_NODES - 2;
     if (k < 0) k = 0;
     real u = fmin(fmax(t - (real)k, RL(0.0)), RL(1.0));
-    const float* a = P->hidden_table + 3 * k;
-    *hidden = (real)a[0] + u * ((real)a[3] - (real)a[0]);
-    *ratio = (real)a[1] + u * ((real)a[4] - (real)a[1]);
-    *depth = (real)a[2] + u * ((real)a[5] - (real)a[2]);
+    const float* a = P->visible_law + 4 * k;
+    int i;
+    *hidden = (real)a[0] + u * ((real)a[4] - (real)a[0]);
+    for (i = 0; i < 3; ++i) moment[i] = (real)a[1 + i] + u * ((real)a[5 + i] - (real)a[1 + i]);
 }
 
 /* Directions of a texel's cell centre in the half/difference parameterisation (docs/lut-format.md):
@@ -387,9 +388,9 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     real count = P->flakes_per_area * footprint * prob;
     /* Opaque flakes under shared occluders: N counts the visible sparkles, N(1 − h); the mean
      * stays N_aligned·<L₁>, so one visible sparkle is <L₁>/(1 − h), and the variance
-     * N_aligned <L₁>² E[s²φ²]/E[sφ]²; the sum's shape takes one visible sparkle's E[g²]. */
-    real hidden = RL(0.0), ratio = RL(0.0), shape_depth = RL(0.0);
-    if (P->visible_fraction) spk_hidden_share(P, g.separation, &hidden, &ratio, &shape_depth);
+     * N(1 − h)·(<L₁>/(1 − h))²·E[Y²]; the sum's shape is looked up at Δ. */
+    real hidden = RL(0.0), law[3] = {RL(1.0), RL(1.0), RL(1.0)};
+    if (P->visible_fraction) spk_visible_law(P, g.separation, &hidden, law);
     real visible = RL(1.0) - hidden;
     out[SPK_CH_N] = count * visible;
     out[SPK_CH_P0] = exp(-out[SPK_CH_N]);
@@ -410,8 +411,8 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
         out[SPK_CH_MEAN + c] = mean;
         out[SPK_CH_SPARKLE + c] = sparkle / visible;
         if (P->visible_fraction) {
-            out[SPK_CH_VAR + c] = count * sparkle * sparkle * ratio;
-            depth_out[c] = shape_depth;
+            out[SPK_CH_VAR + c] = visible > RL(0.0) ? count * sparkle * sparkle * law[0] / visible : RL(0.0);
+            depth_out[c] = g.separation;
         } else {
             out[SPK_CH_VAR + c] = count * sparkle * sparkle * P->size_moment[2] * g2;
             depth_out[c] = depth;
@@ -458,8 +459,8 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
             real t_s = RL(1.0) - spk_fresnel_dielectric(sz, n);
             real p = spk_tilt_density(P, g.beta);
             real w = p * sz / (RL(4.0) * n2 * g.cos_alpha * g.cos_li) * d_omega;
-            real hidden = RL(0.0), ratio = RL(0.0), shape_depth = RL(0.0);
-            if (P->visible_fraction) spk_hidden_share(P, g.separation, &hidden, &ratio, &shape_depth);
+            real hidden = RL(0.0), law[3] = {RL(1.0), RL(1.0), RL(1.0)};
+            if (P->visible_fraction) spk_visible_law(P, g.separation, &hidden, law);
             irradiance += sz * d_omega;
             prob += w * (RL(1.0) - hidden); /* visible sparkles */
             real attenuation = RL(1.0), visible2 = RL(1.0), depth = RL(0.0);
@@ -476,8 +477,8 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
                            (RL(4.0) * n2 * g.cos_li * g.cos_vi) * sz * d_omega;
                 real one = t_s * r * t_v * attenuation * P->mean_flake_area * g.cos_alpha / (footprint * g.cos_vi);
                 if (P->visible_fraction) {
-                    second[c] += w * one * one * ratio;
-                    depth_w[c] += w * (RL(1.0) - hidden) * shape_depth;
+                    second[c] += hidden < RL(1.0) ? w * one * one * law[0] / (RL(1.0) - hidden) : RL(0.0);
+                    depth_w[c] += w * (RL(1.0) - hidden) * g.separation;
                 } else {
                     second[c] += w * one * one * P->size_moment[2] * visible2 / (attenuation * attenuation);
                     depth_w[c] += w * depth;
@@ -497,9 +498,15 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
     }
 }
 
-/* E[Y^k] of one sparkle in units of the mean sparkle, Y = s·g: size and depth are independent,
- * and E[g^k] = <e^{−kzκ}> / <e^{−zκ}>^k. */
+/* E[Y^k] of one sparkle in units of the mean sparkle, k = 2 … 4, at the shape coordinate `depth`:
+ * Y = s·g, size and depth independent, E[g^k] = <e^{−kzκ}> / <e^{−zκ}>^k; for opaque flakes under
+ * shared occluders (coordinate Δ) the simulated law's moments (spk_visible_law). */
 SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
+    if (P->visible_fraction) {
+        real hidden, law[3];
+        spk_visible_law(P, depth, &hidden, law);
+        return law[k - 2];
+    }
     real a = spk_depth_mean(depth);
     real gk = spk_depth_mean((real)k * depth);
     int i;

@@ -36,9 +36,8 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
     double t = (1 - ref_double::spk_fresnel_dielectric(g.cos_l, p.resin_index)) *
                (1 - ref_double::spk_fresnel_dielectric(g.cos_v, p.resin_index));
     double per_area = g.cos_alpha * r * t / (p.source_solid_angle * footprint * g.cos_l * g.cos_vi);
-    // The depth profile V(z) of §4: e^{−zκ}, or with shared occluders (metal, ε = 1)
-    // exp(−μ[2z − Ω(zΔ)/Δ]), evaluated directly; the LUT takes the sum's shape from the
-    // exponential profile of the same E[g²] (spk_equivalent_depth), which this checks.
+    // The depth profile V(z) of §4: e^{−zκ}, or with shared occluders exp(−μ[2z − Ω(zΔ)/Δ])
+    // (ε = 1), evaluated directly. (Opaque flakes under shared occluders take the pool below.)
     double mu = p.flakes_per_area * p.mean_flake_area * p.projected_area_factor / p.layer_thickness;
     double gap = g.separation;
     auto visibility = [&](double z) {
@@ -54,8 +53,8 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
     // mean agrees within its noise: Model.VisibleFractionSimulationHasTheClosedFormMeanVisibility).
     std::vector<std::array<double, 2>> pool;  // (d, φ·<V>/E[sφ]) with z folded in
     if (p.visible_fraction) {
-        double hidden, ratio, shape_depth;
-        ref_double::spk_hidden_share(&p, g.separation, &hidden, &ratio, &shape_depth);
+        double hidden, visible_law[3];
+        ref_double::spk_visible_law(&p, g.separation, &hidden, visible_law);
         count /= 1 - hidden;
         DiameterLaw law(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
         test::CounterRng pool_rng(seed ^ 0xB00Lu);
@@ -188,23 +187,16 @@ TEST(Distribution, CoarseSparklyPaintAgreesWithDirectSimulation) {
 }
 
 // Shared occluders with the random visible fraction, at a few sparkles per footprint: N, P0, the
-// mean and the variance are the per-pixel algorithm's, but the sum's shape is taken from the
-// exponential depth profile of the same E[g²] (spk_equivalent_depth), not from the simulated law
-// of φ, whose partly hidden flakes put more mass near zero. That approximation is measured here
-// against the per-pixel algorithm (80000 footprints): KS D = 0.020 at N = 3 and 0.028 for the
-// coarse paint at N = 0.46, above the 0.001 critical value 0.0097 (at N = 0.05 and 220 it is
-// below, in the tests above). The bound keeps it from growing; the shape table over Δ built from
-// the simulated law (docs/model.md §4) is what removes it.
-TEST(Distribution, SharedOcclusionShapeApproximationIsBounded) {
+// mean, the variance and the sum's shape against the per-pixel algorithm with each flake's φ from
+// its own explicit occluder field (80000 footprints). The shape comes from the simulated law of φ
+// (the shape table's columns over Δ, docs/model.md §4): KS D = 0.0077 at N = 3 and 0.0049 for the
+// coarse paint at N = 0.46, below the 0.001 critical value 0.0097. (The exponential profile of
+// the same E[g²] that it came from before gave 0.020 and 0.028.)
+TEST(Distribution, SharedOcclusionAgreesWithDirectSimulation) {
     BakeConfig c = distribution_config();
-    Comparison medium = compare_at(c, bake(c), 5, 3.0, 200);
+    expect_agreement(compare_at(c, bake(c), 5, 3.0, 200));
     BakeConfig coarse = coarse_paint();
-    Comparison sparse = compare_at(coarse, bake(coarse), 4, 1.0, 400);
-    for (const Comparison& r : {medium, sparse}) {
-        EXPECT_LT(r.ks, 0.035);
-        EXPECT_NEAR(r.lut_mean, r.model_mean, 4 * r.standard_error);
-        EXPECT_NEAR(r.sim_mean, r.model_mean, 4 * r.standard_error);
-    }
+    expect_agreement(compare_at(coarse, bake(coarse), 4, 1.0, 400));
 }
 
 // A KS test that cannot fail proves nothing: a LUT whose quantiles are off by 10 % is rejected.

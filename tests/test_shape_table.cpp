@@ -11,6 +11,7 @@
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/sum_methods.hpp"
+#include "sparkle/visible_fraction.hpp"
 #include "test_support.hpp"
 
 using namespace sparkle;
@@ -145,9 +146,10 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
         BakeConfig c;
         c.flake_kind = kind;
         c.tolerance = tolerance;
+        c.occlusion = "independent";  // the paint's own sparkle law; the simulated one: next test
         BakeSetup setup = prepare_bake(c);
         const auto& p = setup.params_double;
-        ASSERT_GT(setup.shape.depth_count, 1);
+        if (std::string(kind) == "interference") ASSERT_GT(setup.shape.depth_count, 1);
         SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
         double worst_interp = 0, worst_approx = 0, worst_mean = 0;
         // 26 octaves at 3 points each, none on a table row; three depths, none on a column.
@@ -174,6 +176,70 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
                   << " rows per octave to N = " << setup.shape.switch_count << ", worst interpolation error "
                   << worst_interp << ", approximations " << worst_approx
                   << "; largest bias of the uncorrected piecewise-linear mean " << worst_mean << "\n";
+    }
+}
+
+// Opaque flakes under shared occluders: the table's columns are the simulated law of one visible
+// sparkle at the 9 nodes of Δ (visible_sparkle_law). Against the law itself: at the nodes (only
+// interpolation in ln N) and beyond the table (Cornish–Fisher, the Gaussian) within the tolerance;
+// between the nodes, against the law of a simulation with 4× the nodes and the same flakes (its
+// every 4th node is the bake's), within 0.02 of the spread: there the laws of neighbouring nodes
+// differ by their own sampling noise (4096 flakes), which interpolation cannot remove (measured
+// 0.012 for the default paint, 0.011 for the coarse one, at 33 nodes).
+TEST(ShapeTable, SimulatedColumnsMeetTheToleranceAtTheirNodesAndTheNoiseBetween) {
+    BakeConfig c;
+    ASSERT_EQ(c.occlusion, "shared");
+    BakeSetup setup = prepare_bake(c);
+    const auto& p = setup.params_double;
+    ASSERT_EQ(setup.shape.depth_count, SPK_HIDDEN_NODES);
+    EXPECT_EQ(setup.shape.depth_min, 0.0);
+    EXPECT_NEAR(setup.shape.depth_step, p.hidden_step, 1e-15);
+    double worst_node = 0, worst_between = 0, worst_approx = 0;
+    for (int step = 0; step < 39; ++step) {
+        double count = 1.3e-4 * std::pow(2.0, 2 * step / 3.0 + 0.137);
+        for (int sub = 0; sub < 4 * (SPK_HIDDEN_NODES - 1); sub += 3) {  // nodes and points between
+            double separation = sub * p.hidden_step / 4;
+            double q[kQuantileCount];
+            int method = ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, separation, q);
+            double err = quantile_error(std::vector<double>(q, q + kQuantileCount),
+                                        exact_sum_quantiles(c, separation, count), count);
+            bool node = sub % 4 == 0;
+            double& worst = method != SPK_SUM_EXACT_TABLE ? worst_approx : node ? worst_node : worst_between;
+            worst = std::max(worst, err);
+            EXPECT_LE(err, method == SPK_SUM_EXACT_TABLE && !node ? 0.02 : c.tolerance)
+                << "N = " << count << ", Δ = " << separation << ", law " << method;
+        }
+    }
+    std::cout << "simulated columns: table to N = " << setup.shape.switch_count << ", worst error at the nodes "
+              << worst_node << ", between them " << worst_between << ", approximations " << worst_approx
+              << "; lattice error " << setup.shape.lattice_error << "\n";
+}
+
+// The whole-law lattice path of the shared-occlusion columns against the exact law where they
+// coincide: a visible-fraction table without occluders (1e-6 flakes per mm²: φ = 1 for every
+// flake) gives Y = s, the law at optical depth 0, through the class mixture; and the paint's law
+// at Hκ = 2.9 through its exact lattice masses (spk_sparkle_lattice). Measured: at most 2.4e-4 and
+// 5.0e-4 of the spread.
+TEST(ShapeTable, WholeLawLatticeMatchesTheExactLawWhereTheyCoincide) {
+    DiameterLaw diameters(0.015, 0.003);
+    SparkleLaw law = sparkle_law(diameters);
+    VisibleFractionTable clear = visible_fraction_table(diameters, 1e-6, 0.015, 0.95, 1.8, 2, 4096);
+    EXPECT_LT(clear.hidden[0], 1e-9);
+    VisibleSparkleLaw sized = visible_sparkle_law(diameters, clear, 1, 0.01);
+    EXPECT_NEAR(sized.moment[1], 1.0, 1e-12);
+    EXPECT_NEAR(sized.moment[2], diameters.size_moment(2), 2e-4);
+    const double depth = 2.9, h = 0.01;
+    int cells = int(ref_double::spk_sparkle_max(&law.setup, depth) / h) + 2;
+    std::vector<double> masses(cells);
+    ref_double::spk_sparkle_lattice(&law.setup, law.integral.data(), h, depth, cells, masses.data());
+    for (double count : {1e-3, 0.3, 3.0, 30.0, 3.5e5}) {  // the last in a window far from 0
+        double e0 = quantile_error(compound_poisson_quantiles_of_lattice(sized.masses, sized.step, count, levels_vector()),
+                                   compound_poisson_quantiles(law, 0.0, count, levels_vector()), count);
+        double e1 = quantile_error(compound_poisson_quantiles_of_lattice(masses, h, count, levels_vector()),
+                                   compound_poisson_quantiles(law, depth, count, levels_vector()), count);
+        EXPECT_LE(e0, 0.003) << "N = " << count;
+        EXPECT_LE(e1, 0.003) << "N = " << count;
+        std::cout << "N = " << count << ": " << e0 << ", " << e1 << "\n";
     }
 }
 

@@ -139,10 +139,17 @@ TEST(SumMethods, LargeCountsStayFinite) {
 // the exact law at the texel's own N and optical depth (float LUT: + 1e-4). A base texel of 2 mm
 // and 10 levels span N from 0 to ~5e5, so all three bake laws serve; up to 12 texels of each,
 // spread over the range of N each law serves, are checked against the FFT.
+// Both occlusion readings: with independent occluders against the paint's exact law at the
+// texel's optical depth; with shared ones (opaque flakes) against the simulated law at the
+// texel's Δ (exact_sum_quantiles: the nearest node of a simulation with 4× the bake's nodes), where
+// the exact table, between its columns, meets the simulated laws' own noise between nodes (0.02,
+// ShapeTable.SimulatedColumnsMeetTheToleranceAtTheirNodesAndTheNoiseBetween).
 TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
+    for (const char* occlusion : {"independent", "shared"}) {
     BakeConfig c = test::small_config();
     c.levels = 10;
     c.base_texel = 2;
+    c.occlusion = occlusion;
     Lut lut = bake(c);
     BakeSetup setup = prepare_bake(c);
     ASSERT_TRUE(std::isfinite(setup.shape.gaussian_switch_count));
@@ -155,13 +162,13 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
         ASSERT_EQ(int(m), ref_float::spk_sum_method(&setup.params_float, count)) << "texel " << t << ", N = " << count;
         if (count > 0) served[int(m)].push_back(t);
     }
-    SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
+    const bool simulated = setup.params_double.visible_fraction;
     for (int m = 0; m < 3; ++m) {
         ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
         std::sort(served[m].begin(), served[m].end(),
                   [&](size_t a, size_t b) { return lut.value(SPK_CH_N, a) < lut.value(SPK_CH_N, b); });
         size_t picks = std::min<size_t>(12, served[m].size());
-        double worst = 0;
+        double worst = 0, bound = simulated && m == SPK_SUM_EXACT_TABLE ? 0.02 : c.tolerance + 1e-4;
         for (size_t k = 0; k < picks; ++k) {
             size_t t = served[m][k * (served[m].size() - 1) / std::max<size_t>(picks - 1, 1)];
             double base[SPK_CH_QUANTILE], depth[3];
@@ -171,13 +178,14 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
             double count = lut.value(SPK_CH_N, t);
             std::vector<double> q(kQuantileCount);
             for (int i = 0; i < kQuantileCount; ++i) q[i] = lut.value(SPK_CH_QUANTILE + i, t);
-            double e = quantile_error(q, compound_poisson_quantiles(law, shaping, count, levels_vector()), count);
-            EXPECT_LE(e, c.tolerance + 1e-4) << sum_method_name(m) << " at texel " << t << ", N = " << count;
+            double e = quantile_error(q, exact_sum_quantiles(c, shaping, count), count);
+            EXPECT_LE(e, bound) << occlusion << ": " << sum_method_name(m) << " at texel " << t << ", N = " << count;
             worst = std::max(worst, e);
         }
-        std::cout << sum_method_name(m) << ": " << served[m].size() << " texels, N "
+        std::cout << occlusion << " occluders, " << sum_method_name(m) << ": " << served[m].size() << " texels, N "
                   << lut.value(SPK_CH_N, served[m].front()) << " .. " << lut.value(SPK_CH_N, served[m].back())
                   << ", worst error of " << picks << " checked " << worst << " of the spread\n";
+    }
     }
 }
 

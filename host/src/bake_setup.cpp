@@ -18,23 +18,52 @@ constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
 // error is √(h(1 − h)/4096) ≤ 0.008 (h ≈ 0.38 at the default paint's peak).
 constexpr int kVisibleFractionFlakes = 4096;
 
-// The table depends on the paint alone, and make_params runs for both precisions (and for
-// probes): computed once per paint, kept for the process.
-const VisibleFractionTable& visible_fraction_of(const BakeConfig& c, const DiameterLaw& diameters,
-                                                double area_factor, double separation_max) {
+// The lattice step of the simulated laws of one visible sparkle (units of its mean): the shape
+// table's columns are these laws, whole on the lattice (compound_poisson_quantiles_of_lattice).
+constexpr double kVisibleLawStep = 0.01;
+
+// The simulated visible fractions and, per node, the law of one visible sparkle.
+struct VisibleLaws {
+    VisibleFractionTable table;
+    std::vector<VisibleSparkleLaw> laws;
+};
+
+// They depend on the paint alone, and make_params runs for both precisions (and for probes):
+// computed once per paint, kept for the process. refine > 1: refine × (SPK_HIDDEN_NODES − 1) + 1
+// nodes, for checks between the bake's (exact_sum_quantiles).
+const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diameters, double area_factor,
+                                   double separation_max, int refine = 1) {
     static std::mutex mutex;
-    static std::map<std::array<double, 6>, VisibleFractionTable> tables;
-    std::array<double, 6> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
-                              area_factor, separation_max};
+    static std::map<std::array<double, 7>, VisibleLaws> cache;
+    std::array<double, 7> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
+                              area_factor, separation_max, double(refine)};
     std::lock_guard<std::mutex> lock(mutex);
-    auto found = tables.find(key);
-    if (found != tables.end()) return found->second;
-    if (tables.size() > 64) tables.clear();  // long-lived processes that bake many paints
-    return tables[key] = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
-                                                separation_max, SPK_HIDDEN_NODES, kVisibleFractionFlakes);
+    auto found = cache.find(key);
+    if (found != cache.end()) return found->second;
+    if (cache.size() > 64) cache.clear();  // long-lived processes that bake many paints
+    VisibleLaws v;
+    const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
+    v.table = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
+                                     separation_max, nodes, kVisibleFractionFlakes);
+    for (int k = 0; k < nodes; ++k) v.laws.push_back(visible_sparkle_law(diameters, v.table, k, kVisibleLawStep));
+    return cache[key] = std::move(v);
 }
 
 }  // namespace
+
+std::vector<double> exact_sum_quantiles(const BakeConfig& c, double coordinate, double count, int refine) {
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    if (c.flake_kind == "metal" && c.occlusion == "shared") {
+        double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
+        double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        const VisibleLaws& v = visible_laws_of(c, diameters, area_factor, separation_max, std::max(1, refine));
+        int nodes = int(v.laws.size());
+        int k = std::clamp(int(std::lround(coordinate / separation_max * (nodes - 1))), 0, nodes - 1);
+        return compound_poisson_quantiles_of_lattice(v.laws[k].masses, v.laws[k].step, count, levels);
+    }
+    return compound_poisson_quantiles(sparkle_law(diameters), coordinate, count, levels);
+}
 
 double level_footprint(const BakeConfig& c, int level) {
     return c.base_texel * c.base_texel * std::pow(4.0, level);
@@ -144,12 +173,10 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.visible_fraction = metal && p.occlusion == SPK_OCCLUSION_SHARED;
     p.hidden_step = R(separation_max / (SPK_HIDDEN_NODES - 1));
     if (p.visible_fraction) {
-        const VisibleFractionTable& visible = visible_fraction_of(c, diameters, area_factor, separation_max);
+        const VisibleLaws& visible = visible_laws_of(c, diameters, area_factor, separation_max);
         for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
-            p.hidden_table[3 * k] = float(visible.hidden[k]);
-            p.hidden_table[3 * k + 1] = float(visible.ratio[k]);
-            p.hidden_table[3 * k + 2] = float(ref_double::spk_equivalent_depth(
-                visible.ratio[k] * (1 - visible.hidden[k]) / diameters.size_moment(2)));
+            p.visible_law[4 * k] = float(visible.laws[k].hidden);
+            for (int j = 0; j < 3; ++j) p.visible_law[4 * k + 1 + j] = float(visible.laws[k].moment[2 + j]);
         }
     }
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
@@ -184,23 +211,10 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     // the level-0 grid with the double reference, over which the shape table gets 8 or more columns.
     double depth_min = 2 * coverage, depth_max = 2 * coverage;
     int depth_count = 1;
-    if (c.flake_kind == "metal" && c.occlusion == "shared") {
-        // Shared occluders: the equivalent depth depends on the separation Δ alone, 0 … Δ_max.
-        depth_min = INFINITY;
-        depth_max = 0;
-        for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {  // the kernels interpolate between these
-            depth_min = std::min(depth_min, double(probe.hidden_table[3 * k + 2]));
-            depth_max = std::max(depth_max, double(probe.hidden_table[3 * k + 2]));
-        }
-        // Columns at most 0.8·√(tolerance/0.01) apart: at 0.78 apart over Hκ = 2.8 … 4.4 the worst
-        // quantile error between columns was 0.0044 at tolerance 0.01, and the error is quadratic in
-        // the spacing (tests/test_shape_table.cpp checks every tolerance).
-        // Never one column for a range, however narrow: the 0.9999 quantile at small N moves by
-        // 3 % of the spread between Hκ = 2.90 and 2.94, which nearest-column lookup would keep
-        // and linear interpolation removes (the default paint's texels meet 2.90 … 2.98).
-        double spacing = 0.8 * std::sqrt(c.tolerance / 0.01);
-        depth_count = std::clamp(int(std::ceil((depth_max - depth_min) / spacing)) + 1, 2,
-                                 shape_depth_columns(c.tolerance));
+    const bool simulated = c.flake_kind == "metal" && c.occlusion == "shared";
+    if (simulated) {
+        // Shared occluders: one column per node of the simulated visible-sparkle law, Δ = 0 … Δ_max
+        // (built below).
     } else if (c.flake_kind != "metal") {
         depth_min = INFINITY;
         depth_max = 0;
@@ -229,7 +243,19 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     double n2 = c.resin_index * c.resin_index;
     double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
                        probe.tilt_density_norm / (4 * (n2 - 1));
-    s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
+    if (simulated) {
+        // The same inputs as make_params's, so that the cached laws are found.
+        double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
+        double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        const VisibleLaws& visible = visible_laws_of(c, diameters, area_factor, separation_max);
+        auto law_at = [&](int column, double step) {
+            return step == kVisibleLawStep ? visible.laws[column]
+                                           : visible_sparkle_law(diameters, visible.table, column, step);
+        };
+        s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, kVisibleLawStep, c.tolerance, count_max);
+    } else {
+        s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
+    }
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
     s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
     return s;

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <complex>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -230,6 +231,63 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
     return q;
 }
 
+// The same law for a sparkle given by lattice masses (mass m at m·step): the whole of X | K >= 1
+// transformed, φ_{X|K≥1} = (e^{Nφ} − 1)e^{−N} / (1 − e^{−N}), its CDF piecewise linear (each
+// lattice point's mass spread over its cell). The window is plan_lattice's, [N − 10σ − 1.5 y_max,
+// N + 12σ + 1.5 y_max) (from 0 where that is negative; a circular transform, unwrapped), its step
+// the masses' or, where the spread allows, up to σ/500 and at most 0.1 (plan_lattice's: linear
+// splitting adds at most h²/4 to one sparkle's E[Y²]) in 2^j steps, coarser only where 2^20
+// points would not hold the window.
+std::vector<double> compound_poisson_quantiles_of_lattice(const std::vector<double>& masses, double step,
+                                                          double count, const std::vector<double>& levels,
+                                                          double step_max) {
+    double second = 0;
+    for (size_t m = 0; m < masses.size(); ++m) second += masses[m] * (m * step) * (m * step);
+    double sigma = std::sqrt(count * second), y_max = masses.size() * step;
+    double lo = std::max(0.0, count - 10 * sigma - 1.5 * y_max), hi = count + 12 * sigma + 1.5 * y_max;
+    double target = std::max(step, step_max > 0 ? step_max : std::clamp(sigma / 500, step, 0.1));
+    double h = step;
+    while (2 * h <= target || (hi - lo) / h > kMaxLatticeSize) h *= 2;
+    int M = 1024;  // the law is on the lattice whole: no minimum size for an exact K = 1 part
+    while (M < kMaxLatticeSize && (hi - lo) / M > h) M *= 2;
+    const long first = long(std::floor(lo / h));
+    FftPlans plans = plans_of_size(M);
+    thread_local FftBuffers fft;
+    fft.reserve(M);
+    std::fill(fft.real, fft.real + M, 0.0);
+    const double ratio = step / h;
+    for (size_t m = 0; m < masses.size(); ++m) {  // one sparkle's masses, linearly split onto step h
+        double pos = m * ratio;
+        long i = long(pos);
+        fft.real[i % M] += (i + 1 - pos) * masses[m];
+        fft.real[(i + 1) % M] += (pos - i) * masses[m];
+    }
+    fftw_execute_dft_r2c(plans.forward, fft.real, fft.spectrum);
+    double e_n = std::exp(-count), norm = -std::expm1(-count);
+    for (int k = 0; k <= M / 2; ++k) {
+        std::complex<double> z = count * std::complex<double>(fft.spectrum[k][0], fft.spectrum[k][1]);
+        std::complex<double> cond = count > 1 ? std::exp(z - count) - e_n : expm1_complex(z) * e_n;
+        cond /= norm;
+        fft.spectrum[k][0] = cond.real();
+        fft.spectrum[k][1] = cond.imag();
+    }
+    fftw_execute_dft_c2r(plans.backward, fft.spectrum, fft.real);
+    // Unwrap: lattice value (first + i)·h sits at index (first + i) mod M.
+    std::vector<double> cdf(M);
+    double total = 0;
+    for (int i = 0; i < M; ++i) cdf[i] = total += std::max(fft.real[(first + i) % M] / M, 0.0);
+    std::vector<double> q(levels.size());
+    for (size_t i = 0; i < levels.size(); ++i) {
+        double target_mass = levels[i] * total;
+        int m = int(std::lower_bound(cdf.begin(), cdf.end(), target_mass) - cdf.begin());
+        m = std::min(m, M - 1);
+        double below = m > 0 ? cdf[m - 1] : 0.0, cell = cdf[m] - below;
+        double frac = cell > 0 ? (target_mass - below) / cell : 0.5;
+        q[i] = std::max(0.0, (double(first + m) - 0.5 + frac) * h);
+    }
+    return q;
+}
+
 double quantile_error(const std::vector<double>& q, const std::vector<double>& exact, double count) {
     double mean = 1 / ref_double::spk_depth_mean(count);
     std::vector<double> u(quantile_levels().begin(), quantile_levels().end());
@@ -263,6 +321,26 @@ double approximation_error(int method, const DiameterLaw& diameters, double dept
         ref_double::spk_sum_gaussian(&p, count, depth, q.data());
     else
         ref_double::spk_sum_cornish_fisher(&p, count, depth, q.data());
+    return quantile_error(q, exact, count);
+}
+
+double approximation_error_of_moments(int method, const double* moment, double count,
+                                      const std::vector<double>& exact) {
+    // The kernels' own code with this law's moments: the visible-sparkle law of every node set to them.
+    ref_double::SparkleParams p{};
+    p.visible_fraction = 1;
+    p.hidden_step = 1;
+    for (int k = 0; k < SPK_HIDDEN_NODES; ++k)
+        for (int j = 0; j < 3; ++j) p.visible_law[4 * k + 1 + j] = float(moment[2 + j]);
+    for (int i = 0; i < kQuantileCount; ++i) {
+        p.quantile_level[i] = quantile_levels()[i];
+        p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
+    }
+    std::vector<double> q(kQuantileCount);
+    if (method == SPK_SUM_GAUSSIAN)
+        ref_double::spk_sum_gaussian(&p, count, 0.0, q.data());
+    else
+        ref_double::spk_sum_cornish_fisher(&p, count, 0.0, q.data());
     return quantile_error(q, exact, count);
 }
 
@@ -301,31 +379,41 @@ LatticeCheck check_lattice(const SparkleLaw& law, double depth, double tolerance
     return check;
 }
 
-ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count, double tolerance, double count_max) {
+namespace {
+
+// One column of the table: its exact law (quantiles at N with a lattice step, 0 for the law's
+// own) and the approximations' error against it.
+struct ColumnLaw {
+    std::function<std::vector<double>(double count, double step)> exact;
+    std::function<double(int method, double count, const std::vector<double>& exact)> approximation_error;
+    LatticeCheck check;
+    bool gaussian_search = true;  // a column the search for the Gaussian's switch beyond the table uses
+};
+
+// The rows of §7's table for any columns; see build_shape_table below.
+ShapeTable build_table(const std::vector<ColumnLaw>& columns, double depth_min, double depth_step,
+                       double tolerance, double count_max) {
     ShapeTable t;
+    const int depth_count = int(columns.size());
     const int rows_per_octave = shape_rows_per_octave(tolerance);
     int max_rows = int(std::ceil(std::log2(kShapeNMax / kShapeNMin) * rows_per_octave)) + 1;
     t.log_n_min = std::log(kShapeNMin);
     t.log_n_step = std::log(kShapeNMax / kShapeNMin) / (max_rows - 1);
     t.depth_count = depth_count;
     t.depth_min = depth_min;
-    t.depth_step = depth_count > 1 ? (depth_max - depth_min) / (depth_count - 1) : 1.0;
+    t.depth_step = depth_step;
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
-    SparkleLaw law = sparkle_law(diameters);
-    // Worst errors of Cornish–Fisher and the Gaussian over the depth columns at row i.
-    std::vector<LatticeCheck> checks_per_column(depth_count);
-    parallel_for(depth_count, [&](int d) { checks_per_column[d] = check_lattice(law, depth_min + d * t.depth_step, tolerance); });
-    for (const LatticeCheck& c : checks_per_column)
-        if (!(c.error <= t.lattice_error)) t.lattice_error = c.error, t.lattice_error_depth = c.depth;
+    for (const ColumnLaw& c : columns)
+        if (!(c.check.error <= t.lattice_error)) t.lattice_error = c.check.error, t.lattice_error_depth = c.check.depth;
+    // Worst errors of Cornish–Fisher and the Gaussian over the columns at row i.
     auto row_errors = [&](int i, std::vector<float>* row) {
         double count = std::exp(t.log_n_min + i * t.log_n_step), cf = 0, gauss = 0;
         for (int d = 0; d < depth_count; ++d) {
-            double depth = depth_min + d * t.depth_step;
-            double step = count <= 10 ? checks_per_column[d].step : 0.0;
-            std::vector<double> q = compound_poisson_quantiles(law, depth, count, levels, step);
-            cf = std::max(cf, approximation_error(SPK_SUM_CORNISH_FISHER, diameters, depth, count, q));
-            gauss = std::max(gauss, approximation_error(SPK_SUM_GAUSSIAN, diameters, depth, count, q));
+            if (!row && !columns[d].gaussian_search) continue;
+            double step = count <= 10 ? columns[d].check.step : 0.0;
+            std::vector<double> q = columns[d].exact(count, step);
+            cf = std::max(cf, columns[d].approximation_error(SPK_SUM_CORNISH_FISHER, count, q));
+            gauss = std::max(gauss, columns[d].approximation_error(SPK_SUM_GAUSSIAN, count, q));
             if (!row) continue;
             double normaliser = 1 / ref_double::spk_sampled_mean(levels.data(), q.data());
             for (int k = 0; k < kQuantileCount; ++k) (*row)[size_t(d) * kQuantileCount + k] = float(q[k] * normaliser);
@@ -386,6 +474,68 @@ ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, dou
             for (int k = 0; k < kQuantileCount; ++k)
                 t.values[(size_t(d) * t.n_count + r) * kQuantileCount + k] = rows[r][size_t(d) * kQuantileCount + k];
     return t;
+}
+
+
+}  // namespace
+
+ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
+                             int depth_count, double tolerance, double count_max) {
+    std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    SparkleLaw law = sparkle_law(diameters);
+    double depth_step = depth_count > 1 ? (depth_max - depth_min) / (depth_count - 1) : 1.0;
+    std::vector<ColumnLaw> columns(depth_count);
+    parallel_for(depth_count, [&](int d) {
+        double depth = depth_min + d * depth_step;
+        columns[d].check = check_lattice(law, depth, tolerance);
+        columns[d].exact = [&law, &levels, depth](double count, double step) {
+            return compound_poisson_quantiles(law, depth, count, levels, step);
+        };
+        columns[d].approximation_error = [&diameters, depth](int method, double count, const std::vector<double>& q) {
+            return approximation_error(method, diameters, depth, count, q);
+        };
+    });
+    return build_table(columns, depth_min, depth_step, tolerance, count_max);
+}
+
+// The lattice check of a simulated law: its step against half of it, at N = 0.3 and 1, at the
+// first, middle and last columns.
+ShapeTable build_shape_table(const std::function<VisibleSparkleLaw(int column, double step)>& law_at, int columns_count,
+                             double column_step, double step, double tolerance, double count_max) {
+    std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    std::vector<VisibleSparkleLaw> laws(columns_count);
+    std::vector<ColumnLaw> columns(columns_count);
+    parallel_for(columns_count, [&](int d) {
+        laws[d] = law_at(d, step);
+        double err = 0;
+        if (d == 0 || d == columns_count / 2 || d == columns_count - 1) {  // the first, middle and last
+            VisibleSparkleLaw finer = law_at(d, step / 2);
+            for (double n : {0.3, 1.0})
+                err = std::max(err, quantile_error(compound_poisson_quantiles_of_lattice(laws[d].masses, step, n, levels),
+                                                   compound_poisson_quantiles_of_lattice(finer.masses, step / 2, n, levels),
+                                                   n));
+        }
+        columns[d].check = {d * column_step, 0.0, err};
+        const VisibleSparkleLaw* law = &laws[d];
+        columns[d].exact = [law, &levels](double count, double step_max) {
+            return compound_poisson_quantiles_of_lattice(law->masses, law->step, count, levels, step_max);
+        };
+        columns[d].approximation_error = [law](int method, double count, const std::vector<double>& q) {
+            return approximation_error_of_moments(method, law->moment, count, q);
+        };
+    });
+    // The Gaussian's error beyond the table is its skewness term's, ∝ E[Y³]/E[Y²]^{3/2}: the search
+    // for its switch (large N, the costly rows) uses the columns of the largest and smallest
+    // skewness and the middle one.
+    auto skewness = [&](int d) { return laws[d].moment[3] / std::pow(laws[d].moment[2], 1.5); };
+    int most = 0, least = 0;
+    for (int d = 1; d < columns_count; ++d) {
+        if (skewness(d) > skewness(most)) most = d;
+        if (skewness(d) < skewness(least)) least = d;
+    }
+    for (int d = 0; d < columns_count; ++d)
+        columns[d].gaussian_search = d == most || d == least || d == columns_count / 2;
+    return build_table(columns, 0.0, column_step, tolerance, count_max);
 }
 
 }  // namespace sparkle

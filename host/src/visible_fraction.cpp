@@ -104,25 +104,32 @@ private:
     std::vector<Occluder> occluders_;
 };
 
-}  // namespace
-
 // Depths are stratified over [0, z_max], z_max = H·min(1, 28/μH): deeper flakes are hidden but
 // for e^{−28} (a point's visibility is at most e^{−μz}, §4), and count as hidden; diameters are
 // stratified by an odd-multiplier permutation of the same strata.
-VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
-                                            double layer_thickness, double area_factor,
-                                            double separation_max, int nodes, int flakes, int points) {
-    VisibleFractionTable t;
+struct SimulatedFlakes {
+    double extent = 1;             // z_max / H
+    int flakes = 0, points = 0;
+    std::vector<double> separation;
+    std::vector<double> size;      // s = d²/<d²> per flake
+    std::vector<uint32_t> stratum; // the flake's diameter stratum [stratum, stratum + 1)/flakes
+    std::vector<int> visible;      // [node][flake]: points seen
+};
+
+SimulatedFlakes simulate_flakes(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,
+                                double area_factor, double separation_max, int nodes, int flakes, int points) {
+    SimulatedFlakes sim;
     int power = 1;
     while (power < flakes) power *= 2;  // the diameter strata permute by an odd multiplier mod 2^k
-    t.flakes = flakes = power;
-    t.points = std::clamp(points, 1, 64);
-    for (int k = 0; k < nodes; ++k) t.separation.push_back(separation_max * k / std::max(1, nodes - 1));
+    sim.flakes = flakes = power;
+    sim.points = std::clamp(points, 1, 64);
+    for (int k = 0; k < nodes; ++k) sim.separation.push_back(separation_max * k / std::max(1, nodes - 1));
     double cover = flakes_per_area * diameters.mean_area() * area_factor;  // μH
-    double extent = cover > 28 ? 28 / cover : 1.0;
+    sim.extent = cover > 28 ? 28 / cover : 1.0;
     double mean_d2 = diameters.raw_moment(2);
-    std::vector<int> visible(size_t(nodes) * flakes, 0);  // [node][flake]: points seen
-    std::vector<double> size(flakes, 0.0);                 // s = d²/<d²>
+    sim.visible.assign(size_t(nodes) * flakes, 0);
+    sim.size.assign(flakes, 0.0);
+    sim.stratum.assign(flakes, 0);
     int workers = std::max(1, std::min(int(std::thread::hardware_concurrency()), flakes));
     std::vector<std::thread> threads;
     for (int w = 0; w < workers; ++w)
@@ -131,30 +138,136 @@ VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double
             for (int f = w; f < flakes; f += workers) {
                 double u[4];
                 BooleanModel::uniforms(0, uint32_t(f), 0, u);
-                double z = extent * layer_thickness * (f + u[0]) / flakes;
+                double z = sim.extent * layer_thickness * (f + u[0]) / flakes;
                 uint32_t strata = (uint32_t(f) * 0x9E3779B1u) % uint32_t(flakes);
                 double d = diameters.quantile((strata + u[1]) / flakes);
-                size[f] = d * d / mean_d2;
+                sim.size[f] = d * d / mean_d2;
+                sim.stratum[f] = strata;
                 model.place(0.5 * d, z, separation_max, 2 * M_PI * u[2], 0, uint32_t(f));
-                for (int k = 0; k < nodes; ++k) visible[size_t(k) * flakes + f] = model.seen(t.separation[k]);
+                for (int k = 0; k < nodes; ++k) sim.visible[size_t(k) * flakes + f] = model.seen(sim.separation[k]);
             }
         });
     for (auto& th : threads) th.join();
+    return sim;
+}
+
+}  // namespace
+
+VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
+                                            double layer_thickness, double area_factor,
+                                            double separation_max, int nodes, int flakes, int points) {
+    SimulatedFlakes sim = simulate_flakes(diameters, flakes_per_area, layer_thickness, area_factor,
+                                          separation_max, nodes, flakes, points);
+    VisibleFractionTable t;
+    t.flakes = sim.flakes;
+    t.points = sim.points;
+    t.separation = sim.separation;
+    t.classes = std::min(kVisibleFractionClasses, sim.flakes);
+    t.histogram.assign(size_t(nodes) * t.classes * t.points, 0.0);
+    const double extent = sim.extent;
     // Sums in a fixed order: the table does not depend on the number of threads.
     for (int k = 0; k < nodes; ++k) {
         double hidden = 0, first = 0, second = 0;
-        for (int f = 0; f < flakes; ++f) {
-            int seen = visible[size_t(k) * flakes + f];
+        for (int f = 0; f < sim.flakes; ++f) {
+            int seen = sim.visible[size_t(k) * sim.flakes + f];
             double phi = double(seen) / t.points;
             hidden += seen == 0;
-            first += size[f] * phi;
-            second += size[f] * size[f] * phi * phi;
+            first += sim.size[f] * phi;
+            second += sim.size[f] * sim.size[f] * phi * phi;
         }
-        t.hidden.push_back(1 - extent + extent * hidden / flakes);
-        t.mean.push_back(extent * first / flakes);
-        t.ratio.push_back(first > 0 ? second * flakes / (extent * first * first) : 1.0);
+        t.hidden.push_back(1 - extent + extent * hidden / sim.flakes);
+        for (int f = 0; f < sim.flakes; ++f) {
+            int seen = sim.visible[size_t(k) * sim.flakes + f];
+            if (seen == 0) continue;
+            int c = int(uint64_t(sim.stratum[f]) * t.classes / sim.flakes);
+            t.histogram[(size_t(k) * t.classes + c) * t.points + seen - 1] += extent / sim.flakes;
+        }
+        t.mean.push_back(extent * first / sim.flakes);
+        t.ratio.push_back(first > 0 ? second * sim.flakes / (extent * first * first) : 1.0);
     }
     return t;
+}
+
+// E[d²; lo < d < hi] under the untruncated normal law of the diameters, X = μ + σZ:
+// μ²ΔΦ + 2μσ(φ(α) − φ(β)) + σ²(ΔΦ + αφ(α) − βφ(β)), α, β the bounds in units of σ.
+static double partial_second_moment(const DiameterLaw& law, double lo, double hi) {
+    double mu = law.mean(), sigma = law.spread();
+    double a = (lo - mu) / sigma, b = (hi - mu) / sigma;
+    auto pdf = [](double x) { return std::isfinite(x) ? std::exp(-0.5 * x * x) / std::sqrt(2 * M_PI) : 0.0; };
+    auto xpdf = [&](double x) { return std::isfinite(x) ? x * pdf(x) : 0.0; };
+    double mass = normal_cdf(b) - normal_cdf(a);
+    return mu * mu * mass + 2 * mu * sigma * (pdf(a) - pdf(b)) + sigma * sigma * (mass + xpdf(a) - xpdf(b));
+}
+
+VisibleSparkleLaw visible_sparkle_law(const DiameterLaw& diameters, const VisibleFractionTable& table, int node,
+                                      double step) {
+    VisibleSparkleLaw law;
+    law.hidden = table.hidden[node];
+    law.step = step;
+    const int C = table.classes, P = table.points;
+    const double mean_d2 = diameters.raw_moment(2);
+    const bool fixed = !(diameters.spread() > 0);
+    // Each class's diameter bounds and E[s | c].
+    std::vector<double> bound(C + 1), class_mean(C, 1.0);
+    for (int c = 0; c <= C; ++c) bound[c] = c == 0 ? 0.0 : c == C ? INFINITY : diameters.quantile(double(c) / C);
+    if (!fixed) {
+        double cut = normal_cdf(-diameters.mean() / diameters.spread());
+        for (int c = 0; c < C; ++c)
+            class_mean[c] = C * partial_second_moment(diameters, bound[c], bound[c + 1]) / (1 - cut) / mean_d2;
+    }
+    const double* w = table.histogram.data() + size_t(node) * C * P;
+    double visible = 0, first = 0;
+    for (int c = 0; c < C; ++c)
+        for (int k = 1; k <= P; ++k) {
+            visible += w[c * P + k - 1];
+            first += w[c * P + k - 1] * class_mean[c] * k / P;
+        }
+    if (!(visible > 0)) {  // every aligned flake hidden: one sparkle of the mean, never drawn (N = 0)
+        law.masses = {0.0, 1.0};
+        for (int j = 0; j <= 4; ++j) law.moment[j] = 1;
+        return law;
+    }
+    const double norm = first / visible;  // E[sφ | φ > 0]
+    // Up to 6.5 spreads above the mean diameter: the mass beyond is 4e-11.
+    const double d_top = fixed ? diameters.mean() : diameters.mean() + 6.5 * diameters.spread();
+    const double y_top = d_top * d_top / mean_d2 / norm;
+    const int cells = int(std::ceil(y_top / step)) + 2;
+    // F_Y at the cell edges e_m = (m − ½)·step, m = 0 … cells: each class and count adds its
+    // share times F_{s|c}(e·norm·P/k) where that lies within the class, all of it above.
+    std::vector<double> cdf(cells + 1, 0.0), above(cells + 2, 0.0);
+    for (int c = 0; c < C; ++c)
+        for (int k = 1; k <= P; ++k) {
+            double share = w[c * P + k - 1];
+            if (!(share > 0)) continue;
+            double scale = norm * P / k;  // s = y·scale
+            if (fixed) {
+                int m = std::min(cells, int(std::floor(1.0 / scale / step + 0.5)) + 1);
+                above[m] += share;
+                continue;
+            }
+            double s_lo = bound[c] * bound[c] / mean_d2, s_hi = bound[c + 1] * bound[c + 1] / mean_d2;
+            int m_lo = std::max(0, int(std::ceil(s_lo / scale / step + 0.5)));
+            int m_hi = std::isfinite(s_hi) ? std::min(cells, int(std::floor(s_hi / scale / step + 0.5))) : cells;
+            for (int m = m_lo; m <= m_hi; ++m) {
+                double s = std::max(0.0, (m - 0.5) * step * scale);
+                double f = std::clamp(C * diameters.cdf(std::sqrt(s * mean_d2)) - c, 0.0, 1.0);
+                cdf[m] += share * f;
+            }
+            above[m_hi + 1] += share;
+        }
+    double running = 0;
+    for (int m = 0; m <= cells; ++m) cdf[m] += running += above[m];
+    law.masses.resize(cells);
+    double moment[5] = {};
+    for (int m = 0; m < cells; ++m) {
+        double mass = std::max(0.0, cdf[m + 1] - cdf[m]) / visible;
+        law.masses[m] = mass;
+        double lo = std::max(0.0, (m - 0.5)), hi = m + 0.5;  // the cell, in steps (the first starts at 0)
+        for (int j = 0; j <= 4; ++j)
+            moment[j] += mass * (std::pow(hi, j + 1) - std::pow(lo, j + 1)) / ((j + 1) * (hi - lo)) * std::pow(step, j);
+    }
+    for (int j = 0; j <= 4; ++j) law.moment[j] = moment[j] / moment[0] / std::pow(moment[1] / moment[0], j);
+    return law;
 }
 
 double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,

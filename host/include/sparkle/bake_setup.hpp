@@ -3,6 +3,7 @@
 #pragma once
 #include <cstddef>
 #include <string>
+#include <vector>
 
 #include "sparkle/config.hpp"
 #include "sparkle/model.hpp"
@@ -38,6 +39,14 @@ Params make_params(const BakeConfig& config, const ShapeTable& shape);
 
 // Validate-free: callers validate first (sparkle::validate). Builds the shape table.
 BakeSetup prepare_bake(const BakeConfig& config);
+
+// The model's exact law of a texel's sum X | K >= 1 (quantiles at quantile_levels(), units of the
+// mean sparkle) at shape coordinate `coordinate` — the optical depth Hκ, or for opaque flakes
+// under shared occluders the separation Δ — and mean count N: for the paint's sparkle law by
+// compound_poisson_quantiles; for the simulated visible-sparkle law, at the node nearest to Δ of
+// the bake's own simulation refined `refine` times (the same flakes: its every refine-th node is
+// one of the bake's), so that points between the table's columns can be checked.
+std::vector<double> exact_sum_quantiles(const BakeConfig& config, double coordinate, double count, int refine = 4);
 
 // Footprint area Σ_k of a level-k texel, mm², and the viewing distance at which one camera pixel
 // of config.pixel_angle covers that footprint's side at normal view, m.

@@ -6,10 +6,12 @@
 #pragma once
 #include <array>
 #include <cmath>
+#include <functional>
 #include <vector>
 
 #include "sparkle/model.hpp"
 #include "sparkle/paint_laws.hpp"
+#include "sparkle/visible_fraction.hpp"
 
 namespace sparkle {
 
@@ -42,6 +44,13 @@ LatticePlan plan_lattice(const SparkleLaw& law, double depth, double count, doub
 // up to 0.1 where σ/500 is coarser, within 2^20 points.
 std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double depth, double count,
                                                const std::vector<double>& levels, double step_max = 0);
+
+// The same quantiles for a sparkle law given by lattice masses (mass m at m·step, E[Y] = 1), the
+// whole law on the lattice: the exact law of a law known only by simulation (shared occlusion's
+// visible fractions, visible_sparkle_law).
+std::vector<double> compound_poisson_quantiles_of_lattice(const std::vector<double>& masses, double step,
+                                                          double count, const std::vector<double>& levels,
+                                                          double step_max = 0);
 
 struct ShapeTable {
     double log_n_min = 0, log_n_step = 1;
@@ -81,10 +90,19 @@ int shape_depth_columns(double tolerance);
 ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
                              int depth_count, double tolerance, double count_max = INFINITY);
 
+// The same table whose columns are simulated laws of one sparkle (opaque flakes under shared
+// occluders: law_at(column, step), the column's visible-sparkle law on a lattice of `step`, at the
+// coordinate column·column_step, Δ). Its lattice error is its step against half of it (N = 0.3, 1).
+ShapeTable build_shape_table(const std::function<VisibleSparkleLaw(int column, double step)>& law_at, int columns,
+                             double column_step, double step, double tolerance, double count_max = INFINITY);
+
 // The worst quantile error, as a fraction of the exact 0.1–0.9 spread, of an approximate law
 // (SPK_SUM_GAUSSIAN or SPK_SUM_CORNISH_FISHER, as the kernels compute it) against exact quantiles.
 double approximation_error(int method, const DiameterLaw& diameters, double depth, double count,
                            const std::vector<double>& exact);
+// The same for a law given by its moments E[Y^k], k = 0 … 4 (moment[2 … 4] are used).
+double approximation_error_of_moments(int method, const double* moment, double count,
+                                      const std::vector<double>& exact);
 
 // The worst quantile error of q against exact, as a fraction of exact's 0.1–0.9 spread, after
 // both are scaled to the conditional mean N / (1 − e^{−N}) as the kernels scale theirs; infinite

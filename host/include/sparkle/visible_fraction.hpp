@@ -18,7 +18,13 @@ struct VisibleFractionTable {
     std::vector<double> ratio;       // E[s²φ²] / E[sφ]², s = S/<S> (one sparkle's second moment)
     std::vector<double> mean;        // E[sφ] (= <V>: a check of the simulation, not used)
     int flakes = 0, points = 0;      // simulated flakes per node, sample points per flake
+    int classes = 0;                 // size classes: equal shares of the diameter law, smallest first
+    std::vector<double> histogram;   // [node][class][seen − 1]: share of all aligned flakes that are
+                                     // in the class and have `seen` (1 … points) points seen
 };
+
+// Size classes of the visible-fraction histograms.
+constexpr int kVisibleFractionClasses = 64;
 
 // `flakes` per node (rounded up to a power of two), depths and diameters stratified, the same occluders at every node (common
 // random numbers, so the table is smooth in Δ); deterministic. coverage = D·H (flakes per mm²),
@@ -26,6 +32,23 @@ struct VisibleFractionTable {
 VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
                                             double layer_thickness, double area_factor,
                                             double separation_max, int nodes, int flakes, int points = 64);
+
+// One visible sparkle's flux at one node, Y = sφ / E[sφ | φ > 0], as masses on a lattice.
+//   Within a size class the visible fraction is taken independent of the size: then Y's law is the
+//   mixture F_Y(y) = Σ_{c,k} w_{c,k} F_{s|c}(y·E[sφ | φ>0]·P/k) / (1 − h) over the classes c and
+//   the counts k of points seen (of P), with each class's size law F_{s|c} exact — the sizes' tails
+//   are not sampled, only φ. (Re-pairing the simulated φ with sizes at random within each of 16
+//   classes moved the compound law of 131 072 flakes by at most 0.003 of the 0.1–0.9 spread at
+//   N = 1, within one class by 0.06; 64 classes are used.)
+//   masses[m]: the mass of Y in [(m − ½)step, (m + ½)step); moment[j] = E[Y^j] of that lattice
+//   (each cell's mass uniform over it), j ≤ 4, divided by E[Y]^j.
+struct VisibleSparkleLaw {
+    double hidden = 0, step = 0;
+    std::vector<double> masses;
+    double moment[5] = {};
+};
+VisibleSparkleLaw visible_sparkle_law(const DiameterLaw& diameters, const VisibleFractionTable& table, int node,
+                                      double step);
 
 // The visible fraction of one aligned flake of the given diameter and depth (mm) at separation Δ,
 // in its own occluder field, stream (key, index): the law the table summarises, for tests that
