@@ -19,8 +19,10 @@ constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
 constexpr int kVisibleFractionFlakes = 4096;
 
 // The lattice step of the simulated laws of one visible sparkle (units of its mean): the shape
-// table's columns are these laws, whole on the lattice (compound_poisson_quantiles_of_lattice).
-constexpr double kVisibleLawStep = 0.01;
+// table's columns are these laws, whole on the lattice (compound_poisson_quantiles_of_lattice),
+// whose error is about proportional to the step: 0.0017 of the spread at 0.01 (the default paint),
+// within a quarter of the default tolerance; tighter tolerances get a proportionally finer step.
+double visible_law_step(double tolerance) { return 0.01 * std::min(1.0, tolerance / 0.01); }
 
 // The simulated visible fractions and, per node, the law of one visible sparkle.
 struct VisibleLaws {
@@ -34,9 +36,10 @@ struct VisibleLaws {
 const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diameters, double area_factor,
                                    double separation_max, int refine = 1) {
     static std::mutex mutex;
-    static std::map<std::array<double, 7>, VisibleLaws> cache;
-    std::array<double, 7> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
-                              area_factor, separation_max, double(refine)};
+    static std::map<std::array<double, 8>, VisibleLaws> cache;
+    const double step = visible_law_step(c.tolerance);
+    std::array<double, 8> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
+                              area_factor, separation_max, double(refine), step};
     std::lock_guard<std::mutex> lock(mutex);
     auto found = cache.find(key);
     if (found != cache.end()) return found->second;
@@ -45,7 +48,7 @@ const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diame
     const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
     v.table = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
                                      separation_max, nodes, kVisibleFractionFlakes);
-    for (int k = 0; k < nodes; ++k) v.laws.push_back(visible_sparkle_law(diameters, v.table, k, kVisibleLawStep));
+    for (int k = 0; k < nodes; ++k) v.laws.push_back(visible_sparkle_law(diameters, v.table, k, step));
     return cache[key] = std::move(v);
 }
 
@@ -249,10 +252,11 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
         const VisibleLaws& visible = visible_laws_of(c, diameters, area_factor, separation_max);
         auto law_at = [&](int column, double step) {
-            return step == kVisibleLawStep ? visible.laws[column]
+            return step == visible.laws[column].step ? visible.laws[column]
                                            : visible_sparkle_law(diameters, visible.table, column, step);
         };
-        s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, kVisibleLawStep, c.tolerance, count_max);
+        s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, visible_law_step(c.tolerance),
+                                    c.tolerance, count_max);
     } else {
         s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
     }

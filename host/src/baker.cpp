@@ -520,29 +520,38 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     else
         std::snprintf(gaussian, sizeof gaussian,
                       "2 Gaussian unused (it does not meet the tolerance below this bake's largest N)");
-    char method[560];
+    // Opaque flakes under shared occluders: the table's columns are the simulated law of one
+    // visible sparkle at the nodes of Δ (docs/model.md §4).
+    const bool simulated = setup.params_double.visible_fraction;
+    const char* axis = simulated ? "the separation Delta" : "optical depth";
+    char method[720];
     std::snprintf(method, sizeof method,
                   "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
-                  "in ln N and optical depth) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
+                  "in ln N and %s%s) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
                   "there %.2g of the 0.1-0.9 spread); %s; tolerance %.2g; the exact law's own lattice "
                   "error %.2g",
+                  axis,
+                  simulated ? ", one sparkle's law that of the visible fraction simulated with 4096 flakes, "
+                              "whose own sampling error the tolerance does not bound (docs/accuracy.md)"
+                            : "",
                   setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
                   setup.shape.lattice_error);
     lut.sum_method = method;
     if (setup.shape.lattice_error > config.tolerance) {
-        char text[400];
+        char text[480];
         if (std::isfinite(setup.shape.lattice_error))
             std::snprintf(text, sizeof text,
-                          "--tolerance = %g is not met by the exact law itself at optical depth %.3g: its "
-                          "lattice resolves the sum of a few sparkles to %.2g of the spread only (one "
-                          "sparkle's law spans too many decades; docs/accuracy.md)",
-                          config.tolerance, setup.shape.lattice_error_depth, setup.shape.lattice_error);
+                          "--tolerance = %g is not met by the exact law itself at %s %.3g: its "
+                          "lattice resolves the sum of a few sparkles to %.2g of the spread only (%s; "
+                          "docs/accuracy.md)",
+                          config.tolerance, axis, setup.shape.lattice_error_depth, setup.shape.lattice_error,
+                          simulated ? "the simulated law's lattice" : "one sparkle's law spans too many decades");
         else
             std::snprintf(text, sizeof text,
-                          "--tolerance = %g cannot be verified for the exact law at optical depth %.3g: no "
+                          "--tolerance = %g cannot be verified for the exact law at %s %.3g: no "
                           "lattice of 2^20 points resolves one sparkle's law there (it spans too many "
                           "decades; docs/accuracy.md)",
-                          config.tolerance, setup.shape.lattice_error_depth);
+                          config.tolerance, axis, setup.shape.lattice_error_depth);
         report.warnings.push_back(text);
     }
     if (setup.shape.switch_error > config.tolerance)
