@@ -180,13 +180,13 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
 }
 
 // Opaque flakes under shared occluders: the table's columns are the simulated law of one visible
-// sparkle at the 9 nodes of Δ (visible_sparkle_law). Against the law itself: at the nodes (only
-// interpolation in ln N) and beyond the table (Cornish–Fisher, the Gaussian) within the tolerance;
-// between the nodes, against the law of a simulation with 4× the nodes and the same flakes (its
-// every 4th node is the bake's), within 0.02 of the spread: there the laws of neighbouring nodes
-// differ by their own sampling noise (4096 flakes), which interpolation cannot remove (measured
-// 0.012 for the default paint, 0.011 for the coarse one, at 33 nodes).
-TEST(ShapeTable, SimulatedColumnsMeetTheToleranceAtTheirNodesAndTheNoiseBetween) {
+// sparkle at the 9 nodes of Δ (visible_sparkle_law). Against the law itself — at the nodes (only
+// interpolation in ln N), between them (against the law of a simulation with 4× the nodes and the
+// same flakes, whose every 4th node is the bake's) and beyond the table (Cornish–Fisher, the
+// Gaussian) — within the tolerance. Between nodes the laws of neighbouring nodes also differ by
+// their own sampling noise, which interpolation cannot remove: measured 0.0054 of the spread with
+// 16384 flakes (0.014 with 4096).
+TEST(ShapeTable, SimulatedColumnsMeetTheToleranceAtAndBetweenTheirNodes) {
     BakeConfig c;
     ASSERT_EQ(c.occlusion, "shared");
     BakeSetup setup = prepare_bake(c);
@@ -206,7 +206,7 @@ TEST(ShapeTable, SimulatedColumnsMeetTheToleranceAtTheirNodesAndTheNoiseBetween)
             bool node = sub % 4 == 0;
             double& worst = method != SPK_SUM_EXACT_TABLE ? worst_approx : node ? worst_node : worst_between;
             worst = std::max(worst, err);
-            EXPECT_LE(err, method == SPK_SUM_EXACT_TABLE && !node ? 0.02 : c.tolerance)
+            EXPECT_LE(err, c.tolerance)
                 << "N = " << count << ", Δ = " << separation << ", law " << method;
         }
     }

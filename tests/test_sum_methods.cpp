@@ -141,9 +141,7 @@ TEST(SumMethods, LargeCountsStayFinite) {
 // spread over the range of N each law serves, are checked against the FFT.
 // Both occlusion readings: with independent occluders against the paint's exact law at the
 // texel's optical depth; with shared ones (opaque flakes) against the simulated law at the
-// texel's Δ (exact_sum_quantiles: the nearest node of a simulation with 4× the bake's nodes), where
-// the exact table, between its columns, meets the simulated laws' own noise between nodes (0.02,
-// ShapeTable.SimulatedColumnsMeetTheToleranceAtTheirNodesAndTheNoiseBetween).
+// texel's Δ (exact_sum_quantiles: the nearest node of a simulation with 4× the bake's nodes).
 TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
     for (const char* occlusion : {"independent", "shared"}) {
     BakeConfig c = test::small_config();
@@ -162,13 +160,12 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
         ASSERT_EQ(int(m), ref_float::spk_sum_method(&setup.params_float, count)) << "texel " << t << ", N = " << count;
         if (count > 0) served[int(m)].push_back(t);
     }
-    const bool simulated = setup.params_double.visible_fraction;
     for (int m = 0; m < 3; ++m) {
         ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
         std::sort(served[m].begin(), served[m].end(),
                   [&](size_t a, size_t b) { return lut.value(SPK_CH_N, a) < lut.value(SPK_CH_N, b); });
         size_t picks = std::min<size_t>(12, served[m].size());
-        double worst = 0, bound = simulated && m == SPK_SUM_EXACT_TABLE ? 0.02 : c.tolerance + 1e-4;
+        double worst = 0, bound = c.tolerance + 1e-4;
         for (size_t k = 0; k < picks; ++k) {
             size_t t = served[m][k * (served[m].size() - 1) / std::max<size_t>(picks - 1, 1)];
             double base[SPK_CH_QUANTILE], depth[3];

@@ -14,9 +14,6 @@ namespace {
 constexpr double kWavelengths[3] = {650.0, 550.0, 450.0};
 constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
 
-// Simulated flakes per separation node of the visible-fraction table: the hidden share's standard
-// error is √(h(1 − h)/4096) ≤ 0.008 (h ≈ 0.38 at the default paint's peak).
-constexpr int kVisibleFractionFlakes = 4096;
 
 // The lattice step of the simulated laws of one visible sparkle (units of its mean): the shape
 // table's columns are these laws, whole on the lattice (compound_poisson_quantiles_of_lattice),

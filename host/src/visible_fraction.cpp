@@ -28,7 +28,13 @@ public:
     BooleanModel(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness, double area_factor,
                  int points)
         : diameters_(diameters), density_(flakes_per_area / layer_thickness), shrink_(0.5 * std::sqrt(area_factor)),
-          largest_(shrink_ * (diameters.mean() + 6 * diameters.spread())), points_(std::clamp(points, 1, 64)) {}
+          largest_(shrink_ * (diameters.mean() + 6 * diameters.spread())), points_(std::clamp(points, 1, 64)) {
+        for (int i = 0; i < points_; ++i) {
+            double rho = std::sqrt((i + 0.5) / points_), angle = i * kGoldenAngle;
+            unit_x_[i] = rho * std::cos(angle);
+            unit_y_[i] = rho * std::sin(angle);
+        }
+    }
 
     int points() const { return points_; }
 
@@ -36,10 +42,10 @@ public:
     // of stream (key, index) for a flake of radius a at depth z, up to separation Δ_max.
     void place(double a, double z, double separation_max, double turn, uint32_t key, uint32_t index) {
         a_ = a;
-        for (int i = 0; i < points_; ++i) {
-            double rho = a * std::sqrt((i + 0.5) / points_), angle = turn + i * kGoldenAngle;
-            px_[i] = rho * std::cos(angle);
-            py_[i] = rho * std::sin(angle);
+        const double ct = std::cos(turn), st = std::sin(turn);
+        for (int i = 0; i < points_; ++i) {  // the unit pattern (unit_x_, unit_y_) turned and scaled
+            px_[i] = float(a * (unit_x_[i] * ct - unit_y_[i] * st));
+            py_[i] = float(a * (unit_x_[i] * st + unit_y_[i] * ct));
         }
         double u[4];
         uint32_t draw = 1;
@@ -70,22 +76,35 @@ public:
         }
     }
 
-    // Points of the placed flake that no footprint covers at separation Δ.
+    // Points of the placed flake that no footprint covers at separation Δ. The point test runs on
+    // all 64 slots in float, branch-free, so that the compiler vectorises it (slots beyond
+    // points() start blocked); whether every point is blocked is checked every 8 occluders.
     int seen(double separation) const {
-        uint64_t full = points_ == 64 ? ~uint64_t(0) : (uint64_t(1) << points_) - 1, blocked = 0;
+        alignas(64) int32_t blocked[64];
+        for (int i = 0; i < 64; ++i) blocked[i] = i < points_ ? 0 : -1;
+        int since_check = 0;
         for (const Occluder& c : occluders_) {
+            double reach2 = (a_ + c.radius) * (a_ + c.radius);
+            const float r2 = float(c.radius * c.radius);
             for (double side : {-1.0, 1.0}) {
                 double cx = c.x + side * 0.5 * c.height * separation, cy = c.y;
-                double reach2 = (a_ + c.radius) * (a_ + c.radius), r2 = c.radius * c.radius;
                 if (cx * cx + cy * cy >= reach2) continue;
-                for (int i = 0; i < points_; ++i) {
-                    double dx = px_[i] - cx, dy = py_[i] - cy;
-                    if (dx * dx + dy * dy < r2) blocked |= uint64_t(1) << i;
+                const float fx = float(cx), fy = float(cy);
+                for (int i = 0; i < 64; ++i) {
+                    float dx = px_[i] - fx, dy = py_[i] - fy;
+                    blocked[i] |= -int32_t(dx * dx + dy * dy < r2);
                 }
             }
-            if (blocked == full) break;
+            if (++since_check == 8) {
+                since_check = 0;
+                int32_t all = -1;
+                for (int i = 0; i < 64; ++i) all &= blocked[i];
+                if (all) return 0;
+            }
         }
-        return points_ - __builtin_popcountll(blocked);
+        int count = 0;
+        for (int i = 0; i < 64; ++i) count += blocked[i] == 0;
+        return count;
     }
 
     // Four uniforms in (0, 1) from Philox4x32-10, counter (index, draw), keyed apart from every
@@ -100,7 +119,8 @@ private:
     const DiameterLaw& diameters_;
     double density_, shrink_, largest_;
     int points_;
-    double a_ = 0, px_[64] = {}, py_[64] = {};
+    double a_ = 0, unit_x_[64] = {}, unit_y_[64] = {};
+    alignas(64) float px_[64] = {}, py_[64] = {};
     std::vector<Occluder> occluders_;
 };
 

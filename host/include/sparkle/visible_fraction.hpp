@@ -23,6 +23,10 @@ struct VisibleFractionTable {
                                      // in the class and have `seen` (1 … points) points seen
 };
 
+// Simulated flakes per separation node of a bake's visible-fraction table: the hidden share's
+// standard error is √(h(1 − h)/flakes), the law of one visible sparkle's about 1/√(flakes(1 − h)).
+constexpr int kVisibleFractionFlakes = 16384;
+
 // Size classes of the visible-fraction histograms.
 constexpr int kVisibleFractionClasses = 64;
 
