@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <map>
 #include <mutex>
+#include <thread>
 
 namespace sparkle {
 namespace {
@@ -45,7 +46,14 @@ const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diame
     const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
     v.table = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
                                      separation_max, nodes, kVisibleFractionFlakes);
-    for (int k = 0; k < nodes; ++k) v.laws.push_back(visible_sparkle_law(diameters, v.table, k, step));
+    v.laws.resize(nodes);
+    std::vector<std::thread> threads;
+    const int workers = std::max(1, std::min(nodes, int(std::thread::hardware_concurrency())));
+    for (int w = 0; w < workers; ++w)
+        threads.emplace_back([&, w] {
+            for (int k = w; k < nodes; k += workers) v.laws[k] = visible_sparkle_law(diameters, v.table, k, step);
+        });
+    for (auto& t : threads) t.join();
     return cache[key] = std::move(v);
 }
 

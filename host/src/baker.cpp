@@ -145,6 +145,7 @@ struct Worker {
     size_t max_chunk = kMaxChunk;
     bool fixed_launch_width = false;  // launch max_chunk work-items whatever the chunk (PoCL)
     bool ready = false;
+    size_t non_finite = 0;  // non-finite values among the chunks it delivered (counted as copied)
 };
 
 // Device threads keep SIGINT and SIGTERM blocked, so that the process's handler runs on the
@@ -273,6 +274,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 for (int ch = 0; ch < kChannelCount; ++ch) {
                     auto src = w.staging[f.buffer].begin() + (size_t(level) * kChannelCount + ch) * c.count;
                     std::copy(src, src + c.count, data.begin() + ch * texel_total + level * total + c.first);
+                    w.non_finite += count_non_finite(&*src, c.count);
                 }
             w.report.texels += c.count * levels;
             w.report.chunks += 1;
@@ -375,22 +377,9 @@ std::vector<const char*> likely_options(int channel) {
 // A bake's every value must be finite: a non-finite one is an error naming where it is and the
 // options to change, and nothing is returned to be written.
 void check_finite(const Lut& lut) {
-    struct {
-        size_t count = 0, texel = 0;
-        int channel = 0;
-        float value = 0;
-    } bad;
-    const size_t plane = lut.texel_count();
-    for (size_t i = 0; i < lut.data.size(); ++i)
-        if (!std::isfinite(lut.data[i]) && bad.count++ == 0)
-            bad.channel = int(i / plane), bad.texel = i % plane, bad.value = lut.data[i];
+    NonFiniteValues bad = find_non_finite(lut);
     if (bad.count == 0) return;
-    const BakeConfig& c = lut.config;
-    size_t rest = bad.texel / c.theta_h_res, j = rest % c.theta_d_res;
-    rest /= c.theta_d_res;
-    std::string where = "level " + std::to_string(rest / c.phi_d_res) + ", phi_d " +
-                        std::to_string(rest % c.phi_d_res) + ", theta_d " + std::to_string(j) + ", theta_h " +
-                        std::to_string(bad.texel % c.theta_h_res);
+    std::string where = describe_texel(lut, bad.texel);
     std::string options;
     for (const char* key : likely_options(bad.channel)) {
         for (const ParamSpec& s : param_specs()) {
@@ -599,7 +588,11 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         throw BakeError(ready == 0 ? "no selected OpenCL device could build the kernels:" + why
                                    : "every selected OpenCL device failed; no LUT was written:" + why);
     }
-    check_finite(lut);
+    // Every value was counted as its chunk was copied, on the device threads; only a bake that
+    // computed a non-finite value scans the LUT, to say where.
+    size_t non_finite = 0;
+    for (const Worker& w : workers) non_finite += w.non_finite;
+    if (non_finite > 0) check_finite(lut);
     return lut;
 }
 

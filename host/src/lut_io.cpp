@@ -432,27 +432,36 @@ const std::vector<std::string>& channel_names() {
     return names;
 }
 
-namespace {
-
-// The non-finite values of a LUT's data: how many, and the first one's channel, texel and value.
-struct NonFiniteValues {
+// Non-finite floats have every exponent bit set: counted with integer operations, which vectorise.
+size_t count_non_finite(const float* x, size_t n) {
     size_t count = 0;
-    int channel = 0;
-    size_t texel = 0;
-    float value = 0;
-};
+    for (size_t i = 0; i < n; ++i) {
+        uint32_t bits;
+        std::memcpy(&bits, x + i, 4);
+        count += (bits & 0x7f800000u) == 0x7f800000u;
+    }
+    return count;
+}
 
 NonFiniteValues find_non_finite(const Lut& lut) {
     NonFiniteValues found;
-    const size_t plane = lut.texel_count();
-    for (size_t i = 0; i < lut.data.size(); ++i) {
-        if (std::isfinite(lut.data[i])) continue;
-        if (found.count++ == 0) {
+    const size_t n = lut.data.size(), plane = lut.texel_count();
+    const int workers = int(std::clamp<size_t>(n >> 22, 1, std::max(1u, std::thread::hardware_concurrency())));
+    std::vector<size_t> counts(workers, 0);
+    std::vector<std::thread> threads;
+    for (int w = 1; w < workers; ++w)
+        threads.emplace_back([&, w] { counts[w] = count_non_finite(lut.data.data() + n * w / workers, n * (w + 1) / workers - n * w / workers); });
+    counts[0] = count_non_finite(lut.data.data(), n / workers);
+    for (auto& t : threads) t.join();
+    for (size_t c : counts) found.count += c;
+    if (found.count == 0) return found;
+    for (size_t i = 0; i < n; ++i)
+        if (!std::isfinite(lut.data[i])) {
             found.channel = int(plane ? i / plane : 0);
             found.texel = plane ? i % plane : 0;
             found.value = lut.data[i];
+            break;
         }
-    }
     return found;
 }
 
@@ -466,7 +475,6 @@ std::string describe_texel(const Lut& lut, size_t texel) {
            ", theta_h " + std::to_string(i);
 }
 
-}  // namespace
 
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel) {
     const BakeConfig& c = lut.config;

@@ -7,15 +7,28 @@ namespace sparkle {
 
 double normal_cdf(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
 
+// Abramowitz & Stegun 26.2.23 (|error| < 4.5e-4) for the tail that holds p, then Halley's method
+// on that tail's own probability, 0.5·erfc(∓x/√2) (no cancellation near p = 1): cubic, so two or
+// three steps reach double resolution (the bisection it replaces took ~56 erfc per quantile, and
+// the visible-fraction simulation draws one per flake).
 double normal_quantile(double p) {
     if (p <= 0) return -INFINITY;
     if (p >= 1) return INFINITY;
-    double lo = -40, hi = 40;
-    for (int i = 0; i < 200 && hi - lo > 1e-15 * (1 + std::fabs(lo)); ++i) {
-        double mid = 0.5 * (lo + hi);
-        (normal_cdf(mid) < p ? lo : hi) = mid;
+    const bool upper = p > 0.5;
+    const double tail = upper ? 1 - p : p;  // exact for p > 0.5 up to p's own rounding
+    double t = std::sqrt(-2 * std::log(tail));
+    double x = t - (2.515517 + 0.802853 * t + 0.010328 * t * t) / (1 + 1.432788 * t + 0.189269 * t * t + 0.001308 * t * t * t);
+    // x > 0 is the quantile of the upper tail `tail`: solve Φ̄(x) = tail.
+    for (int i = 0; i < 6; ++i) {
+        double survival = 0.5 * std::erfc(x / std::sqrt(2.0));
+        double density = std::exp(-0.5 * x * x) / std::sqrt(2 * M_PI);
+        if (!(density > 0)) break;
+        double e = (survival - tail) / density;  // Newton's step for Φ̄(x) − tail (Φ̄' = −φ, Φ̄'' = xφ)
+        double step = e / (1 - 0.5 * x * e);      // Halley's
+        x += step;
+        if (std::fabs(step) <= 1e-16 * std::fabs(x)) break;
     }
-    return 0.5 * (lo + hi);
+    return upper ? x : -x;
 }
 
 DiameterLaw::DiameterLaw(double mean, double spread)

@@ -59,6 +59,20 @@ struct Lut {
     float value(int channel, size_t texel) const { return data[channel * texel_count() + texel]; }
 };
 
+// The non-finite values of a LUT's data: how many, and the first one's channel, texel and value.
+// A branch-free scan on every core (memory speed: ~0.1 s for a 2 GB LUT on 2 cores).
+struct NonFiniteValues {
+    size_t count = 0;
+    int channel = 0;
+    size_t texel = 0;
+    float value = 0;
+};
+NonFiniteValues find_non_finite(const Lut& lut);
+size_t count_non_finite(const float* values, size_t count);  // the scan's kernel, one thread
+
+// "level L, phi_d K, theta_d J, theta_h I" of a flattened texel index.
+std::string describe_texel(const Lut& lut, size_t texel);
+
 class LutWriteCancelled : public std::runtime_error {
 public:
     LutWriteCancelled() : std::runtime_error("writing the LUT was cancelled") {}
