@@ -22,6 +22,11 @@
 //                     float evaluation against the double one (peak).
 //   grazing_bake.csv  the default LUT baked with float and with double kernels: the largest
 //                     differences per θ_d row and per bin of the more grazing of θ_l and θ_v.
+//   occlusion_shape.csv  shared occlusion, opaque flakes: one sparkle's simulated visible-fraction
+//                     law as the bake keeps it, and the former equivalent-depth law, against a
+//                     16× larger simulation, per node of Δ and N (section 4 below).
+// Sections named after DIR run alone: sum_law, small_source, grazing_line, grazing_bake,
+// occlusion_shape.
 // Costs are measured on one CPU thread: POCL_MAX_PTHREAD_COUNT is set to 1 unless it is set
 // already, so that a point's cost does not depend on how many points share a launch.
 #include <algorithm>
@@ -462,8 +467,9 @@ void grazing_bake(const std::string& dir) {
 // The machine's load average, so that a reader can tell whether the costs had the CPUs alone.
 // ---- 4. shared occlusion: the shape of one sparkle's visible flux ------------------------------
 // Under shared occluders a metal sparkle's flux is its flake's random visible fraction φ times its
-// size. The bake's shape table takes it from the Boolean model simulated with 4096 flakes per node
-// of Δ (visible_sparkle_law: φ histograms in 64 size classes, each class's size law exact); before
+// size. The bake's shape table takes it from the Boolean model simulated with kVisibleFractionFlakes
+// (16 384) flakes per node of Δ (visible_sparkle_law: φ histograms in 64 size classes, each
+// class's size law exact); before
 // it took the independent-depth law of the same E[Y²] (an "equivalent depth"). Both against the
 // same estimator from 262 144 flakes: the worst quantile error as a fraction of the 0.1–0.9 spread;
 // `noise`: the 131 072-flake estimator against the 262 144 one (the reference's own sampling error
@@ -472,7 +478,7 @@ void grazing_bake(const std::string& dir) {
 // for the independent law), where each class's exact size law does not.
 void occlusion_shape(const std::string& dir) {
     FILE* f = open_csv(dir, "occlusion_shape.csv");
-    std::fprintf(f, "paint,separation,hidden,count,table_error,equivalent_depth_error,noise\n");
+    std::fprintf(f, "paint,flakes,separation,hidden,count,table_error,equivalent_depth_error,noise\n");
     struct Paint {
         const char* name;
         double density, mean, spread, tilt, thickness;
@@ -507,7 +513,8 @@ void occlusion_shape(const std::string& dir) {
                 double equivalent = quantile_error(compound_poisson_quantiles(law, depth, n, levels), exact, n);
                 double noise = quantile_error(compound_poisson_quantiles_of_lattice(halved.masses, halved.step, n, levels),
                                               exact, n);
-                std::fprintf(f, "%s,%.4f,%.5f,%g,%.5g,%.5g,%.5g\n", paint.name, baked.separation[k], baked.hidden[k], n,
+                std::fprintf(f, "%s,%d,%.4f,%.5f,%g,%.5g,%.5g,%.5g\n", paint.name, baked.flakes, baked.separation[k],
+                             baked.hidden[k], n,
                              table, equivalent, noise);
             }
         }

@@ -242,7 +242,7 @@ def main():
             rows = [r for r in occlusion if r["paint"] == paint and float(r["separation"]) == delta]
             n = [float(r["count"]) for r in rows]
             ax.plot(n, [float(r["table_error"]) for r in rows], "-o", markersize=3, color=colour,
-                    label=f"bake's table (4096 flakes), Δ = {delta:.2f}")
+                    label=f"bake's table ({rows[0]['flakes']} flakes), Δ = {delta:.2f}")
             ax.plot(n, [float(r["equivalent_depth_error"]) for r in rows], "--", color=colour, linewidth=1,
                     label=f"former equivalent depth, Δ = {delta:.2f}")
             ax.plot(n, [float(r["noise"]) for r in rows], ":", color=colour, linewidth=1,

@@ -49,6 +49,28 @@ TEST(SumMethods, PanjerMatchesTheFft) {
     std::cout << "Panjer vs FFT: worst quantile error " << worst << " of the spread\n";
 }
 
+// Cornish–Fisher and the Gaussian where the bake uses them, against the FFT, for the default
+// configuration (shared occluders: the harness must still give the paint's law at Hκ, not the
+// bake's simulated law, whose moments the kernels would otherwise look up at "Δ" = Hκ — a mistake
+// that once put the accuracy map's approximations 0.3–1 of the spread off) and interference flakes.
+TEST(SumMethods, ApproximationsMatchTheFftWhereTheBakeUsesThem) {
+    for (const char* kind : {"metal", "interference"}) {
+        BakeConfig c;
+        c.flake_kind = kind;
+        auto in = sum_method_inputs(c, nullptr, SumMethodOptions{});
+        for (double depth : {0.0, 2.0, 5.88}) {
+            for (double count : {300.0, 3000.0}) {
+                SumPoint p{count, depth};
+                EXPECT_LE(quantile_error(as_vector(sum_quantiles_host(in, SPK_SUM_CORNISH_FISHER, p)), exact(c, p), count), 0.01)
+                    << kind << ": Cornish–Fisher at N = " << count << ", Hκ = " << depth;
+            }
+            SumPoint p{3e5, depth};
+            EXPECT_LE(quantile_error(as_vector(sum_quantiles_host(in, SPK_SUM_GAUSSIAN, p)), exact(c, p), p.count), 0.01)
+                << kind << ": Gaussian at N = 3e5, Hκ = " << depth;
+        }
+    }
+}
+
 // The per-pixel algorithm draws K, diameters (from the truncated normal itself) and depths. Each
 // sample quantile is within 5 standard errors √(u(1−u)/S)/f of the exact one, f the exact density
 // from neighbouring quantiles, plus 1.5 lattice steps (the exact law cannot place a quantile more

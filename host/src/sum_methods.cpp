@@ -55,6 +55,9 @@ SumMethodInputs sum_method_inputs(const BakeConfig& config, const ShapeTable* ta
     SumMethodInputs in;
     in.params = make_params<ref_double::SparkleParams>(config, t);
     in.params_float = make_params<ref_float::SparkleParams>(config, t);
+    // The harness's laws are the paint's size law at an optical depth Hκ (SumPoint::depth); the
+    // simulated visible-fraction law of a shared-occlusion bake, whose coordinate is Δ, is not one.
+    in.params.visible_fraction = in.params_float.visible_fraction = 0;
     SparkleLaw law = sparkle_law(DiameterLaw(config.diameter_mean * 1e-3, config.diameter_spread * 1e-3));
     in.setup = make_reference_setup<ref_double::SumReferenceSetup>(law, options);
     in.setup_float = make_reference_setup<ref_float::SumReferenceSetup>(law, options);

@@ -30,7 +30,10 @@ struct SumMethodOptions {
 };
 
 // The paint's laws as the kernels take them: params (size moments, quantile levels; the shape
-// table's geometry when `table` is given) and the reference setup.
+// table's geometry when `table` is given) and the reference setup. One sparkle's law is the
+// paint's size law at the point's optical depth, Y = s·e^{−zκ}/<e^{−zκ}>, whatever the
+// configuration's occlusion (a table given must have optical-depth columns, not a shared-occlusion
+// metal bake's columns over Δ).
 struct SumMethodInputs {
     ref_double::SparkleParams params{};
     ref_double::SumReferenceSetup setup{};
