@@ -1,4 +1,5 @@
 #include "sparkle/baker.hpp"
+#include "sparkle/visible_fraction.hpp"
 
 #include <pthread.h>
 #include <sys/resource.h>
@@ -513,16 +514,18 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     // visible sparkle at the nodes of Δ (docs/model.md §4).
     const bool simulated = setup.params_double.visible_fraction;
     const char* axis = simulated ? "the separation Delta" : "optical depth";
+    const std::string simulated_text =
+        simulated ? ", one sparkle's law that of the visible fraction simulated with " +
+                        std::to_string(kVisibleFractionFlakes) +
+                        " flakes, whose own sampling error the tolerance does not bound (docs/accuracy.md)"
+                  : "";
     char method[720];
     std::snprintf(method, sizeof method,
                   "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
                   "in ln N and %s%s) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
                   "there %.2g of the 0.1-0.9 spread); %s; tolerance %.2g; the exact law's own lattice "
                   "error %.2g",
-                  axis,
-                  simulated ? ", one sparkle's law that of the visible fraction simulated with 4096 flakes, "
-                              "whose own sampling error the tolerance does not bound (docs/accuracy.md)"
-                            : "",
+                  axis, simulated_text.c_str(),
                   setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
                   setup.shape.lattice_error);
     lut.sum_method = method;
