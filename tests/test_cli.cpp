@@ -358,6 +358,39 @@ TEST(CliValidation, NoSubcommandIsRefused) {
     CommandResult r = run_command(cli());
     EXPECT_TRUE(refused(r.exit_code)) << describe(r);
     EXPECT_TRUE(contains(r.err, "subcommand")) << describe(r);
+    EXPECT_TRUE(contains(r.err, "Usage: sparkle")) << "a bare sparkle prints its usage\n" << describe(r);
+    EXPECT_TRUE(r.out.empty()) << describe(r);
+}
+
+// One exit status for every error (README, "Exit status"): 2, the reason on stderr, stdout empty —
+// CLI11's own parse errors included (they exited 104–114); help and version exit 0.
+TEST(CliValidation, EveryErrorExitsWithStatusTwo) {
+    TempDir dir("status");
+    std::string output = dir / "lut.exr", no_icd = "OCL_ICD_VENDORS=" + quote(dir.path()) + " ";
+    const std::vector<std::pair<std::string, std::string>> errors = {
+        {cli(), "a subcommand is required"},
+        {cli() + " --frob", "--frob"},
+        {cli() + " frobnicate", "frobnicate"},
+        {cli() + " bake --frob -o " + quote(output), "sparkle bake: error: The following argument was not expected: --frob"},
+        {cli() + " bake --levels abc -o " + quote(output), "--levels"},
+        {cli() + " bake --levels 0 -o " + quote(output), "--levels"},
+        {cli() + " bake --levels 1 2 -o " + quote(output), "sparkle bake: error:"},
+        {cli() + " inspect", "sparkle inspect: error: FILE is required"},
+        {cli() + " inspect " + quote(dir / "missing.exr"), "missing.exr"},
+        {cli() + " inspect --method-map", "sparkle inspect: error:"},
+        {cli() + " devices --frob", "sparkle devices: error:"},
+        {no_icd + cli() + " devices", "sparkle devices: error: no OpenCL platform"},
+        {no_icd + bake_command("", output), "no OpenCL platform"},
+    };
+    for (const auto& [command, message] : errors) {
+        CommandResult r = run_command(command);
+        EXPECT_EQ(r.exit_code, 2) << command << "\n" << describe(r);
+        EXPECT_TRUE(contains(r.err, message)) << command << "\n" << describe(r);
+        EXPECT_TRUE(r.out.empty() || contains(command, "OCL_ICD")) << command << "\n" << describe(r);
+    }
+    EXPECT_FALSE(fs::exists(output));
+    for (const std::string& ok : {cli() + " --help", cli() + " --version", cli() + " bake --help"})
+        EXPECT_EQ(run_command(ok).exit_code, 0) << ok;
 }
 
 // ------------------------------------------------------------------------------------------------

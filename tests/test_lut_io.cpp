@@ -571,6 +571,24 @@ TEST(LutIo, LongFileNamesAreWritten) {
     fs::remove_all(dir);
 }
 
+// write_lut reports its progress: the share of the pixels written, increasing, ending at 1 (the
+// CLI's progress bar covers the write, a third of a large bake).
+TEST(LutIo, WriteReportsItsProgress) {
+    std::string dir = test::make_temp_dir("progress");
+    Lut lut = synthetic_lut();
+    lut.config.theta_d_res = 128;  // 4 × 128 rows: two blocks of 256
+    lut.config.levels = 1;
+    lut.data.assign(lut.texel_count() * kChannelCount, 0.5f);
+    ASSERT_GT(lut.texel_count() / lut.config.theta_h_res, 256u);
+    std::vector<double> seen;
+    write_lut(dir + "/lut.exr", lut, nullptr, [&](double f) { seen.push_back(f); });
+    ASSERT_GE(seen.size(), 2u);
+    for (size_t i = 1; i < seen.size(); ++i) EXPECT_GT(seen[i], seen[i - 1]);
+    EXPECT_GT(seen.front(), 0.0);
+    EXPECT_EQ(seen.back(), 1.0);
+    fs::remove_all(dir);
+}
+
 // OpenEXR reads most attribute types by their own structure, not by their size field; a value
 // whose size field disagrees would make OpenEXR read the next attribute from elsewhere than the
 // reader's own check (the fuzzer found a chlist with a long size field, then an opaque attribute

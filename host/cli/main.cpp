@@ -106,6 +106,9 @@ std::string check_output(const std::string& path) {
 
 // On a terminal: a bar with percentage, throughput and ETA, redrawn in place. Otherwise (a log,
 // a pipe): a plain line at most every 2 s, so short bakes print none. --quiet: nothing.
+// Two phases on one line: the texels computed, then the file written (a large LUT's ZIP write
+// takes about a third of the bake; the bar said "100 % ETA 0.0" all that time). On a pipe: a line
+// every 2 s.
 class ProgressBar {
 public:
     ProgressBar(bool enabled, bool terminal) : enabled_(enabled), terminal_(terminal), start_(Clock::now()) {}
@@ -115,13 +118,24 @@ public:
         double frac = double(done) / total, rate = done / std::max(t, 1e-9);
         double eta = (total - done) / std::max(rate, 1e-9);
         if (terminal_) {
-            int width = 30, filled = int(frac * width);
-            std::fprintf(stderr, "\r[%-*s] %5.1f%%  %.3g texels/s  ETA %.1f s ", width,
-                         std::string(filled, '#').c_str(), 100 * frac, rate, eta);
-            if (done == total) std::fputc('\n', stderr);
+            std::fprintf(stderr, "\r%s %5.1f%% computed  %.3g texels/s  ETA %.1f s ", bar(frac).c_str(), 100 * frac,
+                         rate, eta);
         } else if (seconds(last_line_) >= 2.0 && done < total) {
             std::fprintf(stderr, "sparkle bake: %.1f%% of %zu texels, %.3g texels/s, ETA %.1f s\n",
                          100 * frac, total, rate, eta);
+            last_line_ = Clock::now();
+        }
+    }
+    void writing(double frac, const std::string& path) {
+        if (!enabled_) return;
+        if (frac == 0) write_start_ = Clock::now();
+        double t = seconds(write_start_), eta = frac > 0 ? t * (1 - frac) / frac : 0;
+        if (terminal_) {
+            std::fprintf(stderr, "\r%s %5.1f%% written to %s  ETA %.1f s      ", bar(frac).c_str(), 100 * frac,
+                         path.c_str(), eta);
+            if (frac >= 1) std::fputc('\n', stderr);
+        } else if (seconds(last_line_) >= 2.0 && frac < 1) {
+            std::fprintf(stderr, "sparkle bake: writing %s: %.1f%%, ETA %.1f s\n", path.c_str(), 100 * frac, eta);
             last_line_ = Clock::now();
         }
     }
@@ -131,8 +145,12 @@ private:
     static double seconds(Clock::time_point since) {
         return std::chrono::duration<double>(Clock::now() - since).count();
     }
+    static std::string bar(double frac) {
+        const int width = 30;
+        return "[" + std::string(size_t(frac * width), '#') + std::string(width - size_t(frac * width), ' ') + "]";
+    }
     bool enabled_, terminal_;
-    Clock::time_point start_, last_line_ = Clock::now();
+    Clock::time_point start_, last_line_ = Clock::now(), write_start_ = Clock::now();
 };
 
 void add_bake_options(CLI::App& cmd, BakeConfig& config,
@@ -235,7 +253,8 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     for (const auto& w : report.warnings) std::cerr << "sparkle bake: warning: " << w << "\n";
     if (interrupted) return fail("bake", "interrupted; nothing was written");
     try {
-        write_lut(output, lut, &interrupted);
+        bar.writing(0, output);
+        write_lut(output, lut, &interrupted, [&](double frac) { bar.writing(frac, output); });
     } catch (const LutWriteCancelled&) {
         return fail("bake", "interrupted; nothing was written");
     } catch (const std::exception& e) {
@@ -285,10 +304,8 @@ int run_devices() {
         return fail("devices", std::string("OpenCL error ") + std::to_string(e.err()) + " in " + e.what());
     }
     if (interrupted) return fail("devices", "interrupted");
-    if (devices.empty()) {
-        std::printf("no OpenCL platform found (for the CPU install the Debian package pocl-opencl-icd)\n");
-        return 1;
-    }
+    if (devices.empty())
+        return fail("devices", "no OpenCL platform found (for the CPU install the Debian package pocl-opencl-icd)");
     for (const auto& d : devices)
         std::printf("%d: %s [%s] platform \"%s\", %u compute units, %.1f GiB, max alloc %.1f GiB, "
                     "fp64 %s, %s, driver %s\n",
@@ -402,6 +419,15 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
 
 // `sparkle frobnicate`: CLI11 says only "A subcommand is required". The top-level options take
 // no value, so the first word that is not an option is the subcommand.
+// The subcommand a command line names ("" for none): for the prefix of its messages.
+std::string subcommand_of(int argc, char** argv) {
+    for (int i = 1; i < argc; ++i) {
+        std::string word = argv[i];
+        if (word == "bake" || word == "inspect" || word == "devices") return word;
+    }
+    return "";
+}
+
 std::string unknown_subcommand(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
@@ -514,12 +540,29 @@ int main(int argc, char** argv) {
 
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
 
+    // Exit status (README, "Exit status"): 0 done; 2 not done, for any reason, with the reason on
+    // stderr — CLI11's own parse errors included, whose own codes (104–114) are not passed on.
+    if (argc == 1) {
+        std::cerr << app.help() << "\nsparkle: error: a subcommand is required: bake, inspect or devices\n";
+        return 2;
+    }
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-        std::string missing = e.get_exit_code() != 0 ? missing_path_value(argc, argv) : "";
+        if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version: printed, status 0
+        std::string missing = missing_path_value(argc, argv);
         if (!missing.empty()) return fail("bake", missing);
-        return app.exit(e);
+        std::string sub = subcommand_of(argc, argv);
+        if (sub.empty()) {  // CLI11 says only "A subcommand is required", whatever else is wrong
+            std::string message = "a subcommand is required: bake, inspect or devices";
+            for (int i = 1; i < argc; ++i)
+                if (argv[i][0] == '-')
+                    message += std::string("; ") + argv[i] + " is not an option of sparkle itself (--help, --version)";
+            std::cerr << "sparkle: error: " << message << " (see sparkle --help)\n";
+            return 2;
+        }
+        std::cerr << "sparkle " << sub << ": error: " << e.what() << " (see sparkle " << sub << " --help)\n";
+        return 2;
     }
     if (const char* fault = std::getenv("SPARKLE_INJECT_FAULT")) {
         // Test hook "DEVICE:CHUNKS": that device fails after completing CHUNKS chunks.

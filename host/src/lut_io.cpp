@@ -23,6 +23,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <new>
 #include <sstream>
@@ -476,7 +477,8 @@ std::string describe_texel(const Lut& lut, size_t texel) {
 }
 
 
-void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel) {
+void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel,
+               const std::function<void(double)>& progress) {
     const BakeConfig& c = lut.config;
     int width = c.theta_h_res;
     int height = c.levels * c.phi_d_res * c.theta_d_res;
@@ -568,6 +570,7 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
             for (int y = 0; y < height; y += 256) {
                 if (cancel && *cancel) throw LutWriteCancelled();
                 file.writePixels(std::min(256, height - y));
+                if (progress) progress(double(std::min(height, y + 256)) / height);
             }
         }
         if (!stream.error.empty()) throw std::runtime_error(stream.error);

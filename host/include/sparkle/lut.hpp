@@ -1,6 +1,7 @@
 // A baked sparkle LUT in memory and as one self-describing OpenEXR file (docs/lut-format.md).
 #pragma once
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <utility>
 #include <stdexcept>
@@ -89,8 +90,10 @@ public:
 // symbolic link: the rename would replace it). First removes the temporaries of `path` that
 // writers killed during their write left behind (remove_stale_temporaries). Throws
 // std::exception; LutWriteCancelled when `cancel` is set and becomes true before the rename.
+// `progress`, when given, hears the share of the pixels written (after each block of 256 rows).
 // Two writes of the same path at once in one process are not supported (they share a temporary).
-void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr);
+void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr,
+               const std::function<void(double)>& progress = {});
 
 // The temporary that process `pid` writes `path` through: ".NAME.tmp-PID" in the same folder;
 // where that would exceed the folder's limit on a name (255 bytes), NAME is cut and followed by a
