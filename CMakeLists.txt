@@ -10,6 +10,7 @@ endif()
 find_package(OpenCL REQUIRED)
 find_package(OpenEXR 3 CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_package(Threads REQUIRED)
@@ -49,8 +50,8 @@ target_link_libraries(sparkle_lib PUBLIC OpenCL::OpenCL OpenEXR::OpenEXR CLI11::
                                          PkgConfig::FFTW3 Threads::Threads)
 target_compile_options(sparkle_lib PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
-add_executable(sparkle host/cli/main.cpp)
-target_link_libraries(sparkle PRIVATE sparkle_lib)
+add_executable(sparkle host/cli/main.cpp host/cli/json_report.cpp)
+target_link_libraries(sparkle PRIVATE sparkle_lib nlohmann_json::nlohmann_json)
 target_compile_options(sparkle PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 option(SPARKLE_TESTS "Build the tests" ON)

@@ -35,6 +35,7 @@ sparkle_test(test_kernels)
 sparkle_test(test_distribution)
 sparkle_test(test_lut_io)
 sparkle_test(test_cli)
+target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)  # reads the --json output
 sparkle_test(test_ground_truth)
 sparkle_test(test_occluders)
 sparkle_test(test_glsl)

@@ -1,6 +1,7 @@
 // The `sparkle` command-line tool, run as a real process: parameter validation, configuration
 // files, output checks, the success path, inspect, interrupts and device listing.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <ImfChannelList.h>
 #include <ImfFrameBuffer.h>
@@ -391,6 +392,50 @@ TEST(CliValidation, EveryErrorExitsWithStatusTwo) {
     EXPECT_FALSE(fs::exists(output));
     for (const std::string& ok : {cli() + " --help", cli() + " --version", cli() + " bake --help"})
         EXPECT_EQ(run_command(ok).exit_code, 0) << ok;
+}
+
+// --json: one JSON document on stdout with the facts of the text output (nlohmann/json reads it).
+TEST(CliJson, BakeInspectAndDevicesPrintJson) {
+    TempDir dir("json");
+    std::string output = dir / "lut.exr";
+    CommandResult b = run_command(bake_command("--json", output));
+    ASSERT_EQ(b.exit_code, 0) << describe(b);
+    nlohmann::json bake = nlohmann::json::parse(b.out);  // the whole stdout
+    EXPECT_EQ(bake["output"], output);
+    const auto& grid = bake["grid"];
+    size_t texels = size_t(grid["theta_h"]) * size_t(grid["theta_d"]) * size_t(grid["phi_d"]) * size_t(grid["levels"]);
+    EXPECT_EQ(bake["texels"], texels);
+    EXPECT_EQ(bake["channels"].size(), sparkle::channel_names().size());
+    EXPECT_EQ(bake["levels"].size(), size_t(grid["levels"]));
+    double share = 0;
+    for (const auto& d : bake["devices"]) share += double(d["texel_share"]);
+    EXPECT_NEAR(share, 1.0, 1e-12);
+    EXPECT_GT(double(bake["peak"]["max_count"]), 0.0);
+    EXPECT_GE(double(bake["time_s"]["total"]), double(bake["time_s"]["kernels"]));
+    for (const auto& s : sparkle::param_specs()) EXPECT_TRUE(bake["configuration"].contains(s.key)) << s.key;
+    EXPECT_EQ(bake["configuration"]["occlusion"], "shared");
+
+    CommandResult i = run_command(cli() + " inspect --json " + quote(output));
+    ASSERT_EQ(i.exit_code, 0) << describe(i);
+    nlohmann::json inspect = nlohmann::json::parse(i.out);
+    EXPECT_EQ(inspect["format"], sparkle::kLutFormatVersion);
+    EXPECT_EQ(inspect["grid"], bake["grid"]);
+    EXPECT_EQ(inspect["configuration"], bake["configuration"]);
+    EXPECT_EQ(inspect["occlusion"], "shared");
+    ASSERT_EQ(inspect["channels"].size(), sparkle::channel_names().size());
+    for (const auto& ch : inspect["channels"]) EXPECT_LE(double(ch["min"]), double(ch["max"])) << ch["name"];
+    EXPECT_EQ(inspect["channels"][0]["name"], "N");
+    EXPECT_FLOAT_EQ(float(double(inspect["channels"][0]["max"])), float(double(bake["peak"]["max_count"])));
+    for (const auto& level : inspect["sum_law_share"])
+        EXPECT_NEAR(double(level["exact_table"]) + double(level["cornish_fisher"]) + double(level["gaussian"]), 1.0, 1e-12);
+
+    CommandResult d = run_command(cli() + " devices --json");
+    ASSERT_EQ(d.exit_code, 0) << describe(d);
+    nlohmann::json devices = nlohmann::json::parse(d.out);
+    ASSERT_TRUE(devices.is_array());
+    ASSERT_FALSE(devices.empty());
+    EXPECT_EQ(devices[0]["index"], 0);
+    EXPECT_EQ(devices[0]["type"], "cpu");
 }
 
 // ------------------------------------------------------------------------------------------------

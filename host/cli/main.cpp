@@ -18,6 +18,7 @@
 #include <limits>
 #include <map>
 
+#include "json_report.hpp"
 #include "sparkle/baker.hpp"
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/opencl_runtime.hpp"
@@ -217,7 +218,7 @@ std::string merge_config_file(const CLI::App& cmd, const std::string& path, Bake
 }
 
 int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>& triplets,
-             const std::string& output, BakeOptions options, bool quiet) {
+             const std::string& output, BakeOptions options, bool quiet, bool json) {
     if (interrupted) return fail("bake", "interrupted; nothing was written");
     std::string dash = dash_value_problem("--kernel-dir", options.kernel_dir, "folder",
                                           "kernel sources are not read from standard input");
@@ -261,6 +262,10 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
         return fail("bake", "writing " + output + " failed: " + e.what() + "; nothing was written");
     }
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (json) {
+        std::cout << cli::bake_json(output, lut, report, seconds).dump(2) << "\n";
+        return 0;
+    }
     if (quiet) return 0;
     float n_max = 0, f_max = 0;
     size_t plane = lut.texel_count();
@@ -296,7 +301,7 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     return 0;
 }
 
-int run_devices() {
+int run_devices(bool json) {
     std::vector<DeviceInfo> devices;
     try {
         devices = list_devices();
@@ -306,6 +311,10 @@ int run_devices() {
     if (interrupted) return fail("devices", "interrupted");
     if (devices.empty())
         return fail("devices", "no OpenCL platform found (for the CPU install the Debian package pocl-opencl-icd)");
+    if (json) {
+        std::cout << cli::devices_json(devices).dump(2) << "\n";
+        return 0;
+    }
     for (const auto& d : devices)
         std::printf("%d: %s [%s] platform \"%s\", %u compute units, %.1f GiB, max alloc %.1f GiB, "
                     "fp64 %s, %s, driver %s\n",
@@ -355,7 +364,7 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
 }
 
 // `map_given`: --method-map was given (`map_level`, any value, is then checked against the file).
-int run_inspect(const std::string& path, bool config_only, bool map_given, int map_level, int map_phi) {
+int run_inspect(const std::string& path, bool config_only, bool map_given, int map_level, int map_phi, bool json) {
     Lut lut;
     try {
         lut = read_lut(path, &interrupted);
@@ -373,6 +382,10 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
     if (interrupted) return fail("inspect", "interrupted");
     if (config_only) {
         std::cout << to_toml(lut.config);
+        return 0;
+    }
+    if (json) {
+        std::cout << cli::inspect_json(path, lut).dump(2) << "\n";
         return 0;
     }
     const BakeConfig& c = lut.config;
@@ -527,18 +540,23 @@ int main(int argc, char** argv) {
                          "(default: $SPARKLE_KERNEL_DIR if set)")
         ->group("Devices")->configurable(false)->envname("SPARKLE_KERNEL_DIR");
     bake_cmd->add_flag("-q,--quiet", quiet, "no progress bar and no summary")->configurable(false);
+    bool json = false;
+    bake_cmd->add_flag("--json", json, "the summary as JSON on stdout (the progress bar stays on stderr unless -q)")
+        ->configurable(false);
 
     std::string inspect_path;
     bool config_only = false;
     CLI::App* inspect_cmd = app.add_subcommand("inspect", "describe a LUT: axes, levels, channels, configuration");
     inspect_cmd->add_option("FILE", inspect_path, "a LUT written by `sparkle bake`")->required();
     inspect_cmd->add_flag("--config", config_only, "print only the TOML configuration it was baked with");
+    inspect_cmd->add_flag("--json", json, "the description as JSON (without --method-map's maps)");
     int map_level = -1, map_phi = 0;
     CLI::Option* map_option = inspect_cmd->add_option(
         "--method-map", map_level, "print which sum law served each texel of this level (theta_d x theta_h)");
     CLI::Option* phi_option = inspect_cmd->add_option("--phi-d", map_phi, "the phi_d slice of --method-map (default 0)");
 
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
+    devices_cmd->add_flag("--json", json, "the list as JSON");
 
     // Exit status (README, "Exit status"): 0 done; 2 not done, for any reason, with the reason on
     // stderr — CLI11's own parse errors included, whose own codes (104–114) are not passed on.
@@ -574,15 +592,15 @@ int main(int argc, char** argv) {
             std::string error = merge_config_file(*bake_cmd, path, config, triplets);
             if (!error.empty()) return fail("bake", error);
         }
-        return run_bake(config, triplets, output, options, quiet);
+        return run_bake(config, triplets, output, options, quiet, json);
     }
     if (inspect_cmd->parsed()) {
         if (phi_option->count() > 0 && map_option->count() == 0)
             return fail("inspect", "--phi-d = " + std::to_string(map_phi) +
                                        " is given without --method-map: it chooses the phi_d slice of the method "
                                        "map (give --method-map LEVEL too)");
-        return run_inspect(inspect_path, config_only, map_option->count() > 0, map_level, map_phi);
+        return run_inspect(inspect_path, config_only, map_option->count() > 0, map_level, map_phi, json);
     }
-    if (devices_cmd->parsed()) return run_devices();
+    if (devices_cmd->parsed()) return run_devices(json);
     return 0;
 }
