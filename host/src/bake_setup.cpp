@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -29,12 +30,13 @@ struct VisibleLaws {
 };
 
 // They depend on the paint alone, and make_params runs for both precisions (and for probes):
-// computed once per paint, kept for the process. refine > 1: refine × (SPK_HIDDEN_NODES − 1) + 1
+// computed once per paint, kept for the process (shared: a cache that forgets old paints does not
+// pull them from under a caller still using them). refine > 1: refine × (SPK_HIDDEN_NODES − 1) + 1
 // nodes, for checks between the bake's (exact_sum_quantiles).
-const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diameters, double area_factor,
-                                   double separation_max, int refine = 1) {
+std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const DiameterLaw& diameters,
+                                                   double area_factor, double separation_max, int refine = 1) {
     static std::mutex mutex;
-    static std::map<std::array<double, 8>, VisibleLaws> cache;
+    static std::map<std::array<double, 8>, std::shared_ptr<const VisibleLaws>> cache;
     const double step = visible_law_step(c.tolerance);
     std::array<double, 8> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
                               area_factor, separation_max, double(refine), step};
@@ -42,7 +44,8 @@ const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diame
     auto found = cache.find(key);
     if (found != cache.end()) return found->second;
     if (cache.size() > 64) cache.clear();  // long-lived processes that bake many paints
-    VisibleLaws v;
+    auto made = std::make_shared<VisibleLaws>();
+    VisibleLaws& v = *made;
     const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
     v.table = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
                                      separation_max, nodes, kVisibleFractionFlakes);
@@ -54,7 +57,7 @@ const VisibleLaws& visible_laws_of(const BakeConfig& c, const DiameterLaw& diame
             for (int k = w; k < nodes; k += workers) v.laws[k] = visible_sparkle_law(diameters, v.table, k, step);
         });
     for (auto& t : threads) t.join();
-    return cache[key] = std::move(v);
+    return cache[key] = made;
 }
 
 }  // namespace
@@ -65,7 +68,9 @@ std::vector<double> exact_sum_quantiles(const BakeConfig& c, double coordinate, 
     if (c.flake_kind == "metal" && c.occlusion == "shared") {
         double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
         double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
-        const VisibleLaws& v = visible_laws_of(c, diameters, area_factor, separation_max, std::max(1, refine));
+        std::shared_ptr<const VisibleLaws> laws =
+            visible_laws_of(c, diameters, area_factor, separation_max, std::max(1, refine));
+        const VisibleLaws& v = *laws;
         int nodes = int(v.laws.size());
         int k = std::clamp(int(std::lround(coordinate / separation_max * (nodes - 1))), 0, nodes - 1);
         return compound_poisson_quantiles_of_lattice(v.laws[k].masses, v.laws[k].step, count, levels);
@@ -181,7 +186,8 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.visible_fraction = metal && p.occlusion == SPK_OCCLUSION_SHARED;
     p.hidden_step = R(separation_max / (SPK_HIDDEN_NODES - 1));
     if (p.visible_fraction) {
-        const VisibleLaws& visible = visible_laws_of(c, diameters, area_factor, separation_max);
+        std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
+        const VisibleLaws& visible = *laws;
         for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
             p.visible_law[4 * k] = float(visible.laws[k].hidden);
             for (int j = 0; j < 3; ++j) p.visible_law[4 * k + 1 + j] = float(visible.laws[k].moment[2 + j]);
@@ -255,7 +261,8 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         // The same inputs as make_params's, so that the cached laws are found.
         double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
         double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
-        const VisibleLaws& visible = visible_laws_of(c, diameters, area_factor, separation_max);
+        std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
+        const VisibleLaws& visible = *laws;
         auto law_at = [&](int column, double step) {
             return step == visible.laws[column].step ? visible.laws[column]
                                            : visible_sparkle_law(diameters, visible.table, column, step);
