@@ -25,25 +25,6 @@ namespace {
 
 const double kAngles[] = {0, 30, 45, 60, 75};
 
-// ∫ <L>/E cos θ_v dω_v over the view hemisphere, channel c (midpoint rule in cos θ_v and φ).
-double model_albedo(const ref_double::SparkleParams& p, double theta_l_deg, int c) {
-    double t = theta_l_deg * M_PI / 180;
-    double l[3] = {std::sin(t), 0.0, std::cos(t)};
-    const int nu = 400, nphi = 720;
-    double sum = 0;
-    for (int i = 0; i < nu; ++i) {
-        double mu = (i + 0.5) / nu, s = std::sqrt(1 - mu * mu);
-        for (int j = 0; j < nphi; ++j) {
-            double phi = 2 * M_PI * (j + 0.5) / nphi;
-            auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], s * std::cos(phi), s * std::sin(phi), mu);
-            double out[kChannelCount], depth[3];
-            ref_double::spk_texel_moments(&p, g, p.base_footprint, out, depth);
-            sum += out[SPK_CH_MEAN + c] * mu;
-        }
-    }
-    return sum * (1.0 / nu) * (2 * M_PI / nphi);
-}
-
 ref_double::SparkleParams params_for(BakeConfig c, const char* occlusion) {
     c.occlusion = occlusion;
     ShapeTable flat;

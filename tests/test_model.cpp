@@ -300,7 +300,7 @@ TEST(Model, VisibleFractionSimulationHasTheClosedFormMeanVisibility) {
         double mean, second;
         ref_double::spk_visibility_moments(&p, 1, 1, t.separation[k], &mean, &second);
         EXPECT_NEAR(t.mean[k] / mean, 1, 0.03) << "separation " << t.separation[k];
-        EXPECT_GT(t.hidden[k], 0.1);  // occluders do hide whole flakes (0.22 … 0.44 measured)
+        EXPECT_GT(t.hidden[k], 0.1);  // occluders do hide whole flakes (0.22 … 0.42 measured)
         EXPECT_LT(t.hidden[k], 0.6);
     }
 }

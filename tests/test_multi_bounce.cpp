@@ -122,21 +122,7 @@ TEST(MultiBounce, SparseLayerSingleScatterIsTheModelsAlbedo) {
     MultiBounceSetup s = multi_bounce_setup(c);
     s.clear_coat = s.substrate_gap = 0.005;  // whole flakes, as the model's <L> counts them
     for (double theta : {0.0, 60.0}) {
-        double t = theta * M_PI / 180, l[3] = {std::sin(t), 0, std::cos(t)};
-        const int nu = 200, nphi = 360;
-        double albedo = 0;
-        for (int i = 0; i < nu; ++i) {
-            double mu = (i + 0.5) / nu, st = std::sqrt(1 - mu * mu);
-            for (int j = 0; j < nphi; ++j) {
-                double phi = 2 * M_PI * (j + 0.5) / nphi;
-                auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], st * std::cos(phi),
-                                                  st * std::sin(phi), mu);
-                double out[kChannelCount], depth[3];
-                ref_double::spk_texel_moments(&p, g, p.base_footprint, out, depth);
-                albedo += out[SPK_CH_MEAN + 1] * mu;
-            }
-        }
-        albedo *= (1.0 / nu) * (2 * M_PI / nphi);
+        double albedo = model_albedo(p, theta, 1, 200, 360);
         auto r = trace_multi_bounce(s, theta, 8, 20000, 9, 2);
         auto single = r.estimate([](const MultiBounceTally& t) { return t.sum(1, 0, 0, -1, 1); });
         std::printf("θ_l %.0f°: single scatter %.5f ± %.5f, model (shared) %.5f\n", theta, single.value, single.error,

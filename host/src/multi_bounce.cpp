@@ -309,4 +309,22 @@ MultiBounceResult::Estimate MultiBounceResult::estimate(const std::function<doub
     return {mean, b > 1 ? std::sqrt(var / (double(b - 1) * double(b))) : 0.0};
 }
 
+double model_albedo(const ref_double::SparkleParams& p, double theta_l_deg, int channel, int mu_steps,
+                    int phi_steps) {
+    double t = theta_l_deg * M_PI / 180;
+    double l[3] = {std::sin(t), 0.0, std::cos(t)};
+    double sum = 0;
+    for (int i = 0; i < mu_steps; ++i) {
+        double mu = (i + 0.5) / mu_steps, s = std::sqrt(1 - mu * mu);
+        for (int j = 0; j < phi_steps; ++j) {
+            double phi = 2 * M_PI * (j + 0.5) / phi_steps;
+            auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], s * std::cos(phi), s * std::sin(phi), mu);
+            double out[kChannelCount], depth[3];
+            ref_double::spk_texel_moments(&p, g, p.base_footprint, out, depth);
+            sum += out[SPK_CH_MEAN + channel] * mu;
+        }
+    }
+    return sum * (1.0 / mu_steps) * (2 * M_PI / phi_steps);
+}
+
 }  // namespace sparkle

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "sparkle/config.hpp"
+#include "sparkle/model.hpp"
 
 namespace sparkle {
 
@@ -95,5 +96,11 @@ struct MultiBounceResult {
 // `threads` (each batch has its own random stream and box; batches are summed in order).
 MultiBounceResult trace_multi_bounce(const MultiBounceSetup& setup, double theta_l_deg, int batches,
                                      long long photons_per_batch, uint64_t seed, int threads = 0);
+
+// What the model says the tracer's single scatter is: ∫ <L>/E cos θ_v dω_v over the view
+// hemisphere, channel `channel` of params (the double reference, spk_texel_moments), by the
+// midpoint rule in cos θ_v (mu_steps) and azimuth (phi_steps).
+double model_albedo(const ref_double::SparkleParams& params, double theta_l_deg, int channel, int mu_steps = 400,
+                    int phi_steps = 720);
 
 }  // namespace sparkle
