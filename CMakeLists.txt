@@ -40,6 +40,7 @@ add_library(sparkle_lib STATIC
   host/src/flake_simulator.cpp
   host/src/sum_methods.cpp
   host/src/visible_fraction.cpp
+  host/src/visible_fraction_store.cpp
   host/src/statistics.cpp
   host/src/multi_bounce.cpp
   ${EMBEDDED_KERNELS})

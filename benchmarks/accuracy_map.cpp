@@ -498,7 +498,10 @@ void occlusion_shape(const std::string& dir) {
             return visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3, area_factor,
                                           separation_max, nodes, flakes);
         };
-        VisibleFractionTable baked = table_of(kVisibleFractionFlakes), half = table_of(131072), reference = table_of(262144);
+        VisibleFractionTable baked = bake_visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3,
+                                                                 area_factor, separation_max, defaults.tolerance / 2,
+                                                                 0.01);
+        VisibleFractionTable half = table_of(2 * baked.flakes), reference = table_of(4 * baked.flakes);
         SparkleLaw law = sparkle_law(diameters);
         for (int k = 0; k < nodes; ++k) {
             VisibleSparkleLaw column = visible_sparkle_law(diameters, baked, k, 0.01);

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Benchmarks of `make bench` (which builds first; this script builds nothing):
 #   1. the CLI's `make bake` (sparkle bake of the default configuration) wall time, cold (an empty
-#      PoCL kernel cache, a fresh folder per run) and warm (the cache one cold run filled), N runs
-#      each: median, min, max;
+#      PoCL kernel cache and an empty cache of simulated visible fractions, fresh folders per run),
+#      a new paint (warm kernels, no visible-fraction cache: SPARKLE_CACHE_DIR=none) and warm (the
+#      caches one cold run filled), N runs each: median, min, max;
 #   2. the library benchmarks BM_DefaultBake and BM_ShapeTable (bench_bake, default PoCL devices);
 #   3. BM_HeavyBake on one and on two equal single-threaded PoCL devices (POCL_DEVICES=basic and
 #      "basic basic", POCL_MAX_PTHREAD_COUNT=1), alternating one bake each for HEAVY_ROUNDS rounds
@@ -111,27 +112,38 @@ end_section() { local now; cpu_mark now; OTHERS[$1]=$(others_pct "$MARK" "$now")
 LOAD_BEFORE=$(cut -d' ' -f1-3 /proc/loadavg)
 
 # ---- 1. CLI default bake, cold and warm ------------------------------------------------------
-log "CLI default bake, cold kernel cache (a fresh POCL_CACHE_DIR per run), $N runs"
+log "CLI default bake, cold caches (fresh POCL_CACHE_DIR and SPARKLE_CACHE_DIR per run), $N runs"
 begin_section
 : >"$TMP/cold.txt"
 for ((i = 0; i < N; ++i)); do
   cache=$TMP/cache-cold-$i
   mkdir -p "$cache"
-  POCL_CACHE_DIR=$cache wall "$SPARKLE" bake -q -o "$TMP/lut.exr" | tee -a "$TMP/cold.txt" >&2
+  POCL_CACHE_DIR=$cache SPARKLE_CACHE_DIR=$cache/sparkle wall "$SPARKLE" bake -q -o "$TMP/lut.exr" |
+    tee -a "$TMP/cold.txt" >&2
 done
 end_section cold
 WARM_CACHE=$TMP/cache-cold-$((N - 1))
-log "CLI default bake, warm kernel cache (the last cold run's folder), $N runs"
+log "CLI default bake as a new paint (warm kernel cache, SPARKLE_CACHE_DIR=none), $N runs"
+begin_section
+: >"$TMP/paint.txt"
+for ((i = 0; i < N; ++i)); do
+  POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=none wall "$SPARKLE" bake -q -o "$TMP/lut.exr" |
+    tee -a "$TMP/paint.txt" >&2
+done
+end_section paint
+log "CLI default bake, warm caches (the last cold run's folders), $N runs"
 begin_section
 : >"$TMP/warm.txt"
 for ((i = 0; i < N; ++i)); do
-  POCL_CACHE_DIR=$WARM_CACHE wall "$SPARKLE" bake -q -o "$TMP/lut.exr" | tee -a "$TMP/warm.txt" >&2
+  POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle wall "$SPARKLE" bake -q -o "$TMP/lut.exr" |
+    tee -a "$TMP/warm.txt" >&2
 done
 end_section warm
 read -r COLD_MED COLD_MIN COLD_MAX < <(stats <"$TMP/cold.txt")
 read -r WARM_MED WARM_MIN WARM_MAX < <(stats <"$TMP/warm.txt")
+read -r PAINT_MED PAINT_MIN PAINT_MAX < <(stats <"$TMP/paint.txt")
 # One more warm run, not quiet, for the CLI's own breakdown and device lines.
-POCL_CACHE_DIR=$WARM_CACHE wall "$SPARKLE" bake -o "$TMP/lut.exr" >/dev/null
+POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle wall "$SPARKLE" bake -o "$TMP/lut.exr" >/dev/null
 WARM_BREAKDOWN=$(grep -E '^(time:|device )' "$TMP/last.out" || true)
 
 # ---- 2 and 3. Library benchmarks -------------------------------------------------------------
@@ -151,7 +163,7 @@ field() {
 run_bench() {  # OUT.csv FILTER [env assignments...]
   local out=$1 filter=$2
   shift 2
-  env "$@" POCL_CACHE_DIR="$WARM_CACHE" SPARKLE_BENCH_HEAVY="$HEAVY" "$BENCH" \
+  env "$@" POCL_CACHE_DIR="$WARM_CACHE" SPARKLE_CACHE_DIR="$WARM_CACHE/sparkle" SPARKLE_BENCH_HEAVY="$HEAVY" "$BENCH" \
     --benchmark_filter="$filter" --benchmark_out="$out" --benchmark_out_format=csv \
     2> >(grep -v 'Library was built as DEBUG' >&2)
 }
@@ -231,7 +243,7 @@ CLI_HEAVY="(skipped: SKIP_CLI_HEAVY=1)"
 if [[ ${SKIP_CLI_HEAVY:-0} != 1 ]]; then
   log "CLI heavy bake $HEAVY_CLI on POCL_DEVICES=\"basic basic\" (writes a LUT of $(awk -v a="$H_TH" -v b="$H_TD" -v c="$H_PD" -v d="$H_LV" 'BEGIN { printf "%.2f", a * b * c * d * 33 * 4 / 1e9 }') GB)"
   begin_section
-  t=$(POCL_CACHE_DIR=$WARM_CACHE POCL_DEVICES="basic basic" POCL_MAX_PTHREAD_COUNT=1 \
+  t=$(POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle POCL_DEVICES="basic basic" POCL_MAX_PTHREAD_COUNT=1 \
         wall "$SPARKLE" bake "${HEAVY_OPTS[@]}" -o "$TMP/heavy.exr")
   end_section cliheavy
   CLI_HEAVY="wall $t s (other processes used ${OTHERS[cliheavy]} % of the CPUs meanwhile)"$'\n'$(grep -E '^(time:|device )' "$TMP/last.out" || true)
@@ -260,6 +272,7 @@ COMMIT=$(git -C "$ROOT" rev-parse --short HEAD 2>/dev/null || echo unknown)
 [[ -z $(git -C "$ROOT" status --porcelain 2>/dev/null) ]] || COMMIT+=" (working tree has uncommitted changes)"
 COLD_LIST=$(tr '\n' ' ' <"$TMP/cold.txt")
 WARM_LIST=$(tr '\n' ' ' <"$TMP/warm.txt")
+PAINT_LIST=$(tr '\n' ' ' <"$TMP/paint.txt")
 
 SUMMARY=$(cat <<EOF
 # sparkle benchmarks
@@ -269,23 +282,24 @@ SUMMARY=$(cat <<EOF
 - machine: $MODEL; lscpu: $CPUS CPUs, $CORES cores; nproc $(nproc)
 - OpenCL: $POCL (ICD vendors: $OCL_ICD_VENDORS)
 - load average (1, 5, 15 min): before $LOAD_BEFORE, after $LOAD_AFTER
-- CPU time other processes used meanwhile (% of all $(nproc) CPUs; 0 is a quiet machine, $((100 / $(nproc))) a whole core taken): CLI cold ${OTHERS[cold]} %, CLI warm ${OTHERS[warm]} %, library ${OTHERS[library]} %, heavy rounds ${OTHERS[heavy]} %
+- CPU time other processes used meanwhile (% of all $(nproc) CPUs; 0 is a quiet machine, $((100 / $(nproc))) a whole core taken): CLI cold ${OTHERS[cold]} %, CLI new paint ${OTHERS[paint]} %, CLI warm ${OTHERS[warm]} %, library ${OTHERS[library]} %, heavy rounds ${OTHERS[heavy]} %
 
 ## Default bake through the CLI (\`sparkle bake -q -o FILE\`, the work of \`make bake\`), $N runs each
 
-| kernel cache | median | min | max |
+| caches | median | min | max |
 |---|---|---|---|
-| cold (fresh POCL_CACHE_DIR) | $COLD_MED s | $COLD_MIN s | $COLD_MAX s |
-| warm (same folder again) | $WARM_MED s | $WARM_MIN s | $WARM_MAX s |
+| cold (fresh POCL_CACHE_DIR and SPARKLE_CACHE_DIR) | $COLD_MED s | $COLD_MIN s | $COLD_MAX s |
+| a new paint (kernels warm, SPARKLE_CACHE_DIR=none: the visible fractions simulated) | $PAINT_MED s | $PAINT_MIN s | $PAINT_MAX s |
+| warm (the same folders again) | $WARM_MED s | $WARM_MIN s | $WARM_MAX s |
 
-cold runs: $COLD_LIST s; warm runs: $WARM_LIST s.
+cold runs: $COLD_LIST s; new-paint runs: $PAINT_LIST s; warm runs: $WARM_LIST s.
 One warm run's own report (POCL_DEVICES=${POCL_DEVICES:-unset}):
 
 \`\`\`
 $WARM_BREAKDOWN
 \`\`\`
 
-Target: default bake under 1 s with a warm kernel cache: **$(verdict "$WARM_MED" 1 "<")** (median $WARM_MED s, max $WARM_MAX s)$(disturbed warm).
+Target: default bake under 1 s with warm caches: **$(verdict "$WARM_MED" 1 "<")** (median $WARM_MED s, max $WARM_MAX s)$(disturbed warm).
 
 ## Library (bench_bake, 5 repetitions, warm kernel cache)
 

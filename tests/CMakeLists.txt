@@ -9,7 +9,8 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # Tests run on PoCL's CPU OpenCL only, with a kernel cache inside the build tree: test_support.cpp
-# sets POCL_CACHE_DIR and OCL_ICD_VENDORS (unless already set) before any OpenCL call, and knows
+# sets POCL_CACHE_DIR, SPARKLE_CACHE_DIR (build/sparkle-cache) and OCL_ICD_VENDORS (unless already
+# set) before any OpenCL call, and knows
 # the CLI binary and the source tree from these definitions.
 set(POCL_CACHE ${CMAKE_BINARY_DIR}/pocl-cache)
 file(MAKE_DIRECTORY ${POCL_CACHE})
@@ -18,7 +19,7 @@ target_link_libraries(sparkle_test_support PUBLIC sparkle_lib GTest::gtest)
 target_include_directories(sparkle_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(sparkle_test_support PRIVATE
   SPARKLE_TEST_CLI="$<TARGET_FILE:sparkle>" SPARKLE_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-  SPARKLE_TEST_POCL_CACHE="${POCL_CACHE}")
+  SPARKLE_TEST_POCL_CACHE="${POCL_CACHE}" SPARKLE_TEST_SPARKLE_CACHE="${CMAKE_BINARY_DIR}/sparkle-cache")
 
 function(sparkle_test name)
   add_executable(${name} ${name}.cpp)
@@ -44,6 +45,7 @@ sparkle_test(test_sum_methods)
 sparkle_test(test_baker)
 sparkle_test(test_multi_bounce)
 sparkle_test(test_ranges)
+sparkle_test(test_visible_fraction)
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set
 # writes its LUT (and checks work sharing and injected faults), then one compares them all.

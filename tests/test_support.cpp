@@ -17,10 +17,12 @@
 namespace sparkle::test {
 
 namespace {
-// Before main and before any OpenCL call: PoCL only, with the build tree's kernel cache.
+// Before main and before any OpenCL call: PoCL only, with the build tree's kernel cache and its
+// cache of simulated visible fractions (shared by the test processes and the CLI they start).
 const bool environment_ready = [] {
     setenv("OCL_ICD_VENDORS", "/etc/OpenCL/vendors/pocl.icd", 0);
     setenv("POCL_CACHE_DIR", SPARKLE_TEST_POCL_CACHE, 0);
+    setenv("SPARKLE_CACHE_DIR", SPARKLE_TEST_SPARKLE_CACHE, 0);
     return true;
 }();
 }  // namespace

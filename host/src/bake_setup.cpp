@@ -1,6 +1,7 @@
 #include "sparkle/bake_setup.hpp"
 
 #include "sparkle/visible_fraction.hpp"
+#include "sparkle/visible_fraction_store.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -31,15 +32,17 @@ struct VisibleLaws {
 
 // They depend on the paint alone, and make_params runs for both precisions (and for probes):
 // computed once per paint, kept for the process (shared: a cache that forgets old paints does not
-// pull them from under a caller still using them). refine > 1: refine × (SPK_HIDDEN_NODES − 1) + 1
-// nodes, for checks between the bake's (exact_sum_quantiles).
+// pull them from under a caller still using them) and on disk (visible_fraction_store.hpp).
+// refine > 1: refine × (SPK_HIDDEN_NODES − 1) + 1 nodes of the same flakes, for checks between the
+// bake's (exact_sum_quantiles). The simulation's sampling error is held to half the tolerance
+// (as estimated: a standard error, so that twice it is within the tolerance).
 std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const DiameterLaw& diameters,
                                                    double area_factor, double separation_max, int refine = 1) {
     static std::mutex mutex;
-    static std::map<std::array<double, 8>, std::shared_ptr<const VisibleLaws>> cache;
+    static std::map<std::array<double, 9>, std::shared_ptr<const VisibleLaws>> cache;
     const double step = visible_law_step(c.tolerance);
-    std::array<double, 8> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
-                              area_factor, separation_max, double(refine), step};
+    std::array<double, 9> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
+                              area_factor, separation_max, double(refine), step, c.tolerance};
     std::lock_guard<std::mutex> lock(mutex);
     auto found = cache.find(key);
     if (found != cache.end()) return found->second;
@@ -47,8 +50,9 @@ std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const Di
     auto made = std::make_shared<VisibleLaws>();
     VisibleLaws& v = *made;
     const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
-    v.table = visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
-                                     separation_max, nodes, kVisibleFractionFlakes);
+    v.table = bake_visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
+                                          separation_max, c.tolerance / 2, step, refine > 1 ? nodes : 0,
+                                          visible_fraction_cache_dir());
     v.laws.resize(nodes);
     std::vector<std::thread> threads;
     const int workers = std::max(1, std::min(nodes, int(std::thread::hardware_concurrency())));
@@ -269,6 +273,8 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         };
         s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, visible_law_step(c.tolerance),
                                     c.tolerance, count_max);
+        s.shape.simulated_flakes = visible.table.flakes;
+        s.shape.sampling_error = visible.table.sampling_error;
     } else {
         s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
     }

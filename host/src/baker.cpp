@@ -514,18 +514,19 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     // visible sparkle at the nodes of Δ (docs/model.md §4).
     const bool simulated = setup.params_double.visible_fraction;
     const char* axis = simulated ? "the separation Delta" : "optical depth";
-    const std::string simulated_text =
-        simulated ? ", one sparkle's law that of the visible fraction simulated with " +
-                        std::to_string(kVisibleFractionFlakes) +
-                        " flakes, whose own sampling error the tolerance does not bound (docs/accuracy.md)"
-                  : "";
+    char simulated_text[240] = "";
+    if (simulated)
+        std::snprintf(simulated_text, sizeof simulated_text,
+                      ", one sparkle's law that of the visible fraction simulated with %d flakes per node "
+                      "(estimated sampling error %.2g of the spread, one standard error)",
+                      setup.shape.simulated_flakes, setup.shape.sampling_error);
     char method[720];
     std::snprintf(method, sizeof method,
                   "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
                   "in ln N and %s%s) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
                   "there %.2g of the 0.1-0.9 spread); %s; tolerance %.2g; the exact law's own lattice "
                   "error %.2g",
-                  axis, simulated_text.c_str(),
+                  axis, simulated_text,
                   setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
                   setup.shape.lattice_error);
     lut.sum_method = method;
@@ -544,6 +545,15 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                           "lattice of 2^20 points resolves one sparkle's law there (it spans too many "
                           "decades; docs/accuracy.md)",
                           config.tolerance, axis, setup.shape.lattice_error_depth);
+        report.warnings.push_back(text);
+    }
+    if (simulated && !(2 * setup.shape.sampling_error <= config.tolerance)) {
+        char text[320];
+        std::snprintf(text, sizeof text,
+                      "--tolerance = %g is not met by the simulated law of one visible sparkle: with %d flakes "
+                      "per node (the most) its estimated sampling error is %.2g of the spread, and twice that "
+                      "exceeds the tolerance (docs/accuracy.md)",
+                      config.tolerance, setup.shape.simulated_flakes, setup.shape.sampling_error);
         report.warnings.push_back(text);
     }
     if (setup.shape.switch_error > config.tolerance)

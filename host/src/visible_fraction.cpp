@@ -6,6 +6,9 @@
 #include <thread>
 
 #include "sparkle/model.hpp"
+#include "sparkle/shape_table.hpp"
+#include "sparkle/version.hpp"
+#include "sparkle/visible_fraction_store.hpp"
 
 namespace sparkle {
 namespace {
@@ -34,6 +37,7 @@ public:
             unit_x_[i] = rho * std::cos(angle);
             unit_y_[i] = rho * std::sin(angle);
         }
+        for (int i = 0; i <= kRadiusSteps; ++i) radius_table_[i] = shrink_ * diameters.quantile(double(i) / kRadiusSteps);
     }
 
     int points() const { return points_; }
@@ -64,21 +68,18 @@ public:
         occluders_.clear();
         for (int o = 0; o < count; ++o) {
             uniforms(key, index, draw++, u);
-            Occluder c{(2 * u[0] - 1) * half_x, (2 * u[1] - 1) * reach, z * u[2], 0};
-            double d = -1;
-            for (int tries = 0; tries < 64 && !(d > 0); ++tries) {  // truncated normal (Box–Muller)
-                double w[4];
-                uniforms(key, index, draw++, w);
-                d = diameters_.mean() + diameters_.spread() * std::sqrt(-2 * std::log(w[0])) * std::cos(2 * M_PI * w[1]);
-            }
-            c.radius = shrink_ * std::max(d, 0.0);
-            occluders_.push_back(c);
+            occluders_.push_back({(2 * u[0] - 1) * half_x, (2 * u[1] - 1) * reach, z * u[2], radius_of(u[3])});
         }
     }
 
     // Points of the placed flake that no footprint covers at separation Δ. The point test runs on
     // all 64 slots in float, branch-free, so that the compiler vectorises it (slots beyond
-    // points() start blocked); whether every point is blocked is checked every 8 occluders.
+    // points() start blocked); whether every point is blocked is checked every 8 occluders. On
+    // x86-64 it is also built for AVX2 (without FMA, so that every clone rounds alike) and chosen
+    // at load time: the simulation runs 1.3× faster than with SSE2's four lanes.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+    __attribute__((target_clones("avx2", "default")))
+#endif
     int seen(double separation) const {
         alignas(64) int32_t blocked[64];
         for (int i = 0; i < 64; ++i) blocked[i] = i < points_ ? 0 : -1;
@@ -116,10 +117,22 @@ public:
     }
 
 private:
+    // An occluder's footprint radius from a uniform u: the diameter law's quantile, interpolated
+    // linearly in a table of 4096 steps inside [1/64, 1 − 1/64] (relative error at most 3.6e-6
+    // for the default law, measured against the exact quantile at 8 points per step; 9e-3 if the
+    // table reached 1/4096, where the quantile curves fast) and exact outside.
+    static constexpr int kRadiusSteps = 4096;
+    double radius_of(double u) const {
+        double x = u * kRadiusSteps;
+        int i = int(x);
+        if (i < kRadiusSteps / 64 || i >= kRadiusSteps - kRadiusSteps / 64) return shrink_ * diameters_.quantile(u);
+        return radius_table_[i] + (x - i) * (radius_table_[i + 1] - radius_table_[i]);
+    }
+
     const DiameterLaw& diameters_;
     double density_, shrink_, largest_;
     int points_;
-    double a_ = 0, unit_x_[64] = {}, unit_y_[64] = {};
+    double a_ = 0, unit_x_[64] = {}, unit_y_[64] = {}, radius_table_[kRadiusSteps + 1] = {};
     alignas(64) float px_[64] = {}, py_[64] = {};
     std::vector<Occluder> occluders_;
 };
@@ -150,6 +163,10 @@ SimulatedFlakes simulate_flakes(const DiameterLaw& diameters, double flakes_per_
     sim.visible.assign(size_t(nodes) * flakes, 0);
     sim.size.assign(flakes, 0.0);
     sim.stratum.assign(flakes, 0);
+    // The odd multiplier nearest flakes·(√5 − 1)/2: a Fibonacci-like lattice pairs the depth and
+    // diameter strata evenly at every power of two (a fixed 0x9E3779B1 mod 2^k does not: at 2^17 its
+    // ratio is 0.738, and the laws' error there was twice that at 2^16 and 2^18).
+    const uint32_t multiplier = uint32_t(std::floor(flakes * 0.6180339887498949 / 2)) * 2 + 1;
     int workers = std::max(1, std::min(int(std::thread::hardware_concurrency()), flakes));
     std::vector<std::thread> threads;
     for (int w = 0; w < workers; ++w)
@@ -159,7 +176,7 @@ SimulatedFlakes simulate_flakes(const DiameterLaw& diameters, double flakes_per_
                 double u[4];
                 BooleanModel::uniforms(0, uint32_t(f), 0, u);
                 double z = sim.extent * layer_thickness * (f + u[0]) / flakes;
-                uint32_t strata = (uint32_t(f) * 0x9E3779B1u) % uint32_t(flakes);
+                uint32_t strata = uint32_t(uint64_t(f) * multiplier % uint32_t(flakes));
                 double d = diameters.quantile((strata + u[1]) / flakes);
                 sim.size[f] = d * d / mean_d2;
                 sim.stratum[f] = strata;
@@ -173,13 +190,15 @@ SimulatedFlakes simulate_flakes(const DiameterLaw& diameters, double flakes_per_
 
 }  // namespace
 
-VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
-                                            double layer_thickness, double area_factor,
-                                            double separation_max, int nodes, int flakes, int points) {
-    SimulatedFlakes sim = simulate_flakes(diameters, flakes_per_area, layer_thickness, area_factor,
-                                          separation_max, nodes, flakes, points);
+namespace {
+
+// The table of the simulated flakes f ≡ part (mod parts), or of all of them for parts = 1: the
+// flakes are in depth order, so every part is itself stratified over the whole depth range.
+VisibleFractionTable summarise(const SimulatedFlakes& sim, int part, int parts) {
     VisibleFractionTable t;
-    t.flakes = sim.flakes;
+    const int nodes = int(sim.separation.size());
+    const int count = (sim.flakes - part + parts - 1) / parts;  // flakes in the part
+    t.flakes = count;
     t.points = sim.points;
     t.separation = sim.separation;
     t.classes = std::min(kVisibleFractionClasses, sim.flakes);
@@ -188,23 +207,33 @@ VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double
     // Sums in a fixed order: the table does not depend on the number of threads.
     for (int k = 0; k < nodes; ++k) {
         double hidden = 0, first = 0, second = 0;
-        for (int f = 0; f < sim.flakes; ++f) {
+        for (int f = part; f < sim.flakes; f += parts) {
             int seen = sim.visible[size_t(k) * sim.flakes + f];
             double phi = double(seen) / t.points;
             hidden += seen == 0;
             first += sim.size[f] * phi;
             second += sim.size[f] * sim.size[f] * phi * phi;
-        }
-        t.hidden.push_back(1 - extent + extent * hidden / sim.flakes);
-        for (int f = 0; f < sim.flakes; ++f) {
-            int seen = sim.visible[size_t(k) * sim.flakes + f];
             if (seen == 0) continue;
             int c = int(uint64_t(sim.stratum[f]) * t.classes / sim.flakes);
-            t.histogram[(size_t(k) * t.classes + c) * t.points + seen - 1] += extent / sim.flakes;
+            t.histogram[(size_t(k) * t.classes + c) * t.points + seen - 1] += extent / count;
         }
-        t.mean.push_back(extent * first / sim.flakes);
-        t.ratio.push_back(first > 0 ? second * sim.flakes / (extent * first * first) : 1.0);
+        t.hidden.push_back(1 - extent + extent * hidden / count);
+        t.mean.push_back(extent * first / count);
+        t.ratio.push_back(first > 0 ? second * count / (extent * first * first) : 1.0);
     }
+    return t;
+}
+
+}  // namespace
+
+VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
+                                            double layer_thickness, double area_factor,
+                                            double separation_max, int nodes, int flakes, int points,
+                                            int replicates) {
+    SimulatedFlakes sim = simulate_flakes(diameters, flakes_per_area, layer_thickness, area_factor,
+                                          separation_max, nodes, flakes, points);
+    VisibleFractionTable t = summarise(sim, 0, 1);
+    for (int r = 0; r < replicates; ++r) t.replicates.push_back(summarise(sim, r, replicates));
     return t;
 }
 
@@ -288,6 +317,104 @@ VisibleSparkleLaw visible_sparkle_law(const DiameterLaw& diameters, const Visibl
     }
     for (int j = 0; j <= 4; ++j) law.moment[j] = moment[j] / moment[0] / std::pow(moment[1] / moment[0], j);
     return law;
+}
+
+double visible_law_sampling_error(const DiameterLaw& diameters, const VisibleFractionTable& table, double step) {
+    const int parts = int(table.replicates.size()), nodes = int(table.separation.size());
+    if (parts < 2) return INFINITY;
+    const std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    const double count = 1e-3;
+    std::vector<double> worst(nodes, 0.0);
+    std::vector<std::thread> threads;
+    const int workers = std::max(1, std::min(nodes, int(std::thread::hardware_concurrency())));
+    for (int w = 0; w < workers; ++w)
+        threads.emplace_back([&, w] {
+            for (int k = w; k < nodes; k += workers) {
+                auto quantiles_of = [&](const VisibleFractionTable& t) {
+                    VisibleSparkleLaw law = visible_sparkle_law(diameters, t, k, step);
+                    return compound_poisson_quantiles_of_lattice(law.masses, law.step, count, levels);
+                };
+                std::vector<double> pooled = quantiles_of(table);
+                std::vector<std::vector<double>> parts_q;
+                for (const VisibleFractionTable& r : table.replicates) parts_q.push_back(quantiles_of(r));
+                const double spread = pooled[14] - pooled[5];
+                for (size_t i = 0; i < levels.size(); ++i) {
+                    double mean = 0, square = 0;
+                    for (const auto& q : parts_q) mean += q[i] / parts;
+                    for (const auto& q : parts_q) square += (q[i] - mean) * (q[i] - mean);
+                    double error = std::sqrt(square / (parts - 1) / parts) / spread;
+                    worst[k] = std::max(worst[k], std::isfinite(error) ? error : INFINITY);
+                }
+            }
+        });
+    for (auto& t : threads) t.join();
+    return *std::max_element(worst.begin(), worst.end());
+}
+
+// The simulation's own revision: a change to it (its random numbers, strata, sizes or estimate)
+// must change the cache's keys.
+constexpr int kVisibleFractionRevision = 2;
+
+VisibleFractionTable bake_visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
+                                                 double layer_thickness, double area_factor, double separation_max,
+                                                 double sampling_target, double step, int nodes_refined,
+                                                 const std::string& cache_dir) {
+    auto key_of = [&](int nodes) {
+        char key[640];
+        std::snprintf(key, sizeof key,
+                      "sparkle %s revision %d; diameter %.17g %.17g; flakes_per_area %.17g; layer %.17g; "
+                      "area_factor %.17g; separation_max %.17g; sampling_target %.17g; step %.17g; nodes %d; "
+                      "refined %d; flakes %d..%d..%d, occluders %.17g; replicates %d; classes %d; points 64",
+                      kVersion, kVisibleFractionRevision, diameters.mean(), diameters.spread(), flakes_per_area,
+                      layer_thickness, area_factor, separation_max, sampling_target, step, SPK_HIDDEN_NODES,
+                      nodes, kVisibleFractionFlakesLeast, kVisibleFractionFlakesFirst, kVisibleFractionFlakesMost,
+                      kVisibleFractionOccluderBudget, kVisibleFractionReplicates,
+                      kVisibleFractionClasses);
+        return std::string(key);
+    };
+    auto cached = [&](int nodes, const auto& simulate) {
+        const std::string key = key_of(nodes);
+        const std::string path = cache_dir.empty() ? "" : visible_fraction_cache_path(cache_dir, key);
+        VisibleFractionTable t;
+        if (!path.empty() && read_visible_fraction_table(path, key, t)) return t;
+        t = simulate();
+        t.replicates.clear();
+        if (!path.empty()) write_visible_fraction_table(path, key, t);
+        return t;
+    };
+    // The cost is that of the occluders placed: per flake at depth z, D·(zΔ_max + 2r)·2r·z in the
+    // box of BooleanModel::place (r = the mean flake radius + the largest footprint radius), on
+    // average D·2r·(Δ_max z_max²/3 + r·z_max) over the stratified depths. Thick layers with few
+    // occluders touching (the box grows as z², the flake's chance of meeting them does not) get
+    // fewer flakes rather than minutes.
+    const double cover = flakes_per_area * diameters.mean_area() * area_factor;
+    const double z_max = layer_thickness * (cover > 28 ? 28 / cover : 1.0);
+    const double reach = 0.5 * diameters.mean() + 0.5 * std::sqrt(area_factor) * (diameters.mean() + 6 * diameters.spread());
+    const double per_flake = flakes_per_area / layer_thickness * 2 * reach *
+                             (separation_max * z_max * z_max / 3 + reach * z_max);
+    int most = kVisibleFractionFlakesMost;
+    while (most > kVisibleFractionFlakesLeast && most * per_flake > kVisibleFractionOccluderBudget) most /= 2;
+    VisibleFractionTable bake = cached(0, [&] {
+        int flakes = std::min(kVisibleFractionFlakesFirst, most);
+        for (;;) {
+            VisibleFractionTable t = visible_fraction_table(diameters, flakes_per_area, layer_thickness, area_factor,
+                                                            separation_max, SPK_HIDDEN_NODES, flakes, 64,
+                                                            kVisibleFractionReplicates);
+            t.sampling_error = visible_law_sampling_error(diameters, t, step);
+            if (!(t.sampling_error > sampling_target) || flakes >= most) return t;
+            // The error falls as 1/√flakes: enough for the target with a tenth to spare, at least
+            // twice as many.
+            double wanted = flakes * 1.1 * std::pow(t.sampling_error / sampling_target, 2);
+            while (flakes < wanted && flakes < most) flakes *= 2;
+        }
+    });
+    if (nodes_refined <= 0) return bake;
+    return cached(nodes_refined, [&] {
+        VisibleFractionTable t = visible_fraction_table(diameters, flakes_per_area, layer_thickness, area_factor,
+                                                        separation_max, nodes_refined, bake.flakes, 64);
+        t.sampling_error = bake.sampling_error;
+        return t;
+    });
 }
 
 double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,

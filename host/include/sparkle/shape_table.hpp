@@ -63,6 +63,8 @@ struct ShapeTable {
     double lattice_error_depth = 0;  // column; infinite where no finer lattice could verify it
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
+    int simulated_flakes = 0;        // columns from simulated laws (shared occlusion): flakes per node
+    double sampling_error = 0;       // and their estimated sampling error (visible_law_sampling_error)
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
 
