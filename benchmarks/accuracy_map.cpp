@@ -24,7 +24,7 @@
 //                     differences per θ_d row and per bin of the more grazing of θ_l and θ_v.
 //   occlusion_shape.csv  shared occlusion, opaque flakes: one sparkle's simulated visible-fraction
 //                     law as the bake keeps it, and the former equivalent-depth law, against a
-//                     16× larger simulation, per node of Δ and N (section 4 below).
+//                     4× larger simulation, per node of Δ and N (section 4 below).
 // Sections named after DIR run alone: sum_law, small_source, grazing_line, grazing_bake,
 // occlusion_shape.
 // Costs are measured on one CPU thread: POCL_MAX_PTHREAD_COUNT is set to 1 unless it is set
@@ -467,15 +467,16 @@ void grazing_bake(const std::string& dir) {
 // The machine's load average, so that a reader can tell whether the costs had the CPUs alone.
 // ---- 4. shared occlusion: the shape of one sparkle's visible flux ------------------------------
 // Under shared occluders a metal sparkle's flux is its flake's random visible fraction φ times its
-// size. The bake's shape table takes it from the Boolean model simulated with kVisibleFractionFlakes
-// (16 384) flakes per node of Δ (visible_sparkle_law: φ histograms in 64 size classes, each
-// class's size law exact); before
-// it took the independent-depth law of the same E[Y²] (an "equivalent depth"). Both against the
-// same estimator from 262 144 flakes: the worst quantile error as a fraction of the 0.1–0.9 spread;
-// `noise`: the 131 072-flake estimator against the 262 144 one (the reference's own sampling error
-// is about 1/√2 of it). The raw pairs of size and φ are not the reference: their size strata end
-// at a quantile of 1 − 1/flakes, whose tail the 0.9999 level feels (2 % of the spread at N = 0.3
-// for the independent law), where each class's exact size law does not.
+// size. The bake's shape table takes it from the Boolean model simulated with as many flakes per
+// node of Δ as hold its estimated sampling error to half the default tolerance
+// (bake_visible_fraction_table: 2^20 for both paints; φ histograms in 64 size classes, each
+// class's size law exact); before it took the independent-depth law of the same E[Y²] (an
+// "equivalent depth"). Both against the same estimator from 4× the bake's flakes: the worst
+// quantile error as a fraction of the 0.1–0.9 spread; `noise`: the 2×-flake estimator against the
+// 4× one (the reference's own sampling error is about 1/√2 of it). The raw pairs of size and φ are
+// not the reference: their size strata end at a quantile of 1 − 1/flakes, whose tail the 0.9999
+// level feels (2 % of the spread at N = 0.3 for the independent law), where each class's exact
+// size law does not.
 void occlusion_shape(const std::string& dir) {
     FILE* f = open_csv(dir, "occlusion_shape.csv");
     std::fprintf(f, "paint,flakes,separation,hidden,count,table_error,equivalent_depth_error,noise\n");

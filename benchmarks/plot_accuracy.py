@@ -234,7 +234,7 @@ def main():
     ax.grid(True, which="major", alpha=0.3)
 
     # Row 5: shared occlusion, one visible sparkle's law (the random visible fraction φ): the bake's
-    # simulated columns and the former equivalent-depth law against a 64× larger simulation.
+    # simulated columns and the former equivalent-depth law against a 4× larger simulation.
     separations = sorted({float(r["separation"]) for r in occlusion})
     shown = [separations[0], separations[len(separations) // 2], separations[-1]]
     for ax, paint in zip(axes[4, :2], ["default", "coarse"]):
@@ -252,8 +252,9 @@ def main():
         ax.set_ylim(1e-4, 2)
         ax.set_xlabel("mean visible-sparkle count N")
         ax.set_ylabel("worst quantile error / (q0.9 − q0.1)")
+        flakes = int(next(r["flakes"] for r in occlusion if r["paint"] == paint))
         ax.set_title(f"shared occlusion, {paint} paint: one sparkle's visible-fraction law\n"
-                     "against 262144 simulated flakes (the same Boolean model)", fontsize=10)
+                     f"against {4 * flakes} simulated flakes (the same Boolean model)", fontsize=10)
         ax.legend(fontsize=6.5, ncol=1)
         ax.grid(True, which="major", alpha=0.3)
     ax = axes[4, 2]

@@ -184,8 +184,8 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
 // interpolation in ln N), between them (against the law of a simulation with 4× the nodes and the
 // same flakes, whose every 4th node is the bake's) and beyond the table (Cornish–Fisher, the
 // Gaussian) — within the tolerance. Between nodes the laws of neighbouring nodes also differ by
-// their own sampling noise, which interpolation cannot remove: measured 0.0054 of the spread with
-// 16384 flakes (0.014 with 4096).
+// their own sampling noise, which interpolation cannot remove: measured 0.0031 of the spread with
+// the bake's 2^20 flakes (0.0054 with 16384, 0.014 with 4096).
 TEST(ShapeTable, SimulatedColumnsMeetTheToleranceAtAndBetweenTheirNodes) {
     BakeConfig c;
     ASSERT_EQ(c.occlusion, "shared");

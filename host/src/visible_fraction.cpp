@@ -1,8 +1,10 @@
 #include "sparkle/visible_fraction.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <thread>
 
 #include "sparkle/model.hpp"
@@ -129,7 +131,7 @@ private:
         return radius_table_[i] + (x - i) * (radius_table_[i + 1] - radius_table_[i]);
     }
 
-    const DiameterLaw& diameters_;
+    const DiameterLaw diameters_;
     double density_, shrink_, largest_;
     int points_;
     double a_ = 0, unit_x_[64] = {}, unit_y_[64] = {}, radius_table_[kRadiusSteps + 1] = {};
@@ -420,7 +422,20 @@ VisibleFractionTable bake_visible_fraction_table(const DiameterLaw& diameters, d
 double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,
                                double area_factor, double diameter, double depth, double separation,
                                uint32_t key, uint32_t index, int points) {
-    BooleanModel model(diameters, flakes_per_area, layer_thickness, area_factor, points);
+    // One model per thread and paint: building its radius table costs 4097 quantiles, and tests
+    // draw tens of thousands of single flakes of one paint.
+    struct Cached {
+        std::array<double, 6> paint;
+        std::unique_ptr<BooleanModel> model;
+    };
+    static thread_local Cached cached;
+    const std::array<double, 6> paint{diameters.mean(), diameters.spread(), flakes_per_area, layer_thickness,
+                                      area_factor, double(points)};
+    if (!cached.model || cached.paint != paint) {
+        cached.model = std::make_unique<BooleanModel>(diameters, flakes_per_area, layer_thickness, area_factor, points);
+        cached.paint = paint;
+    }
+    BooleanModel& model = *cached.model;
     double u[4];
     BooleanModel::uniforms(key, index, 0, u);
     model.place(0.5 * diameter, depth, separation, 2 * M_PI * u[2], key, index);
