@@ -11,6 +11,7 @@ find_package(OpenCL REQUIRED)
 find_package(OpenEXR 3 CONFIG REQUIRED)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 CONFIG REQUIRED)
+find_package(tomlplusplus 3 CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_package(Threads REQUIRED)
@@ -48,7 +49,8 @@ target_include_directories(sparkle_lib PUBLIC host/include kernels)
 target_compile_definitions(sparkle_lib PUBLIC CL_HPP_ENABLE_EXCEPTIONS CL_HPP_TARGET_OPENCL_VERSION=120
                                               CL_HPP_MINIMUM_OPENCL_VERSION=120)
 target_link_libraries(sparkle_lib PUBLIC OpenCL::OpenCL OpenEXR::OpenEXR CLI11::CLI11
-                                         PkgConfig::FFTW3 Threads::Threads)
+                                         PkgConfig::FFTW3 Threads::Threads
+                                  PRIVATE tomlplusplus::tomlplusplus)
 target_compile_options(sparkle_lib PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 add_executable(sparkle host/cli/main.cpp host/cli/json_report.cpp)

@@ -5,7 +5,7 @@ set -euo pipefail
 packages=(
   cmake make g++ pkg-config
   pocl-opencl-icd ocl-icd-opencl-dev opencl-headers opencl-clhpp-headers clinfo
-  libopenexr-dev libimath-dev openexr openimageio-tools libcli11-dev nlohmann-json3-dev libfftw3-dev
+  libopenexr-dev libimath-dev openexr openimageio-tools libcli11-dev nlohmann-json3-dev libtomlplusplus-dev libfftw3-dev
   libgtest-dev libbenchmark-dev librandom123-dev
   glslang-tools
 )

@@ -555,6 +555,30 @@ TEST(CliConfig, OutOfRangeValueInFileIsRefused) {
 
 // A valid file is used; options given on the command line win over it; `inspect --config`
 // prints the effective configuration, which reads back as the same configuration.
+// A --config file in the TOML v1.0 forms CLI11's reader refused (issue 10): a multi-line array,
+// digit separators, a literal string, a comment after a value; and an unclosed array, which that
+// reader baked with its last element lost, refused with its line and nothing written.
+TEST(CliConfig, TomlOneZeroFilesAreReadAndBrokenOnesRefused) {
+    TempDir dir("cfg-toml");
+    std::string config = dir / "paint.toml", broken = dir / "broken.toml", output = dir / "lut.exr";
+    write_text(config,
+               "metal-k = [\n  7.5,  # red\n  6.5,\n  5.5,\n]\n"
+               "flake-density = 12_000\nflake-kind = 'metal'\n"
+               "theta-h-res = 8\ntheta-d-res = 4\nphi-d-res = 2\nlevels = 2\n");
+    CommandResult r = run_command(cli() + " bake -q --config " + quote(config) + " -o " + quote(output));
+    ASSERT_EQ(r.exit_code, 0) << describe(r);
+    CommandResult shown = run_command(cli() + " inspect " + quote(output) + " --config");
+    ASSERT_EQ(shown.exit_code, 0) << describe(shown);
+    EXPECT_TRUE(contains(shown.out, "\nmetal-k = [7.5, 6.5, 5.5] ")) << shown.out;
+    EXPECT_TRUE(contains(shown.out, "\nflake-density = 12000 ")) << shown.out;
+    write_text(broken, "levels = 2\nmetal-k = [7.5, 6.5, 5.5\n");
+    std::string other = dir / "other.exr";
+    r = run_command(cli() + " bake -q --config " + quote(broken) + " -o " + quote(other));
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "not valid TOML: line 2 (metal-k = [7.5, 6.5, 5.5)")) << describe(r);
+    EXPECT_FALSE(fs::exists(other));
+}
+
 TEST(CliConfig, FileIsUsedAndCommandLineWins) {
     TempDir dir("cfg-valid");
     std::string config = dir / "paint.toml", output = dir / "lut.exr";

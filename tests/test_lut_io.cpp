@@ -23,6 +23,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -188,6 +189,45 @@ TEST(LutIo, UnknownOrMalformedTomlKeysAreRejected) {
     }
     // Not a repetition: a key inside a value, a comment.
     EXPECT_EQ(config_from_toml("# levels = 3\nlevels = 2\n").levels, 2);
+}
+
+// TOML v1.0 as it is written (issue 10): CLI11's INI-like reader lost the last element of an
+// unclosed array and still baked, refused valid TOML and read invalid TOML.
+TEST(LutIo, ConfigurationFilesAreTomlOneZero) {
+    // Valid TOML: a multi-line array with a trailing comma and comments, \u escapes, '#' inside a
+    // string, digit separators, integers for reals, literal strings.
+    BakeConfig c = config_from_toml("metal-n = [\n  1.5,  # red\n  0.5,\n  0.25,\n]\n"
+                                    "flake-kind = \"\\u0069nterference\"\n"
+                                    "precision = 'double'\n"
+                                    "flake-density = 1_000\n"
+                                    "tilt-spread = 7\n");
+    EXPECT_EQ(c.metal_n, (std::array<double, 3>{1.5, 0.5, 0.25}));
+    EXPECT_EQ(c.flake_kind, "interference");
+    EXPECT_EQ(c.precision, "double");
+    EXPECT_EQ(c.flake_density, 1000.0);
+    EXPECT_EQ(c.tilt_spread, 7.0);
+    EXPECT_EQ(config_from_toml("flake-kind = \"metal # not a comment\"\n").flake_kind, "metal # not a comment");
+    // Invalid TOML, each refused with its line: an unclosed array, a bare word, a ';' comment, a
+    // trailing comma after a value, a key with no value, an integer key given a float.
+    const std::pair<const char*, const char*> refused[] = {
+        {"levels = 2\nmetal-n = [1, 2, 3\n", "line 2"},
+        {"flake-kind = metal\n", "line 1"},
+        {"levels = 8 ; eight\n", "line 1"},
+        {"levels = 8,\n", "line 1"},
+        {"tilt-spread =\n", "line 1"},
+        {"levels = 2.0\n", "levels = 2.0: malformed value, expected a whole number"},
+        {"paint.tilt-spread = 3\n", "sections ([paint])"},
+        {"[[paint]]\nlevels = 2\n", "sections ([paint])"},
+        {"metal-n = [1, \"2\", 3]\n", "metal-n"},
+    };
+    for (const auto& [text, expected] : refused) {
+        try {
+            config_from_toml(text);
+            ADD_FAILURE() << "read: " << text;
+        } catch (const std::invalid_argument& e) {
+            EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << text << " -> " << e.what();
+        }
+    }
 }
 
 TEST(LutIo, FailedWriteLeavesNoFileAndKeepsTheExistingOne) {

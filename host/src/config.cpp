@@ -1,6 +1,6 @@
 #include "sparkle/config.hpp"
 
-#include <CLI/CLI.hpp>
+#include <toml++/toml.h>
 
 #include <algorithm>
 #include <cctype>
@@ -241,6 +241,15 @@ std::string toml_round_trip_problem(const BakeConfig& config) {
     return "its TOML text reads back to another configuration (written vs read: " + all + ")";
 }
 
+namespace {
+// A real in TOML: format_number's text, which reads back exactly (a whole number as an integer,
+// which a real key takes), but for −0, which as the integer -0 would lose its sign.
+std::string toml_real(double x) {
+    std::string text = format_number(x);
+    return text == "-0" ? "-0.0" : text;
+}
+}  // namespace
+
 std::string to_toml(const BakeConfig& c) {
     std::ostringstream out;
     out << "# sparkle bake configuration (every key is also a --key option of `sparkle bake`)\n";
@@ -252,13 +261,12 @@ std::string to_toml(const BakeConfig& c) {
         }
         out << s.key << " = ";
         switch (s.type) {
-        case ParamType::Real: out << format_number(c.*s.real_field); break;
+        case ParamType::Real: out << toml_real(c.*s.real_field); break;
         case ParamType::Integer: out << c.*s.int_field; break;
         case ParamType::Choice: out << '"' << c.*s.text_field << '"'; break;
         case ParamType::Triplet: {
             const auto& v = c.*s.triplet_field;
-            out << "[" << format_number(v[0]) << ", " << format_number(v[1]) << ", "
-                << format_number(v[2]) << "]";
+            out << "[" << toml_real(v[0]) << ", " << toml_real(v[1]) << ", " << toml_real(v[2]) << "]";
             break;
         }
         }
@@ -269,92 +277,137 @@ std::string to_toml(const BakeConfig& c) {
     return out.str();
 }
 
-// Keys are the option names at the top level; TOML forbids a key twice, and sections would be
-// read by CLI11 as subcommands, so both are refused.
+namespace {
+
+// The line `number` (from 1) of `text`.
+std::string line_of(const std::string& text, size_t number) {
+    std::istringstream lines(text);
+    std::string line;
+    for (size_t n = 1; std::getline(lines, line); ++n)
+        if (n == number) return line;
+    return "";
+}
+
+// `key = value` on one line (the key bare, as the options are spelled): the key and the value's
+// text up to a comment, or an empty key.
+std::pair<std::string, std::string> key_and_value(const std::string& line) {
+    size_t start = line.find_first_not_of(" \t");
+    if (start == std::string::npos) return {};
+    size_t end = line.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-", start);
+    if (end == start || end == std::string::npos) return {};
+    size_t eq = line.find_first_not_of(" \t", end);
+    if (eq == std::string::npos || line[eq] != '=') return {};
+    size_t value = line.find_first_not_of(" \t", eq + 1);
+    std::string rest = value == std::string::npos ? "" : line.substr(value);
+    rest = rest.substr(0, rest.find('#'));
+    while (!rest.empty() && (rest.back() == ' ' || rest.back() == '\t' || rest.back() == '\r')) rest.pop_back();
+    return {line.substr(start, end - start), rest};
+}
+
+// A parse error said in the user's terms where that is clearer than the parser's own words: a key
+// given twice (with both lines), a number beyond a double; else the parser's, with line and column.
+std::string parse_problem(const std::string& text, const toml::parse_error& e) {
+    const auto line = e.source().begin.line;
+    const std::string description(e.description());
+    if (description.find("cannot redefine") != std::string::npos) {
+        auto [key, value] = key_and_value(line_of(text, line));
+        std::istringstream lines(text);
+        std::string earlier;
+        for (size_t n = 1; !key.empty() && n < line && std::getline(lines, earlier); ++n)
+            if (key_and_value(earlier).first == key)
+                return "configuration key " + key + " is given twice (lines " + std::to_string(n) + " and " +
+                       std::to_string(line) + "): TOML allows each key once";
+    }
+    if (description.find("could not be interpreted") != std::string::npos) {
+        auto [key, value] = key_and_value(line_of(text, line));
+        std::string digits;
+        for (char ch : value)
+            if (ch != '_') digits += ch;
+        errno = 0;
+        char* end = nullptr;
+        double x = digits.empty() ? 0 : std::strtod(digits.c_str(), &end);
+        if (!key.empty() && errno == ERANGE && std::isinf(x) && end && *end == 0)
+            return "configuration key " + key + " = " + value + ": out of the range of a double (magnitude at most " +
+                   format_number(std::numeric_limits<double>::max()) + ")";
+    }
+    std::string quoted = line_of(text, line);
+    quoted.erase(0, std::min(quoted.size(), quoted.find_first_not_of(" \t")));
+    if (quoted.size() > 80) quoted = quoted.substr(0, 77) + "...";
+    const bool bare_word = description.find("could not determine value type") != std::string::npos;
+    return "not valid TOML: line " + std::to_string(line) + " (" + quoted + "), column " +
+           std::to_string(e.source().begin.column) + ": " + description +
+           (bare_word ? " (a word is a string in quotes: flake-kind = \"metal\")" : "");
+}
+
+std::string shown(const toml::node& node) {
+    std::ostringstream out;
+    if (const toml::array* a = node.as_array()) out << *a;
+    else if (const toml::table* t = node.as_table()) out << *t;
+    else node.visit([&](const auto& v) { out << v; });
+    return out.str();
+}
+
+}  // namespace
+
+// TOML v1.0 (toml++), the keys the option names at the top level: sections, dotted keys and
+// arrays of tables are refused, so are keys that are not options; values are typed (a real takes
+// an integer or a float, an integer key a TOML integer, a choice a string, a triplet an array of
+// three numbers).
 BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
                             std::vector<std::string>* keys) {
     BakeConfig config = base;
-    // TOML forbids a key twice; CLI11's reader merges the values of both ("3, 4"), which would be
-    // reported as a malformed value. So the lines are scanned for their keys first.
-    {
-        std::istringstream lines(text);
-        std::string line;
-        std::vector<std::pair<std::string, int>> first_line;
-        for (int number = 1; std::getline(lines, line); ++number) {
-            size_t start = line.find_first_not_of(" \t");
-            if (start == std::string::npos || line[start] == '#' || line[start] == '[') continue;
-            size_t end = line.find_first_not_of(
-                "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-", start);
-            if (end == start || end == std::string::npos) continue;
-            size_t eq = line.find_first_not_of(" \t", end);
-            if (eq == std::string::npos || line[eq] != '=') continue;
-            std::string key = line.substr(start, end - start);
-            for (const auto& [earlier, at] : first_line)
-                if (earlier == key)
-                    throw std::invalid_argument("configuration key " + key + " is given twice (lines " +
-                                                std::to_string(at) + " and " + std::to_string(number) +
-                                                "): TOML allows each key once");
-            first_line.emplace_back(key, number);
-        }
+    toml::table document;
+    try {
+        document = toml::parse(text);
+    } catch (const toml::parse_error& e) {
+        throw std::invalid_argument(parse_problem(text, e));
     }
-    CLI::ConfigTOML parser;
-    std::istringstream in(text);
-    std::vector<std::string> seen;
-    for (const CLI::ConfigItem& item : parser.from_config(in)) {
-        if (!item.parents.empty() || item.name == "++" || item.name == "--") {
-            std::string section = item.parents.empty() ? item.name : item.parents.front();
-            throw std::invalid_argument("sections ([" + section +
-                                        "]) are not allowed: write every key at the top level");
-        }
-        const std::string& key = item.name;
+    // In the order of the text, so that messages name the first problem a reader meets.
+    std::vector<std::pair<toml::source_position, std::string>> order;
+    for (auto&& [key, node] : document) order.emplace_back(node.source().begin, std::string(key.str()));
+    std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) {
+        return a.first.line != b.first.line ? a.first.line < b.first.line : a.first.column < b.first.column;
+    });
+    for (const auto& [position, key] : order) {
+        const toml::node& node = *document.get(key);
+        if (node.is_table() || node.is_array_of_tables())
+            throw std::invalid_argument("sections ([" + key + "]) and dotted keys (" + key +
+                                        ".…) are not allowed: write every key at the top level");
         const ParamSpec* spec = nullptr;
         for (const ParamSpec& s : param_specs())
             if (key == s.key) spec = &s;
         if (!spec) throw std::invalid_argument("unknown configuration key \"" + key + "\"");
-        if (std::find(seen.begin(), seen.end(), key) != seen.end())
-            throw std::invalid_argument("configuration key " + key + " is given twice");
-        seen.push_back(key);
         if (keys) keys->push_back(key);
-        std::string shown;
-        for (const auto& v : item.inputs) shown += (shown.empty() ? "" : ", ") + v;
         auto malformed = [&](const std::string& expected) {
-            return std::invalid_argument("configuration key " + key + " = " + shown +
+            return std::invalid_argument("configuration key " + key + " = " + shown(node) +
                                          ": malformed value, expected " + expected);
         };
-        // strtod, not std::stod: stod throws out_of_range for a subnormal (below 2.2e-308), which
-        // format_number writes and must read back; only an overflow (1e400) is refused here.
-        auto number = [&](const std::string& v) {
-            if (v.empty() || std::isspace(static_cast<unsigned char>(v[0]))) throw malformed("a number");
-            char* end = nullptr;
-            errno = 0;
-            double x = std::strtod(v.c_str(), &end);
-            if (end != v.c_str() + v.size()) throw malformed("a number");
-            if (errno == ERANGE && std::isinf(x))
-                throw std::invalid_argument("configuration key " + key + " = " + shown +
-                                            ": out of the range of a double (magnitude at most " +
-                                            format_number(std::numeric_limits<double>::max()) + ")");
-            return x;
+        auto number = [&](const toml::node& n) {
+            if (auto i = n.as_integer()) return double(i->get());
+            if (auto f = n.as_floating_point()) return f->get();
+            throw malformed(spec->type == ParamType::Triplet ? "three numbers [R, G, B]" : "a number");
         };
         switch (spec->type) {
-        case ParamType::Real:
-            if (item.inputs.size() != 1) throw malformed("one number");
-            config.*spec->real_field = number(item.inputs[0]);
-            break;
+        case ParamType::Real: config.*spec->real_field = number(node); break;
         case ParamType::Integer: {
-            if (item.inputs.size() != 1) throw malformed("one whole number");
-            double x = number(item.inputs[0]);
-            if (!(x == std::floor(x) && std::fabs(x) < 2e9)) throw malformed("a whole number");
-            config.*spec->int_field = int(x);
+            auto i = node.as_integer();
+            if (!i) throw malformed("a whole number (a TOML integer, such as 10)");
+            if (!(std::llabs(i->get()) < 2000000000)) throw malformed("a whole number of at most 9 digits");
+            config.*spec->int_field = int(i->get());
             break;
         }
-        case ParamType::Choice:
-            if (item.inputs.size() != 1) throw malformed("one word");
-            config.*spec->text_field = item.inputs[0];
+        case ParamType::Choice: {
+            auto str = node.as_string();
+            if (!str) throw malformed("a word in quotes (a TOML string, such as \"metal\")");
+            config.*spec->text_field = str->get();
             break;
-        case ParamType::Triplet:
-            if (item.inputs.size() != 3) throw malformed("three numbers [R, G, B]");
-            for (int i = 0; i < 3; ++i) (config.*spec->triplet_field)[i] = number(item.inputs[i]);
+        }
+        case ParamType::Triplet: {
+            auto array = node.as_array();
+            if (!array || array->size() != 3) throw malformed("three numbers [R, G, B]");
+            for (int i = 0; i < 3; ++i) (config.*spec->triplet_field)[i] = number(*array->get(size_t(i)));
             break;
+        }
         }
     }
     return config;
