@@ -215,7 +215,7 @@ TEST(LutIo, ConfigurationFilesAreTomlOneZero) {
         {"levels = 8 ; eight\n", "line 1"},
         {"levels = 8,\n", "line 1"},
         {"tilt-spread =\n", "line 1"},
-        {"levels = 2.0\n", "levels = 2.0: malformed value, expected a whole number"},
+        {"levels = 2.0\n", "levels = 2.0 (line 1): malformed value, expected a whole number"},
         {"paint.tilt-spread = 3\n", "sections ([paint])"},
         {"[[paint]]\nlevels = 2\n", "sections ([paint])"},
         {"metal-n = [1, \"2\", 3]\n", "metal-n"},
@@ -228,6 +228,38 @@ TEST(LutIo, ConfigurationFilesAreTomlOneZero) {
             EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << text << " -> " << e.what();
         }
     }
+}
+
+// The TOML v1.0 specification's own examples of numbers and strings (toml.io/en/v1.0.0), as the
+// values of a real, an integer and a choice key: each reads to the value the specification gives.
+TEST(LutIo, TomlSpecificationExamplesReadAsSpecified) {
+    const std::pair<const char*, double> reals[] = {
+        {"+1.0", 1.0}, {"3.1415", 3.1415}, {"-0.01", -0.01}, {"5e+22", 5e22}, {"1e06", 1e6},
+        {"-2E-2", -0.02}, {"6.626e-34", 6.626e-34}, {"224_617.445_991_228", 224617.445991228},
+        {"+99", 99}, {"42", 42}, {"0", 0}, {"-17", -17}, {"1_000", 1000}, {"5_349_221", 5349221},
+        {"53_49_221", 5349221}, {"1_2_3_4_5", 12345}, {"0xDEADBEEF", 3735928559.0}, {"0xdead_beef", 3735928559.0},
+        {"0o01234567", 342391}, {"0o755", 493}, {"0b11010110", 214}, {"inf", INFINITY}, {"+inf", INFINITY},
+        {"-inf", -INFINITY}};
+    for (const auto& [text, value] : reals)
+        EXPECT_EQ(config_from_toml(std::string("tilt-spread = ") + text + "\n").tilt_spread, value) << text;
+    EXPECT_TRUE(std::isnan(config_from_toml("tilt-spread = nan\n").tilt_spread));
+    EXPECT_TRUE(std::isnan(config_from_toml("tilt-spread = -nan\n").tilt_spread));
+    EXPECT_EQ(config_from_toml("levels = +99\n").levels, 99);
+    EXPECT_EQ(config_from_toml("levels = 0b1010\n").levels, 10);
+    // Strings: basic with escapes, literal, multi-line basic with a line-ending backslash, multi-line
+    // literal.
+    const std::pair<const char*, const char*> strings[] = {
+        {"\"I'm a string. \\\"You can quote me\\\". Tab\\t\"", "I'm a string. \"You can quote me\". Tab\t"},
+        {"'C:\\Users\\nodejs\\templates'", "C:\\Users\\nodejs\\templates"},
+        {"\"\"\"\nThe quick brown \\\n\n  fox\"\"\"", "The quick brown fox"},
+        {"\'\'\'\nThe first newline is\ntrimmed in raw strings.\'\'\'", "The first newline is\ntrimmed in raw strings."},
+        {"\"\\u00e9\\U0001F600\"", "\u00e9\U0001F600"}};
+    for (const auto& [text, value] : strings)
+        EXPECT_EQ(config_from_toml(std::string("flake-kind = ") + text + "\n").flake_kind, value) << text;
+    // Its invalid examples: a bare key with no value, leading zeros, a separator not between digits.
+    for (const char* text : {"tilt-spread = \n", "tilt-spread = 03.14\n", "tilt-spread = 1__2\n",
+                             "tilt-spread = _1\n", "tilt-spread = 1.\n", "tilt-spread = .7\n", "tilt-spread = 3.e+20\n"})
+        EXPECT_THROW(config_from_toml(text), std::invalid_argument) << text;
 }
 
 TEST(LutIo, FailedWriteLeavesNoFileAndKeepsTheExistingOne) {

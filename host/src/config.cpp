@@ -370,16 +370,17 @@ BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
     });
     for (const auto& [position, key] : order) {
         const toml::node& node = *document.get(key);
+        const std::string at = " (line " + std::to_string(position.line) + ")";
         if (node.is_table() || node.is_array_of_tables())
             throw std::invalid_argument("sections ([" + key + "]) and dotted keys (" + key +
-                                        ".…) are not allowed: write every key at the top level");
+                                        ".…) are not allowed: write every key at the top level" + at);
         const ParamSpec* spec = nullptr;
         for (const ParamSpec& s : param_specs())
             if (key == s.key) spec = &s;
-        if (!spec) throw std::invalid_argument("unknown configuration key \"" + key + "\"");
+        if (!spec) throw std::invalid_argument("unknown configuration key \"" + key + "\"" + at);
         if (keys) keys->push_back(key);
         auto malformed = [&](const std::string& expected) {
-            return std::invalid_argument("configuration key " + key + " = " + shown(node) +
+            return std::invalid_argument("configuration key " + key + " = " + shown(node) + at +
                                          ": malformed value, expected " + expected);
         };
         auto number = [&](const toml::node& n) {
