@@ -1,9 +1,10 @@
+# SPDX-License-Identifier: Apache-2.0
 cmake_minimum_required(VERSION 3.20)
 project(sparkle VERSION 0.1.0 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
-if(NOT CMAKE_BUILD_TYPE)
+if(NOT CMAKE_BUILD_TYPE AND CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
@@ -16,53 +17,142 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_package(Threads REQUIRED)
 
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+# The one version number: project(VERSION) above, configured into sparkle/version.hpp (the CLI's
+# --version, the LUT header's sparkleSoftware, the package's version file).
+set(SPARKLE_GENERATED_INCLUDE ${PROJECT_BINARY_DIR}/generated/include)
+configure_file(host/format/include/sparkle/version.hpp.in ${SPARKLE_GENERATED_INCLUDE}/sparkle/version.hpp @ONLY)
+
 # Kernel sources compiled into the binary (the --kernel-dir option reads them from a folder).
-set(KERNEL_FILES ${CMAKE_SOURCE_DIR}/kernels/prelude.cl ${CMAKE_SOURCE_DIR}/kernels/sparkle_model.h
-                 ${CMAKE_SOURCE_DIR}/kernels/bake.cl ${CMAKE_SOURCE_DIR}/kernels/flake_sim.h
-                 ${CMAKE_SOURCE_DIR}/kernels/flake_sim.cl ${CMAKE_SOURCE_DIR}/kernels/sum_reference.h
-                 ${CMAKE_SOURCE_DIR}/kernels/sum_methods.cl)
-set(EMBEDDED_KERNELS ${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp)
+set(KERNEL_HEADERS ${PROJECT_SOURCE_DIR}/kernels/sparkle_model.h ${PROJECT_SOURCE_DIR}/kernels/flake_sim.h
+                   ${PROJECT_SOURCE_DIR}/kernels/sum_reference.h)
+set(KERNEL_FILES ${PROJECT_SOURCE_DIR}/kernels/prelude.cl ${PROJECT_SOURCE_DIR}/kernels/bake.cl
+                 ${PROJECT_SOURCE_DIR}/kernels/flake_sim.cl ${PROJECT_SOURCE_DIR}/kernels/sum_methods.cl
+                 ${KERNEL_HEADERS})
+set(EMBEDDED_KERNELS ${PROJECT_BINARY_DIR}/generated/embedded_kernels.cpp)
 add_custom_command(
   OUTPUT ${EMBEDDED_KERNELS}
-  COMMAND ${CMAKE_COMMAND} -DKERNEL_DIR=${CMAKE_SOURCE_DIR}/kernels -DOUTPUT=${EMBEDDED_KERNELS}
-          -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
-  DEPENDS ${KERNEL_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMAND ${CMAKE_COMMAND} -DKERNEL_DIR=${PROJECT_SOURCE_DIR}/kernels -DOUTPUT=${EMBEDDED_KERNELS}
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${KERNEL_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_kernels.cmake
   COMMENT "Embedding OpenCL kernel sources")
 
-add_library(sparkle_lib STATIC
-  host/src/config.cpp
-  host/src/paint_laws.cpp
-  host/src/shape_table.cpp
-  host/src/bake_setup.cpp
-  host/src/opencl_runtime.cpp
-  host/src/baker.cpp
-  host/src/lut_io.cpp
-  host/src/consumer.cpp
-  host/src/flake_simulator.cpp
-  host/src/sum_methods.cpp
-  host/src/visible_fraction.cpp
-  host/src/visible_fraction_store.cpp
-  host/src/statistics.cpp
-  host/src/multi_bounce.cpp
-  ${EMBEDDED_KERNELS})
-target_include_directories(sparkle_lib PUBLIC host/include kernels)
-target_compile_definitions(sparkle_lib PUBLIC CL_HPP_ENABLE_EXCEPTIONS CL_HPP_TARGET_OPENCL_VERSION=120
+# Two layers, each a static and a shared library from one set of objects (README, "Using the
+# library"):
+#   sparkle::format  the LUT file, its header, the configuration and the reference consumer
+#                    (host/format; OpenEXR, and toml++ inside);
+#   sparkle::baker   the model's host maths, the sum's shape table, the visible-fraction
+#                    simulation, OpenCL devices and the bake (host/baker; OpenCL, FFTW, threads).
+# The CLI (host/cli) is a thin layer over the baker.
+function(sparkle_layer name)
+  cmake_parse_arguments(L "" "" "SOURCES;PUBLIC;PRIVATE;INCLUDE" ${ARGN})
+  add_library(sparkle_${name}_objects OBJECT ${L_SOURCES})
+  set_target_properties(sparkle_${name}_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_options(sparkle_${name}_objects PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+  foreach(kind IN ITEMS static shared)
+    string(TOUPPER ${kind} type)
+    set(target sparkle_${name})
+    if(kind STREQUAL shared)
+      set(target sparkle_${name}_shared)
+    endif()
+    add_library(${target} ${type} $<TARGET_OBJECTS:sparkle_${name}_objects>)
+    set_target_properties(${target} PROPERTIES OUTPUT_NAME sparkle_${name} VERSION ${PROJECT_VERSION}
+                                               SOVERSION ${PROJECT_VERSION_MAJOR})
+    set(export_name ${name})
+    if(kind STREQUAL static)
+      set(export_name ${name}_static)
+    endif()
+    set_target_properties(${target} PROPERTIES EXPORT_NAME ${export_name})
+  endforeach()
+  foreach(target IN ITEMS sparkle_${name}_objects sparkle_${name} sparkle_${name}_shared)
+    target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${L_INCLUDE}>
+                                                $<BUILD_INTERFACE:${SPARKLE_GENERATED_INCLUDE}>
+                                                $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/kernels>
+                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/sparkle/kernels>)
+    target_compile_features(${target} PUBLIC cxx_std_17)
+  endforeach()
+  target_link_libraries(sparkle_${name}_objects PUBLIC ${L_PUBLIC} PRIVATE ${L_PRIVATE})
+  string(REPLACE "sparkle_format" "sparkle_format_shared" shared_public "${L_PUBLIC}")
+  target_link_libraries(sparkle_${name} PUBLIC ${L_PUBLIC} PRIVATE ${L_PRIVATE})
+  target_link_libraries(sparkle_${name}_shared PUBLIC ${shared_public} PRIVATE ${L_PRIVATE})
+  add_library(sparkle::${name} ALIAS sparkle_${name}_shared)
+  add_library(sparkle::${name}_static ALIAS sparkle_${name})
+endfunction()
+
+sparkle_layer(format
+  SOURCES host/format/src/config.cpp host/format/src/lut_io.cpp host/format/src/consumer.cpp
+  INCLUDE ${PROJECT_SOURCE_DIR}/host/format/include
+  PUBLIC OpenEXR::OpenEXR
+  PRIVATE tomlplusplus::tomlplusplus)
+
+sparkle_layer(baker
+  SOURCES
+    host/baker/src/paint_laws.cpp
+    host/baker/src/shape_table.cpp
+    host/baker/src/bake_setup.cpp
+    host/baker/src/opencl_runtime.cpp
+    host/baker/src/baker.cpp
+    host/baker/src/flake_simulator.cpp
+    host/baker/src/sum_methods.cpp
+    host/baker/src/visible_fraction.cpp
+    host/baker/src/visible_fraction_store.cpp
+    host/baker/src/statistics.cpp
+    host/baker/src/multi_bounce.cpp
+    ${EMBEDDED_KERNELS}
+  INCLUDE ${PROJECT_SOURCE_DIR}/host/baker/include
+  PUBLIC sparkle_format OpenCL::OpenCL PkgConfig::FFTW3 Threads::Threads)
+foreach(target IN ITEMS sparkle_baker_objects sparkle_baker sparkle_baker_shared)
+  target_compile_definitions(${target} PUBLIC CL_HPP_ENABLE_EXCEPTIONS CL_HPP_TARGET_OPENCL_VERSION=120
                                               CL_HPP_MINIMUM_OPENCL_VERSION=120)
-target_link_libraries(sparkle_lib PUBLIC OpenCL::OpenCL OpenEXR::OpenEXR CLI11::CLI11
-                                         PkgConfig::FFTW3 Threads::Threads
-                                  PRIVATE tomlplusplus::tomlplusplus)
-target_compile_options(sparkle_lib PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+endforeach()
 
 add_executable(sparkle host/cli/main.cpp host/cli/json_report.cpp)
-target_link_libraries(sparkle PRIVATE sparkle_lib nlohmann_json::nlohmann_json)
+target_link_libraries(sparkle PRIVATE sparkle_baker CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(sparkle PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
-option(SPARKLE_TESTS "Build the tests" ON)
+# cmake --install: the libraries (static and shared), the headers (the kernels' shared maths
+# under sparkle/kernels), the CLI, the shader includes, the docs, a CMake package (sparkle::format,
+# sparkle::baker, and their _static variants) and pkg-config files.
+install(TARGETS sparkle_format sparkle_format_shared sparkle_baker sparkle_baker_shared
+        EXPORT sparkleTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS sparkle RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY host/format/include/sparkle host/baker/include/sparkle
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
+install(FILES ${SPARKLE_GENERATED_INCLUDE}/sparkle/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sparkle)
+install(FILES ${KERNEL_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sparkle/kernels)
+install(DIRECTORY shaders/ DESTINATION ${CMAKE_INSTALL_DATADIR}/sparkle/shaders)
+install(FILES README.md LICENSE DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+install(EXPORT sparkleTargets NAMESPACE sparkle:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sparkle)
+configure_package_config_file(cmake/sparkleConfig.cmake.in ${PROJECT_BINARY_DIR}/sparkleConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sparkle)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/sparkleConfigVersion.cmake COMPATIBILITY SameMajorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/sparkleConfig.cmake ${PROJECT_BINARY_DIR}/sparkleConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sparkle)
+foreach(pc IN ITEMS sparkle-format sparkle-baker)
+  configure_file(cmake/${pc}.pc.in ${PROJECT_BINARY_DIR}/${pc}.pc @ONLY)
+  install(FILES ${PROJECT_BINARY_DIR}/${pc}.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+endforeach()
+
+# Tests and benchmarks by default only when this is the top-level project (not under
+# add_subdirectory).
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(SPARKLE_TOP_LEVEL ON)
+else()
+  set(SPARKLE_TOP_LEVEL OFF)
+endif()
+option(SPARKLE_TESTS "Build the tests" ${SPARKLE_TOP_LEVEL})
 if(SPARKLE_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
-option(SPARKLE_BENCHMARKS "Build the benchmarks" ON)
+option(SPARKLE_BENCHMARKS "Build the benchmarks" ${SPARKLE_TOP_LEVEL})
 if(SPARKLE_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()

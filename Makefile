@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # The two commands of the README: `make bake` and `make test`. Each installs the Debian packages it
 # needs when they are missing (as root), configures and builds. `make test-sanitize`: the whole
 # suite under AddressSanitizer + UndefinedBehaviorSanitizer (+ LeakSanitizer) in its own build
@@ -30,6 +31,10 @@ test: build
 # UBSan stops at its first finding with exit status 198 (it ignores log_path when linked with
 # ASan and prints to stderr): not one the CLI tests accept (0, 2 or 1..127 for a refusal), so the
 # test fails and shows it (docs/robustness.md says where that does not hold).
+# The visible-fraction tables come from `make test`'s cache (build/sparkle-cache) where it has
+# them: the simulation runs 5–10× slower under ASan, and its code still runs under ASan in the
+# tests that simulate on purpose (test_visible_fraction, Model.VisibleFraction*, the
+# per-pixel pools of test_distribution).
 SANITIZE_BUILD ?= build-sanitize
 SANITIZE_LOGS = $(CURDIR)/$(SANITIZE_BUILD)/sanitizer-logs
 SANITIZE_FLAGS = -fsanitize=address,undefined -fno-omit-frame-pointer
@@ -40,6 +45,7 @@ test-sanitize: deps
 	@rm -rf $(SANITIZE_LOGS) && mkdir -p $(SANITIZE_LOGS) $(SANITIZE_BUILD)/pocl-cache
 	cd $(SANITIZE_BUILD) && status=0; \
 	  POCL_CACHE_DIR=$(CURDIR)/$(SANITIZE_BUILD)/pocl-cache \
+	  SPARKLE_CACHE_DIR=$(CURDIR)/$(BUILD)/sparkle-cache \
 	  ASAN_OPTIONS=fast_unwind_on_malloc=0:log_path=$(SANITIZE_LOGS)/asan \
 	  LSAN_OPTIONS=suppressions=$(CURDIR)/tests/lsan.supp:print_suppressions=0 \
 	  UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1:exitcode=198 \

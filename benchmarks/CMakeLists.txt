@@ -1,26 +1,27 @@
+# SPDX-License-Identifier: Apache-2.0
 # Google Benchmark of the library (benchmarks/run.sh runs it together with the CLI timings).
 find_package(benchmark REQUIRED)
 
 add_executable(bench_bake bench_bake.cpp)
-target_link_libraries(bench_bake PRIVATE sparkle_lib benchmark::benchmark)
+target_link_libraries(bench_bake PRIVATE sparkle_baker benchmark::benchmark)
 target_compile_options(bench_bake PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 # Accuracy maps for docs/accuracy.md (benchmarks/plot_accuracy.py draws them).
 add_executable(accuracy_map accuracy_map.cpp)
-target_link_libraries(accuracy_map PRIVATE sparkle_lib)
+target_link_libraries(accuracy_map PRIVATE sparkle_baker)
 target_compile_options(accuracy_map PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 # The drawn variance against var.RGB (docs/lut-format.md, sec. 11).
 add_executable(draw_variance draw_variance.cpp)
-target_link_libraries(draw_variance PRIVATE sparkle_lib)
+target_link_libraries(draw_variance PRIVATE sparkle_baker)
 target_compile_options(draw_variance PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 # The LUT against the explicit-occluder ground truth (docs/accuracy.md, occlusion).
 add_executable(occlusion_accuracy occlusion_accuracy.cpp)
-target_link_libraries(occlusion_accuracy PRIVATE sparkle_lib)
+target_link_libraries(occlusion_accuracy PRIVATE sparkle_baker)
 target_compile_options(occlusion_accuracy PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 # Multiply scattered light of an explicit flake layer, which the sparkle model leaves out.
 add_executable(multi_bounce multi_bounce.cpp)
-target_link_libraries(multi_bounce PRIVATE sparkle_lib)
+target_link_libraries(multi_bounce PRIVATE sparkle_baker)
 target_compile_options(multi_bounce PRIVATE -Wall -Wextra -Wno-ignored-attributes)

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Where each method breaks and what it costs: writes CSV tables for docs/accuracy.md (plotted by
 // benchmarks/plot_accuracy.py).
 //   sum_law.csv       the five laws of a texel's sparkle sum X | K >= 1 (SumMethodKernels: OpenCL,

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Google Benchmark of the library: the default bake with its LUT write, the shape table alone, and
 // a heavy compute-only bake for the multi-device scaling (run it under POCL_DEVICES=basic and
 // POCL_DEVICES="basic basic" with POCL_MAX_PTHREAD_COUNT=1; benchmarks/run.sh does).

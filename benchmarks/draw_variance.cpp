@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The variance of what an engine draws (the recipe of docs/lut-format.md, LutSampler::draw) against
 // the LUT's var.RGB, at texel centres: the cost of representing the sum's law by 20 quantile nodes
 // with constant tails (docs/lut-format.md, sec. 11). For every 31st texel whose mean.G exceeds 1e-3

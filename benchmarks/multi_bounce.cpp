@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // How much light the sparkle model leaves out: the default paint's explicit flake layer traced by
 // Monte Carlo (sparkle/multi_bounce.hpp) for a collimated beam at θ_l = 0°, 30°, 45°, 60°, 75°.
 // Energy that leaves per unit incident energy, by flake reflections k (1: what the model's sparkles

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The LUT's statistics against the explicit-occluder ground truth (kernels/flake_sim.h with
 // Occlusion::Shared: occluding flakes placed explicitly, exact rays from points of each aligned
 // flake toward the source and the eye) for the default, coarse and pearl paints at the specular

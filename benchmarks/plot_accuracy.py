@@ -1,4 +1,5 @@
 #!/usr/bin/python3
+# SPDX-License-Identifier: Apache-2.0
 """Draws docs/accuracy.png from the CSV tables of build/benchmarks/accuracy_map.
 Usage: benchmarks/plot_accuracy.py CSV_DIR OUTPUT_PNG   (Debian's python3-matplotlib)"""
 import csv

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # Benchmarks of `make bench` (which builds first; this script builds nothing):
 #   1. the CLI's `make bake` (sparkle bake of the default configuration) wall time, cold (an empty
 #      PoCL kernel cache and an empty cache of simulated visible fractions, fresh folders per run),

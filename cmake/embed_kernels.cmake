@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # Writes OUTPUT, a C++ file holding the kernel sources as raw string literals, so that the binary
 # works from any folder. Run by add_custom_command whenever a kernel file changes.
 file(READ "${KERNEL_DIR}/prelude.cl" prelude)

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 /* bake.cl — one work-item per angular texel (k·res_d + j)·res_h + i of a chunk, for every level:
  * the moments are computed once at level 0 and scaled (spk_level_statistics in sparkle_model.h,
  * which the host prepends to this file, defining SPARKLE_REAL_DOUBLE for fp64 when asked).

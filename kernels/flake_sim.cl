@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 /* flake_sim.cl — the explicit-flake ground truth, one work-item per texel (flake_sim.h).
  * Output: out[c * count + g] for the SPK_SIM_OUTPUTS outputs of texel first_texel + g. */
 

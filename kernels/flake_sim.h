@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 /* flake_sim.h — the ground truth: a paint patch of explicit flakes evaluated with exact geometry,
  * none of the model's approximations (no small-source formula, no half-vector Jacobian, and by
  * default no assumption about occlusion). Included after sparkle_model.h; the same common

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 /* sparkle_model.h — the sparkle model (../docs/model.md, after Ershov, Khodulev and Kolchin 1999),
  * written once in the common subset of C++ and OpenCL C so that the OpenCL kernels and the host's
  * double-precision reference evaluate the very same formulas (the way pbrt-v4 shares maths).
@@ -57,7 +58,7 @@
 #define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-sparkle law (hidden share, moments; shape columns) */
 #endif
 
-/* Everything a texel evaluation needs; filled by the host (make_params, host/src/bake_setup.cpp).
+/* Everything a texel evaluation needs; filled by the host (make_params, host/baker/src/bake_setup.cpp).
  * Only `real` and int members, ints last, so the host and OpenCL layouts agree. */
 typedef struct {
     real flakes_per_area;     /* D·H, flakes per mm² of paint */

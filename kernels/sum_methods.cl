@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 /* sum_methods.cl — one law of the sparkle sum (SPK_SUM_*, sum_reference.h) at `count` points
  * (N, Hκ) = (points[2g], points[2g + 1]): out[g * SPK_QUANTILES + i]. For the accuracy and cost
  * map (docs/accuracy.md) and the tests; scratch holds setup.lattice_max reals per point. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 /* sum_reference.h — two per-texel methods for the law of a texel's sparkle sum X = Y₁ + … + Y_K
  * given K ≥ 1, K ~ Poisson(N), in units of the mean sparkle: Panjer's exact recursion and a Monte
  * Carlo of the per-pixel algorithm itself. They are references and the slow end of the

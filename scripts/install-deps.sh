@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
 # Installs the Debian 12 packages the build, the bake and the tests need, if any is missing;
 # `install-deps.sh fuzz` also clang with libFuzzer for `make fuzz`.
 set -euo pipefail

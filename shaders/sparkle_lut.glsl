@@ -1,6 +1,7 @@
+// SPDX-License-Identifier: Apache-2.0
 // sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 3) in GLSL 4.50;
 // the format's `method` and `source` channels are informational and not needed here.
-// The same recipe as the reference consumer, host/src/consumer.cpp (LutSampler::shade), in float.
+// The same recipe as the reference consumer, host/format/src/consumer.cpp (LutSampler::shade), in float.
 //
 // This file is an include: it has no #version line; the including shader starts with
 // `#version 450`. Compile check of the functions with the harness at the end:

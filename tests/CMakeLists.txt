@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # make fuzz: only the libFuzzer targets of tests/fuzz, in their own clang build (off by default).
 option(SPARKLE_FUZZ "Build only the libFuzzer targets (tests/fuzz; needs clang)" OFF)
 if(SPARKLE_FUZZ)
@@ -12,14 +13,14 @@ include(GoogleTest)
 # sets POCL_CACHE_DIR, SPARKLE_CACHE_DIR (build/sparkle-cache) and OCL_ICD_VENDORS (unless already
 # set) before any OpenCL call, and knows
 # the CLI binary and the source tree from these definitions.
-set(POCL_CACHE ${CMAKE_BINARY_DIR}/pocl-cache)
+set(POCL_CACHE ${PROJECT_BINARY_DIR}/pocl-cache)
 file(MAKE_DIRECTORY ${POCL_CACHE})
 add_library(sparkle_test_support STATIC test_support.cpp)
-target_link_libraries(sparkle_test_support PUBLIC sparkle_lib GTest::gtest)
+target_link_libraries(sparkle_test_support PUBLIC sparkle_baker GTest::gtest)
 target_include_directories(sparkle_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(sparkle_test_support PRIVATE
-  SPARKLE_TEST_CLI="$<TARGET_FILE:sparkle>" SPARKLE_TEST_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-  SPARKLE_TEST_POCL_CACHE="${POCL_CACHE}" SPARKLE_TEST_SPARKLE_CACHE="${CMAKE_BINARY_DIR}/sparkle-cache")
+  SPARKLE_TEST_CLI="$<TARGET_FILE:sparkle>" SPARKLE_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  SPARKLE_TEST_POCL_CACHE="${POCL_CACHE}" SPARKLE_TEST_SPARKLE_CACHE="${PROJECT_BINARY_DIR}/sparkle-cache")
 
 function(sparkle_test name)
   add_executable(${name} ${name}.cpp)
@@ -51,7 +52,7 @@ sparkle_test(test_visible_fraction)
 # writes its LUT (and checks work sharing and injected faults), then one compares them all.
 add_executable(test_multidevice test_multidevice.cpp)
 target_link_libraries(test_multidevice PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,sparkle_test_support>" GTest::gtest_main)
-set(MULTIDEVICE_DIR ${CMAKE_BINARY_DIR}/multidevice)
+set(MULTIDEVICE_DIR ${PROJECT_BINARY_DIR}/multidevice)
 set(POCL_SETS "pthread" "pthread pthread" "basic basic basic" "pthread basic")
 list(LENGTH POCL_SETS set_count)
 set(index 0)
@@ -68,3 +69,11 @@ add_test(NAME multidevice_identical
                  SPARKLE_MULTIDEVICE_SETS=${set_count}
                  $<TARGET_FILE:test_multidevice> --gtest_filter=MultiDeviceCompare.*)
 set_tests_properties(multidevice_identical PROPERTIES FIXTURES_REQUIRED multidevice)
+
+# The package (issue 10): installed into a fresh prefix and used by an outside project through
+# find_package and through add_subdirectory (tests/package/check_package.sh).
+add_test(NAME package_install_and_consume
+         COMMAND bash ${PROJECT_SOURCE_DIR}/tests/package/check_package.sh ${PROJECT_SOURCE_DIR}
+                 ${PROJECT_BINARY_DIR} ${PROJECT_BINARY_DIR}/package-test)
+set_tests_properties(package_install_and_consume PROPERTIES TIMEOUT 900
+  ENVIRONMENT "OCL_ICD_VENDORS=/etc/OpenCL/vendors/pocl.icd;POCL_CACHE_DIR=${POCL_CACHE};SPARKLE_CACHE_DIR=${PROJECT_BINARY_DIR}/sparkle-cache")

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The baker's bookkeeping on one process: many chunks per device with a progress callback (the
 // CLI's path), every texel counted once, the progress reaching the total; device selectors.
 // Memory errors here (a chunk read after it left the in-flight queue) show under

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The `sparkle` command-line tool, run as a real process: parameter validation, configuration
 // files, output checks, the success path, inspect, interrupts and device listing.
 #include <gtest/gtest.h>

@@ -1,5 +1,6 @@
+// SPDX-License-Identifier: Apache-2.0
 // Samples drawn from a baked LUT, written to EXR and read back, through the reference consumer
-// (host/src/consumer.cpp, the recipe of docs/lut-format.md), against a direct simulation of the
+// (host/format/src/consumer.cpp, the recipe of docs/lut-format.md), against a direct simulation of the
 // per-pixel algorithm of docs/model.md §7 at the same geometry: K ~ Poisson(N), each sparkle with
 // its own diameter (truncated normal, by rejection) and depth (uniform), its luminance from the
 // single-sparkle formula of §5. Two-sample Kolmogorov–Smirnov on the green channel with n = m =

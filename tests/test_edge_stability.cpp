@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Stability at the edges of the parameter space (issue: ground truth and methods): extreme counts
 // N, nearly singular tilt laws, grazing angles, an index barely above 1, optical depths from 1e-8
 // to 1e3, an overcast source. Every channel finite, probabilities in [0, 1], quantiles ordered

@@ -1,4 +1,5 @@
-// shaders/sparkle_lut.glsl against the reference consumer (host/src/consumer.cpp): it compiles as a
+// SPDX-License-Identifier: Apache-2.0
+// shaders/sparkle_lut.glsl against the reference consumer (host/format/src/consumer.cpp): it compiles as a
 // GLSL 4.50 fragment shader (glslangValidator, package glslang-tools), its hash constants and
 // quantile levels are the C++ ones, and its hash chain gives the known answers of
 // docs/lut-format.md §9. The shader cannot run here; its known-answer check is folded to a constant
@@ -105,7 +106,7 @@ TEST(Glsl, IsAscii) {
 
 TEST(Glsl, HashConstantsMatchTheConsumer) {
     std::string glsl = slurp(shader_path());
-    std::string cpp = slurp(test::source_dir() + "/host/src/consumer.cpp");
+    std::string cpp = slurp(test::source_dir() + "/host/format/src/consumer.cpp");
     for (const char* constant : {"0x7feb352d", "0x846ca68b", "0x9e3779b9"}) {
         EXPECT_NE(glsl.find(constant), std::string::npos) << constant << " missing in the GLSL";
         EXPECT_NE(cpp.find(constant), std::string::npos) << constant << " missing in consumer.cpp";

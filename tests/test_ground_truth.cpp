@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The LUT against the explicit-flake ground truth (kernels/flake_sim.h): flakes as a Poisson
 // process with exact reflection, refraction, total internal reflection, the finite source disk,
 // Fresnel transmittances and depth attenuation — none of the small-source formula or the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The OpenCL kernels against the host's double-precision evaluation of the same formulas
 // (kernels/sparkle_model.h compiled as C++) at random configurations, every texel and channel.
 // Float kernels: |kernel − reference| <= 3e-4·|reference| + 1e-6·max|channel| (float's 1.2e-7

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The LUT file: every channel and attribute survives a round trip; the configuration's TOML reads
 // back to the same configuration; writing is atomic (a failed write leaves no file and keeps an
 // existing one); standard tools (exrheader, oiiotool) read it.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The model's closed-form checks (docs/model.md §4, §6, §9) on the host's double-precision reference:
 // the worked numbers, independence of <L> from A and Σ, N ∝ A·Σ, reciprocity, the thin and
 // semi-infinite limits, and the single-scatter albedo of perfect horizontal mirrors: 1/2 in the

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The multi-bounce tracer (sparkle/multi_bounce.hpp) against closed forms: no flakes over a black
 // substrate leaves only the surface's Fresnel reflection; a plane of horizontal perfect mirrors
 // under the resin returns after j internal reflections the geometric series (1 − F)² F^j (total 1,

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Multi-device bakes. CTest runs MultiDeviceSet.* once per PoCL device set (POCL_DEVICES =
 // pthread | pthread pthread | basic basic basic | pthread basic, POCL_MAX_PTHREAD_COUNT=1), each
 // writing its LUT to $SPARKLE_MULTIDEVICE_OUT; MultiDeviceCompare.* then requires every set's LUT

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The ground truth's explicit occluders (kernels/flake_sim.h: spk_occluder_field,
 // spk_ray_transmittance, spk_candidate_transmittance) against closed forms, and what they measure
 // against the LUT's independent exponential (docs/model.md §4).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Every option's allowed range is one the bake can represent (issue 9): at each end of every
 // numeric option's range, the smallest and largest allowed values bake into a file that read_lut
 // reads back with the identical configuration and finite channels, and the values just outside

@@ -1,4 +1,5 @@
-// The shape of the sparkle sum X | K >= 1 (host/src/shape_table.cpp) against a direct simulation
+// SPDX-License-Identifier: Apache-2.0
+// The shape of the sparkle sum X | K >= 1 (host/baker/src/shape_table.cpp) against a direct simulation
 // with the continuous laws: K ~ Poisson(N), diameters from the truncated normal by rejection, depths
 // uniform, Y = (d²/<d²>)(e^{−zκ}/<e^{−zκ}>) with the exact means. At each stored quantile q_i the
 // simulated CDF must equal its level within 4 binomial standard errors plus 2e-4 (the lattice).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Independent Monte-Carlo check of the sparkle probability of docs/model.md §3,
 //
 //     Pr = p(h') · A · cos θ_l / (4 n² · cos α · cos θ_l'),

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // The five laws of a texel's sparkle sum against the exact law (the lattice FFT of shape_table.cpp,
 // an independent algorithm): Panjer's recursion, the Monte Carlo of the per-pixel algorithm, and
 // the kernels (float and double) against the host's double evaluation of the same code.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Shared test helpers: small configurations, running the CLI, counter-based random numbers,
 // and the two-sample Kolmogorov–Smirnov statistic.
 #pragma once

@@ -1,6 +1,7 @@
-// The simulated law of one visible sparkle under shared occluders (host/src/visible_fraction.cpp):
+// SPDX-License-Identifier: Apache-2.0
+// The simulated law of one visible sparkle under shared occluders (host/baker/src/visible_fraction.cpp):
 // its sampling error as the bake estimates it against a much larger simulation, and the cache on
-// disk that keeps it (host/src/visible_fraction_store.cpp): exact round trips, anything else
+// disk that keeps it (host/baker/src/visible_fraction_store.cpp): exact round trips, anything else
 // refused, and bakes that do not depend on whether it was there.
 #include <gtest/gtest.h>
 #include <sys/stat.h>

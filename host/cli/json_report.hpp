@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // Machine-readable output of the CLI (`--json` of bake, inspect and devices): the same facts as
 // the text, as one JSON document on stdout (nlohmann/json). Numbers in the units of the text
 // (mm², m, degrees, seconds); the configuration under the keys of its TOML and options.

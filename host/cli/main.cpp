@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // sparkle — the command-line tool: a thin layer over the library (bake, devices, inspect).
 #include <fcntl.h>
 #include <sys/stat.h>

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # libFuzzer targets (make fuzz; docs/robustness.md): the configuration parser and the LUT reader.
 # Configured on its own with clang and the library built with -fsanitize=fuzzer-no-link,address,
 # undefined (the Makefile passes those flags); the tests are not built then.
@@ -6,6 +7,6 @@ if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
 endif()
 foreach(target fuzz_config fuzz_lut)
   add_executable(${target} ${target}.cpp)
-  target_link_libraries(${target} PRIVATE sparkle_lib)
+  target_link_libraries(${target} PRIVATE sparkle_baker)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // libFuzzer target: config_from_toml on arbitrary text. It may refuse (std::invalid_argument)
 // but not crash or throw anything else; a configuration it reads that validate() accepts must
 // write (to_toml) and read back to itself exactly.

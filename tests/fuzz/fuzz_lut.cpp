@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: Apache-2.0
 // libFuzzer target: read_lut on a file holding the input. It may refuse (std::runtime_error,
 // which the reader documents) but not crash, leak, allocate beyond libFuzzer's limits or throw
 // anything else; a LUT it reads has a configuration validate() accepts and matching data.

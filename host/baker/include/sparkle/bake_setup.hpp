@@ -1,0 +1,53 @@
+// SPDX-License-Identifier: Apache-2.0
+// Everything a bake computes before the kernels run: the paint's laws in kernel units, the shape
+// table of the sparkle sum, and the kernel parameters in both precisions.
+#pragma once
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "sparkle/config.hpp"
+#include "sparkle/lut.hpp"
+#include "sparkle/model.hpp"
+#include "sparkle/shape_table.hpp"
+
+namespace sparkle {
+
+struct BakeSetup {
+    BakeConfig config;
+    ShapeTable shape;
+    ref_double::SparkleParams params_double;
+    ref_float::SparkleParams params_float;
+    size_t texel_count = 0;
+    size_t texels_per_level = 0;
+};
+
+// How the source is treated, per texel (the LUT's `source` channel): §3's small-source formula
+// where its estimated relative error on N is at most kSourceErrorMax, else the disk integrated
+// with rings × azimuths directions. small_source_error: the estimate at the specular peak.
+constexpr double kSourceErrorMax = 1e-3;
+constexpr double kSourceEstimateTrusted = 1e-2;  // above it at the peak: the disk everywhere
+struct SourceQuadrature {
+    int rings = 0, azimuths = 0;
+    double small_source_error = 0;
+};
+SourceQuadrature source_quadrature(const BakeConfig& config);
+// How the source is treated, as text (the sparkleSourceMethod attribute, `sparkle inspect`).
+std::string source_method_text(const SourceQuadrature& source);
+
+// Fill kernel parameters of either precision from a configuration and a shape table.
+template <class Params>
+Params make_params(const BakeConfig& config, const ShapeTable& shape);
+
+// Validate-free: callers validate first (sparkle::validate). Builds the shape table.
+BakeSetup prepare_bake(const BakeConfig& config);
+
+// The model's exact law of a texel's sum X | K >= 1 (quantiles at quantile_levels(), units of the
+// mean sparkle) at shape coordinate `coordinate` — the optical depth Hκ, or for opaque flakes
+// under shared occluders the separation Δ — and mean count N: for the paint's sparkle law by
+// compound_poisson_quantiles; for the simulated visible-sparkle law, at the node nearest to Δ of
+// the bake's own simulation refined `refine` times (the same flakes: its every refine-th node is
+// one of the bake's), so that points between the table's columns can be checked.
+std::vector<double> exact_sum_quantiles(const BakeConfig& config, double coordinate, double count, int refine = 4);
+
+}  // namespace sparkle

@@ -1,0 +1,278 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "sparkle/bake_setup.hpp"
+
+#include "sparkle/visible_fraction.hpp"
+#include "sparkle/visible_fraction_store.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+namespace sparkle {
+namespace {
+
+constexpr double kWavelengths[3] = {650.0, 550.0, 450.0};
+constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
+
+
+// The lattice step of the simulated laws of one visible sparkle (units of its mean): the shape
+// table's columns are these laws, whole on the lattice (compound_poisson_quantiles_of_lattice),
+// whose error is about proportional to the step: 0.0017 of the spread at 0.01 (the default paint),
+// within a quarter of the default tolerance; tighter tolerances get a proportionally finer step.
+double visible_law_step(double tolerance) { return 0.01 * std::min(1.0, tolerance / 0.01); }
+
+// The simulated visible fractions and, per node, the law of one visible sparkle.
+struct VisibleLaws {
+    VisibleFractionTable table;
+    std::vector<VisibleSparkleLaw> laws;
+};
+
+// They depend on the paint alone, and make_params runs for both precisions (and for probes):
+// computed once per paint, kept for the process (shared: a cache that forgets old paints does not
+// pull them from under a caller still using them) and on disk (visible_fraction_store.hpp).
+// refine > 1: refine × (SPK_HIDDEN_NODES − 1) + 1 nodes of the same flakes, for checks between the
+// bake's (exact_sum_quantiles). The simulation's sampling error is held to half the tolerance
+// (as estimated: a standard error, so that twice it is within the tolerance).
+std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const DiameterLaw& diameters,
+                                                   double area_factor, double separation_max, int refine = 1) {
+    static std::mutex mutex;
+    static std::map<std::array<double, 9>, std::shared_ptr<const VisibleLaws>> cache;
+    const double step = visible_law_step(c.tolerance);
+    std::array<double, 9> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
+                              area_factor, separation_max, double(refine), step, c.tolerance};
+    std::lock_guard<std::mutex> lock(mutex);
+    auto found = cache.find(key);
+    if (found != cache.end()) return found->second;
+    if (cache.size() > 64) cache.clear();  // long-lived processes that bake many paints
+    auto made = std::make_shared<VisibleLaws>();
+    VisibleLaws& v = *made;
+    const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
+    v.table = bake_visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
+                                          separation_max, c.tolerance / 2, step, refine > 1 ? nodes : 0,
+                                          visible_fraction_cache_dir());
+    v.laws.resize(nodes);
+    std::vector<std::thread> threads;
+    const int workers = std::max(1, std::min(nodes, int(std::thread::hardware_concurrency())));
+    for (int w = 0; w < workers; ++w)
+        threads.emplace_back([&, w] {
+            for (int k = w; k < nodes; k += workers) v.laws[k] = visible_sparkle_law(diameters, v.table, k, step);
+        });
+    for (auto& t : threads) t.join();
+    return cache[key] = made;
+}
+
+}  // namespace
+
+std::vector<double> exact_sum_quantiles(const BakeConfig& c, double coordinate, double count, int refine) {
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
+    if (c.flake_kind == "metal" && c.occlusion == "shared") {
+        double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
+        double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        std::shared_ptr<const VisibleLaws> laws =
+            visible_laws_of(c, diameters, area_factor, separation_max, std::max(1, refine));
+        const VisibleLaws& v = *laws;
+        int nodes = int(v.laws.size());
+        int k = std::clamp(int(std::lround(coordinate / separation_max * (nodes - 1))), 0, nodes - 1);
+        return compound_poisson_quantiles_of_lattice(v.laws[k].masses, v.laws[k].step, count, levels);
+    }
+    return compound_poisson_quantiles(sparkle_law(diameters), coordinate, count, levels);
+}
+
+// §3's small-source formula takes p constant over the disk. Over a disk of radius ρ the tilt
+// law's relative change is ~ (ρ/2σ)² (a fortunate normal moves by about ρ/2 when the source
+// direction moves by ρ), and the formula's relative error at the peak about half of that: the
+// bake-wide figure `inspect` reports. Per texel the kernels estimate it from the curvature of the
+// integrand (spk_small_source_error) and integrate the disk where it exceeds kSourceErrorMax (or
+// everywhere when the peak's figure exceeds kSourceEstimateTrusted), with rings and azimuths that
+// resolve σ/2 across it.
+SourceQuadrature source_quadrature(const BakeConfig& c) {
+    double rho = c.source_diameter * M_PI / 360, sigma = c.tilt_spread * M_PI / 180;
+    SourceQuadrature q;
+    q.small_source_error = 0.5 * (rho / (2 * sigma)) * (rho / (2 * sigma));
+    q.rings = std::clamp(int(std::ceil(4 * rho / sigma)) + 4, 4, 48);
+    q.azimuths = 2 * q.rings + 8;
+    return q;
+}
+
+std::string source_method_text(const SourceQuadrature& source) {
+    char text[360];
+    if (source.small_source_error > kSourceEstimateTrusted)
+        std::snprintf(text, sizeof text,
+                      "per texel, channel `source`: 1 the disk integrated with %d rings x %d azimuths at every "
+                      "texel (the small-source formula's estimated error at the specular peak, %.2g, is beyond "
+                      "where its per-texel estimate is trusted, %.2g)",
+                      source.rings, source.azimuths, source.small_source_error, kSourceEstimateTrusted);
+    else
+        std::snprintf(text, sizeof text,
+                      "per texel, channel `source`: 0 small-source formula where its estimated relative error "
+                      "on N is at most %.2g (%.2g at the specular peak), 1 the disk integrated with %d rings x "
+                      "%d azimuths elsewhere",
+                      kSourceErrorMax, source.small_source_error, source.rings, source.azimuths);
+    return text;
+}
+
+// The parameters travel as one kernel argument: OpenCL 1.2 guarantees 1024 bytes for all of them.
+static_assert(sizeof(ref_double::SparkleParams) <= 1024, "kernel parameters beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
+
+template <class Params>
+Params make_params(const BakeConfig& c, const ShapeTable& shape) {
+    using R = decltype(Params{}.resin_index);
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);  // mm
+    double sigma = c.tilt_spread * M_PI / 180.0;
+    Params p{};
+    p.flakes_per_area = R(c.flake_density);
+    p.mean_flake_area = R(diameters.mean_area());
+    p.layer_thickness = R(c.layer_thickness * 1e-3);
+    p.resin_index = R(c.resin_index);
+    p.tilt_density_norm = R(1.0 / tilt_normalisation(sigma));
+    p.inv_two_tilt_var = R(1.0 / (2 * sigma * sigma));
+    bool metal = c.flake_kind == "metal";
+    for (int i = 0; i < 3; ++i) {
+        p.metal_eta[i] = R(c.metal_n[i]);
+        p.metal_kappa[i] = R(c.metal_k[i]);
+        p.wavelength_nm[i] = R(kWavelengths[i]);
+        p.luminance_weight[i] = R(metal ? 1.0 / 3.0 : kRec709Luminance[i]);
+    }
+    p.film_index = R(c.film_index);
+    p.film_thickness_nm = R(c.film_thickness);
+    p.source_solid_angle = R(source_solid_angle(c.source_diameter));
+    double rho = c.source_diameter * M_PI / 360;
+    p.source_versine = R(2 * std::sin(rho / 2) * std::sin(rho / 2));
+    SourceQuadrature quadrature = source_quadrature(c);
+    p.source_rings = quadrature.rings;
+    p.source_azimuths = quadrature.azimuths;
+    // The stencil's estimate is second order in ρ/σ; beyond ρ = 0.28σ (a peak estimate of 0.01)
+    // it is not trusted and every texel integrates the disk.
+    p.source_error_max = R(quadrature.small_source_error <= kSourceEstimateTrusted ? kSourceErrorMax : -1.0);
+    for (int k = 0; k <= 4; ++k) p.size_moment[k] = R(diameters.size_moment(k));
+    p.base_footprint = R(level_footprint(c, 0));
+    p.shape_log_n_min = R(shape.log_n_min);
+    p.shape_log_n_step = R(shape.log_n_step);
+    p.shape_depth_min = R(shape.depth_min);
+    p.shape_depth_step = R(shape.depth_step);
+    p.gaussian_switch_count = R(shape.gaussian_switch_count);
+    for (int i = 0; i < kQuantileCount; ++i) {
+        p.quantile_level[i] = R(quantile_levels()[i]);
+        p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));
+    }
+    // Shared occlusion (§4): the occluders' mean projected area factor and the overlap table over
+    // x = zΔ up to HΔ_max, Δ_max = 2/√(n² − 1) (both refracted ways at the critical angle, opposite
+    // azimuths), or only up to the largest diameter, beyond which Ω is constant.
+    double area_factor = tilt_mean_cosine(sigma);
+    double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+    double top = std::sqrt(area_factor) * diameters.quantile(1 - 1e-9);
+    double x_max = std::fmin(c.layer_thickness * 1e-3 * separation_max, top);
+    std::vector<double> overlap = overlap_table(diameters, area_factor, x_max, SPK_OVERLAP_NODES);
+    p.projected_area_factor = R(area_factor);
+    p.overlap_step = R(x_max / (SPK_OVERLAP_NODES - 1));
+    for (int k = 0; k < 2 * SPK_OVERLAP_NODES; ++k) p.overlap_table[k] = float(overlap[k]);
+    // Panels of the visibility moments, in proportion to the coverage D<S>H, which the panels'
+    // error grows with; they span at most the depth where E reaches 28 (spk_visibility_moments),
+    // so the coverage that counts is capped at 30. Against a fine quadrature the default paint's
+    // 18 panels are within 1.1e-5 on <V> and 5.3e-5 on <V²> (tests/test_model.cpp checks 2.9–1800).
+    p.visibility_panels = 2 * std::clamp(int(std::ceil(2.8 * std::fmin(c.flake_density * diameters.mean_area(), 30.0))), 8, 84);
+    p.occlusion = c.occlusion == "independent" ? SPK_OCCLUSION_INDEPENDENT : SPK_OCCLUSION_SHARED;
+    // Opaque flakes under shared occluders: the law of the visible fraction, simulated once per
+    // paint (visible_fraction.cpp) at SPK_HIDDEN_NODES separations 0 … Δ_max.
+    p.visible_fraction = metal && p.occlusion == SPK_OCCLUSION_SHARED;
+    p.hidden_step = R(separation_max / (SPK_HIDDEN_NODES - 1));
+    if (p.visible_fraction) {
+        std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
+        const VisibleLaws& visible = *laws;
+        for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
+            p.visible_law[4 * k] = float(visible.laws[k].hidden);
+            for (int j = 0; j < 3; ++j) p.visible_law[4 * k + 1 + j] = float(visible.laws[k].moment[2 + j]);
+        }
+    }
+    p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
+    p.res_theta_h = c.theta_h_res;
+    p.res_theta_d = c.theta_d_res;
+    p.res_phi_d = c.phi_d_res;
+    p.levels = c.levels;
+    p.shape_n_count = shape.n_count;
+    p.shape_depth_count = shape.depth_count;
+    return p;
+}
+
+template ref_double::SparkleParams make_params<ref_double::SparkleParams>(const BakeConfig&,
+                                                                          const ShapeTable&);
+template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const BakeConfig&,
+                                                                        const ShapeTable&);
+
+BakeSetup prepare_bake(const BakeConfig& c) {
+    BakeSetup s;
+    s.config = c;
+    s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
+    s.texel_count = s.texels_per_level * c.levels;
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    double coverage = c.flake_density * diameters.mean_area();
+    ShapeTable flat;
+    flat.n_count = 1;
+    flat.depth_count = 1;
+    flat.values.assign(kQuantileCount, 1.0f);
+    auto probe = make_params<ref_double::SparkleParams>(c, flat);
+    // The optical depth Hκ that shapes a texel's sum does not depend on the level. Metal flakes give
+    // one value for every direction (κ = 2D<S>); interference flakes a range, found by evaluating
+    // the level-0 grid with the double reference, over which the shape table gets 8 or more columns.
+    double depth_min = 2 * coverage, depth_max = 2 * coverage;
+    int depth_count = 1;
+    const bool simulated = c.flake_kind == "metal" && c.occlusion == "shared";
+    if (simulated) {
+        // Shared occluders: one column per node of the simulated visible-sparkle law, Δ = 0 … Δ_max
+        // (built below).
+    } else if (c.flake_kind != "metal") {
+        depth_min = INFINITY;
+        depth_max = 0;
+        for (size_t t = 0; t < s.texels_per_level; ++t) {
+            int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
+            int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
+            double l[3], v[3], depths[3], moments[kChannelCount];
+            ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
+                                             ref_double::spk_theta_d_of_index(j, c.theta_d_res),
+                                             ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+            auto g = ref_double::spk_geometry(c.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+            if (!g.valid) continue;
+            ref_double::spk_texel_moments(&probe, g, probe.base_footprint, moments, depths);
+            double depth = 0;
+            for (int ch = 0; ch < 3; ++ch) depth += probe.luminance_weight[ch] * depths[ch];
+            depth_min = std::min(depth_min, depth);
+            depth_max = std::max(depth_max, depth);
+        }
+        if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
+        depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? shape_depth_columns(c.tolerance) : 1;
+    }
+    // The largest N any texel can have, which bounds where the Gaussian is worth looking for: both
+    // refracted directions lie within the critical cone, so cos α and cos θ_l' are at least
+    // √(1 − 1/n²) and §3's Pr ≤ p(0)·A / (4(n² − 1)); the disk integral obeys the same bound with A
+    // the disk's solid angle. ×2 for rounding.
+    double n2 = c.resin_index * c.resin_index;
+    double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
+                       probe.tilt_density_norm / (4 * (n2 - 1));
+    if (simulated) {
+        // The same inputs as make_params's, so that the cached laws are found.
+        double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
+        double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
+        const VisibleLaws& visible = *laws;
+        auto law_at = [&](int column, double step) {
+            return step == visible.laws[column].step ? visible.laws[column]
+                                           : visible_sparkle_law(diameters, visible.table, column, step);
+        };
+        s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, visible_law_step(c.tolerance),
+                                    c.tolerance, count_max);
+        s.shape.simulated_flakes = visible.table.flakes;
+        s.shape.sampling_error = visible.table.sampling_error;
+    } else {
+        s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
+    }
+    s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
+    s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
+    return s;
+}
+
+}  // namespace sparkle

@@ -1,0 +1,62 @@
+// SPDX-License-Identifier: Apache-2.0
+// The reference consumer: reads a LUT and samples it exactly as docs/lut-format.md tells an engine
+// to (shaders/sparkle_lut.glsl is the same recipe in GLSL). The tests judge the LUT through it.
+#pragma once
+#include <cstdint>
+
+#include "sparkle/lut.hpp"
+#include "sparkle/model.hpp"
+
+namespace sparkle {
+
+struct TexelStats {
+    double count = 0, p0 = 1;
+    double mean[3] = {0, 0, 0}, sparkle[3] = {0, 0, 0}, var[3] = {0, 0, 0};
+    double quantile[kQuantileCount] = {};
+};
+
+// The half/difference angles of a (light, view) pair, unit vectors with the normal along +z;
+// φ_d is folded into [0, π] (the model is symmetric under φ_d → −φ_d).
+struct HalfDiffAngles {
+    double theta_h, theta_d, phi_d;
+};
+HalfDiffAngles half_diff_angles(const double l[3], const double v[3]);
+
+// Stable per-cell uniform number in (0, 1): a lowbias32 hash chain of seed ⊕ kCellHashOffset,
+// level, x, y, then ((h >> 8) + ½)·2⁻²⁴. The offset keeps the all-zero input away from hash32's
+// fixed point hash32(0) = 0.
+constexpr uint32_t kCellHashOffset = 0x6a09e667U;
+uint32_t hash32(uint32_t x);
+double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
+
+class LutSampler {
+public:
+    explicit LutSampler(Lut lut);
+    const Lut& lut() const { return lut_; }
+
+    // Trilinear interpolation of every channel at integer level `level`, with texel centres at
+    // the cell centres of the warped axes and clamping at the edges.
+    TexelStats lookup(const double l[3], const double v[3], int level) const;
+
+    // Continuous level of a pixel footprint of `footprint` mm² on the paint: ½ log₂(Σ/Σ₀), clamped
+    // to [0, levels − 1].
+    double level_of_footprint(double footprint) const;
+
+    // The sparkle sum per unit irradiance drawn with one uniform u in (0, 1): with
+    // p = 1 − e^{−N}, zero unless u < p; then X = the piecewise-linear quantile function at u/p,
+    // and the sum is mean.RGB · X / E[X], E[X] = p · (the sampled mean of the quantiles): exactly
+    // mean.RGB on average wherever the channels are interpolated.
+    static void draw(const TexelStats& stats, double u, double rgb[3]);
+
+    // The whole recipe for one pixel: choose the level from the footprint (dithered between the two
+    // nearest levels by a hash of the coarser cell), find the surface cell of that level containing
+    // (x, y) mm, draw its sum with the cell's hash, and return sum − <L>, per unit irradiance, to be
+    // added to the paint's regular luminance: L_pixel = L_paint + E · delta.
+    void shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm,
+               uint32_t seed, double delta[3]) const;
+
+private:
+    Lut lut_;
+};
+
+}  // namespace sparkle

@@ -1,0 +1,133 @@
+// SPDX-License-Identifier: Apache-2.0
+// A baked sparkle LUT in memory and as one self-describing OpenEXR file (docs/lut-format.md).
+#pragma once
+#include <array>
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <utility>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "sparkle/config.hpp"
+#include "sparkle/model.hpp"
+
+namespace sparkle {
+
+constexpr int kLutFormatVersion = 3;  // 2: the per-texel `method` and `source` channels; 3: `occlusion`
+
+// An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
+// gigabytes on one thread first would serialise what the devices then do in parallel.
+template <class T>
+struct UninitialisedAllocator : std::allocator<T> {
+    template <class U>
+    struct rebind {
+        using other = UninitialisedAllocator<U>;
+    };
+    UninitialisedAllocator() = default;
+    template <class U>
+    UninitialisedAllocator(const UninitialisedAllocator<U>&) noexcept {}
+    template <class U>
+    void construct(U* p) noexcept {
+        ::new (static_cast<void*>(p)) U;
+    }
+    template <class U, class... Args>
+    void construct(U* p, Args&&... args) {
+        ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+    }
+};
+using FloatBuffer = std::vector<float, UninitialisedAllocator<float>>;
+
+// Probability levels u_m of the stored quantiles of X given K >= 1 (docs/lut-format.md).
+const std::array<double, kQuantileCount>& quantile_levels();
+
+// Footprint area Σ_k of a level-k texel, mm², and the viewing distance at which one camera pixel
+// of config.pixel_angle covers that footprint's side at normal view, m.
+double level_footprint(const BakeConfig& config, int level);
+double level_distance(const BakeConfig& config, int level);
+
+// The LUT's channel names in kernel channel order: N, P0, mean.{R,G,B}, sparkle.{R,G,B},
+// var.{R,G,B}, quantile.00 … quantile.19, method (SPK_SUM_* of the law that served the texel),
+// source (0 small-source formula, 1 the disk integrated).
+const std::vector<std::string>& channel_names();
+
+struct Lut {
+    BakeConfig config;                  // the effective configuration it was baked with
+    FloatBuffer data;                   // planar: data[channel * texel_count() + texel]
+    std::string software = "";          // "sparkle x.y.z"
+    std::string devices = "";           // the devices that computed texels (the data do not depend on them)
+    std::string sum_method = "";        // which law of the sum served which N (the bake fills it)
+    std::string source_method = "";     // how the source was treated per texel (the bake fills it)
+
+    size_t texels_per_level() const {
+        return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;
+    }
+    size_t texel_count() const { return texels_per_level() * config.levels; }
+    // Texel t = ((level·phi_d_res + k)·theta_d_res + j)·theta_h_res + i; the EXR atlas row of
+    // (level, k, j) is t / theta_h_res and its column i.
+    size_t texel_index(int level, int k, int j, int i) const {
+        return ((size_t(level) * config.phi_d_res + k) * config.theta_d_res + j) * config.theta_h_res + i;
+    }
+    float value(int channel, size_t texel) const { return data[channel * texel_count() + texel]; }
+};
+
+// The non-finite values of a LUT's data: how many, and the first one's channel, texel and value.
+// A branch-free scan on every core (memory speed: ~0.1 s for a 2 GB LUT on 2 cores).
+struct NonFiniteValues {
+    size_t count = 0;
+    int channel = 0;
+    size_t texel = 0;
+    float value = 0;
+};
+NonFiniteValues find_non_finite(const Lut& lut);
+size_t count_non_finite(const float* values, size_t count);  // the scan's kernel, one thread
+
+// "level L, phi_d K, theta_d J, theta_h I" of a flattened texel index.
+std::string describe_texel(const Lut& lut, size_t texel);
+
+class LutWriteCancelled : public std::runtime_error {
+public:
+    LutWriteCancelled() : std::runtime_error("writing the LUT was cancelled") {}
+};
+
+class LutReadCancelled : public std::runtime_error {
+public:
+    LutReadCancelled() : std::runtime_error("reading the LUT was cancelled") {}
+};
+
+// Writes atomically: a temporary file in the target folder (lut_temporary_path), renamed over
+// `path` only once it is complete and synced to disk; on any error the temporary is removed and
+// `path` is untouched. Refuses a `path` that exists and is not a regular file (a FIFO, a device, a
+// symbolic link: the rename would replace it). First removes the temporaries of `path` that
+// writers killed during their write left behind (remove_stale_temporaries). Throws
+// std::exception; LutWriteCancelled when `cancel` is set and becomes true before the rename.
+// `progress`, when given, hears the share of the pixels written (after each block of 256 rows).
+// Two writes of the same path at once in one process are not supported (they share a temporary).
+void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr,
+               const std::function<void(double)>& progress = {});
+
+// The temporary that process `pid` writes `path` through: ".NAME.tmp-PID" in the same folder;
+// where that would exceed the folder's limit on a name (255 bytes), NAME is cut and followed by a
+// hash of the whole name.
+std::string lut_temporary_path(const std::string& path, long pid);
+
+// What a path that is not a regular file is, for messages ("a FIFO", "a symbolic link", …), from
+// its lstat mode.
+std::string file_kind(unsigned int mode);
+
+// Removes the temporaries of `path` (lut_temporary_path of any PID) whose process no longer
+// exists (kill(pid, 0) fails with ESRCH): the leftovers of a writer killed by SIGKILL or a crash.
+// Those of running processes, this one's included, are kept. Returns how many it removed.
+size_t remove_stale_temporaries(const std::string& path);
+
+// Reads a LUT written by write_lut; throws std::runtime_error naming the file and what is wrong.
+// Nothing in the file is trusted: a path that is not a regular file (a FIFO, a folder, a device)
+// is refused without waiting on it; the file must be one single-part scanline image; its embedded
+// configuration must pass validate() and agree with the header's grid attributes, its data window
+// and channels; and the file must be large enough to hold that many pixels (every block offset
+// inside the file, no more than the codec's largest expansion) — all before the pixels are
+// allocated. LutReadCancelled when `cancel` is set and becomes true (checked every 256 rows).
+Lut read_lut(const std::string& path, const std::atomic<bool>* cancel = nullptr);
+
+}  // namespace sparkle

@@ -1,0 +1,132 @@
+// SPDX-License-Identifier: Apache-2.0
+#include "sparkle/consumer.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+
+namespace sparkle {
+
+HalfDiffAngles half_diff_angles(const double l[3], const double v[3]) {
+    double h[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
+    double len = std::sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
+    for (double& x : h) x /= len;
+    double theta_h = std::atan2(std::sqrt(h[0] * h[0] + h[1] * h[1]), h[2]);
+    double phi_h = std::atan2(h[1], h[0]);
+    // d = R_y(−θ_h) R_z(−φ_h) l: the light direction in the frame whose pole is h.
+    double c = std::cos(phi_h), s = std::sin(phi_h);
+    double x = c * l[0] + s * l[1], y = -s * l[0] + c * l[1], z = l[2];
+    double ct = std::cos(theta_h), st = std::sin(theta_h);
+    double dx = ct * x - st * z, dz = st * x + ct * z;
+    HalfDiffAngles a;
+    a.theta_h = theta_h;
+    a.theta_d = std::acos(std::clamp(dz, -1.0, 1.0));
+    a.phi_d = std::fabs(std::atan2(y, dx));
+    return a;
+}
+
+uint32_t hash32(uint32_t x) {
+    x ^= x >> 16;
+    x *= 0x7feb352dU;
+    x ^= x >> 15;
+    x *= 0x846ca68bU;
+    x ^= x >> 16;
+    return x;
+}
+
+double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
+    uint32_t h = hash32(seed ^ kCellHashOffset);
+    h = hash32(h ^ level);
+    h = hash32(h ^ uint32_t(x));
+    h = hash32(h ^ uint32_t(y));
+    return ((h >> 8) + 0.5) * (1.0 / 16777216.0);
+}
+
+LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)) {}
+
+TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) const {
+    const BakeConfig& c = lut_.config;
+    TexelStats s;
+    if (l[2] <= 0 || v[2] <= 0) return s;
+    HalfDiffAngles a = half_diff_angles(l, v);
+    // Continuous texel coordinates; texel i's centre is at coordinate i.
+    double coord[3] = {std::sqrt(a.theta_h / (M_PI / 2)) * c.theta_h_res - 0.5,
+                       a.theta_d / (M_PI / 2) * c.theta_d_res - 0.5, a.phi_d / M_PI * c.phi_d_res - 0.5};
+    int res[3] = {c.theta_h_res, c.theta_d_res, c.phi_d_res};
+    int lo[3], hi[3];
+    double f[3];
+    for (int d = 0; d < 3; ++d) {
+        double x = std::clamp(coord[d], 0.0, double(res[d] - 1));
+        lo[d] = std::min(int(x), res[d] - 1);
+        hi[d] = std::min(lo[d] + 1, res[d] - 1);
+        f[d] = x - lo[d];
+    }
+    level = std::clamp(level, 0, c.levels - 1);
+    double values[kChannelCount] = {};
+    for (int corner = 0; corner < 8; ++corner) {
+        int i = corner & 1 ? hi[0] : lo[0], j = corner & 2 ? hi[1] : lo[1], k = corner & 4 ? hi[2] : lo[2];
+        double w = (corner & 1 ? f[0] : 1 - f[0]) * (corner & 2 ? f[1] : 1 - f[1]) *
+                   (corner & 4 ? f[2] : 1 - f[2]);
+        if (w == 0) continue;
+        size_t t = lut_.texel_index(level, k, j, i);
+        for (int ch = 0; ch < kChannelCount; ++ch) values[ch] += w * lut_.value(ch, t);
+    }
+    s.count = values[SPK_CH_N];
+    s.p0 = values[SPK_CH_P0];
+    for (int ch = 0; ch < 3; ++ch) {
+        s.mean[ch] = values[SPK_CH_MEAN + ch];
+        s.sparkle[ch] = values[SPK_CH_SPARKLE + ch];
+        s.var[ch] = values[SPK_CH_VAR + ch];
+    }
+    for (int q = 0; q < kQuantileCount; ++q) s.quantile[q] = values[SPK_CH_QUANTILE + q];
+    return s;
+}
+
+double LutSampler::level_of_footprint(double footprint) const {
+    double base = level_footprint(lut_.config, 0);
+    double level = 0.5 * std::log2(std::max(footprint, 1e-300) / base);
+    return std::clamp(level, 0.0, double(lut_.config.levels - 1));
+}
+
+void LutSampler::draw(const TexelStats& s, double u, double rgb[3]) {
+    rgb[0] = rgb[1] = rgb[2] = 0;
+    double any = -std::expm1(-s.count);  // 1 − P0 without cancellation
+    if (!(u < any)) return;
+    const auto& levels = quantile_levels();
+    double w = u / any, x;
+    if (w <= levels[0]) {
+        x = s.quantile[0];
+    } else if (w >= levels[kQuantileCount - 1]) {
+        x = s.quantile[kQuantileCount - 1];
+    } else {
+        int i = int(std::upper_bound(levels.begin(), levels.end(), w) - levels.begin()) - 1;
+        double f = (w - levels[i]) / (levels[i + 1] - levels[i]);
+        x = s.quantile[i] + f * (s.quantile[i + 1] - s.quantile[i]);
+    }
+    // E[X] of what is sampled; the sum is the mean times the unit-mean factor X / E[X].
+    double mean_x = any * ref_double::spk_sampled_mean(levels.data(), s.quantile);
+    if (!(mean_x > 0)) return;
+    for (int c = 0; c < 3; ++c) rgb[c] = s.mean[c] * x / mean_x;
+}
+
+void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm,
+                       double y_mm, uint32_t seed, double delta[3]) const {
+    double level = level_of_footprint(footprint);
+    int k = int(std::floor(level));
+    double frac = level - k;
+    if (k + 1 < lut_.config.levels && frac > 0) {
+        double coarse = lut_.config.base_texel * std::ldexp(1.0, k + 1);
+        double pick = cell_uniform(int32_t(std::floor(x_mm / coarse)), int32_t(std::floor(y_mm / coarse)),
+                                   uint32_t(k + 1), seed ^ 0x9e3779b9U);
+        if (pick < frac) ++k;
+    }
+    double side = lut_.config.base_texel * std::ldexp(1.0, k);
+    double u = cell_uniform(int32_t(std::floor(x_mm / side)), int32_t(std::floor(y_mm / side)),
+                            uint32_t(k), seed);
+    TexelStats s = lookup(l, v, k);
+    double sum[3];
+    draw(s, u, sum);
+    for (int c = 0; c < 3; ++c) delta[c] = sum[c] - s.mean[c];
+}
+
+}  // namespace sparkle
