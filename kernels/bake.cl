@@ -16,3 +16,20 @@ __kernel void bake_texels(const SparkleParams params, __global const float* shap
         for (int c = 0; c < SPK_CHANNELS; ++c) out[(level * SPK_CHANNELS + c) * count + g] = (float)values[c];
     }
 }
+
+/* Every member of the parameter block as this device reads it, in declaration order (the layout
+ * check of SPK_PARAMS_REALS in sparkle_model.h). */
+__kernel void echo_params(const SparkleParams params, __global real* reals, __global float* floats,
+                          __global int* ints) {
+    if (get_global_id(0) != 0) return;
+    int r = 0, f = 0, n = 0;
+#define SPK_ECHO_REAL(name, count) for (int e = 0; e < (count); ++e) reals[r++] = ((const real*)&params.name)[e];
+#define SPK_ECHO_FLOAT(name, count) for (int e = 0; e < (count); ++e) floats[f++] = ((const float*)&params.name)[e];
+#define SPK_ECHO_INT(name, count) for (int e = 0; e < (count); ++e) ints[n++] = ((const int*)&params.name)[e];
+    SPK_PARAMS_REALS(SPK_ECHO_REAL)
+    SPK_PARAMS_FLOATS(SPK_ECHO_FLOAT)
+    SPK_PARAMS_INTS(SPK_ECHO_INT)
+#undef SPK_ECHO_REAL
+#undef SPK_ECHO_FLOAT
+#undef SPK_ECHO_INT
+}

@@ -99,6 +99,28 @@ typedef struct {
     int source_rings, source_azimuths; /* the disk's quadrature where the small-source formula fails */
 } SparkleParams;
 
+#ifndef SPK_PARAMS_REALS
+/* The parameter block's members in declaration order, with their element counts. It is passed to
+ * the kernels by value, so the host and every device must lay it out alike; echo_params (bake.cl)
+ * returns every member as the device reads it, and the bake refuses a device that reads other
+ * values than the host wrote (prepare_worker, host/baker/src/baker.cpp). */
+#define SPK_PARAMS_REALS(X) X(flakes_per_area, 1) X(mean_flake_area, 1) X(layer_thickness, 1) \
+    X(resin_index, 1) X(tilt_density_norm, 1) X(inv_two_tilt_var, 1) X(metal_eta, 3) X(metal_kappa, 3) \
+    X(film_index, 1) X(film_thickness_nm, 1) X(wavelength_nm, 3) X(luminance_weight, 3) \
+    X(source_solid_angle, 1) X(source_versine, 1) X(size_moment, 5) X(base_footprint, 1) \
+    X(shape_log_n_min, 1) X(shape_log_n_step, 1) X(shape_depth_min, 1) X(shape_depth_step, 1) \
+    X(gaussian_switch_count, 1) X(source_error_max, 1) X(quantile_level, SPK_QUANTILES) \
+    X(quantile_z, SPK_QUANTILES) X(projected_area_factor, 1) X(overlap_step, 1) X(hidden_step, 1)
+#define SPK_PARAMS_FLOATS(X) X(overlap_table, 2 * SPK_OVERLAP_NODES) X(visible_law, 4 * SPK_HIDDEN_NODES)
+#define SPK_PARAMS_INTS(X) X(flake_kind, 1) X(occlusion, 1) X(visibility_panels, 1) X(visible_fraction, 1) \
+    X(res_theta_h, 1) X(res_theta_d, 1) X(res_phi_d, 1) X(levels, 1) X(shape_n_count, 1) \
+    X(shape_depth_count, 1) X(source_rings, 1) X(source_azimuths, 1)
+#define SPK_PARAMS_COUNT(name, count) + (count)
+#define SPK_PARAMS_REAL_COUNT (0 SPK_PARAMS_REALS(SPK_PARAMS_COUNT))
+#define SPK_PARAMS_FLOAT_COUNT (0 SPK_PARAMS_FLOATS(SPK_PARAMS_COUNT))
+#define SPK_PARAMS_INT_COUNT (0 SPK_PARAMS_INTS(SPK_PARAMS_COUNT))
+#endif
+
 /* What the geometry of one (light, view) pair gives; also used by tests and the consumer. */
 typedef struct {
     real cos_l, cos_v;        /* air cosines to the normal */

@@ -5,6 +5,9 @@
 // `make test-sanitize` (AddressSanitizer), not as a wrong number in a Release build.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <mutex>
 #include <stdexcept>
 
@@ -63,4 +66,46 @@ TEST(Baker, EmptyDeviceSelectorIsRefused) {
             EXPECT_NE(what.find("allowed"), std::string::npos) << what;
         }
     }
+}
+
+// The parameter block goes to the kernels by value, so a device whose compiler laid the struct
+// out otherwise would read every member after the difference from the wrong bytes. Kernel
+// sources (--kernel-dir) whose struct swaps two members stand in for such a device: the bake's
+// layout check must refuse it, naming the member, and bake nothing.
+TEST(Baker, DeviceThatLaysOutTheParameterBlockOtherwiseIsRefused) {
+    namespace fs = std::filesystem;
+    std::string dir = test::make_temp_dir("swapped-params");
+    for (const char* name : {"prelude.cl", "sparkle_model.h", "bake.cl"})
+        fs::copy_file(test::source_dir() + "/kernels/" + name, dir + "/" + name);
+    std::ifstream in(dir + "/sparkle_model.h");
+    std::string text((std::istreambuf_iterator<char>(in)), {});
+    const std::string first = "    real overlap_step;", second = "    real hidden_step;";
+    size_t a = text.find(first), b = text.find(second);
+    ASSERT_NE(a, std::string::npos);
+    ASSERT_NE(b, std::string::npos);
+    ASSERT_LT(a, b);
+    size_t a_end = text.find('\n', a), b_end = text.find('\n', b);
+    std::string line_a = text.substr(a, a_end - a), line_b = text.substr(b, b_end - b);
+    text.replace(b, line_b.size(), line_a);
+    text.replace(a, line_a.size(), line_b);
+    std::ofstream(dir + "/sparkle_model.h") << text;
+    for (const char* precision : {"float", "double"}) {
+        BakeConfig c = test::small_config();
+        c.precision = precision;
+        BakeOptions options;
+        options.kernel_dir = dir;
+        try {
+            bake(c, options);
+            ADD_FAILURE() << precision << ": a bake with a misread parameter block succeeded";
+        } catch (const BakeError& e) {
+            std::string m = e.what();
+            EXPECT_NE(m.find("parameter block"), std::string::npos) << m;
+            EXPECT_NE(m.find("member overlap_step[0]"), std::string::npos) << m;
+        }
+    }
+    // The sources as they are pass the same check (every bake runs it).
+    BakeOptions options;
+    options.kernel_dir = test::source_dir() + "/kernels";
+    EXPECT_NO_THROW(bake(test::small_config(), options));
+    fs::remove_all(dir);
 }

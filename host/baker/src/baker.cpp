@@ -6,6 +6,7 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cstddef>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -168,8 +169,73 @@ std::string describe(const cl::Error& e) {
     return out.str();
 }
 
+// The parameter block is passed by value: only `real` and int members, ints last, so that the
+// float block has no padding and the double one pads only at its end.
+static_assert(sizeof(ref_float::SparkleParams) ==
+                  4 * (SPK_PARAMS_REAL_COUNT + SPK_PARAMS_FLOAT_COUNT + SPK_PARAMS_INT_COUNT),
+              "the float parameter block has padding or members SPK_PARAMS_* do not list");
+static_assert(offsetof(ref_double::SparkleParams, overlap_table) == 8 * SPK_PARAMS_REAL_COUNT &&
+                  offsetof(ref_double::SparkleParams, flake_kind) ==
+                      8 * SPK_PARAMS_REAL_COUNT + 4 * SPK_PARAMS_FLOAT_COUNT,
+              "the double parameter block has padding or members SPK_PARAMS_* do not list");
+
+// Whether the device reads the parameter block as the host writes it: every member of a block
+// filled with distinct values (element e of the reals 1 + e/64, of the floats −(1 + e/64), of the
+// ints 1000 + e), echoed by echo_params; "" or the first member read otherwise.
+template <class Params, class Real>
+std::string params_layout_problem(Worker& w, cl::Program& program) {
+    Params p;
+    std::memset(&p, 0, sizeof p);
+    int r = 0, f = 0, n = 0;
+#define SPK_FILL_REAL(name, count) for (int e = 0; e < (count); ++e) ((Real*)&p.name)[e] = Real(1 + r++ / 64.0);
+#define SPK_FILL_FLOAT(name, count) for (int e = 0; e < (count); ++e) ((float*)&p.name)[e] = -float(1 + f++ / 64.0);
+#define SPK_FILL_INT(name, count) for (int e = 0; e < (count); ++e) ((int*)&p.name)[e] = 1000 + n++;
+    SPK_PARAMS_REALS(SPK_FILL_REAL)
+    SPK_PARAMS_FLOATS(SPK_FILL_FLOAT)
+    SPK_PARAMS_INTS(SPK_FILL_INT)
+#undef SPK_FILL_REAL
+#undef SPK_FILL_FLOAT
+#undef SPK_FILL_INT
+    cl::Buffer reals(w.context, CL_MEM_WRITE_ONLY, SPK_PARAMS_REAL_COUNT * sizeof(Real));
+    cl::Buffer floats(w.context, CL_MEM_WRITE_ONLY, SPK_PARAMS_FLOAT_COUNT * sizeof(float));
+    cl::Buffer ints(w.context, CL_MEM_WRITE_ONLY, SPK_PARAMS_INT_COUNT * sizeof(cl_int));
+    cl::Kernel echo(program, "echo_params");
+    echo.setArg(0, sizeof p, &p);
+    echo.setArg(1, reals);
+    echo.setArg(2, floats);
+    echo.setArg(3, ints);
+    w.queue.enqueueNDRangeKernel(echo, cl::NullRange, cl::NDRange(1), cl::NullRange);
+    std::vector<Real> got_reals(SPK_PARAMS_REAL_COUNT);
+    std::vector<float> got_floats(SPK_PARAMS_FLOAT_COUNT);
+    std::vector<cl_int> got_ints(SPK_PARAMS_INT_COUNT);
+    w.queue.enqueueReadBuffer(reals, CL_TRUE, 0, got_reals.size() * sizeof(Real), got_reals.data());
+    w.queue.enqueueReadBuffer(floats, CL_TRUE, 0, got_floats.size() * sizeof(float), got_floats.data());
+    w.queue.enqueueReadBuffer(ints, CL_TRUE, 0, got_ints.size() * sizeof(cl_int), got_ints.data());
+    std::string problem;
+    r = f = n = 0;
+    auto mismatch = [&](const char* name, int e, double wrote, double read) {
+        if (problem.empty())
+            problem = std::string("member ") + name + "[" + std::to_string(e) + "]: the host wrote " +
+                      format_number(wrote) + ", the device read " + format_number(read);
+    };
+#define SPK_CHECK(kind, got, Type, name, count)                                                 \
+    for (int e = 0; e < (count); ++e, ++kind)                                                  \
+        if (got[kind] != ((const Type*)&p.name)[e]) mismatch(#name, e, double(((const Type*)&p.name)[e]), double(got[kind]));
+#define SPK_CHECK_REAL(name, count) SPK_CHECK(r, got_reals, Real, name, count)
+#define SPK_CHECK_FLOAT(name, count) SPK_CHECK(f, got_floats, float, name, count)
+#define SPK_CHECK_INT(name, count) SPK_CHECK(n, got_ints, int, name, count)
+    SPK_PARAMS_REALS(SPK_CHECK_REAL)
+    SPK_PARAMS_FLOATS(SPK_CHECK_FLOAT)
+    SPK_PARAMS_INTS(SPK_CHECK_INT)
+#undef SPK_CHECK_REAL
+#undef SPK_CHECK_FLOAT
+#undef SPK_CHECK_INT
+#undef SPK_CHECK
+    return problem;
+}
+
 // Context, queue and program of one device; a build failure leaves the worker not ready with the
-// build log in its report.
+// build log in its report, and so does a device that lays out the parameter block otherwise.
 void prepare_worker(Worker& w, std::string source, bool double_precision, int levels,
                     bool inject_build_failure) {
     block_termination_signals();
@@ -190,6 +256,13 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
         } catch (const cl::Error& e) {
             std::string log = program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(w.info.device);
             w.report.error = "program build failed: " + describe(e) + "; build log:\n" + log;
+            return;
+        }
+        std::string layout = double_precision ? params_layout_problem<ref_double::SparkleParams, double>(w, program)
+                                              : params_layout_problem<ref_float::SparkleParams, float>(w, program);
+        if (!layout.empty()) {
+            w.report.error = "the device reads the kernels' parameter block otherwise than the host writes it (" +
+                             layout + "): its compiler lays the struct out differently";
             return;
         }
         w.kernel = cl::Kernel(program, "bake_texels");
@@ -600,7 +673,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     if (!work.complete()) {
         std::string why;
         for (const auto& w : report.warnings) why += "\n  " + w;
-        throw BakeError(ready == 0 ? "no selected OpenCL device could build the kernels:" + why
+        throw BakeError(ready == 0 ? "no selected OpenCL device could build and run the kernels:" + why
                                    : "every selected OpenCL device failed; no LUT was written:" + why);
     }
     // Every value was counted as its chunk was copied, on the device threads; only a bake that
