@@ -1166,6 +1166,21 @@ TEST(CliMisc, BakeHelpMentionsEveryParameter) {
 // half a second lands in the bake (device setup or kernels), long before it ends.
 const std::string kHeavyGrid = " --theta-h-res 256 --theta-d-res 64 --phi-d-res 32 --levels 10";
 
+// Runs `command` in the background, waits until it has installed its SIGINT handler (SigCgt in
+// /proc/PID/status), then `delay` seconds more, and sends it SIGINT. A fixed delay from the start
+// raced the process's own start: on a loaded machine under ASan a SIGINT at 0.5 s once arrived
+// before main and killed the CLI (exit 130, nothing said) instead of interrupting its bake.
+CommandResult interrupt_after_start(const std::string& command, double delay) {
+    char pause[32];
+    std::snprintf(pause, sizeof pause, "%.3f", delay);
+    return run_command("( " + command + " & pid=$!; i=0; "
+                       "while [ $i -lt 4000 ]; do "
+                       "  cgt=$(awk '/^SigCgt:/ {print $2}' /proc/$pid/status 2>/dev/null); "
+                       "  if [ -n \"$cgt\" ] && [ $(( 0x$cgt & 2 )) -ne 0 ]; then break; fi; "
+                       "  kill -0 $pid 2>/dev/null || break; sleep 0.005; i=$((i+1)); "
+                       "done; sleep " + std::string(pause) + "; kill -INT $pid 2>/dev/null; wait $pid )");
+}
+
 void expect_interrupted(const CommandResult& r, const TempDir& dir, const std::string& output) {
     EXPECT_NE(r.exit_code, 0) << describe(r);
     EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
@@ -1177,8 +1192,7 @@ TEST(CliInterrupt, SigintDuringBakeWritesNothing) {
     TempDir dir("interrupt");
     std::string output = dir / "lut.exr";
     auto start = std::chrono::steady_clock::now();
-    CommandResult r = run_command("timeout --preserve-status -s INT 0.5 " + cli() + " bake" + kHeavyGrid +
-                                  " -q -o " + quote(output));
+    CommandResult r = interrupt_after_start(cli() + " bake" + kHeavyGrid + " -q -o " + quote(output), 0.5);
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     expect_interrupted(r, dir, output);
     EXPECT_EQ(r.exit_code, 2) << "expected the bake's own error exit\n" << describe(r);
@@ -1191,8 +1205,7 @@ TEST(CliInterrupt, SigintLeavesExistingOutputUntouched) {
     std::string output = dir / "lut.exr";
     const std::string sentinel = "SENTINEL: must survive an interrupted bake\n";
     write_text(output, sentinel);
-    CommandResult r = run_command("timeout --preserve-status -s INT 0.5 " + cli() + " bake" + kHeavyGrid +
-                                  " -q -o " + quote(output));
+    CommandResult r = interrupt_after_start(cli() + " bake" + kHeavyGrid + " -q -o " + quote(output), 0.5);
     EXPECT_NE(r.exit_code, 0) << describe(r);
     EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
     EXPECT_EQ(read_text(output), sentinel) << "the existing output file was changed";
@@ -1235,7 +1248,7 @@ TEST(CliInterrupt, SigintWhileReadingTheConfigurationIsReported) {
     std::string configs;
     for (int i = 0; i < 20; ++i) configs += " --config " + quote(config);
     auto start = std::chrono::steady_clock::now();
-    CommandResult r = run_command("timeout --preserve-status -s INT 0.5 " + bake_command(configs, output));
+    CommandResult r = interrupt_after_start(bake_command(configs, output), 0.5);
     double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     EXPECT_EQ(r.exit_code, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
