@@ -369,7 +369,9 @@ BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
     std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) {
         return a.first.line != b.first.line ? a.first.line < b.first.line : a.first.column < b.first.column;
     });
-    for (const auto& [position, key] : order) {
+    for (const auto& entry : order) {
+        const toml::source_position& position = entry.first;
+        const std::string& key = entry.second;  // not a structured binding: the lambdas below capture it
         const toml::node& node = *document.get(key);
         const std::string at = " (line " + std::to_string(position.line) + ")";
         if (node.is_table() || node.is_array_of_tables())
