@@ -501,7 +501,7 @@ void occlusion_shape(const std::string& dir) {
                                           separation_max, nodes, flakes);
         };
         VisibleFractionTable baked = bake_visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3,
-                                                                 area_factor, separation_max, defaults.tolerance / 2,
+                                                                 area_factor, separation_max, visible_sampling_target(defaults.tolerance),
                                                                  0.01);
         VisibleFractionTable half = table_of(2 * baked.flakes), reference = table_of(4 * baked.flakes);
         SparkleLaw law = sparkle_law(diameters);

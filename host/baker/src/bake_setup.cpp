@@ -52,7 +52,7 @@ std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const Di
     VisibleLaws& v = *made;
     const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
     v.table = bake_visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
-                                          separation_max, c.tolerance / 2, step, refine > 1 ? nodes : 0,
+                                          separation_max, visible_sampling_target(c.tolerance), step, refine > 1 ? nodes : 0,
                                           visible_fraction_cache_dir());
     v.laws.resize(nodes);
     std::vector<std::thread> threads;

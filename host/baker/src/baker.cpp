@@ -622,7 +622,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                           config.tolerance, axis, setup.shape.lattice_error_depth);
         report.warnings.push_back(text);
     }
-    if (simulated && !(2 * setup.shape.sampling_error <= config.tolerance)) {
+    if (simulated && !(setup.shape.sampling_error <= visible_sampling_target(config.tolerance))) {
         char text[320];
         std::snprintf(text, sizeof text,
                       "--tolerance = %g is not met by the simulated law of one visible sparkle: with %d flakes "

@@ -35,6 +35,10 @@ SourceQuadrature source_quadrature(const BakeConfig& config);
 // How the source is treated, as text (the sparkleSourceMethod attribute, `sparkle inspect`).
 std::string source_method_text(const SourceQuadrature& source);
 
+// The estimated sampling error (a standard error) the simulated law of one visible sparkle is
+// held to: half the tolerance, so that twice it is within the tolerance (docs/model.md §4).
+inline double visible_sampling_target(double tolerance) { return tolerance / 2; }
+
 // Fill kernel parameters of either precision from a configuration and a shape table.
 template <class Params>
 Params make_params(const BakeConfig& config, const ShapeTable& shape);
