@@ -41,8 +41,9 @@ add_custom_command(
 
 # Two layers, each a static and a shared library from one set of objects (README, "Using the
 # library"):
-#   sparkle::format  the LUT file, its header, the configuration and the reference consumer
-#                    (host/format; OpenEXR, and toml++ inside);
+#   sparkle::format  the LUT file, its header, the configuration, the reference consumer and the
+#                    engine-texture export (host/format; OpenEXR, and toml++ and nlohmann/json
+#                    inside, header-only);
 #   sparkle::baker   the model's host maths, the sum's shape table, the visible-fraction
 #                    simulation, OpenCL devices and the bake (host/baker; OpenCL, FFTW, threads).
 # The CLI (host/cli) is a thin layer over the baker.
@@ -84,9 +85,10 @@ endfunction()
 
 sparkle_layer(format
   SOURCES host/format/src/config.cpp host/format/src/lut_io.cpp host/format/src/consumer.cpp
+          host/format/src/export.cpp
   INCLUDE ${PROJECT_SOURCE_DIR}/host/format/include
   PUBLIC OpenEXR::OpenEXR
-  PRIVATE tomlplusplus::tomlplusplus)
+  PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
 
 sparkle_layer(baker
   SOURCES

@@ -15,7 +15,10 @@
 //     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
 //     spk_lut[3] = (var.R, var.G, var.B, 0)
 //     spk_lut[4 + m] = (quantile.4m, quantile.4m+1, quantile.4m+2, quantile.4m+3), m = 0..4
-// Define SPK_LUT_BINDING before including to move the nine texture units (default 0..8). Define
+// `sparkle export LUT -o DIR` writes these textures, one OpenEXR file each (docs/lut-format.md sec.
+// 13): RGBA32F, or RGBA16F where its sparkle_textures.json says "storage": "half".
+// Define SPK_LUT_FLIP_V where an importer puts each layer's top image row at t = 1 (the JSON's
+// probes tell). Define SPK_LUT_BINDING before including to move the nine texture units (default 0..8). Define
 // SPK_LUT_EXACT_FILTER to replace the hardware bilinear filter (whose weights most GPUs round to
 // 8 bits) by four texelFetch taps with float weights, as the reference consumer does.
 
@@ -120,6 +123,9 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     vec3 a = spk_half_diff_angles(l, v);
     // Normalised texture coordinates: (i + 1/2)/res at the centre of texel i (docs sec. 3 "Axes").
     vec2 uv = vec2(sqrt(a.x / (0.5 * SPK_PI)), a.y / (0.5 * SPK_PI));
+#ifdef SPK_LUT_FLIP_V
+    uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)
+#endif
     float kx = clamp(a.z / SPK_PI * float(info.phiDRes) - 0.5, 0.0, float(info.phiDRes - 1));
     int k0 = min(int(kx), info.phiDRes - 1);
     int k1 = min(k0 + 1, info.phiDRes - 1);

@@ -80,7 +80,7 @@ int64_t parse_glsl_int(std::string text) {
 TEST(Glsl, CompilesAsFragmentShader) {
     ASSERT_TRUE(have_tool("glslangValidator"))
         << "glslangValidator not found: install glslang-tools (scripts/install-deps.sh)";
-    for (const char* extra : {"", "-DSPK_LUT_EXACT_FILTER"}) {
+    for (const char* extra : {"", "-DSPK_LUT_EXACT_FILTER", "-DSPK_LUT_FLIP_V", "-DSPK_LUT_EXACT_FILTER -DSPK_LUT_FLIP_V"}) {
         test::CommandResult r = test::run_command(glslang(extra));
         EXPECT_EQ(r.exit_code, 0) << "glslangValidator " << extra << ":\n" << r.out << r.err;
     }

@@ -176,6 +176,7 @@ void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
 #include <ImfInputFile.h>
+#include <ImfFloatAttribute.h>
 #include <ImfIntAttribute.h>
 #include <ImfOutputFile.h>
 #include <ImfStringAttribute.h>
@@ -207,6 +208,7 @@ void write_crafted_lut(const std::string& path, const std::string& config_text, 
         header.insert("sparkleThetaDRes", Imf::IntAttribute(c.theta_d_res));
         header.insert("sparklePhiDRes", Imf::IntAttribute(c.phi_d_res));
         header.insert("sparkleLevels", Imf::IntAttribute(c.levels));
+        header.insert("sparkleBaseTexel", Imf::FloatAttribute(float(c.base_texel)));
     } catch (const std::exception&) {
     }
     Imf::OutputFile out(path.c_str(), header);

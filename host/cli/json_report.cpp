@@ -150,4 +150,26 @@ json inspect_json(const std::string& path, const Lut& lut) {
             {"configuration", config_json(c)}};
 }
 
+json export_json(const ExportReport& report) {
+    json textures = json::array();
+    for (const ExportedTexture& t : report.textures) {
+        json errors = json::object();
+        for (const HalfError& e : t.errors)
+            errors[e.channel] = {{"measure", e.measure},
+                                 {"max", std::isfinite(e.max_error) ? json(e.max_error) : json("overflow")}};
+        textures.push_back({{"name", t.name},
+                            {"file", report.folder + "/" + t.file},
+                            {"storage", t.half ? "half" : "float"},
+                            {"half_allowed", t.half_allowed},
+                            {"half_error", errors}});
+    }
+    return {{"folder", report.folder},
+            {"json", report.json_file},
+            {"files", report.files},
+            {"tolerance", report.tolerance},
+            {"layers", report.layers},
+            {"layer_size", {report.width, report.height}},
+            {"textures", textures}};
+}
+
 }  // namespace sparkle::cli

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
-// Machine-readable output of the CLI (`--json` of bake, inspect and devices): the same facts as
+// Machine-readable output of the CLI (`--json` of bake, inspect, export and devices): the same facts as
 // the text, as one JSON document on stdout (nlohmann/json). Numbers in the units of the text
 // (mm², m, degrees, seconds); the configuration under the keys of its TOML and options.
 #pragma once
@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "sparkle/baker.hpp"
+#include "sparkle/export.hpp"
 #include "sparkle/lut.hpp"
 #include "sparkle/opencl_runtime.hpp"
 
@@ -18,5 +19,7 @@ nlohmann::json devices_json(const std::vector<DeviceInfo>& devices);
 // `seconds`: the bake's wall time, write included.
 nlohmann::json bake_json(const std::string& output, const Lut& lut, const BakeReport& report, double seconds);
 nlohmann::json inspect_json(const std::string& path, const Lut& lut);
+// The export's summary: the folder, the files, each texture's storage and half-float errors.
+nlohmann::json export_json(const ExportReport& report);
 
 }  // namespace sparkle::cli

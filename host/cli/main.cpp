@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle — the command-line tool: a thin layer over the library (bake, devices, inspect).
+// sparkle — the command-line tool: a thin layer over the library (bake, inspect, export, devices).
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -22,6 +22,7 @@
 #include "json_report.hpp"
 #include "sparkle/baker.hpp"
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/export.hpp"
 #include "sparkle/opencl_runtime.hpp"
 #include "sparkle/version.hpp"
 
@@ -231,11 +232,6 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
                 return fail("bake", std::string("--") + s.key + " takes exactly 3 values (R G B)");
             std::copy(v.begin(), v.end(), (config.*s.triplet_field).begin());
         }
-    auto errors = validate(config);
-    if (!errors.empty()) {
-        for (const auto& e : errors) std::cerr << "sparkle bake: error: " << e << "\n";
-        return 2;
-    }
     std::string problem = check_output(output);
     if (!problem.empty()) return fail("bake", problem);
 
@@ -247,6 +243,9 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     Lut lut;
     try {
         lut = bake(config, options, &report);
+    } catch (const InvalidConfigError& e) {  // the library's one validation of a configuration
+        for (const auto& problem : e.problems()) std::cerr << "sparkle bake: error: " << problem << "\n";
+        return 2;
     } catch (const std::exception& e) {
         for (const auto& w : report.warnings) std::cerr << "sparkle bake: warning: " << w << "\n";
         if (interrupted) return fail("bake", "interrupted; nothing was written");
@@ -431,13 +430,67 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
     return 0;
 }
 
+// `sparkle export LUT -o DIR`: the engine textures of docs/lut-format.md §7 and §13.
+int run_export(const std::string& path, const std::string& folder, const std::string& storage_name,
+               double tolerance, bool split_layers, bool quiet, bool json) {
+    if (folder.empty()) return fail("export", "-o is empty: it must name the folder to export into");
+    std::string dash = dash_value_problem("-o", folder, "folder", "textures are written into a folder");
+    if (!dash.empty()) return fail("export", dash);
+    ExportOptions options;
+    options.storage = storage_name == "half" ? TextureStorage::Half
+                      : storage_name == "float" ? TextureStorage::Float : TextureStorage::Auto;
+    options.tolerance = tolerance;
+    options.split_layers = split_layers;
+    options.source = path;
+    options.cancel = &interrupted;
+    Lut lut;
+    try {
+        lut = read_lut(path, &interrupted);
+    } catch (const LutReadCancelled&) {
+        return fail("export", "interrupted; nothing was written");
+    } catch (const std::exception& e) {
+        return fail("export", e.what());
+    }
+    ExportReport report;
+    try {
+        report = export_engine_textures(lut, folder, options);
+    } catch (const LutWriteCancelled&) {
+        return fail("export", "interrupted; nothing was written");
+    } catch (const std::invalid_argument& e) {
+        return fail("export", e.what());
+    } catch (const std::exception& e) {
+        return fail("export", std::string(e.what()) + "; no file of " + folder + " was changed");
+    }
+    if (json) {
+        std::cout << cli::export_json(report).dump(2) << "\n";
+        return 0;
+    }
+    if (quiet) return 0;
+    std::printf("%s: %zu files; each texture %d x %d pixels = %d layers of %d x %d (layer = level * %d + k)\n",
+                folder.c_str(), report.files, report.width, report.layers * report.height, report.layers,
+                report.width, report.height, lut.config.phi_d_res);
+    std::printf("half-float error, worst texel per channel (tolerance %s):\n", format_number(report.tolerance).c_str());
+    for (const ExportedTexture& t : report.textures) {
+        std::string errors;
+        for (const HalfError& e : t.errors)
+        {
+            char value[32] = "overflow";
+            if (std::isfinite(e.max_error)) std::snprintf(value, sizeof value, "%.2g", e.max_error);
+            errors += (errors.empty() ? "" : ", ") + e.channel + " " + value;
+        }
+        std::printf("  %-16s %-5s  %s\n", t.file.c_str(), t.half ? "half" : "float", errors.c_str());
+    }
+    std::printf("  %-16s shader parameters, layout and probe texels\n", kExportJsonName);
+    return 0;
+}
+
 // `sparkle frobnicate`: CLI11 says only "A subcommand is required". The top-level options take
 // no value, so the first word that is not an option is the subcommand.
 // The subcommand a command line names ("" for none): for the prefix of its messages.
 std::string subcommand_of(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
-        if (word == "bake" || word == "inspect" || word == "devices") return word;
+        if (word == "bake" || word == "inspect" || word == "export" || word == "devices") return word;
     }
     return "";
 }
@@ -446,8 +499,8 @@ std::string unknown_subcommand(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
         if (!word.empty() && word[0] == '-') continue;
-        if (word == "bake" || word == "inspect" || word == "devices") return "";
-        return "unknown subcommand \"" + word + "\": allowed are bake, inspect and devices (see sparkle --help)";
+        if (word == "bake" || word == "inspect" || word == "export" || word == "devices") return "";
+        return "unknown subcommand \"" + word + "\": allowed are bake, inspect, export and devices (see sparkle --help)";
     }
     return "";
 }
@@ -556,13 +609,34 @@ int main(int argc, char** argv) {
         "--method-map", map_level, "print which sum law served each texel of this level (theta_d x theta_h)");
     CLI::Option* phi_option = inspect_cmd->add_option("--phi-d", map_phi, "the phi_d slice of --method-map (default 0)");
 
+    std::string export_path, export_folder, export_storage = "auto";
+    double export_tolerance = -1;
+    bool split_layers = false;
+    CLI::App* export_cmd =
+        app.add_subcommand("export", "write the textures an engine imports (docs/lut-format.md sec. 7, 13)");
+    export_cmd->add_option("LUT", export_path, "a LUT written by `sparkle bake`")->required();
+    export_cmd->add_option("-o,--output", export_folder, "the folder to write into (created if missing)")->required();
+    export_cmd->add_option("--storage", export_storage,
+                           "auto: half floats per texture where the error they add stays within --tolerance, "
+                           "else float; float; half (refused if a texture exceeds the tolerance)")
+        ->check(CLI::IsMember({"auto", "float", "half"}))->capture_default_str();
+    export_cmd->add_option("--tolerance", export_tolerance,
+                           "the largest half-float error allowed per channel (relative for N, mean, sparkle, "
+                           "var; absolute for P0; of the 0.1-0.9 spread for the quantiles); default: the "
+                           "LUT's own --tolerance");
+    export_cmd->add_flag("--split-layers", split_layers,
+                         "also one file per layer in layers/NAME_LLL.exr, for importers that build an array "
+                         "from 2D textures (Unreal)");
+    export_cmd->add_flag("-q,--quiet", quiet, "no summary");
+    export_cmd->add_flag("--json", json, "the summary as JSON on stdout");
+
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
     devices_cmd->add_flag("--json", json, "the list as JSON");
 
     // Exit status (README, "Exit status"): 0 done; 2 not done, for any reason, with the reason on
     // stderr — CLI11's own parse errors included, whose own codes (104–114) are not passed on.
     if (argc == 1) {
-        std::cerr << app.help() << "\nsparkle: error: a subcommand is required: bake, inspect or devices\n";
+        std::cerr << app.help() << "\nsparkle: error: a subcommand is required: bake, inspect, export or devices\n";
         return 2;
     }
     try {
@@ -573,7 +647,7 @@ int main(int argc, char** argv) {
         if (!missing.empty()) return fail("bake", missing);
         std::string sub = subcommand_of(argc, argv);
         if (sub.empty()) {  // CLI11 says only "A subcommand is required", whatever else is wrong
-            std::string message = "a subcommand is required: bake, inspect or devices";
+            std::string message = "a subcommand is required: bake, inspect, export or devices";
             for (int i = 1; i < argc; ++i)
                 if (argv[i][0] == '-')
                     message += std::string("; ") + argv[i] + " is not an option of sparkle itself (--help, --version)";
@@ -602,6 +676,8 @@ int main(int argc, char** argv) {
                                        "map (give --method-map LEVEL too)");
         return run_inspect(inspect_path, config_only, map_option->count() > 0, map_level, map_phi, json);
     }
+    if (export_cmd->parsed())
+        return run_export(export_path, export_folder, export_storage, export_tolerance, split_layers, quiet, json);
     if (devices_cmd->parsed()) return run_devices(json);
     return 0;
 }

@@ -481,37 +481,47 @@ void check_finite(const Lut& lut) {
                     "arithmetic; the likely ones for this channel: " + options);
 }
 
-}  // namespace
+// What a checked request hands on to the phases after it.
+struct Request {
+    std::vector<DeviceInfo> selected;  // the devices to bake on, in the order selected
+    std::string source;                // the kernels' program source
+    bool double_precision = false;
+    size_t total = 0;  // the work units: angular texels, each carrying every level
+    int levels = 0;
+};
 
-Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
-    BakeReport report;
+// The one validation, at the library boundary: the configuration (every problem in one
+// BakeError), the devices (some installed, the selection valid) and the kernel source. Hands on
+// the selected devices, the source and the shape of the work.
+Request validate_request(const BakeConfig& config, const BakeOptions& options) {
     auto errors = validate(config);
-    if (!errors.empty()) {
-        std::string all;
-        for (const auto& e : errors) all += (all.empty() ? "" : "\n") + e;
-        throw BakeError(all);
-    }
+    if (!errors.empty()) throw InvalidConfigError(errors);
     auto devices = list_devices();
     if (devices.empty())
         throw BakeError("no OpenCL platform found: install an OpenCL driver (for the CPU: the "
                         "Debian package pocl-opencl-icd) and check `sparkle devices`");
-    std::vector<DeviceInfo> selected;
+    Request request;
     try {
-        selected = select_devices(devices, options.devices);
+        request.selected = select_devices(devices, options.devices);
     } catch (const std::invalid_argument& e) {
         throw BakeError(e.what());
     }
-    bool double_precision = config.precision == "double";
-    std::string source;
+    request.double_precision = config.precision == "double";
     try {
-        source = program_source(options.kernel_dir);
+        request.source = program_source(options.kernel_dir);
     } catch (const std::exception& e) {
         throw BakeError("--kernel-dir = " + options.kernel_dir + ": " + e.what());
     }
-    // Work units are angular texels; each carries every level.
-    size_t total = size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;
-    int levels = config.levels;
+    request.total = size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;
+    request.levels = config.levels;
+    return request;
+}
 
+// One worker per selected device with its chunk cap (the platform's, --chunk-texels, the
+// device's memory, the bake's size), then the memory check, before anything large is allocated.
+// Hands on the workers, none prepared yet.
+std::vector<Worker> plan_workers(const BakeConfig& config, const BakeOptions& options, const Request& request) {
+    const std::vector<DeviceInfo>& selected = request.selected;
     std::vector<Worker> workers(selected.size());
     for (size_t i = 0; i < selected.size(); ++i) {
         workers[i].info = selected[i];
@@ -522,24 +532,33 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         if (options.chunk_texels) cap = std::max(kGranule, options.chunk_texels / kGranule * kGranule);
         // Each output buffer holds a chunk's every level: at most 64 MiB and a quarter of the
         // device's largest allocation.
-        size_t bytes_per_unit = size_t(levels) * kChannelCount * sizeof(float);
+        size_t bytes_per_unit = size_t(request.levels) * kChannelCount * sizeof(float);
         size_t memory_cap = std::min<uint64_t>(64u << 20, selected[i].max_allocation / 4) / bytes_per_unit;
         cap = std::min(cap, std::max(kGranule, memory_cap / kGranule * kGranule));
-        workers[i].max_chunk = std::min(cap, (total + kGranule - 1) / kGranule * kGranule);
+        workers[i].max_chunk = std::min(cap, (request.total + kGranule - 1) / kGranule * kGranule);
         workers[i].fixed_launch_width = pocl;
     }
     check_memory(config, workers);
+    return workers;
+}
+
+// The devices build their programs on their threads while this thread computes the shape table
+// (`setup`; its failure is rethrown once the builds are done), then each ready device gets the
+// shape buffer. A device that cannot run is left out with a warning. Fills report.setup_seconds
+// and build_seconds; hands on the setup and how many devices are ready (their rate-board slots
+// are 0 to that count).
+size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig& config,
+               const BakeOptions& options, const Request& request, BakeReport& report) {
     auto t1 = Clock::now();
-    BakeSetup setup;
     {
         std::vector<std::thread> threads;
         for (Worker& w : workers) {
-            if (double_precision && !w.info.fp64) {
+            if (request.double_precision && !w.info.fp64) {
                 w.report.error = "no cl_khr_fp64: cannot run --precision double";
                 continue;
             }
-            threads.emplace_back(prepare_worker, std::ref(w), source, double_precision, levels,
-                                 w.info.index == options.fail_build_device);
+            threads.emplace_back(prepare_worker, std::ref(w), request.source, request.double_precision,
+                                 request.levels, w.info.index == options.fail_build_device);
         }
         // The shape table is computed on this thread while the devices build their programs.
         auto t_setup = Clock::now();
@@ -573,8 +592,13 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         report.warnings.push_back("device " + std::to_string(w.info.index) + " (" + w.info.name +
                                   ") left out: " + w.report.error);
     }
+    return ready;
+}
 
-    Lut lut;
+// The LUT's description of itself: its configuration and software, which law of the sum served
+// which N (lut.sum_method) and how the source was treated (lut.source_method); a warning for each
+// part of the tolerance the shape table does not meet. Leaves lut.data to the computation.
+void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, BakeReport& report) {
     lut.config = config;
     lut.software = std::string("sparkle ") + kVersion;
     char gaussian[160];
@@ -636,7 +660,16 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
                                   " is not met above N = " + format_number(float(setup.shape.switch_count)) +
                                   ", where the exact table ends: Cornish-Fisher's error there is " +
                                   format_number(float(setup.shape.switch_error)));
-    lut.data.resize(setup.texel_count * kChannelCount);  // every value is written below
+}
+
+// Sizes `data` for every value and has the `ready` devices' threads pull chunks of it from one
+// work queue until none is left (or the bake is cancelled). Fills report.compute_seconds; hands
+// on whether every texel was computed.
+bool compute(FloatBuffer& data, std::vector<Worker>& workers, size_t ready, const BakeSetup& setup,
+             const BakeOptions& options, const Request& request, BakeReport& report) {
+    const size_t total = request.total;
+    const int levels = request.levels;
+    data.resize(setup.texel_count * kChannelCount);  // every value is written below
     WorkQueue work(total);
     RateBoard rates(std::max<size_t>(ready, 1));
     std::mutex progress_mutex;
@@ -647,19 +680,27 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
         for (Worker& w : workers) {
             if (!w.ready) continue;
             threads.emplace_back([&, wp = &w] {
-                if (double_precision)
-                    run_worker(*wp, setup.params_double, work, rates, lut.data, total, levels,
+                if (request.double_precision)
+                    run_worker(*wp, setup.params_double, work, rates, data, total, levels,
                                options, progress_mutex, progress_done);
                 else
-                    run_worker(*wp, setup.params_float, work, rates, lut.data, total, levels,
+                    run_worker(*wp, setup.params_float, work, rates, data, total, levels,
                                options, progress_mutex, progress_done);
             });
         }
         for (auto& t : threads) t.join();
     }
     report.compute_seconds = seconds_since(t2);
+    return work.complete();
+}
+
+// The devices' reports (a warning for each that failed mid-bake) and lut.devices, handed to the
+// caller's report before the bake is judged: interrupted, incomplete (every device failed or
+// none could run), or with a non-finite value, it throws BakeError; otherwise the LUT is done.
+void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool complete,
+             const BakeOptions& options, BakeReport& report, BakeReport* report_out) {
     std::string used;
-    for (Worker& w : workers) {
+    for (const Worker& w : workers) {
         if (w.ready && !w.report.error.empty())
             report.warnings.push_back("device " + std::to_string(w.info.index) + " (" + w.info.name +
                                       ") failed mid-bake, its unfinished work went to the others: " +
@@ -670,7 +711,7 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     lut.devices = used;
     if (report_out) *report_out = report;
     if (options.cancel && *options.cancel) throw BakeError("interrupted");
-    if (!work.complete()) {
+    if (!complete) {
         std::string why;
         for (const auto& w : report.warnings) why += "\n  " + w;
         throw BakeError(ready == 0 ? "no selected OpenCL device could build and run the kernels:" + why
@@ -681,6 +722,21 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     size_t non_finite = 0;
     for (const Worker& w : workers) non_finite += w.non_finite;
     if (non_finite > 0) check_finite(lut);
+}
+
+}  // namespace
+
+// The phases in turn; each says above what it does and what it hands on.
+Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
+    BakeReport report;
+    const Request request = validate_request(config, options);
+    std::vector<Worker> workers = plan_workers(config, options, request);
+    BakeSetup setup;
+    const size_t ready = prepare(workers, setup, config, options, request, report);
+    Lut lut;
+    describe_laws(lut, config, setup, report);
+    const bool complete = compute(lut.data, workers, ready, setup, options, request, report);
+    collect(lut, workers, ready, complete, options, report, report_out);
     return lut;
 }
 

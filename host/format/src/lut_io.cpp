@@ -32,8 +32,12 @@
 #include <thread>
 
 #include "sparkle/lut.hpp"
+#include "exr_staging.hpp"
 
 namespace sparkle {
+using detail::check_target;
+using detail::commit_staged;
+using detail::stage_exr;
 namespace {
 
 const char* kUnits =
@@ -80,19 +84,6 @@ std::string file_kind(unsigned int mode) {
 }
 
 namespace {
-
-// The target of write_lut must not exist or be a regular file: rename() would replace a FIFO, a
-// device node or a symbolic link (not the file it points to) with the LUT.
-void check_target(const std::string& path) {
-    struct stat st;
-    if (::lstat(path.c_str(), &st) != 0) {
-        if (errno == ENOENT) return;
-        throw std::runtime_error("cannot write " + path + ": " + errno_text(errno));
-    }
-    if (!S_ISREG(st.st_mode))
-        throw std::runtime_error(path + " exists and is " + file_kind(st.st_mode) +
-                                 ", not a regular file: a LUT only replaces a regular file");
-}
 
 fs::path folder_of(const fs::path& target) {
     return target.has_parent_path() ? target.parent_path() : fs::path(".");
@@ -332,6 +323,8 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
         throw std::runtime_error(path + ": LUT format version " + std::to_string(version) +
                                  " is not supported (this build reads version " +
                                  std::to_string(kLutFormatVersion) + ")");
+    // The paint and the rest of the bake, from the embedded configuration (for inspect --config
+    // and a re-bake): it must be one a bake makes; its every problem is listed.
     const std::string& toml = attribute<Imf::StringAttribute>(h, "sparkleConfig", path).value();
     try {
         lut.config = config_from_toml(toml);
@@ -344,21 +337,28 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
         for (const auto& e : errors) all += "\n  " + e;
         throw std::runtime_error(path + ": its configuration (attribute sparkleConfig) is not one a bake makes:" + all);
     }
+    // The grid is the typed attributes' (all a reader needs to size and address the pixels); the
+    // configuration must agree with them.
+    const std::pair<const char*, int*> grid[] = {{"sparkleThetaHRes", &lut.config.theta_h_res},
+                                                 {"sparkleThetaDRes", &lut.config.theta_d_res},
+                                                 {"sparklePhiDRes", &lut.config.phi_d_res},
+                                                 {"sparkleLevels", &lut.config.levels}};
+    for (const auto& [name, field] : grid) {
+        int stated = attribute<Imf::IntAttribute>(h, name, path).value();
+        if (stated != *field)
+            throw std::runtime_error(path + ": attribute " + name + " = " + std::to_string(stated) +
+                                     " contradicts its configuration (" + std::to_string(*field) + ")");
+        *field = stated;
+    }
+    const float base_texel = attribute<Imf::FloatAttribute>(h, "sparkleBaseTexel", path).value();
+    if (float(lut.config.base_texel) != base_texel)
+        throw std::runtime_error(path + ": attribute sparkleBaseTexel = " + format_number(base_texel) +
+                                 " contradicts its configuration (" + format_number(lut.config.base_texel) + ")");
     lut.software = attribute<Imf::StringAttribute>(h, "sparkleSoftware", path).value();
     lut.devices = attribute<Imf::StringAttribute>(h, "sparkleDevices", path).value();
     lut.sum_method = attribute<Imf::StringAttribute>(h, "sparkleSumMethod", path).value();
     lut.source_method = attribute<Imf::StringAttribute>(h, "sparkleSourceMethod", path).value();
     const BakeConfig& c = lut.config;
-    const std::pair<const char*, int> grid[] = {{"sparkleThetaHRes", c.theta_h_res},
-                                                {"sparkleThetaDRes", c.theta_d_res},
-                                                {"sparklePhiDRes", c.phi_d_res},
-                                                {"sparkleLevels", c.levels}};
-    for (const auto& [name, value] : grid) {
-        int stated = attribute<Imf::IntAttribute>(h, name, path).value();
-        if (stated != value)
-            throw std::runtime_error(path + ": attribute " + name + " = " + std::to_string(stated) +
-                                     " contradicts its configuration (" + std::to_string(value) + ")");
-    }
     // Sizes in size_t: validate() bounds them, and so does kMaxTexels, whatever validate allows.
     const std::string too_big = path + ": its grid exceeds the largest LUT (" + std::to_string(kMaxTexels) + " texels)";
     size_t rows = checked_product(checked_product(size_t(c.levels), size_t(c.phi_d_res), kMaxTexels, too_big),
@@ -517,6 +517,23 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     Imf::Header header(width, height);
     header.compression() = Imf::ZIP_COMPRESSION;
     for (const std::string& name : channel_names()) header.channels().insert(name, Imf::Channel(Imf::FLOAT));
+    detail::insert_sparkle_attributes(header, lut);
+
+    Imf::FrameBuffer frame;
+    size_t plane = lut.texel_count();
+    for (size_t ch = 0; ch < channel_names().size(); ++ch) {
+        char* base = (char*)(lut.data.data() + ch * plane);
+        frame.insert(channel_names()[ch],
+                     Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * width));
+    }
+
+    commit_staged(stage_exr(path, header, frame, height, cancel, progress), path);
+}
+
+namespace detail {
+
+void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
+    const BakeConfig& c = lut.config;
     std::vector<float> footprints, distances, levels;
     std::ostringstream level_text;
     for (int k = 0; k < c.levels; ++k) {
@@ -546,27 +563,29 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     header.insert("sparkleQuantileLevelsText", Imf::StringAttribute(join(levels)));
     header.insert("sparkleConfig", Imf::StringAttribute(to_toml(c)));
     header.insert("sparkleSourceMethod", Imf::StringAttribute(lut.source_method));
+}
 
-    Imf::FrameBuffer frame;
-    size_t plane = lut.texel_count();
-    for (size_t ch = 0; ch < channel_names().size(); ++ch) {
-        char* base = (char*)(lut.data.data() + ch * plane);
-        frame.insert(channel_names()[ch],
-                     Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * width));
+// The target must not exist or be a regular file: rename() would replace a FIFO, a device node
+// or a symbolic link (not the file it points to) with the new file.
+void check_target(const std::string& path, const std::string& what) {
+    struct stat st;
+    if (::lstat(path.c_str(), &st) != 0) {
+        if (errno == ENOENT) return;
+        throw std::runtime_error("cannot write " + path + ": " + errno_text(errno));
     }
+    if (!S_ISREG(st.st_mode))
+        throw std::runtime_error(path + " exists and is " + file_kind(st.st_mode) + ", not a regular file: " +
+                                 what + " only replaces a regular file");
+}
 
-    // ZIP compression dominates writing large LUTs; OpenEXR compresses blocks on its thread pool.
-    static const bool threads_set = [] {
-        Imf::setGlobalThreadCount(int(std::max(1u, std::thread::hardware_concurrency())));
-        return true;
-    }();
-    (void)threads_set;
+namespace {
 
-    check_target(path);
+// A new temporary of `path`, opened for writing. O_EXCL: never through a link or over another
+// file planted at the name. One that exists has our PID in its name, so it is a dead process's
+// leftover.
+int create_temporary(const std::string& path, std::string& temp) {
     remove_stale_temporaries(path);
-    std::string temp = lut_temporary_path(path, getpid());
-    // O_EXCL: never through a link or over another file planted at the name. One that exists
-    // has our PID in its name, so it is a dead process's leftover.
+    temp = lut_temporary_path(path, getpid());
     int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
     if (fd < 0 && errno == EEXIST) {
         struct stat st;
@@ -574,6 +593,31 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
         fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
     }
     if (fd < 0) throw std::runtime_error("cannot create the temporary file " + temp + ": " + errno_text(errno));
+    return fd;
+}
+
+// Errors a file system reports late (delayed allocation: ENOSPC, EDQUOT, EIO) come here, before
+// the rename, not after the old file is gone.
+void sync_and_close(int& fd, const std::string& temp) {
+    if (::fsync(fd) != 0) throw std::runtime_error(temp + ": " + errno_text(errno));
+    int closed = ::close(fd);
+    fd = -1;
+    if (closed != 0) throw std::runtime_error(temp + ": " + errno_text(errno));
+}
+
+}  // namespace
+
+std::string stage_exr(const std::string& path, const Imf::Header& header, const Imf::FrameBuffer& frame,
+                      int height, const std::atomic<bool>* cancel, const std::function<void(double)>& progress) {
+    // ZIP compression dominates writing large files; OpenEXR compresses blocks on its thread pool.
+    static const bool threads_set = [] {
+        Imf::setGlobalThreadCount(int(std::max(1u, std::thread::hardware_concurrency())));
+        return true;
+    }();
+    (void)threads_set;
+    check_target(path);
+    std::string temp;
+    int fd = create_temporary(path, temp);
     try {
         FdOStream stream(fd, temp);
         {
@@ -588,22 +632,49 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
             }
         }
         if (!stream.error.empty()) throw std::runtime_error(stream.error);
-        // Errors a file system reports late (delayed allocation: ENOSPC, EDQUOT, EIO) come here,
-        // before the rename, not after the old LUT is gone.
-        if (::fsync(fd) != 0) throw std::runtime_error(temp + ": " + errno_text(errno));
-        int closed = ::close(fd);
-        fd = -1;
-        if (closed != 0) throw std::runtime_error(temp + ": " + errno_text(errno));
+        sync_and_close(fd, temp);
         if (cancel && *cancel) throw LutWriteCancelled();
-        check_target(path);
-        if (::rename(temp.c_str(), path.c_str()) != 0)
-            throw std::runtime_error("cannot rename " + temp + " to " + path + ": " + errno_text(errno));
     } catch (...) {
         if (fd >= 0) ::close(fd);
         ::unlink(temp.c_str());
         throw;
     }
+    return temp;
 }
+
+std::string stage_bytes(const std::string& path, const std::string& bytes) {
+    check_target(path, "a file");
+    std::string temp;
+    int fd = create_temporary(path, temp);
+    try {
+        size_t done = 0;
+        while (done < bytes.size()) {
+            ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
+            if (w < 0 && errno == EINTR) continue;
+            if (w <= 0) throw std::runtime_error(temp + ": " + errno_text(w < 0 ? errno : EIO));
+            done += size_t(w);
+        }
+        sync_and_close(fd, temp);
+    } catch (...) {
+        if (fd >= 0) ::close(fd);
+        ::unlink(temp.c_str());
+        throw;
+    }
+    return temp;
+}
+
+void commit_staged(const std::string& temp, const std::string& path, const std::string& what) {
+    try {
+        check_target(path, what);
+        if (::rename(temp.c_str(), path.c_str()) != 0)
+            throw std::runtime_error("cannot rename " + temp + " to " + path + ": " + errno_text(errno));
+    } catch (...) {
+        ::unlink(temp.c_str());
+        throw;
+    }
+}
+
+}  // namespace detail
 
 std::string lut_temporary_path(const std::string& path, long pid) {
     fs::path target(path);

@@ -50,7 +50,24 @@ public:
     using std::runtime_error::runtime_error;
 };
 
-// Validates the configuration (BakeError listing every problem), builds the program on every
+// A configuration that validate() refuses: every problem, one per line of what(), and as a list.
+class InvalidConfigError : public BakeError {
+public:
+    explicit InvalidConfigError(std::vector<std::string> problems)
+        : BakeError(join(problems)), problems_(std::move(problems)) {}
+    const std::vector<std::string>& problems() const { return problems_; }
+
+private:
+    static std::string join(const std::vector<std::string>& lines) {
+        std::string all;
+        for (const auto& line : lines) all += (all.empty() ? "" : "\n") + line;
+        return all;
+    }
+    std::vector<std::string> problems_;
+};
+
+// Validates the configuration (InvalidConfigError listing every problem: the one check of a
+// configuration at the library's boundary, the CLI's included), builds the program on every
 // selected device (a device whose build fails is reported and left out), and evaluates every
 // texel; a device that fails mid-bake has its chunk re-queued on the others. The result's pixel
 // data do not depend on which devices ran which chunks; Lut::devices names those that did work.

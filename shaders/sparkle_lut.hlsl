@@ -1,0 +1,335 @@
+// SPDX-License-Identifier: Apache-2.0
+// sparkle_lut.hlsl - the engine recipe of docs/lut-format.md (LUT format version 3) in HLSL (Shader
+// Model 5.1 / 6 style); the format's `method` and `source` channels are informational and not
+// needed here. The same recipe as shaders/sparkle_lut.glsl and as the reference consumer,
+// host/format/src/consumer.cpp (LutSampler::shade), in float; the functions, structs and constants
+// have the same names as in the GLSL include.
+//
+// This file is an include for a pixel shader. DirectXShaderCompiler (dxc) is not packaged in
+// Debian 12, so the project checks it with glslang's HLSL front end (package glslang-tools),
+// which compiles HLSL only to SPIR-V, with the harness at the end (tests/test_hlsl.cpp):
+//     glslangValidator -D -e spk_test_main -S frag -DSPARKLE_LUT_HLSL_TEST -V -o harness.spv \
+//         shaders/sparkle_lut.hlsl && spirv-val harness.spv
+// (add -DSPK_LUT_EXACT_FILTER for the exact-filter variant). With dxc it would be
+//     dxc -T ps_6_0 -E spk_test_main -DSPARKLE_LUT_HLSL_TEST shaders/sparkle_lut.hlsl
+//
+// Textures: the ones written by `sparkle export` (the engine-ready export), the layout of
+// docs/lut-format.md sec. 7 "Uploading the atlas" and sec. 13: nine four-channel float 2D texture
+// arrays (Texture2DArray<float4>: DXGI_FORMAT_R32G32B32A32_FLOAT, or R16G16B16A16_FLOAT where the
+// export's sparkle_textures.json says "storage": "half") of thetaHRes x thetaDRes texels
+// (columns theta_h, rows theta_d) and levels*phiDRes slices, slice = level*phiDRes + k, one mip
+// level:
+//     spk_lut[0] = (N, P0, 0, 0)
+//     spk_lut[1] = (mean.R, mean.G, mean.B, 0)
+//     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
+//     spk_lut[3] = (var.R, var.G, var.B, 0)
+//     spk_lut[4 + m] = (quantile.4m, quantile.4m+1, quantile.4m+2, quantile.4m+3), m = 0..4
+// Sampler spk_lut_sampler: linear min and mag filter, no mipmaps (the shader samples with
+// SampleLevel(..., 0), so the mip filter does not matter: e.g.
+// D3D12_FILTER_MIN_MAG_LINEAR_MIP_POINT), clamp addressing on U and V
+// (D3D12_TEXTURE_ADDRESS_MODE_CLAMP). HLSL cannot set sampler state in the shader outside the
+// effects framework: the application creates it (or a static sampler in the root signature).
+//
+// Define SPK_LUT_FLIP_V where an importer puts each layer's top image row at v = 1 (Unity's
+// texture convention; the JSON's probes tell, docs/lut-format.md sec. 13).
+// Define SPK_LUT_REGISTER (default t0: nine consecutive slots t0..t8) and SPK_LUT_SAMPLER_REGISTER
+// (default s0) before including to move them, e.g. `#define SPK_LUT_REGISTER t4, space1`; the
+// counterpart of SPK_LUT_BINDING in the GLSL. (Compiled to SPIR-V, register tN / sN become
+// Binding N of DescriptorSet `space`, so t0 and s0 collide unless moved here or shifted with
+// glslang --shift-sampler-binding / dxc -fvk-s-shift.) Define SPK_LUT_EXACT_FILTER to replace
+// the hardware bilinear filter (whose weights most GPUs round to 8 bits) by four Load() taps with
+// float weights, as the reference consumer does.
+//
+// HLSL vs GLSL (kept the same maths):
+// - atan2(y, x) is GLSL's atan(y, x) (same argument order); ddx/ddy are dFdx/dFdy;
+//   Load() is texelFetch; SampleLevel(s, float3(uv, slice), 0) is texture() without mipmaps
+//   (the slice is rounded to the nearest integer and clamped, as in GL).
+// - GLSL's ldexp(1.0, k) is spk_pow2(k) here: HLSL's ldexp takes a float exponent and is
+//   specified as x * exp2(e) (dxc emits exactly that, with exp2's hardware precision), and
+//   glslang 12 translates it to GLSL.std.450 Ldexp with a float exponent, invalid SPIR-V
+//   (spirv-val rejects it). spk_pow2 builds 2^k from its bits, exact like GLSL's ldexp.
+// - Constant arrays are `static const` with a { } initialiser (GLSL: const float[N](...));
+//   structs have no constructors (an initialiser list { } instead).
+// - int -> uint: asuint() (the two's-complement bit pattern, as GLSL's uint(int)); float -> int
+//   truncates toward zero in both, floor() first where the cell index needs the floor.
+// - `frac` is an HLSL intrinsic, so the fraction variable of spk_choose_level is named `fraction`.
+// - fxc scopes a for-loop variable to the enclosing block, so loops in one function use
+//   distinct names. Dynamic indexing of the texture array needs Shader Model 5.1+; the loops over
+//   textures are [unroll]ed, so every index is a constant after inlining.
+
+#ifndef SPARKLE_LUT_HLSL
+#define SPARKLE_LUT_HLSL
+
+#define SPK_TEX_NP0 0
+#define SPK_TEX_MEAN 1
+#define SPK_TEX_SPARKLE 2
+#define SPK_TEX_VAR 3
+#define SPK_TEX_QUANTILE 4
+#define SPK_TEX_COUNT 9
+#define SPK_QUANTILES 20
+
+#ifndef SPK_LUT_REGISTER
+#define SPK_LUT_REGISTER t0
+#endif
+#ifndef SPK_LUT_SAMPLER_REGISTER
+#define SPK_LUT_SAMPLER_REGISTER s0
+#endif
+Texture2DArray<float4> spk_lut[SPK_TEX_COUNT] : register(SPK_LUT_REGISTER);
+SamplerState spk_lut_sampler : register(SPK_LUT_SAMPLER_REGISTER);
+
+// The header attributes the recipe needs (docs/lut-format.md, sec. 6 "Header attributes").
+struct SpkLutInfo {
+    int thetaHRes;        // sparkleThetaHRes
+    int thetaDRes;        // sparkleThetaDRes
+    int phiDRes;          // sparklePhiDRes
+    int levels;           // sparkleLevels
+    float baseFootprint;  // sparkleBaseFootprint, Sigma0 in mm^2
+    float baseTexel;      // s0 = sqrt(Sigma0) in mm (base-texel in sparkleConfig)
+};
+
+// One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
+struct SpkStats {
+    float count;     // N
+    float p0;        // P0
+    float3 mean;     // <L>/E, sr^-1
+    float3 sparkle;  // <L_1>/E, sr^-1
+    float3 var;      // variance of the sum / E^2, sr^-2
+    float q[SPK_QUANTILES];  // quantiles of the sum given K >= 1, in mean sparkles
+};
+
+// docs/lut-format.md, sec. 5 "Channels", quantile probability levels (= sparkleQuantileLevels).
+static const float SPK_QUANTILE_LEVELS[SPK_QUANTILES] = {
+    0.0001, 0.001, 0.01, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3, 0.4,
+    0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995, 0.999, 0.9999};
+
+static const float SPK_PI = 3.14159265358979323846;
+
+// docs/lut-format.md, sec. 4 "Angles", step 1: an orthonormal frame (t, b, n) around the paint
+// normal (Duff et al. 2017). Any tangent works: the model is isotropic.
+float3 spk_to_local(float3 n, float3 w) {
+    float sgn = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (sgn + n.z);
+    float c = n.x * n.y * a;
+    float3 t = float3(1.0 + sgn * n.x * n.x * a, sgn * c, -sgn * n.x);
+    float3 b = float3(c, sgn + n.y * n.y * a, -n.y);
+    return float3(dot(t, w), dot(b, w), dot(n, w));
+}
+
+// docs/lut-format.md, sec. 4 "Angles", steps 2-4: (theta_h, theta_d, phi_d) of unit l, v in the
+// local frame (normal +z); phi_d folded to [0, pi]. Same as half_diff_angles() in consumer.cpp;
+// theta_d by atan2 instead of acos(d.z), the same angle without float loss near theta_d = 0.
+// HLSL atan2(y, x) = GLSL atan(y, x).
+float3 spk_half_diff_angles(float3 l, float3 v) {
+    float3 h = normalize(l + v);
+    float theta_h = atan2(length(h.xy), h.z);
+    float phi_h = atan2(h.y, h.x);
+    float c = cos(phi_h), s = sin(phi_h);
+    float x = c * l.x + s * l.y, y = -s * l.x + c * l.y, z = l.z;
+    float ct = cos(theta_h), st = sin(theta_h);
+    float dx = ct * x - st * z, dz = st * x + ct * z;
+    return float3(theta_h, atan2(length(float2(dx, y)), dz), abs(atan2(y, dx)));
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear in (theta_h, theta_d) inside
+// one slice of texture t; uv are the normalised coordinates (sqrt(theta_h/(pi/2)), theta_d/(pi/2)).
+float4 spk_fetch_layer(int t, float2 uv, int layer, SpkLutInfo info) {
+#ifdef SPK_LUT_EXACT_FILTER
+    // The same clamp-and-lerp as LutSampler::lookup: coordinate uv*res - 1/2, clamped to [0, res - 1].
+    float2 res = float2(info.thetaHRes, info.thetaDRes);
+    float2 x = clamp(uv * res - 0.5, float2(0.0, 0.0), res - 1.0);
+    int2 lo = min((int2)x, (int2)res - 1);
+    int2 hi = min(lo + 1, (int2)res - 1);
+    float2 f = x - (float2)lo;
+    float4 a = spk_lut[t].Load(int4(lo.x, lo.y, layer, 0));
+    float4 b = spk_lut[t].Load(int4(hi.x, lo.y, layer, 0));
+    float4 c = spk_lut[t].Load(int4(lo.x, hi.y, layer, 0));
+    float4 d = spk_lut[t].Load(int4(hi.x, hi.y, layer, 0));
+    return (a * (1.0 - f.x) + b * f.x) * (1.0 - f.y) + (c * (1.0 - f.x) + d * f.x) * f.y;
+#else
+    return spk_lut[t].SampleLevel(spk_lut_sampler, float3(uv, (float)layer), 0.0);
+#endif
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5: trilinear lookup at integer level `level`; hardware
+// bilinear in (theta_h, theta_d) inside a slice, a lerp between the two phi_d slices. l, v in the
+// local frame; zero statistics (P0 = 1) when either is below the horizon.
+SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
+    SpkStats s;
+    s.count = 0.0;
+    s.p0 = 1.0;
+    s.mean = s.sparkle = s.var = float3(0.0, 0.0, 0.0);
+    [unroll] for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
+    if (l.z <= 0.0 || v.z <= 0.0) return s;
+    float3 a = spk_half_diff_angles(l, v);
+    // Normalised texture coordinates: (i + 1/2)/res at the centre of texel i (docs sec. 3 "Axes").
+    float2 uv = float2(sqrt(a.x / (0.5 * SPK_PI)), a.y / (0.5 * SPK_PI));
+#ifdef SPK_LUT_FLIP_V
+    uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)
+#endif
+    float kx = clamp(a.z / SPK_PI * (float)info.phiDRes - 0.5, 0.0, (float)(info.phiDRes - 1));
+    int k0 = min((int)kx, info.phiDRes - 1);
+    int k1 = min(k0 + 1, info.phiDRes - 1);
+    float f = kx - (float)k0;
+    level = clamp(level, 0, info.levels - 1);
+    int layer0 = level * info.phiDRes + k0, layer1 = level * info.phiDRes + k1;
+    float4 tex[SPK_TEX_COUNT];
+    [unroll] for (int t = 0; t < SPK_TEX_COUNT; ++t)
+        tex[t] = spk_fetch_layer(t, uv, layer0, info) * (1.0 - f) +
+                 spk_fetch_layer(t, uv, layer1, info) * f;
+    s.count = tex[SPK_TEX_NP0].x;
+    s.p0 = tex[SPK_TEX_NP0].y;
+    s.mean = tex[SPK_TEX_MEAN].xyz;
+    s.sparkle = tex[SPK_TEX_SPARKLE].xyz;
+    s.var = tex[SPK_TEX_VAR].xyz;
+    [unroll] for (int j = 0; j < SPK_QUANTILES; ++j) s.q[j] = tex[SPK_TEX_QUANTILE + j / 4][j % 4];
+    return s;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 1: the pixel's footprint Sigma on the paint in mm^2,
+// from the screen derivatives of the shading point p_mm (object-space position in mm). Pixel
+// shaders only.
+float spk_pixel_footprint(float3 p_mm) {
+    return length(cross(ddx(p_mm), ddy(p_mm)));
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 2: continuous level 1/2*log2(Sigma/Sigma0), clamped to
+// [0, levels - 1].
+float spk_level_of_footprint(SpkLutInfo info, float footprint) {
+    float level = 0.5 * log2(max(footprint, 1e-30) / info.baseFootprint);
+    return clamp(level, 0.0, (float)(info.levels - 1));
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 4: lowbias32 (C. Wellons), as hash32() in consumer.cpp.
+uint spk_hash32(uint x) {
+    x ^= x >> 16u;
+    x *= 0x7feb352du;
+    x ^= x >> 15u;
+    x *= 0x846ca68bu;
+    x ^= x >> 16u;
+    return x;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 4: the hash chain seed ^ 0x6a09e667 -> level -> x -> y
+// of cell_uniform() (the offset keeps the all-zero input off spk_hash32's fixed point 0).
+// asuint(int) is the two's-complement bit pattern, as uint(int) in GLSL.
+uint spk_cell_hash(int2 cell, uint level, uint seed) {
+    uint h = spk_hash32(seed ^ 0x6a09e667u);
+    h = spk_hash32(h ^ level);
+    h = spk_hash32(h ^ asuint(cell.x));
+    h = spk_hash32(h ^ asuint(cell.y));
+    return h;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 4: u = ((h >> 8) + 0.5)*2^-24 in (0, 1), exact in float.
+float spk_cell_uniform(int2 cell, uint level, uint seed) {
+    return ((float)(spk_cell_hash(cell, level, seed) >> 8u) + 0.5) * (1.0 / 16777216.0);
+}
+
+// 2^e, exact, for e in [-126, 127] (a level index or one more): GLSL's ldexp(1.0, e). Not HLSL's
+// ldexp: see the header comment.
+float spk_pow2(int e) {
+    return asfloat((uint)(e + 127) << 23u);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 3: the dithered level. Level k + 1 with probability
+// frac(level), decided per cell of level k + 1 with the hash seeded seed ^ 0x9e3779b9.
+int spk_choose_level(SpkLutInfo info, float level, float2 pos_mm, uint seed) {
+    int k = (int)floor(level);
+    float fraction = level - (float)k;  // `frac` is an HLSL intrinsic
+    if (k + 1 < info.levels && fraction > 0.0) {
+        float coarse = info.baseTexel * spk_pow2(k + 1);
+        float pick = spk_cell_uniform((int2)floor(pos_mm / coarse), (uint)(k + 1), seed ^ 0x9e3779b9u);
+        if (pick < fraction) ++k;
+    }
+    return k;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 6: the mean of the piecewise-linear quantile function
+// (constant below the first and above the last level), as spk_sampled_mean in sparkle_model.h.
+float spk_sampled_mean(float q[SPK_QUANTILES]) {
+    float m = q[0] * SPK_QUANTILE_LEVELS[0] +
+              q[SPK_QUANTILES - 1] * (1.0 - SPK_QUANTILE_LEVELS[SPK_QUANTILES - 1]);
+    [unroll] for (int i = 0; i + 1 < SPK_QUANTILES; ++i)
+        m += 0.5 * (SPK_QUANTILE_LEVELS[i + 1] - SPK_QUANTILE_LEVELS[i]) * (q[i] + q[i + 1]);
+    return m;
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 6: the sum per unit irradiance. p = 1 - exp(-N)
+// (a series below 1e-3, where float cancels); 0 unless u < p; X the piecewise-linear quantile
+// function at w = u / p; the sum is mean.RGB * X / E[X] with E[X] = p * spk_sampled_mean(q).
+float3 spk_draw(SpkStats s, float u) {
+    float p = s.count < 1e-3 ? s.count * (1.0 - 0.5 * s.count) : 1.0 - exp(-s.count);
+    if (!(u < p)) return float3(0.0, 0.0, 0.0);
+    float w = u / p;
+    float x;
+    if (w <= SPK_QUANTILE_LEVELS[0]) {
+        x = s.q[0];
+    } else if (w >= SPK_QUANTILE_LEVELS[SPK_QUANTILES - 1]) {
+        x = s.q[SPK_QUANTILES - 1];
+    } else {
+        int i = 0;  // the last level <= w
+        [loop] while (i < SPK_QUANTILES - 2 && SPK_QUANTILE_LEVELS[i + 1] <= w) ++i;
+        float f = (w - SPK_QUANTILE_LEVELS[i]) / (SPK_QUANTILE_LEVELS[i + 1] - SPK_QUANTILE_LEVELS[i]);
+        x = s.q[i] + f * (s.q[i + 1] - s.q[i]);
+    }
+    float mean_x = p * spk_sampled_mean(s.q);
+    return mean_x > 0.0 ? s.mean * (x / mean_x) : float3(0.0, 0.0, 0.0);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
+// per unit irradiance; the pixel is L_pixel = L_paint + E*delta (step 7). l, v: unit vectors toward
+// the sun and the eye in the local frame (spk_to_local); footprint: Sigma in mm^2; pos_mm: the
+// surface position in mm; seed: a per-paint seed (any value, 0 included: the chain starts from
+// seed ^ 0x6a09e667, docs/lut-format.md sec. 11).
+float3 spk_shade(SpkLutInfo info, float3 l, float3 v, float footprint, float2 pos_mm, uint seed) {
+    int k = spk_choose_level(info, spk_level_of_footprint(info, footprint), pos_mm, seed);
+    float side = info.baseTexel * spk_pow2(k);
+    float u = spk_cell_uniform((int2)floor(pos_mm / side), (uint)k, seed);
+    SpkStats s = spk_lookup(info, l, v, k);
+    return spk_draw(s, u) - s.mean;
+}
+
+#ifdef SPARKLE_LUT_HLSL_TEST
+// Compile-only harness, entry point spk_test_main. Output SV_Target1 is a bit mask of the known
+// answers of docs/lut-format.md (sec. 9 "Known answers") that spk_cell_hash / spk_cell_uniform get
+// wrong; all inputs are constants, so an optimiser folds it (tests/test_hlsl.cpp checks the folded
+// value is 0).
+
+// x, y, level, seed -> h >> 8 (the uniform is (that + 0.5) / 2^24).
+#define SPK_TEST_KNOWN(bit, x, y, level, seed, bits24)                                            \
+    if ((spk_cell_hash(int2(x, y), level, seed) >> 8u) != bits24 ||                               \
+        spk_cell_uniform(int2(x, y), level, seed) != ((float)bits24 + 0.5) / 16777216.0)         \
+        mask |= 1u << bit;
+
+void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space position, mm
+                   float2 spk_test_surface_mm : TEXCOORD1,   // surface parameterisation, mm
+                   float3 spk_test_normal : TEXCOORD2,
+                   float3 spk_test_to_sun : TEXCOORD3,
+                   float3 spk_test_to_eye : TEXCOORD4,
+                   out float4 spk_test_color : SV_Target0,
+                   out uint spk_test_hash_mismatch : SV_Target1) {
+    uint mask = 0u;
+    SPK_TEST_KNOWN(0u, 0, 0, 0u, 0x00000000u, 14690596u)
+    SPK_TEST_KNOWN(1u, 1, 0, 0u, 0x00000000u, 15923816u)
+    SPK_TEST_KNOWN(2u, 0, 1, 0u, 0x00000000u, 12376597u)
+    SPK_TEST_KNOWN(3u, -1, -1, 0u, 0x00000000u, 14684938u)
+    SPK_TEST_KNOWN(4u, 12345, -6789, 3u, 0x00000007u, 11199217u)
+    SPK_TEST_KNOWN(5u, -2147483647 - 1, 2147483647, 9u, 0xffffffffu, 4941368u)
+    SPK_TEST_KNOWN(6u, 42, 17, 1u, 0x9e3779beu, 6127079u)
+    SPK_TEST_KNOWN(7u, 1000, 2000, 5u, 0x075bcd15u, 5512490u)
+
+    spk_test_hash_mismatch = mask;
+
+    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1};
+    float3 n = normalize(spk_test_normal);
+    float3 l = spk_to_local(n, normalize(spk_test_to_sun));
+    float3 v = spk_to_local(n, normalize(spk_test_to_eye));
+    float footprint = spk_pixel_footprint(spk_test_position_mm);
+    float3 delta = spk_shade(info, l, v, footprint, spk_test_surface_mm, 7u);
+    float irradiance = 1.0e5 * max(l.z, 0.0);          // E of the sun at this point, lx
+    float3 paint = float3(0.1, 0.1, 0.1) * irradiance;  // L_paint, which contains E*mean
+    spk_test_color = float4(paint + irradiance * delta, 1.0);
+}
+#endif  // SPARKLE_LUT_HLSL_TEST
+
+#endif  // SPARKLE_LUT_HLSL
