@@ -665,18 +665,13 @@ SPK_FN real spk_small_source_error(const SparkleParams* P, const real* l, const 
     return fabs(sum - RL(4.0) * w0) / (RL(8.0) * w0);
 }
 
-/* The level-0 moments of angular texel a = (k·res_d + j)·res_h + i (channels N … var) and the
- * optical depths that shape its sum; every level follows from them (spk_level_statistics). The
- * cheaper source treatment that meets source_error_max serves: returns 0 for §3's small-source
- * formula, 1 for the integral over the disk (the SPK_CH_SOURCE channel). */
-SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth) {
-    int i = a % P->res_theta_h;
-    int rest = a / P->res_theta_h;
-    int j = rest % P->res_theta_d;
-    int k = rest / P->res_theta_d;
-    real l[3], v[3];
-    spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
-                         spk_phi_d_of_index(k, P->res_phi_d), l, v);
+/* The level-0 moments (channels N … var) at the air directions l, v, and the optical depths that
+ * shape the sum; every level follows from them (spk_level_statistics). The cheaper source
+ * treatment that meets source_error_max serves: returns 0 for §3's small-source formula, 1 for
+ * the integral over the disk (the SPK_CH_SOURCE channel). spk_angular_moments: the same at the
+ * cell centre of angular texel a = (k·res_d + j)·res_h + i; `sparkle check` calls it at any
+ * direction. */
+SPK_FN int spk_direction_moments(const SparkleParams* P, const real* l, const real* v, real* base, real* depth) {
     if (P->source_rings > 0 &&
         (P->source_error_max < RL(0.0) || spk_small_source_error(P, l, v) > P->source_error_max)) {
         spk_texel_moments_extended(P, l, v, P->base_footprint, base, depth);
@@ -685,6 +680,16 @@ SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* 
     SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
     spk_texel_moments(P, g, P->base_footprint, base, depth);
     return 0;
+}
+SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth) {
+    int i = a % P->res_theta_h;
+    int rest = a / P->res_theta_h;
+    int j = rest % P->res_theta_d;
+    int k = rest / P->res_theta_d;
+    real l[3], v[3];
+    spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
+                         spk_phi_d_of_index(k, P->res_phi_d), l, v);
+    return spk_direction_moments(P, l, v, base, depth);
 }
 
 /* Level `level` from the level-0 moments: the footprint is ×4^level, so N ×4^level, <L₁> and the

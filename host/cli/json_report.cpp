@@ -172,4 +172,21 @@ json export_json(const ExportReport& report) {
             {"textures", textures}};
 }
 
+json check_json(const std::string& path, const LookupCheck& check) {
+    json regions = json::array();
+    for (const CheckRegion& r : check.regions) {
+        json quantities = json::object();
+        for (int q = 0; q < kCheckQuantityCount; ++q)
+            quantities[check_quantity_name(q)] = {{"median", r.percentiles[q][0]},
+                                                  {"p90", r.percentiles[q][1]},
+                                                  {"p99", r.percentiles[q][2]},
+                                                  {"max", r.percentiles[q][3]}};
+        regions.push_back({{"region", r.name}, {"points", r.points}, {"error", quantities}});
+    }
+    return {{"lut", path},
+            {"points", check.points.size()},
+            {"time_s", {{"setup", check.setup_seconds}, {"check", check.check_seconds}}},
+            {"regions", regions}};
+}
+
 }  // namespace sparkle::cli

@@ -9,6 +9,7 @@
 
 #include "sparkle/baker.hpp"
 #include "sparkle/export.hpp"
+#include "sparkle/lookup_check.hpp"
 #include "sparkle/lut.hpp"
 #include "sparkle/opencl_runtime.hpp"
 
@@ -21,5 +22,7 @@ nlohmann::json bake_json(const std::string& output, const Lut& lut, const BakeRe
 nlohmann::json inspect_json(const std::string& path, const Lut& lut);
 // The export's summary: the folder, the files, each texture's storage and half-float errors.
 nlohmann::json export_json(const ExportReport& report);
+// The lookup check's percentiles per region and quantity.
+nlohmann::json check_json(const std::string& path, const LookupCheck& check);
 
 }  // namespace sparkle::cli

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle — the command-line tool: a thin layer over the library (bake, inspect, export, devices).
+// sparkle — the command-line tool: a thin layer over the library (bake, inspect, export, check, devices).
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -23,6 +23,7 @@
 #include "sparkle/baker.hpp"
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/export.hpp"
+#include "sparkle/lookup_check.hpp"
 #include "sparkle/opencl_runtime.hpp"
 #include "sparkle/version.hpp"
 
@@ -430,6 +431,45 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
     return 0;
 }
 
+// `sparkle check LUT`: the lookup error at random (light, view, level) points (issue 11).
+int run_check(const std::string& path, size_t samples, uint64_t seed, bool json) {
+    if (samples < 3 || samples > 100000000)
+        return fail("check", "--samples = " + std::to_string(samples) + " is not allowed: 3 .. 100000000");
+    Lut lut;
+    try {
+        lut = read_lut(path, &interrupted);
+    } catch (const LutReadCancelled&) {
+        return fail("check", "interrupted");
+    } catch (const std::exception& e) {
+        return fail("check", e.what());
+    }
+    LookupCheck check;
+    try {
+        check = check_lookup(lut, samples, seed);
+    } catch (const std::exception& e) {
+        return fail("check", e.what());
+    }
+    if (interrupted) return fail("check", "interrupted");
+    if (json) {
+        std::cout << cli::check_json(path, check).dump(2) << "\n";
+        return 0;
+    }
+    std::printf("%s: the reference consumer's lookup at %zu random (light, view, level) points against the "
+                "model at those exact directions (%.2f s setup, %.2f s check)\n",
+                path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
+    const char* units[kCheckQuantityCount] = {
+        "relative; values below 1e-3 of the level's largest against that floor", "relative, worst of R, G, B",
+        "relative, worst of R, G, B", "worst of the 20, as a fraction of the exact 0.1-0.9 spread"};
+    for (int q = 0; q < kCheckQuantityCount; ++q) {
+        std::printf("\nerror of %s (%s)\n  %-18s %7s %9s %9s %9s %9s\n", check_quantity_name(q), units[q], "region",
+                    "points", "median", "p90", "p99", "max");
+        for (const CheckRegion& r : check.regions)
+            std::printf("  %-18s %7zu %9.2g %9.2g %9.2g %9.2g\n", r.name.c_str(), r.points, r.percentiles[q][0],
+                        r.percentiles[q][1], r.percentiles[q][2], r.percentiles[q][3]);
+    }
+    return 0;
+}
+
 // `sparkle export LUT -o DIR`: the engine textures of docs/lut-format.md §7 and §13.
 int run_export(const std::string& path, const std::string& folder, const std::string& storage_name,
                double tolerance, bool split_layers, bool quiet, bool json) {
@@ -490,7 +530,7 @@ int run_export(const std::string& path, const std::string& folder, const std::st
 std::string subcommand_of(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
-        if (word == "bake" || word == "inspect" || word == "export" || word == "devices") return word;
+        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices") return word;
     }
     return "";
 }
@@ -499,8 +539,8 @@ std::string unknown_subcommand(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
         if (!word.empty() && word[0] == '-') continue;
-        if (word == "bake" || word == "inspect" || word == "export" || word == "devices") return "";
-        return "unknown subcommand \"" + word + "\": allowed are bake, inspect, export and devices (see sparkle --help)";
+        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices") return "";
+        return "unknown subcommand \"" + word + "\": allowed are bake, inspect, export, check and devices (see sparkle --help)";
     }
     return "";
 }
@@ -630,13 +670,23 @@ int main(int argc, char** argv) {
     export_cmd->add_flag("-q,--quiet", quiet, "no summary");
     export_cmd->add_flag("--json", json, "the summary as JSON on stdout");
 
+    std::string check_path;
+    size_t check_samples = 30000;
+    uint64_t check_seed = 1;
+    CLI::App* check_cmd = app.add_subcommand(
+        "check", "the LUT's lookup error at random directions against the model evaluated there exactly");
+    check_cmd->add_option("LUT", check_path, "a LUT written by `sparkle bake`")->required();
+    check_cmd->add_option("--samples", check_samples, "random (light, view, level) points")->capture_default_str();
+    check_cmd->add_option("--seed", check_seed, "the points' seed")->capture_default_str();
+    check_cmd->add_flag("--json", json, "the percentiles as JSON");
+
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
     devices_cmd->add_flag("--json", json, "the list as JSON");
 
     // Exit status (README, "Exit status"): 0 done; 2 not done, for any reason, with the reason on
     // stderr — CLI11's own parse errors included, whose own codes (104–114) are not passed on.
     if (argc == 1) {
-        std::cerr << app.help() << "\nsparkle: error: a subcommand is required: bake, inspect, export or devices\n";
+        std::cerr << app.help() << "\nsparkle: error: a subcommand is required: bake, inspect, export, check or devices\n";
         return 2;
     }
     try {
@@ -647,7 +697,7 @@ int main(int argc, char** argv) {
         if (!missing.empty()) return fail("bake", missing);
         std::string sub = subcommand_of(argc, argv);
         if (sub.empty()) {  // CLI11 says only "A subcommand is required", whatever else is wrong
-            std::string message = "a subcommand is required: bake, inspect, export or devices";
+            std::string message = "a subcommand is required: bake, inspect, export, check or devices";
             for (int i = 1; i < argc; ++i)
                 if (argv[i][0] == '-')
                     message += std::string("; ") + argv[i] + " is not an option of sparkle itself (--help, --version)";
@@ -678,6 +728,7 @@ int main(int argc, char** argv) {
     }
     if (export_cmd->parsed())
         return run_export(export_path, export_folder, export_storage, export_tolerance, split_layers, quiet, json);
+    if (check_cmd->parsed()) return run_check(check_path, check_samples, check_seed, json);
     if (devices_cmd->parsed()) return run_devices(json);
     return 0;
 }

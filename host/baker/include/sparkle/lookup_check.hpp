@@ -1,0 +1,63 @@
+// SPDX-License-Identifier: Apache-2.0
+// The LUT's error where an engine looks (`sparkle check`): the reference consumer's lookup at
+// random (light, view, level) points against the model evaluated directly at those exact
+// directions (kernels/sparkle_model.h on the host in double, with the bake's own source rule and
+// shape table), summarised as error percentiles per region.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "sparkle/bake_setup.hpp"
+#include "sparkle/consumer.hpp"
+#include "sparkle/lut.hpp"
+
+namespace sparkle {
+
+// The model's statistics of a level-`level` texel at the exact air directions l and v (unit, the
+// normal along +z, both above the horizon): every channel in kernel order (SPK_CH_*).
+void direct_statistics(const BakeSetup& setup, const double l[3], const double v[3], int level,
+                       double out[kChannelCount]);
+
+// The compared quantities: N, mean.RGB, var.RGB (relative errors, with values below 10⁻³ of the
+// channel's largest in the LUT's level counted against that floor, so that negligible values do
+// not dominate) and the 20 quantiles (the error as a fraction of the exact 0.1–0.9 spread, the unit
+// of --tolerance). For RGB and the quantiles a point's error is its worst channel.
+enum CheckQuantity { kCheckN, kCheckMean, kCheckVar, kCheckQuantiles, kCheckQuantityCount };
+const char* check_quantity_name(int quantity);
+
+// Where the points are drawn, a third each: directions uniform over the hemisphere; half-vectors
+// within the specular lobe (θ_h up to twice the tilt spread in air); one direction toward grazing
+// (65°–89.5° from the normal).
+struct LookupPoint {
+    double l[3], v[3];
+    int level = 0;
+    double max_angle_deg = 0;  // max(θ_l, θ_v)
+    bool peak = false;         // the exact N at least a tenth of the largest N of its level
+    std::array<double, kCheckQuantityCount> error{};
+};
+
+// Regions of the summary: bands of max(θ_l, θ_v) in degrees [lo, hi), then the peak and the flank
+// points below max_angle_deg_peak_flank (85°), then every point.
+struct CheckRegion {
+    std::string name;
+    size_t points = 0;
+    // Per quantity: median, 90th and 99th percentiles, max.
+    std::array<std::array<double, 4>, kCheckQuantityCount> percentiles{};
+};
+
+struct LookupCheck {
+    std::vector<LookupPoint> points;
+    std::vector<CheckRegion> regions;
+    double setup_seconds = 0, check_seconds = 0;
+};
+
+// `samples` points (a multiple of 3 is used), reproducible from `seed`; `threads` 0: every core.
+LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed = 1, int threads = 0);
+
+// The bands of max(θ_l, θ_v) the summary uses, degrees.
+const std::vector<std::pair<double, double>>& check_bands();
+constexpr double kPeakFlankMaxAngle = 85;
+
+}  // namespace sparkle
