@@ -90,7 +90,7 @@ struct SpkLutInfo {
 // One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
 struct SpkStats {
     float count;     // N
-    float p0;        // P0
+    float p0;        // e^-N of the interpolated N (the draw's; the P0 channel holds it at texel centres)
     float3 mean;     // <L>/E, sr^-1
     float3 sparkle;  // <L_1>/E, sr^-1
     float3 var;      // variance of the sum / E^2, sr^-2
@@ -177,7 +177,7 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
         tex[t] = spk_fetch_layer(t, uv, layer0, info) * (1.0 - f) +
                  spk_fetch_layer(t, uv, layer1, info) * f;
     s.count = tex[SPK_TEX_NP0].x;
-    s.p0 = tex[SPK_TEX_NP0].y;
+    s.p0 = exp(-s.count);  // e^-N of the interpolated N, as spk_draw uses (not the P0 channel interpolated)
     s.mean = tex[SPK_TEX_MEAN].xyz;
     s.sparkle = tex[SPK_TEX_SPARKLE].xyz;
     s.var = tex[SPK_TEX_VAR].xyz;
@@ -225,6 +225,15 @@ float spk_cell_uniform(int2 cell, uint level, uint seed) {
     return ((float)(spk_cell_hash(cell, level, seed) >> 8u) + 0.5) * (1.0 / 16777216.0);
 }
 
+// docs/lut-format.md, sec. 8 "Recipe", step 4: the draw's uniform in two float-exact parts,
+// (coarse, fine) = (h >> 8, ((h' >> 8) + 0.5)*2^-24) with h' = spk_hash32(h ^ 0x3c6ef372):
+// u = (coarse + fine)*2^-24 has 48 bits, so that u < p holds with probability p down to p ~ 2^-48
+// (a 24-bit u made the draw's mean 80 percent too high at N = 1e-7). As draw_uniform() in consumer.cpp.
+float2 spk_draw_uniform(int2 cell, uint level, uint seed) {
+    uint h = spk_cell_hash(cell, level, seed);
+    return float2((float)(h >> 8u), ((float)(spk_hash32(h ^ 0x3c6ef372u) >> 8u) + 0.5) * (1.0 / 16777216.0));
+}
+
 // 2^e, exact, for e in [-126, 127] (a level index or one more): GLSL's ldexp(1.0, e). Not HLSL's
 // ldexp: see the header comment.
 float spk_pow2(int e) {
@@ -255,12 +264,14 @@ float spk_sampled_mean(float q[SPK_QUANTILES]) {
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", step 6: the sum per unit irradiance. p = 1 - exp(-N)
-// (a series below 1e-3, where float cancels); 0 unless u < p; X the piecewise-linear quantile
-// function at w = u / p; the sum is mean.RGB * X / E[X] with E[X] = p * spk_sampled_mean(q).
-float3 spk_draw(SpkStats s, float u) {
+// (a series below 1e-3, where float cancels); 0 unless u < p (u of spk_draw_uniform); X the
+// piecewise-linear quantile function at w = u / p; the sum is mean.RGB * X / E[X] with E[X] = p * spk_sampled_mean(q).
+float3 spk_draw(SpkStats s, float2 u) {
     float p = s.count < 1e-3 ? s.count * (1.0 - 0.5 * s.count) : 1.0 - exp(-s.count);
-    if (!(u < p)) return float3(0.0, 0.0, 0.0);
-    float w = u / p;
+    // u < p with u = (u.x + u.y)*2^-24: p*2^24 and its integer and fractional parts are exact.
+    float scaled = p * 16777216.0, whole = floor(scaled);
+    if (!(u.x < whole || (u.x == whole && u.y < scaled - whole))) return float3(0.0, 0.0, 0.0);
+    float w = (u.x + u.y) / scaled;
     float x;
     if (w <= SPK_QUANTILE_LEVELS[0]) {
         x = s.q[0];
@@ -276,6 +287,20 @@ float3 spk_draw(SpkStats s, float u) {
     return mean_x > 0.0 ? s.mean * (x / mean_x) : float3(0.0, 0.0, 0.0);
 }
 
+// docs/lut-format.md, sec. 8 "Recipe", step 7: the irradiance per unit radiance of a disk source of
+// angular radius `radius` (radians) centred at cos(theta) = cos_theta from the normal, counting its
+// part above the horizon only: the E the LUT is per. As source_irradiance() in consumer.cpp.
+float spk_source_irradiance(float radius, float cos_theta) {
+    float s2 = sin(radius) * sin(radius);
+    cos_theta = clamp(cos_theta, -1.0, 1.0);
+    if (cos_theta * cos_theta > s2) return cos_theta > 0.0 ? SPK_PI * s2 * cos_theta : 0.0;
+    float sin_theta = sqrt(1.0 - cos_theta * cos_theta);
+    float x = sqrt(1.0 / s2 - 1.0);
+    float y = clamp(-x * cos_theta / sin_theta, -1.0, 1.0);
+    float root = sin_theta * sqrt(1.0 - y * y);
+    return max(0.0, (cos_theta * acos(y) - x * root) * s2 + atan(root / x));
+}
+
 // docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
 // per unit irradiance; the pixel is L_pixel = L_paint + E*delta (step 7). l, v: unit vectors toward
 // the sun and the eye in the local frame (spk_to_local); footprint: Sigma in mm^2; pos_mm: the
@@ -284,7 +309,7 @@ float3 spk_draw(SpkStats s, float u) {
 float3 spk_shade(SpkLutInfo info, float3 l, float3 v, float footprint, float2 pos_mm, uint seed) {
     int k = spk_choose_level(info, spk_level_of_footprint(info, footprint), pos_mm, seed);
     float side = info.baseTexel * spk_pow2(k);
-    float u = spk_cell_uniform((int2)floor(pos_mm / side), (uint)k, seed);
+    float2 u = spk_draw_uniform((int2)floor(pos_mm / side), (uint)k, seed);
     SpkStats s = spk_lookup(info, l, v, k);
     return spk_draw(s, u) - s.mean;
 }
@@ -299,6 +324,12 @@ float3 spk_shade(SpkLutInfo info, float3 l, float3 v, float footprint, float2 po
 #define SPK_TEST_KNOWN(bit, x, y, level, seed, bits24)                                            \
     if ((spk_cell_hash(int2(x, y), level, seed) >> 8u) != bits24 ||                               \
         spk_cell_uniform(int2(x, y), level, seed) != ((float)bits24 + 0.5) / 16777216.0)         \
+        mask |= 1u << bit;
+
+// x, y, level, seed -> h' >> 8 of the draw uniform's fine part (docs/lut-format.md sec. 9).
+#define SPK_TEST_FINE(bit, cx, cy, level, seed, fine24)                                             \
+    if (spk_draw_uniform(int2(cx, cy), level, seed).x != (float)(spk_cell_hash(int2(cx, cy), level, seed) >> 8u) ||  \
+        spk_draw_uniform(int2(cx, cy), level, seed).y != ((float)(fine24) + 0.5) / 16777216.0)         \
         mask |= 1u << bit;
 
 void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space position, mm
@@ -317,6 +348,14 @@ void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space pos
     SPK_TEST_KNOWN(5u, -2147483647 - 1, 2147483647, 9u, 0xffffffffu, 4941368u)
     SPK_TEST_KNOWN(6u, 42, 17, 1u, 0x9e3779beu, 6127079u)
     SPK_TEST_KNOWN(7u, 1000, 2000, 5u, 0x075bcd15u, 5512490u)
+    SPK_TEST_FINE(8u, 0, 0, 0u, 0x00000000u, 8596083u)
+    SPK_TEST_FINE(9u, 1, 0, 0u, 0x00000000u, 9112418u)
+    SPK_TEST_FINE(10u, 0, 1, 0u, 0x00000000u, 11475310u)
+    SPK_TEST_FINE(11u, -1, -1, 0u, 0x00000000u, 12095344u)
+    SPK_TEST_FINE(12u, 12345, -6789, 3u, 0x00000007u, 1378415u)
+    SPK_TEST_FINE(13u, -2147483647 - 1, 2147483647, 9u, 0xffffffffu, 6314738u)
+    SPK_TEST_FINE(14u, 42, 17, 1u, 0x9e3779beu, 11167697u)
+    SPK_TEST_FINE(15u, 1000, 2000, 5u, 0x075bcd15u, 6714746u)
 
     spk_test_hash_mismatch = mask;
 
@@ -328,7 +367,7 @@ void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space pos
     float3 delta = spk_shade(info, l, v, footprint, spk_test_surface_mm, 7u);
     float irradiance = 1.0e5 * max(l.z, 0.0);          // E of the sun at this point, lx
     float3 paint = float3(0.1, 0.1, 0.1) * irradiance;  // L_paint, which contains E*mean
-    spk_test_color = float4(paint + irradiance * delta, 1.0);
+    spk_test_color = float4(paint + irradiance * delta, spk_source_irradiance(0.0046, l.z));
 }
 #endif  // SPARKLE_LUT_HLSL_TEST
 

@@ -332,18 +332,18 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
         for (size_t t = 0; t < images.size(); ++t)
             for (int ch = 0; ch < 4; ++ch) {
                 int channel = engine_textures()[t].channels[ch];
-                if (channel < 0) continue;
+                // P0: the consumer gives e^{−N} of the interpolated N, not the channel interpolated.
+                if (channel < 0 || channel == SPK_CH_P0) continue;
                 double got = bilinear(images[t], ch, u, vv, level * c.phi_d_res + k0) * (1 - f) +
                              bilinear(images[t], ch, u, vv, level * c.phi_d_res + k1) * f;
                 double ref = channel == SPK_CH_N ? want.count
-                             : channel == SPK_CH_P0 ? want.p0
                              : channel < SPK_CH_SPARKLE ? want.mean[channel - SPK_CH_MEAN]
                              : channel < SPK_CH_VAR ? want.sparkle[channel - SPK_CH_SPARKLE]
                              : channel < SPK_CH_QUANTILE ? want.var[channel - SPK_CH_VAR]
                                                          : want.quantile[channel - SPK_CH_QUANTILE];
                 double scale = std::max(std::fabs(ref), 1e-30);
                 double error = std::fabs(got - ref) / scale;
-                if (channel == SPK_CH_P0 || (channel >= SPK_CH_QUANTILE && ref == 0)) error = std::fabs(got - ref);
+                if (channel >= SPK_CH_QUANTILE && ref == 0) error = std::fabs(got - ref);
                 if (report.textures[t].half)
                     worst_half = std::max(worst_half, channel >= SPK_CH_QUANTILE ? std::fabs(got - ref) /
                                                                                       std::max(want.quantile[14] - want.quantile[5], 1e-30)

@@ -194,9 +194,36 @@ TEST(Glsl, ShaderHashGivesTheKnownAnswers) {
     if (!std::regex_search(r.out, constant, std::regex(id + " = OpConstant %uint (\\d+)")))
         GTEST_SKIP() << "spirv-opt did not fold the known-answer check to a constant";
     uint32_t mask = uint32_t(std::stoul(constant[1]));
+    EXPECT_EQ(mask & 0xff00u, 0u) << "the draw uniform's fine part differs from draw_uniform (rows 8..15)";
     for (int bit = 0; bit < 8; ++bit)
         EXPECT_FALSE(mask & (1u << bit)) << "GLSL hash chain differs from cell_uniform at "
                                          << kKnownAnswers[bit].x << ", " << kKnownAnswers[bit].y
                                          << ", level " << kKnownAnswers[bit].level << ", seed "
                                          << kKnownAnswers[bit].seed;
+}
+
+// The draw uniform's fine part (docs/lut-format.md §8 step 4, §9): the harness's SPK_TEST_FINE rows
+// are the consumer's draw_uniform at the 8 known inputs, bits 8..15 of the folded mask.
+TEST(Glsl, FineKnownAnswersOfTheConsumer) {
+    std::string source = slurp(shader_path());
+    std::regex row("SPK_TEST_FINE\\((\\d+)u, ([^,]+), ([^,]+), ([^,]+), ([^,]+), (\\d+)u\\)");
+    int rows = 0;
+    std::string doc = slurp(test::source_dir() + "/docs/lut-format.md");
+    for (auto it = std::sregex_iterator(source.begin(), source.end(), row); it != std::sregex_iterator(); ++it) {
+        const std::smatch& m = *it;
+        int bit = std::stoi(m[1]);
+        ASSERT_GE(bit, 8);
+        ASSERT_LT(bit, 16);
+        const KnownAnswer& k = kKnownAnswers[bit - 8];
+        uint32_t fine = hash32(k.hash ^ kFineHashOffset);
+        DrawUniform u = draw_uniform(k.x, k.y, k.level, k.seed);
+        EXPECT_EQ(u.coarse, double(k.hash >> 8));
+        EXPECT_EQ(u.fine, ((fine >> 8) + 0.5) / 16777216.0);
+        EXPECT_EQ(std::stoll(m[6]), int64_t(fine >> 8)) << "GLSL fine row " << bit;
+        char hex[16];
+        std::snprintf(hex, sizeof hex, "0x%08x", fine);
+        EXPECT_NE(doc.find(hex), std::string::npos) << hex << " missing in docs/lut-format.md §9";
+        ++rows;
+    }
+    EXPECT_EQ(rows, 8);
 }

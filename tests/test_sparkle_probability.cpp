@@ -17,6 +17,7 @@
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/baker.hpp"
+#include "sparkle/consumer.hpp"
 #include "sparkle/model.hpp"
 #include "sparkle/paint_laws.hpp"
 #include "test_support.hpp"
@@ -303,5 +304,33 @@ TEST(SourceChoice, SmallSourceServesOnlyWhereItMeetsItsBound) {
                   << worst_small << " off the fine disk), disk at " << disk << "\n";
         if (diameter == 2.0) EXPECT_GT(small, 0);
         if (diameter == 30.0) EXPECT_EQ(small, 0);
+    }
+}
+
+// sparkle::source_irradiance, the E the LUT is per (docs/lut-format.md §8 step 7), against a direct
+// integral of cos θ_s over the disk's directions above the horizon (1000 rings of equal solid angle
+// × 2000 azimuths, every direction tested against the horizon): disks of 0.27° to 30° radius,
+// centres from the normal to 20° below the horizon.
+TEST(SourceIrradiance, ClosedFormIsTheIntegralOverTheDisksPartAboveTheHorizon) {
+    for (double radius_deg : {0.2665, 5.0, 15.0, 30.0}) {
+        const double rho = radius_deg * M_PI / 180, versine = 1 - std::cos(rho);
+        for (double theta_deg : {0.0, 30.0, 60.0, 74.0, 76.0, 80.0, 85.0, 89.9, 90.0, 91.0, 95.0, 104.0, 110.0}) {
+            const double th = theta_deg * M_PI / 180;
+            const double c[3] = {std::sin(th), 0, std::cos(th)}, t1[3] = {std::cos(th), 0, -std::sin(th)}, t2[3] = {0, 1, 0};
+            const int rings = 1000, azimuths = 2000;
+            const double d_omega = 2 * M_PI * versine / (rings * azimuths);
+            double e = 0;
+            for (int r = 0; r < rings; ++r) {
+                double cr = 1 - versine * (r + 0.5) / rings, sr = std::sqrt(1 - cr * cr);
+                for (int a = 0; a < azimuths; ++a) {
+                    double psi = 2 * M_PI * (a + 0.5) / azimuths;
+                    double z = cr * c[2] + sr * (std::cos(psi) * t1[2] + std::sin(psi) * t2[2]);
+                    if (z > 0) e += z * d_omega;
+                }
+            }
+            double closed = sparkle::source_irradiance(rho, std::cos(th));
+            double whole = M_PI * std::sin(rho) * std::sin(rho) * std::max(std::cos(th), 0.0);
+            EXPECT_NEAR(closed, e, 2e-4 * std::max(e, whole) + 1e-12) << "radius " << radius_deg << "°, centre " << theta_deg << "°";
+        }
     }
 }

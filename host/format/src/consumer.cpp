@@ -34,12 +34,44 @@ uint32_t hash32(uint32_t x) {
     return x;
 }
 
-double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
+uint32_t cell_hash(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
     uint32_t h = hash32(seed ^ kCellHashOffset);
     h = hash32(h ^ level);
     h = hash32(h ^ uint32_t(x));
-    h = hash32(h ^ uint32_t(y));
-    return ((h >> 8) + 0.5) * (1.0 / 16777216.0);
+    return hash32(h ^ uint32_t(y));
+}
+
+double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
+    return ((cell_hash(x, y, level, seed) >> 8) + 0.5) * (1.0 / 16777216.0);
+}
+
+DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
+    uint32_t h = cell_hash(x, y, level, seed);
+    DrawUniform u;
+    u.coarse = double(h >> 8);
+    u.fine = ((hash32(h ^ kFineHashOffset) >> 8) + 0.5) * (1.0 / 16777216.0);
+    return u;
+}
+
+bool LutSampler::sparkle_present(const DrawUniform& u, float p) {
+    const float scaled = p * 16777216.0f;  // exact: a power of two
+    const float whole = std::floor(scaled);
+    return float(u.coarse) < whole || (float(u.coarse) == whole && float(u.fine) < scaled - whole);
+}
+
+// A cap of angular radius ρ centred at θ from the normal: wholly above the horizon when
+// cos²θ > sin²ρ (and cos θ > 0), E = π sin²ρ cos θ. Otherwise, with x = cot ρ and
+// y = −x cot θ, the part above the horizon gives
+//   E = (cos θ acos(y) − x sin θ √(1 − y²)) sin²ρ + atan(sin θ √(1 − y²) / x).
+double source_irradiance(double radius, double cos_theta) {
+    const double s2 = std::sin(radius) * std::sin(radius);
+    cos_theta = std::clamp(cos_theta, -1.0, 1.0);
+    if (cos_theta * cos_theta > s2) return cos_theta > 0 ? M_PI * s2 * cos_theta : 0.0;
+    const double sin_theta = std::sqrt(1 - cos_theta * cos_theta);
+    const double x = std::sqrt(1 / s2 - 1);
+    const double y = std::clamp(-x * cos_theta / sin_theta, -1.0, 1.0);
+    const double root = sin_theta * std::sqrt(1 - y * y);
+    return std::max(0.0, (cos_theta * std::acos(y) - x * root) * s2 + std::atan(root / x));
 }
 
 LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)) {}
@@ -72,7 +104,9 @@ TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) c
         for (int ch = 0; ch < kChannelCount; ++ch) values[ch] += w * lut_.value(ch, t);
     }
     s.count = values[SPK_CH_N];
-    s.p0 = values[SPK_CH_P0];
+    // One quantity for "no sparkle": e^{−N} of the interpolated N, as the draw uses (the P0
+    // channel interpolated differs from it off texel centres, by up to 0.78 near the peak).
+    s.p0 = std::exp(-s.count);
     for (int ch = 0; ch < 3; ++ch) {
         s.mean[ch] = values[SPK_CH_MEAN + ch];
         s.sparkle[ch] = values[SPK_CH_SPARKLE + ch];
@@ -82,8 +116,14 @@ TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) c
     return s;
 }
 
+// The base cell is the header's float s₀ (sparkleBaseTexel) and Σ₀ (sparkleBaseFootprint), as a
+// shader reads them, not the configuration's decimal base-texel: one value, so that the consumer
+// and the shaders put a position in the same cell.
+double LutSampler::base_texel() const { return double(float(lut_.config.base_texel)); }
+double LutSampler::base_footprint() const { return double(float(level_footprint(lut_.config, 0))); }
+
 double LutSampler::level_of_footprint(double footprint) const {
-    double base = level_footprint(lut_.config, 0);
+    double base = base_footprint();
     double level = 0.5 * std::log2(std::max(footprint, 1e-300) / base);
     return std::clamp(level, 0.0, double(lut_.config.levels - 1));
 }
@@ -115,17 +155,16 @@ void LutSampler::shade(const double l[3], const double v[3], double footprint, d
     int k = int(std::floor(level));
     double frac = level - k;
     if (k + 1 < lut_.config.levels && frac > 0) {
-        double coarse = lut_.config.base_texel * std::ldexp(1.0, k + 1);
+        double coarse = base_texel() * std::ldexp(1.0, k + 1);
         double pick = cell_uniform(int32_t(std::floor(x_mm / coarse)), int32_t(std::floor(y_mm / coarse)),
                                    uint32_t(k + 1), seed ^ 0x9e3779b9U);
         if (pick < frac) ++k;
     }
-    double side = lut_.config.base_texel * std::ldexp(1.0, k);
-    double u = cell_uniform(int32_t(std::floor(x_mm / side)), int32_t(std::floor(y_mm / side)),
-                            uint32_t(k), seed);
+    double side = base_texel() * std::ldexp(1.0, k);
+    DrawUniform u = draw_uniform(int32_t(std::floor(x_mm / side)), int32_t(std::floor(y_mm / side)), uint32_t(k), seed);
     TexelStats s = lookup(l, v, k);
     double sum[3];
-    draw(s, u, sum);
+    draw(s, u.value(), sum);  // u exact in double (48 bits)
     for (int c = 0; c < 3; ++c) delta[c] = sum[c] - s.mean[c];
 }
 

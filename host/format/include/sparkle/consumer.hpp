@@ -27,7 +27,28 @@ HalfDiffAngles half_diff_angles(const double l[3], const double v[3]);
 // fixed point hash32(0) = 0.
 constexpr uint32_t kCellHashOffset = 0x6a09e667U;
 uint32_t hash32(uint32_t x);
+uint32_t cell_hash(int32_t x, int32_t y, uint32_t level, uint32_t seed);  // the chain's final h
 double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
+
+// The draw's uniform, 48 bits in two float-exact parts (docs/lut-format.md §8 step 4):
+// coarse = h >> 8 (an integer below 2²⁴) and fine = ((h' >> 8) + ½)·2⁻²⁴ with h' =
+// hash32(h ⊕ kFineHashOffset), u = (coarse + fine)·2⁻²⁴. The sparkle test u < p then holds with
+// probability p to p's own precision down to p ≈ 2⁻⁴⁸, where a 24-bit u made the draw's mean +1.3 %
+// off at N = 10⁻⁵ and +80 % at 10⁻⁷.
+constexpr uint32_t kFineHashOffset = 0x3c6ef372U;
+struct DrawUniform {
+    double coarse = 0, fine = 0.5 / 16777216.0;
+    double value() const { return (coarse + fine) / 16777216.0; }
+};
+DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
+
+// The irradiance per unit radiance of a uniform disk (spherical cap) source of angular radius
+// `radius` (radians) whose centre is at cos θ = `cos_theta` from the normal: ∫ cos θ_s dω_s over
+// its directions above the horizon — the E the LUT's mean, sparkle and var are per (docs/lut-format.md
+// §8 step 7). π sin²ρ cos θ where the disk is wholly above the horizon, 0 wholly below, and where
+// the horizon cuts it the closed form for a clipped cap (Lagarde and de Rousiers 2014, "Moving
+// Frostbite to PBR", sphere-light illuminance with the horizon).
+double source_irradiance(double radius, double cos_theta);
 
 class LutSampler {
 public:
@@ -35,18 +56,28 @@ public:
     const Lut& lut() const { return lut_; }
 
     // Trilinear interpolation of every channel at integer level `level`, with texel centres at
-    // the cell centres of the warped axes and clamping at the edges.
+    // the cell centres of the warped axes and clamping at the edges; p0 = e^{−N} of the
+    // interpolated N (what the draw uses), not the interpolated P0 channel.
     TexelStats lookup(const double l[3], const double v[3], int level) const;
 
     // Continuous level of a pixel footprint of `footprint` mm² on the paint: ½ log₂(Σ/Σ₀), clamped
     // to [0, levels − 1].
     double level_of_footprint(double footprint) const;
 
+    // s₀ (mm) and Σ₀ (mm²) of the base cell: the header's float attributes sparkleBaseTexel and
+    // sparkleBaseFootprint, as the shaders read them.
+    double base_texel() const;
+    double base_footprint() const;
+
     // The sparkle sum per unit irradiance drawn with one uniform u in (0, 1): with
     // p = 1 − e^{−N}, zero unless u < p; then X = the piecewise-linear quantile function at u/p,
     // and the sum is mean.RGB · X / E[X], E[X] = p · (the sampled mean of the quantiles): exactly
-    // mean.RGB on average wherever the channels are interpolated.
+    // mean.RGB on average wherever the channels are interpolated (for u of draw_uniform's 48 bits,
+    // down to p ≈ 2⁻⁴⁸).
     static void draw(const TexelStats& stats, double u, double rgb[3]);
+    // Whether the draw's u = (coarse + fine)·2⁻²⁴ is below p, decided as the shaders decide it in
+    // float: coarse < ⌊p·2²⁴⌋, or equal and fine < frac(p·2²⁴) (p·2²⁴ and its parts are exact).
+    static bool sparkle_present(const DrawUniform& u, float p);
 
     // The whole recipe for one pixel: choose the level from the footprint (dithered between the two
     // nearest levels by a hash of the coarser cell), find the surface cell of that level containing
