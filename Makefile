@@ -7,7 +7,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 export POCL_CACHE_DIR ?= $(CURDIR)/$(BUILD)/pocl-cache
 
-.PHONY: all deps build bake test test-sanitize fuzz fuzz-deps bench clean
+.PHONY: all deps build bake test test-sanitize fuzz fuzz-deps lint lint-deps bench clean
 all: build
 
 deps:
@@ -80,6 +80,15 @@ fuzz: fuzz-deps
 	  -dict=../tests/fuzz/config.dict corpus/config
 	cd $(FUZZ_BUILD) && ASAN_OPTIONS=quarantine_size_mb=64 ./tests/fuzz/fuzz_lut -seed=$(FUZZ_SEED) -max_total_time=$(FUZZ_SECONDS) \
 	  -max_len=65536 -rss_limit_mb=2048 corpus/lut
+
+# clang-format-14 and clang-tidy-14 (.clang-format, .clang-tidy) as CI runs them: the format of the
+# tracked C++ sources and kernels, and clang-tidy over host/ with the build's compile_commands.json
+# (scripts/lint.sh; `scripts/lint.sh format --fix` rewrites what differs).
+lint-deps:
+	@scripts/install-deps.sh lint
+
+lint: lint-deps build
+	scripts/lint.sh all $(BUILD)
 
 bench: build
 	BUILD=$(BUILD) benchmarks/run.sh

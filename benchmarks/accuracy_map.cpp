@@ -204,8 +204,8 @@ void sum_law_maps(const std::string& dir) {
                 auto result = kernels.evaluate(SPK_SUM_MONTE_CARLO, points);
                 for (size_t k = 0; k < points.size(); ++k) {
                     std::vector<double> q(result.quantiles[k].begin(), result.quantiles[k].end());
-                    std::fprintf(fm, "%s,%.6g,%.6g,%d,%zu,%.6g,%.6g\n", dbl ? "double" : "float", n, depth,
-                                 samples, k, quantile_error(q, truth, n), result.seconds / points.size());
+                    std::fprintf(fm, "%s,%.6g,%.6g,%d,%zu,%.6g,%.6g\n", dbl ? "double" : "float", n, depth, samples, k,
+                                 quantile_error(q, truth, n), result.seconds / points.size());
                 }
             }
         }
@@ -295,7 +295,8 @@ double count(const Params& p, const double l[3], const double v[3]) {
 void small_source_map(const std::string& dir) {
     auto t0 = std::chrono::steady_clock::now();
     FILE* f = open_csv(dir, "small_source.csv");
-    std::fprintf(f, "source_diameter_deg,tilt_spread_deg,where,relative_error,estimate,texel_estimate,bake_integrates\n");
+    std::fprintf(f,
+                 "source_diameter_deg,tilt_spread_deg,where,relative_error,estimate,texel_estimate,bake_integrates\n");
     for (int i = 0; i <= 24; ++i) {
         double diameter = 0.1 * std::pow(900.0, i / 24.0);  // 0.1° .. 90°
         for (int j = 0; j <= 16; ++j) {
@@ -371,8 +372,10 @@ void grazing_line(const std::string& dir) {
                     Params baked = make_params<Params>(c, flat_table());
                     estimate = ref_double::spk_small_source_error(&baked, l, v);
                 }
-                std::fprintf(f, "%.6g,small_source_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter, value);
-                std::fprintf(f, "%.6g,texel_estimate_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter, estimate);
+                std::fprintf(f, "%.6g,small_source_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter,
+                             value);
+                std::fprintf(f, "%.6g,texel_estimate_%s_%gdeg,%.6g\n", theta_deg, where ? "flank" : "peak", diameter,
+                             estimate);
             }
         }
         // The host float evaluation against the double one, at the peak, level 0 and level 9.
@@ -387,14 +390,18 @@ void grazing_line(const std::string& dir) {
             double footprint = level_footprint(base, level);
             double od[kChannelCount], dd[3];
             float of[kChannelCount], df[3];
-            ref_double::spk_texel_moments(&pd, ref_double::spk_geometry(pd.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]),
+            ref_double::spk_texel_moments(&pd,
+                                          ref_double::spk_geometry(pd.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]),
                                           footprint, od, dd);
-            ref_float::spk_texel_moments(&pf, ref_float::spk_geometry(pf.resin_index, lf[0], lf[1], lf[2], vf[0], vf[1], vf[2]),
-                                         float(footprint), of, df);
+            ref_float::spk_texel_moments(
+                &pf, ref_float::spk_geometry(pf.resin_index, lf[0], lf[1], lf[2], vf[0], vf[1], vf[2]),
+                float(footprint), of, df);
             for (int ch : {SPK_CH_N, SPK_CH_MEAN + 1, SPK_CH_SPARKLE + 1})
                 std::fprintf(f, "%.6g,host_float_%s_level%d,%.6g\n", theta_deg,
-                             ch == SPK_CH_N ? "N" : ch == SPK_CH_MEAN + 1 ? "mean.G" : "sparkle.G", level,
-                             od[ch] > 0 ? std::fabs(of[ch] / od[ch] - 1) : NAN);
+                             ch == SPK_CH_N          ? "N"
+                             : ch == SPK_CH_MEAN + 1 ? "mean.G"
+                                                     : "sparkle.G",
+                             level, od[ch] > 0 ? std::fabs(of[ch] / od[ch] - 1) : NAN);
         }
     }
     std::fclose(f);
@@ -417,11 +424,13 @@ void grazing_bake(const std::string& dir) {
         size_t texels = 0, differ = 0, tiny = 0, integrated = 0;
     };
     std::vector<Bin> by_row(c.theta_d_res), by_grazing(grazing_edges.size());
-    for (int j = 0; j < c.theta_d_res; ++j) by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res) * 180 / M_PI;
+    for (int j = 0; j < c.theta_d_res; ++j)
+        by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res) * 180 / M_PI;
     for (size_t b = 0; b < grazing_edges.size(); ++b) by_grazing[b].angle = grazing_edges[b];
     for (size_t t = 0; t < texels; ++t) {
         size_t a = t % per_level;
-        int i = int(a % c.theta_h_res), j = int((a / c.theta_h_res) % c.theta_d_res), k = int(a / c.theta_h_res / c.theta_d_res);
+        int i = int(a % c.theta_h_res), j = int((a / c.theta_h_res) % c.theta_d_res),
+            k = int(a / c.theta_h_res / c.theta_d_res);
         double l[3], v[3];
         ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
                                          ref_double::spk_theta_d_of_index(j, c.theta_d_res),
@@ -442,7 +451,8 @@ void grazing_bake(const std::string& dir) {
             double spread = ld.value(SPK_CH_QUANTILE + 14, t) - ld.value(SPK_CH_QUANTILE + 5, t);
             dq = 0;
             for (int q = 0; q < kQuantileCount; ++q)
-                dq = std::max(dq, std::fabs(lf.value(SPK_CH_QUANTILE + q, t) - ld.value(SPK_CH_QUANTILE + q, t)) / spread);
+                dq = std::max(dq,
+                              std::fabs(lf.value(SPK_CH_QUANTILE + q, t) - ld.value(SPK_CH_QUANTILE + q, t)) / spread);
         }
         for (Bin* bin : {&by_row[j], &by_grazing[b]}) {
             ++bin->texels;
@@ -456,11 +466,12 @@ void grazing_bake(const std::string& dir) {
         }
     }
     FILE* f = open_csv(dir, "grazing_bake.csv");
-    std::fprintf(f, "axis,angle_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30,source_integrated\n");
+    std::fprintf(f, "axis,angle_deg,texels,N,mean.G,quantiles,quantiles_same_method,method_differs,N_below_1e-30,"
+                    "source_integrated\n");
     for (const char* axis : {"theta_d", "grazing"})
         for (const Bin& bin : axis[0] == 't' ? by_row : by_grazing)
-            std::fprintf(f, "%s,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu,%zu\n", axis, bin.angle, bin.texels, bin.n, bin.mean,
-                         bin.q, bin.q_same, bin.differ, bin.tiny, bin.integrated);
+            std::fprintf(f, "%s,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%zu,%zu,%zu\n", axis, bin.angle, bin.texels, bin.n,
+                         bin.mean, bin.q, bin.q_same, bin.differ, bin.tiny, bin.integrated);
     std::fclose(f);
     std::printf("grazing: default LUT baked in float and in double: %.1f s\n", seconds_since(t0));
 }
@@ -497,12 +508,12 @@ void occlusion_shape(const std::string& dir) {
         double area_factor = tilt_mean_cosine(paint.tilt * M_PI / 180);
         double separation_max = 2 / std::sqrt(defaults.resin_index * defaults.resin_index - 1);
         auto table_of = [&](int flakes) {
-            return visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3, area_factor,
-                                          separation_max, nodes, flakes);
+            return visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3, area_factor, separation_max,
+                                          nodes, flakes);
         };
         VisibleFractionTable baked = bake_visible_fraction_table(diameters, paint.density, paint.thickness * 1e-3,
-                                                                 area_factor, separation_max, visible_sampling_target(defaults.tolerance),
-                                                                 0.01);
+                                                                 area_factor, separation_max,
+                                                                 visible_sampling_target(defaults.tolerance), 0.01);
         VisibleFractionTable half = table_of(2 * baked.flakes), reference = table_of(4 * baked.flakes);
         SparkleLaw law = sparkle_law(diameters);
         for (int k = 0; k < nodes; ++k) {
@@ -513,14 +524,13 @@ void occlusion_shape(const std::string& dir) {
                                                             diameters.size_moment(2));
             for (double n : counts) {
                 auto exact = compound_poisson_quantiles_of_lattice(truth.masses, truth.step, n, levels);
-                double table = quantile_error(compound_poisson_quantiles_of_lattice(column.masses, column.step, n, levels),
-                                              exact, n);
+                double table = quantile_error(
+                    compound_poisson_quantiles_of_lattice(column.masses, column.step, n, levels), exact, n);
                 double equivalent = quantile_error(compound_poisson_quantiles(law, depth, n, levels), exact, n);
-                double noise = quantile_error(compound_poisson_quantiles_of_lattice(halved.masses, halved.step, n, levels),
-                                              exact, n);
+                double noise = quantile_error(
+                    compound_poisson_quantiles_of_lattice(halved.masses, halved.step, n, levels), exact, n);
                 std::fprintf(f, "%s,%d,%.4f,%.5f,%g,%.5g,%.5g,%.5g\n", paint.name, baked.flakes, baked.separation[k],
-                             baked.hidden[k], n,
-                             table, equivalent, noise);
+                             baked.hidden[k], n, table, equivalent, noise);
             }
         }
         std::printf("occlusion shape: %s paint done\n", paint.name);
@@ -548,9 +558,11 @@ int main(int argc, char** argv) {
     auto t0 = std::chrono::steady_clock::now();
     try {
         // Sections named after DIR run alone (e.g. `accuracy_map /tmp/acc occlusion_shape`).
-        const std::pair<const char*, void (*)(const std::string&)> sections[] = {
-            {"sum_law", sum_law_maps},   {"small_source", small_source_map}, {"grazing_line", grazing_line},
-            {"grazing_bake", grazing_bake}, {"occlusion_shape", occlusion_shape}};
+        const std::pair<const char*, void (*)(const std::string&)> sections[] = {{"sum_law", sum_law_maps},
+                                                                                 {"small_source", small_source_map},
+                                                                                 {"grazing_line", grazing_line},
+                                                                                 {"grazing_bake", grazing_bake},
+                                                                                 {"occlusion_shape", occlusion_shape}};
         for (int a = 2; a < argc; ++a)
             if (std::none_of(std::begin(sections), std::end(sections),
                              [&](const auto& s) { return std::string(argv[a]) == s.first; }))
@@ -563,7 +575,11 @@ int main(int argc, char** argv) {
         return 1;
     }
     std::printf("load average after: %s\n", load_average().c_str());
-    std::printf("wrote %s/{sum_law,ground_truth,float_double,bake_switch,mc_samples,reference_check,small_source,grazing_line,grazing_bake,occlusion_shape}.csv"
-                " in %.1f s\n", dir.c_str(), seconds_since(t0));
+    std::printf("wrote "
+                "%s/"
+                "{sum_law,ground_truth,float_double,bake_switch,mc_samples,reference_check,small_source,grazing_line,"
+                "grazing_bake,occlusion_shape}.csv"
+                " in %.1f s\n",
+                dir.c_str(), seconds_since(t0));
     return 0;
 }

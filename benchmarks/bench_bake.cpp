@@ -38,9 +38,7 @@ namespace {
 using namespace sparkle;
 using Clock = std::chrono::steady_clock;
 
-double seconds_since(Clock::time_point t) {
-    return std::chrono::duration<double>(Clock::now() - t).count();
-}
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 // theta-h-res 768, theta-d-res 64, phi-d-res 32, levels 10: 15.7 M texels (1.6 M angular work
 // items), about 4 s on one single-threaded PoCL "basic" device of the 2-core development machine
@@ -56,16 +54,13 @@ BakeConfig heavy_config() {
         int th, td, pd, lv;
         if (std::sscanf(s, "%d,%d,%d,%d", &th, &td, &pd, &lv) == 4)
             c.theta_h_res = th, c.theta_d_res = td, c.phi_d_res = pd, c.levels = lv;
-        else
-            std::fprintf(stderr, "SPARKLE_BENCH_HEAVY=%s ignored: expected TH,TD,PD,LEVELS\n", s);
+        else std::fprintf(stderr, "SPARKLE_BENCH_HEAVY=%s ignored: expected TH,TD,PD,LEVELS\n", s);
     }
     return c;
 }
 
 std::string temp_lut_path() {
-    return (std::filesystem::temp_directory_path() /
-            ("sparkle-bench-" + std::to_string(getpid()) + ".exr"))
-        .string();
+    return (std::filesystem::temp_directory_path() / ("sparkle-bench-" + std::to_string(getpid()) + ".exr")).string();
 }
 
 // One untimed default bake per process, so that PoCL's kernel cache is warm before timing.
@@ -240,10 +235,8 @@ int main(int argc, char** argv) {
     if (reps > 1)
         heavy->ReportAggregatesOnly(true)->ComputeStatistics("min", stat_min)->ComputeStatistics("max", stat_max);
     BakeConfig h = heavy_config();
-    benchmark::AddCustomContext("heavy_config", std::to_string(h.theta_h_res) + "x" +
-                                                    std::to_string(h.theta_d_res) + "x" +
-                                                    std::to_string(h.phi_d_res) + "x" +
-                                                    std::to_string(h.levels));
+    benchmark::AddCustomContext("heavy_config", std::to_string(h.theta_h_res) + "x" + std::to_string(h.theta_d_res) +
+                                                    "x" + std::to_string(h.phi_d_res) + "x" + std::to_string(h.levels));
     benchmark::RunSpecifiedBenchmarks();
     benchmark::Shutdown();
     return 0;

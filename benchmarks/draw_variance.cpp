@@ -64,7 +64,7 @@ int main(int argc, char** argv) {
     }
     std::printf("%d texels: drawn variance vs var: R max %.1f %% (mean %.1f %%), G max %.1f %% (mean %.1f %%), "
                 "B max %.1f %% (mean %.1f %%); G's worst at N = %.3g\n",
-                texels, 100 * worst[0], 100 * sum[0] / texels, 100 * worst[1], 100 * sum[1] / texels,
-                100 * worst[2], 100 * sum[2] / texels, worst_count);
+                texels, 100 * worst[0], 100 * sum[0] / texels, 100 * worst[1], 100 * sum[1] / texels, 100 * worst[2],
+                100 * sum[2] / texels, worst_count);
     return 0;
 }

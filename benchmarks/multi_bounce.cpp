@@ -41,13 +41,15 @@ std::string pm(double v, double e) {
     return buf;
 }
 
-void report(const BakeConfig& config, const MultiBounceSetup& setup, int batches, long long photons,
-            uint64_t seed, int threads, bool compare_model) {
+void report(const BakeConfig& config, const MultiBounceSetup& setup, int batches, long long photons, uint64_t seed,
+            int threads, bool compare_model) {
     auto shared = params_for(config, "shared"), independent = params_for(config, "independent");
-    std::printf("| θ_l | surface F | k=1 (sparkle) | k=1 via IR or substrate | k=2 no IR | k=2 via IR | k≥3 no IR | k≥3 via IR |"
+    std::printf("| θ_l | surface F | k=1 (sparkle) | k=1 via IR or substrate | k=2 no IR | k=2 via IR | k≥3 no IR | "
+                "k≥3 via IR |"
                 " multiple M | M/(k1+M) | M <5° | M 5–15° | M 15–30° | M >30° | k1 <5° | k1 5–15° |%s\n",
                 compare_model ? " model shared | model indep. |" : "");
-    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|%s\n", compare_model ? "---|---|" : "");
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|%s\n",
+                compare_model ? "---|---|" : "");
     std::string notes;
     for (double theta : kAngles) {
         auto t0 = std::chrono::steady_clock::now();
@@ -59,7 +61,9 @@ void report(const BakeConfig& config, const MultiBounceSetup& setup, int batches
         // Single scattering: one flake reflection, no internal reflection, no substrate (what the
         // model computes); multiple: every other path that met a flake.
         auto single = [](const T& t, int c) { return t.sum(1, 0, 0, -1, c); };
-        auto multiple = [](const T& t, int c) { return t.sum(-1, -1, -1, -1, c) - t.sum(0, -1, -1, -1, c) - t.sum(1, 0, 0, -1, c); };
+        auto multiple = [](const T& t, int c) {
+            return t.sum(-1, -1, -1, -1, c) - t.sum(0, -1, -1, -1, c) - t.sum(1, 0, 0, -1, c);
+        };
         auto k1 = r.estimate([&](const T& t) { return single(t, G); });
         auto k1other = r.estimate([&](const T& t) { return t.sum(1, -1, -1, -1, G) - single(t, G); });
         auto k2 = r.estimate([&](const T& t) { return t.sum(2, 0, -1, -1, G); });
@@ -72,9 +76,11 @@ void report(const BakeConfig& config, const MultiBounceSetup& setup, int batches
         for (int a = 0; a < kAngleClasses; ++a)
             angle[a] = (m.sum(-1, -1, -1, a, G) - m.sum(0, -1, -1, a, G) - m.sum(1, 0, 0, a, G)) / mult.value;
         double k1_near = m.sum(1, 0, 0, 0, G) / k1.value, k1_mid = m.sum(1, 0, 0, 1, G) / k1.value;
-        std::printf("| %2.0f° | %.4f | %s | %s | %s | %s | %s | %s | %s | %.4f ± %.4f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |",
-                    theta, m.sum(0, 0, 0, -1, G), pm(k1.value, k1.error).c_str(), pm(k1other.value, k1other.error).c_str(),
-                    pm(k2.value, k2.error).c_str(), pm(k2ir.value, k2ir.error).c_str(), pm(k3.value, k3.error).c_str(),
+        std::printf("| %2.0f° | %.4f | %s | %s | %s | %s | %s | %s | %s | %.4f ± %.4f | %.3f | %.3f | %.3f | %.3f | "
+                    "%.3f | %.3f |",
+                    theta, m.sum(0, 0, 0, -1, G), pm(k1.value, k1.error).c_str(),
+                    pm(k1other.value, k1other.error).c_str(), pm(k2.value, k2.error).c_str(),
+                    pm(k2ir.value, k2ir.error).c_str(), pm(k3.value, k3.error).c_str(),
                     pm(k3ir.value, k3ir.error).c_str(), pm(mult.value, mult.error).c_str(), share.value, share.error,
                     angle[0], angle[1], angle[2], angle[3], k1_near, k1_mid);
         if (compare_model) {
@@ -87,17 +93,18 @@ void report(const BakeConfig& config, const MultiBounceSetup& setup, int batches
         double total = m.sum(-1, -1, -1, -1, G);
         char line[1024];
         std::snprintf(line, sizeof line,
-                     "  θ_l %2.0f°: %.1f s, %d batches × %lld photons, %.0f flakes per box; left %.5f, absorbed by "
-                     "flakes %.5f, by substrate %.5f, sum %.5f; flake reflections per photon %.3f, longest path "
-                     "%.0f segments; RGB single %.4f %.4f %.4f, multiple %.4f %.4f %.4f\n",
-                     theta, secs, r.batches, r.photons_per_batch, r.flakes_per_box, total, m.absorbed_flakes[G],
-                     m.absorbed_substrate[G], total + m.absorbed_flakes[G] + m.absorbed_substrate[G], m.reflections,
-                     m.segments_max, single(m, 0), single(m, 1), single(m, 2), multiple(m, 0), multiple(m, 1),
-                     multiple(m, 2));
+                      "  θ_l %2.0f°: %.1f s, %d batches × %lld photons, %.0f flakes per box; left %.5f, absorbed by "
+                      "flakes %.5f, by substrate %.5f, sum %.5f; flake reflections per photon %.3f, longest path "
+                      "%.0f segments; RGB single %.4f %.4f %.4f, multiple %.4f %.4f %.4f\n",
+                      theta, secs, r.batches, r.photons_per_batch, r.flakes_per_box, total, m.absorbed_flakes[G],
+                      m.absorbed_substrate[G], total + m.absorbed_flakes[G] + m.absorbed_substrate[G], m.reflections,
+                      m.segments_max, single(m, 0), single(m, 1), single(m, 2), multiple(m, 0), multiple(m, 1),
+                      multiple(m, 2));
         notes += line;
         if (setup.substrate_albedo > 0) {
             std::snprintf(line, sizeof line, "           left via the substrate: k=0 %.4f, k=1 %.4f, k≥2 %.4f\n",
-                          m.sum(0, -1, 1, -1, G), m.sum(1, -1, 1, -1, G), m.sum(2, -1, 1, -1, G) + m.sum(3, -1, 1, -1, G));
+                          m.sum(0, -1, 1, -1, G), m.sum(1, -1, 1, -1, G),
+                          m.sum(2, -1, 1, -1, G) + m.sum(3, -1, 1, -1, G));
             notes += line;
         }
     }

@@ -88,11 +88,15 @@ int main(int argc, char** argv) {
         const char* name;
         double theta_l, theta_v, phi;
     };
-    const Where places[] = {{"peak 45/45", 45, 45, 180}, {"off peak 30/60", 30, 60, 180}, {"grazing 75/75", 75, 75, 180}};
+    const Where places[] = {{"peak 45/45", 45, 45, 180},
+                            {"off peak 30/60", 30, 60, 180},
+                            {"grazing 75/75", 75, 75, 180}};
     const double critical = ks_critical_001(texels, texels);
-    std::printf("texels per case %u; KS critical %.4f; level 3; G channel; truth = explicit occluders (64 points per flake)\n",
-                texels, critical);
-    std::printf("| paint | where | truth's layer top | reading | N | truth/model mean | truth/model var | P0 truth | P0 model | KS D |\n");
+    std::printf(
+        "texels per case %u; KS critical %.4f; level 3; G channel; truth = explicit occluders (64 points per flake)\n",
+        texels, critical);
+    std::printf("| paint | where | truth's layer top | reading | N | truth/model mean | truth/model var | P0 truth | "
+                "P0 model | KS D |\n");
     std::printf("|---|---|---|---|---|---|---|---|---|---|\n");
     unsigned seed = 1;
     for (const Paint& paint : paints)
@@ -102,28 +106,31 @@ int main(int argc, char** argv) {
             direction(w.theta_v, w.phi, v);
             const int level = 3;
             for (const char* top : {"resin", "clear coat"}) {
-            FlakeSimOptions truth_options;
-            truth_options.occlusion = Occlusion::Shared;
-            if (std::string(top) == "clear coat") truth_options.occluders.clear_coat = 0.1;  // 100 µm: all of it
-            FlakeSimulation truth = simulate_flakes(paint.config, l, v, level, texels, seed, truth_options);
-            std::vector<double> t(texels);
-            for (unsigned i = 0; i < texels; ++i) t[i] = truth.luminance[i][1];
-            Moments mt = moments_of(t);
-            for (std::string reading : {"shared", "independent"}) {
-                BakeConfig c = paint.config;
-                c.occlusion = reading == "independent" ? "independent" : "shared";
-                BakeSetup setup = prepare_bake(c);
-                TexelStats s = model_stats(setup, l, v, level);
-                std::vector<double> drawn(texels);
-                for (unsigned i = 0; i < texels; ++i) {
-                    double rgb[3];
-                    LutSampler::draw(s, cell_uniform(int32_t(i % 1000), int32_t(i / 1000), uint32_t(level), seed + 7), rgb);
-                    drawn[i] = rgb[1];
+                FlakeSimOptions truth_options;
+                truth_options.occlusion = Occlusion::Shared;
+                if (std::string(top) == "clear coat") truth_options.occluders.clear_coat = 0.1;  // 100 µm: all of it
+                FlakeSimulation truth = simulate_flakes(paint.config, l, v, level, texels, seed, truth_options);
+                std::vector<double> t(texels);
+                for (unsigned i = 0; i < texels; ++i) t[i] = truth.luminance[i][1];
+                Moments mt = moments_of(t);
+                for (std::string reading : {"shared", "independent"}) {
+                    BakeConfig c = paint.config;
+                    c.occlusion = reading == "independent" ? "independent" : "shared";
+                    BakeSetup setup = prepare_bake(c);
+                    TexelStats s = model_stats(setup, l, v, level);
+                    std::vector<double> drawn(texels);
+                    for (unsigned i = 0; i < texels; ++i) {
+                        double rgb[3];
+                        LutSampler::draw(s,
+                                         cell_uniform(int32_t(i % 1000), int32_t(i / 1000), uint32_t(level), seed + 7),
+                                         rgb);
+                        drawn[i] = rgb[1];
+                    }
+                    std::printf("| %s | %s | %s | %s | %.3f | %.3f | %.3f | %.4f | %.4f | %.4f |\n", paint.name, w.name,
+                                top, reading.c_str(), s.count, mt.mean / s.mean[1], mt.var / s.var[1], mt.zero, s.p0,
+                                ks_statistic(t, drawn));
+                    std::fflush(stdout);
                 }
-                std::printf("| %s | %s | %s | %s | %.3f | %.3f | %.3f | %.4f | %.4f | %.4f |\n", paint.name, w.name, top,
-                            reading.c_str(), s.count, mt.mean / s.mean[1], mt.var / s.var[1], mt.zero, s.p0, ks_statistic(t, drawn));
-                std::fflush(stdout);
-            }
             }
             ++seed;
         }

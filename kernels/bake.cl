@@ -5,8 +5,8 @@
  * Output is planar per chunk: channel c of level L of the chunk's texel g is
  * out[(L * SPK_CHANNELS + c) * count + g], always float. */
 
-__kernel void bake_texels(const SparkleParams params, __global const float* shape,
-                          __global float* out, const int first_texel, const int count) {
+__kernel void bake_texels(const SparkleParams params, __global const float* shape, __global float* out,
+                          const int first_texel, const int count) {
     int g = (int)get_global_id(0);
     if (g >= count) return;
     real base[SPK_CH_QUANTILE], depth[3], values[SPK_CHANNELS];
@@ -23,9 +23,12 @@ __kernel void echo_params(const SparkleParams params, __global real* reals, __gl
                           __global int* ints) {
     if (get_global_id(0) != 0) return;
     int r = 0, f = 0, n = 0;
-#define SPK_ECHO_REAL(name, count) for (int e = 0; e < (count); ++e) reals[r++] = ((const real*)&params.name)[e];
-#define SPK_ECHO_FLOAT(name, count) for (int e = 0; e < (count); ++e) floats[f++] = ((const float*)&params.name)[e];
-#define SPK_ECHO_INT(name, count) for (int e = 0; e < (count); ++e) ints[n++] = ((const int*)&params.name)[e];
+#define SPK_ECHO_REAL(name, count) \
+    for (int e = 0; e < (count); ++e) reals[r++] = ((const real*)&params.name)[e];
+#define SPK_ECHO_FLOAT(name, count) \
+    for (int e = 0; e < (count); ++e) floats[f++] = ((const float*)&params.name)[e];
+#define SPK_ECHO_INT(name, count) \
+    for (int e = 0; e < (count); ++e) ints[n++] = ((const int*)&params.name)[e];
     SPK_PARAMS_REALS(SPK_ECHO_REAL)
     SPK_PARAMS_FLOATS(SPK_ECHO_FLOAT)
     SPK_PARAMS_INTS(SPK_ECHO_INT)

@@ -102,9 +102,7 @@ std::string join(const std::vector<std::string>& v) {
     return s;
 }
 
-bool contains(const std::string& text, const std::string& part) {
-    return text.find(part) != std::string::npos;
-}
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 const sparkle::ParamSpec& spec(const std::string& key) {
     for (const auto& s : sparkle::param_specs())
@@ -144,11 +142,11 @@ private:
 // ------------------------------------------------------------------------------------------------
 
 struct BadParameter {
-    std::string name;    // test name
-    std::string args;    // the offending options
-    std::string option;  // the option the message must name, e.g. "--tilt-spread"
-    std::string value;   // the value the message must show ("" for CLI11's own messages)
-    std::string range;   // text the message must contain ("" for CLI11's own messages)
+    std::string name;                    // test name
+    std::string args;                    // the offending options
+    std::string option;                  // the option the message must name, e.g. "--tilt-spread"
+    std::string value;                   // the value the message must show ("" for CLI11's own messages)
+    std::string range;                   // text the message must contain ("" for CLI11's own messages)
     std::vector<std::string> skip = {};  // grid options the case gives itself
 };
 
@@ -157,11 +155,9 @@ std::string range_of(const std::string& key) { return sparkle::allowed_range(spe
 std::vector<BadParameter> bad_parameters() {
     return {
         {"FlakeDensityZero", "--flake-density 0", "--flake-density", "0", range_of("flake-density")},
-        {"FlakeDensityNegative", "--flake-density -100", "--flake-density", "-100",
-         range_of("flake-density")},
+        {"FlakeDensityNegative", "--flake-density -100", "--flake-density", "-100", range_of("flake-density")},
         {"DiameterMeanZero", "--diameter-mean 0", "--diameter-mean", "0", range_of("diameter-mean")},
-        {"DiameterMeanNegative", "--diameter-mean -3", "--diameter-mean", "-3",
-         range_of("diameter-mean")},
+        {"DiameterMeanNegative", "--diameter-mean -3", "--diameter-mean", "-3", range_of("diameter-mean")},
         {"ResinIndexOne", "--resin-index 1", "--resin-index", "1", range_of("resin-index")},
         {"ResinIndexOnePointZero", "--resin-index 1.0", "--resin-index", "1", range_of("resin-index")},
         {"ResinIndexBelowOne", "--resin-index 0.9", "--resin-index", "0.9", range_of("resin-index")},
@@ -170,24 +166,20 @@ std::vector<BadParameter> bad_parameters() {
         {"TiltSpreadNinetyFive", "--tilt-spread 95", "--tilt-spread", "95", range_of("tilt-spread")},
         {"TiltSpreadNan", "--tilt-spread nan", "--tilt-spread", "nan", range_of("tilt-spread")},
         {"ResinIndexNan", "--resin-index NaN", "--resin-index", "nan", range_of("resin-index")},
-        {"LayerThicknessInf", "--layer-thickness inf", "--layer-thickness", "inf",
-         range_of("layer-thickness")},
-        {"SourceDiameterMinusInf", "--source-diameter -inf", "--source-diameter", "inf",
-         range_of("source-diameter")},
-        {"FlakeDensityOverflow", "--flake-density 1e400", "--flake-density", "inf",
-         range_of("flake-density")},
+        {"LayerThicknessInf", "--layer-thickness inf", "--layer-thickness", "inf", range_of("layer-thickness")},
+        {"SourceDiameterMinusInf", "--source-diameter -inf", "--source-diameter", "inf", range_of("source-diameter")},
+        {"FlakeDensityOverflow", "--flake-density 1e400", "--flake-density", "inf", range_of("flake-density")},
         {"MetalNNan", "--metal-n 1 nan 2", "--metal-n", "nan", range_of("metal-n")},
         {"MetalKNegative", "--metal-k 1 -2 3", "--metal-k", "-2", range_of("metal-k")},
         {"UnknownFlakeKind", "--flake-kind plastic", "--flake-kind", "plastic", range_of("flake-kind")},
         {"UnknownPrecision", "--precision quad", "--precision", "quad", range_of("precision")},
         {"LevelsZero", "--levels 0", "--levels", "0", range_of("levels"), {"levels"}},
         {"LevelsTooMany", "--levels 25", "--levels", "25", range_of("levels"), {"levels"}},
-        {"ThetaHResOne", "--theta-h-res 1", "--theta-h-res", "1", range_of("theta-h-res"),
-         {"theta-h-res"}},
+        {"ThetaHResOne", "--theta-h-res 1", "--theta-h-res", "1", range_of("theta-h-res"), {"theta-h-res"}},
         {"FilmIndexBelowResin", "--flake-kind interference --film-index 1.4", "--film-index", "1.4",
          "film-index > resin-index"},
-        {"FilmIndexEqualsResin", "--flake-kind interference --resin-index 1.6 --film-index 1.6",
-         "--film-index", "1.6", "film-index > resin-index"},
+        {"FilmIndexEqualsResin", "--flake-kind interference --resin-index 1.6 --film-index 1.6", "--film-index", "1.6",
+         "film-index > resin-index"},
         // CLI11's own parse errors: the option must be named, the exit code non-zero.
         {"NonNumericReal", "--tilt-spread abc", "--tilt-spread", "abc", ""},
         {"TrailingGarbage", "--flake-density 5abc", "--flake-density", "5abc", ""},
@@ -207,11 +199,10 @@ TEST_P(BadParameterTest, RefusedWithAMessageAndNoOutput) {
     EXPECT_TRUE(refused(r.exit_code)) << describe(r);
     EXPECT_TRUE(contains(r.err, p.option)) << "the message should name " << p.option << "\n" << describe(r);
     if (!p.value.empty())
-        EXPECT_TRUE(contains(r.err, p.value)) << "the message should show the value " << p.value << "\n"
-                                              << describe(r);
+        EXPECT_TRUE(contains(r.err, p.value)) << "the message should show the value " << p.value << "\n" << describe(r);
     if (!p.range.empty())
-        EXPECT_TRUE(contains(r.err, p.range)) << "the message should state the allowed range \"" << p.range
-                                              << "\"\n" << describe(r);
+        EXPECT_TRUE(contains(r.err, p.range)) << "the message should state the allowed range \"" << p.range << "\"\n"
+                                              << describe(r);
     EXPECT_FALSE(fs::exists(output)) << "a refused bake must not write " << output;
     EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
 }
@@ -324,8 +315,8 @@ TEST(CliValidation, PathOptionWithoutAValueIsRefused) {
                                            {"-o -q", "--output"},
                                            {"-o --quiet", "--output"}}) {
         SCOPED_TRACE(c.args);
-        CommandResult r = run_command("cd " + quote(dir.path()) + " && " + cli() + " bake" +
-                                      grid({"levels"}) + " " + c.args);
+        CommandResult r = run_command("cd " + quote(dir.path()) + " && " + cli() + " bake" + grid({"levels"}) + " " +
+                                      c.args);
         EXPECT_TRUE(refused(r.exit_code)) << describe(r);
         EXPECT_TRUE(contains(r.err, c.option + " needs a value")) << describe(r);
         EXPECT_TRUE(contains(r.err, "./-")) << "the message should say how to name such a file\n" << describe(r);
@@ -373,7 +364,8 @@ TEST(CliValidation, EveryErrorExitsWithStatusTwo) {
         {cli(), "a subcommand is required"},
         {cli() + " --frob", "--frob"},
         {cli() + " frobnicate", "frobnicate"},
-        {cli() + " bake --frob -o " + quote(output), "sparkle bake: error: The following argument was not expected: --frob"},
+        {cli() + " bake --frob -o " + quote(output),
+         "sparkle bake: error: The following argument was not expected: --frob"},
         {cli() + " bake --levels abc -o " + quote(output), "--levels"},
         {cli() + " bake --levels 0 -o " + quote(output), "--levels"},
         {cli() + " bake --levels 1 2 -o " + quote(output), "sparkle bake: error:"},
@@ -428,7 +420,8 @@ TEST(CliJson, BakeInspectAndDevicesPrintJson) {
     EXPECT_EQ(inspect["channels"][0]["name"], "N");
     EXPECT_FLOAT_EQ(float(double(inspect["channels"][0]["max"])), float(double(bake["peak"]["max_count"])));
     for (const auto& level : inspect["sum_law_share"])
-        EXPECT_NEAR(double(level["exact_table"]) + double(level["cornish_fisher"]) + double(level["gaussian"]), 1.0, 1e-12);
+        EXPECT_NEAR(double(level["exact_table"]) + double(level["cornish_fisher"]) + double(level["gaussian"]), 1.0,
+                    1e-12);
 
     CommandResult d = run_command(cli() + " devices --json");
     ASSERT_EQ(d.exit_code, 0) << describe(d);
@@ -562,10 +555,9 @@ TEST(CliConfig, OutOfRangeValueInFileIsRefused) {
 TEST(CliConfig, TomlOneZeroFilesAreReadAndBrokenOnesRefused) {
     TempDir dir("cfg-toml");
     std::string config = dir / "paint.toml", broken = dir / "broken.toml", output = dir / "lut.exr";
-    write_text(config,
-               "metal-k = [\n  7.5,  # red\n  6.5,\n  5.5,\n]\n"
-               "flake-density = 12_000\nflake-kind = 'metal'\n"
-               "theta-h-res = 8\ntheta-d-res = 4\nphi-d-res = 2\nlevels = 2\n");
+    write_text(config, "metal-k = [\n  7.5,  # red\n  6.5,\n  5.5,\n]\n"
+                       "flake-density = 12_000\nflake-kind = 'metal'\n"
+                       "theta-h-res = 8\ntheta-d-res = 4\nphi-d-res = 2\nlevels = 2\n");
     CommandResult r = run_command(cli() + " bake -q --config " + quote(config) + " -o " + quote(output));
     ASSERT_EQ(r.exit_code, 0) << describe(r);
     CommandResult shown = run_command(cli() + " inspect " + quote(output) + " --config");
@@ -583,16 +575,15 @@ TEST(CliConfig, TomlOneZeroFilesAreReadAndBrokenOnesRefused) {
 TEST(CliConfig, FileIsUsedAndCommandLineWins) {
     TempDir dir("cfg-valid");
     std::string config = dir / "paint.toml", output = dir / "lut.exr";
-    write_text(config,
-               "# a custom paint on the small test grid\n"
-               "flake-density = 5000\n"
-               "tilt-spread = 20\n"
-               "metal-n = [1, 2, 3]\n"
-               "metal-k = [4, 5, 6]\n"
-               "flake-kind = \"interference\"\n"
-               "theta-h-res = 8\ntheta-d-res = 4\nphi-d-res = 2\nlevels = 2\n");
-    std::string cmd = cli() + " bake -q --config " + quote(config) +
-                      " --tilt-spread 33 --metal-n 1.1 1.2 1.3 -o " + quote(output);
+    write_text(config, "# a custom paint on the small test grid\n"
+                       "flake-density = 5000\n"
+                       "tilt-spread = 20\n"
+                       "metal-n = [1, 2, 3]\n"
+                       "metal-k = [4, 5, 6]\n"
+                       "flake-kind = \"interference\"\n"
+                       "theta-h-res = 8\ntheta-d-res = 4\nphi-d-res = 2\nlevels = 2\n");
+    std::string cmd = cli() + " bake -q --config " + quote(config) + " --tilt-spread 33 --metal-n 1.1 1.2 1.3 -o " +
+                      quote(output);
     CommandResult r = run_command(cmd);
     ASSERT_EQ(r.exit_code, 0) << describe(r);
     ASSERT_TRUE(fs::exists(output));
@@ -602,14 +593,14 @@ TEST(CliConfig, FileIsUsedAndCommandLineWins) {
     auto has_line = [&](const std::string& line) {
         return std::regex_search(shown.out, std::regex("(^|\n)" + line + " "));
     };
-    EXPECT_TRUE(has_line("flake-density = 5000")) << shown.out;            // from the file
-    EXPECT_TRUE(has_line("flake-kind = \"interference\"")) << shown.out;   // from the file
-    EXPECT_TRUE(has_line("metal-k = \\[4, 5, 6\\]")) << shown.out;          // from the file
-    EXPECT_TRUE(has_line("tilt-spread = 33")) << shown.out;                // command line wins
-    EXPECT_TRUE(has_line("metal-n = \\[1.1, 1.2, 1.3\\]")) << shown.out;    // command line wins
+    EXPECT_TRUE(has_line("flake-density = 5000")) << shown.out;           // from the file
+    EXPECT_TRUE(has_line("flake-kind = \"interference\"")) << shown.out;  // from the file
+    EXPECT_TRUE(has_line("metal-k = \\[4, 5, 6\\]")) << shown.out;        // from the file
+    EXPECT_TRUE(has_line("tilt-spread = 33")) << shown.out;               // command line wins
+    EXPECT_TRUE(has_line("metal-n = \\[1.1, 1.2, 1.3\\]")) << shown.out;  // command line wins
     EXPECT_TRUE(has_line("theta-h-res = 8")) << shown.out;
     EXPECT_TRUE(has_line("levels = 2")) << shown.out;
-    EXPECT_TRUE(has_line("diameter-mean = 15")) << shown.out;              // default
+    EXPECT_TRUE(has_line("diameter-mean = 15")) << shown.out;  // default
 
     // The printed configuration is itself a valid --config file giving the same bake.
     std::string again = dir / "again.toml", output2 = dir / "lut2.exr";
@@ -718,8 +709,7 @@ TEST(CliOutput, OutputThatIsAFolderIsRefused) {
 // a regular file: both stay as they were), a device node.
 TEST(CliOutput, NonRegularOutputIsRefused) {
     TempDir dir("out-nonregular");
-    std::string fifo = dir / "fifo.exr", link = dir / "link.exr", target = dir / "target.txt",
-                node = dir / "null.exr";
+    std::string fifo = dir / "fifo.exr", link = dir / "link.exr", target = dir / "target.txt", node = dir / "null.exr";
     ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
     write_text(target, "the symlink's target\n");
     fs::create_symlink("target.txt", link);
@@ -783,7 +773,9 @@ TEST(CliOutput, StaleTemporaryOfAKilledBakeIsRemoved) {
 int run_with_address_limit(const std::string& command, rlim_t bytes, const std::string& err_path) {
     pid_t pid = fork();
     if (pid == 0) {
-        struct rlimit rl{bytes, bytes};
+        struct rlimit rl {
+            bytes, bytes
+        };
         if (setrlimit(RLIMIT_AS, &rl) != 0) _exit(126);
         std::string line = command + " 2>" + quote(err_path);
         execl("/bin/sh", "sh", "-c", line.c_str(), static_cast<char*>(nullptr));
@@ -829,8 +821,10 @@ TEST(CliMemory, BakeThatDoesNotFitTheAddressSpaceIsRefusedUpFront) {
     std::string output = dir / "lut.exr", err = dir / "err.txt";
     write_text(output, "previous LUT");
     const rlim_t limit = rlim_t(2000) << 20;  // 2000 MiB; the grid below needs 2.06 GiB for its LUT alone
-    int rc = run_with_address_limit(cli() + " bake --theta-h-res 1024 --theta-d-res 1024 --phi-d-res 16 "
-                                             "--levels 1 -q -o " + quote(output),
+    int rc = run_with_address_limit(cli() +
+                                        " bake --theta-h-res 1024 --theta-d-res 1024 --phi-d-res 16 "
+                                        "--levels 1 -q -o " +
+                                        quote(output),
                                     limit, err);
     std::string message = read_text(err);
     EXPECT_EQ(rc, 2) << message;
@@ -941,8 +935,7 @@ TEST(CliBake, SmallBakeWritesTheFileAndNoTemporaries) {
     ASSERT_TRUE(fs::is_regular_file(output));
     EXPECT_GT(fs::file_size(output), 1000u);
     EXPECT_EQ(read_text(output).substr(0, 4), std::string("\x76\x2f\x31\x01", 4)) << "not an OpenEXR file";
-    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"})
-        << "left behind: " << join(entries(dir.path()));
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"}) << "left behind: " << join(entries(dir.path()));
 }
 
 TEST(CliBake, QuietBakePrintsNothing) {
@@ -963,8 +956,10 @@ TEST(CliInspect, ListsChannelsAndLevels) {
     CommandResult r = run_command(cli() + " inspect " + quote(output));
     ASSERT_EQ(r.exit_code, 0) << describe(r);
     for (const std::string& name : sparkle::channel_names())
-        EXPECT_TRUE(std::regex_search(r.out, std::regex("\n  " + std::regex_replace(name, std::regex("\\."), "\\.") + " ")))
-            << "channel " << name << " missing\n" << r.out;
+        EXPECT_TRUE(
+            std::regex_search(r.out, std::regex("\n  " + std::regex_replace(name, std::regex("\\."), "\\.") + " ")))
+            << "channel " << name << " missing\n"
+            << r.out;
     for (const char* name : {"N", "P0", "mean.R", "sparkle.G", "var.B", "quantile.00"})
         EXPECT_TRUE(contains(r.out, std::string("  ") + name + " ")) << name << "\n" << r.out;
     EXPECT_TRUE(contains(r.out, "levels")) << r.out;
@@ -1011,7 +1006,7 @@ TEST(CliInspect, ShowsTheSumLawPerTexel) {
         for (int i = 0; i < lut.config.theta_h_res; ++i)
             sources += lut.value(SPK_CH_SOURCE, lut.texel_index(8, 1, j, i)) > 0.5f ? 'D' : 's';
     }
-    EXPECT_TRUE(contains(r.out, "source map" ) && contains(r.out, sources + "\n")) << "expected source map:" << sources;
+    EXPECT_TRUE(contains(r.out, "source map") && contains(r.out, sources + "\n")) << "expected source map:" << sources;
     EXPECT_TRUE(all_laws[0] && all_laws[1] && all_laws[2]) << "level 8 at a 3 mm base texel should need all three laws";
     for (const char* bad : {" --method-map 9", " --method-map 2 --phi-d 7"}) {
         CommandResult e = run_command(cli() + " inspect " + quote(output) + bad);
@@ -1173,12 +1168,14 @@ const std::string kHeavyGrid = " --theta-h-res 256 --theta-d-res 64 --phi-d-res 
 CommandResult interrupt_after_start(const std::string& command, double delay) {
     char pause[32];
     std::snprintf(pause, sizeof pause, "%.3f", delay);
-    return run_command("( " + command + " & pid=$!; i=0; "
+    return run_command("( " + command +
+                       " & pid=$!; i=0; "
                        "while [ $i -lt 4000 ]; do "
                        "  cgt=$(awk '/^SigCgt:/ {print $2}' /proc/$pid/status 2>/dev/null); "
                        "  if [ -n \"$cgt\" ] && [ $(( 0x$cgt & 2 )) -ne 0 ]; then break; fi; "
                        "  kill -0 $pid 2>/dev/null || break; sleep 0.005; i=$((i+1)); "
-                       "done; sleep " + std::string(pause) + "; kill -INT $pid 2>/dev/null; wait $pid )");
+                       "done; sleep " +
+                       std::string(pause) + "; kill -INT $pid 2>/dev/null; wait $pid )");
 }
 
 void expect_interrupted(const CommandResult& r, const TempDir& dir, const std::string& output) {
@@ -1209,8 +1206,7 @@ TEST(CliInterrupt, SigintLeavesExistingOutputUntouched) {
     EXPECT_NE(r.exit_code, 0) << describe(r);
     EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
     EXPECT_EQ(read_text(output), sentinel) << "the existing output file was changed";
-    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"})
-        << "left behind: " << join(entries(dir.path()));
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"lut.exr"}) << "left behind: " << join(entries(dir.path()));
 }
 
 // SIGINT while the LUT is being written (its temporary file exists): the user asked to stop, so
@@ -1222,13 +1218,15 @@ TEST(CliInterrupt, SigintDuringWriteWritesNothing) {
     std::string bake = cli() + " bake --theta-h-res 128 --theta-d-res 32 --phi-d-res 16 --levels 6 -q -o " +
                        quote(output);
     std::string temp_glob = quote(dir.path()) + "/.lut.exr.tmp-*";
-    std::string script =
-        "( " + bake + " & pid=$!; i=0; "
-        "while [ $i -lt 4000 ]; do "
-        "  for f in " + temp_glob + "; do if [ -e \"$f\" ]; then echo saw-temp; break 2; fi; done; "
-        "  kill -0 $pid 2>/dev/null || break; sleep 0.005; i=$((i+1)); "
-        "done; "
-        "kill -INT $pid 2>/dev/null; wait $pid )";
+    std::string script = "( " + bake +
+                         " & pid=$!; i=0; "
+                         "while [ $i -lt 4000 ]; do "
+                         "  for f in " +
+                         temp_glob +
+                         "; do if [ -e \"$f\" ]; then echo saw-temp; break 2; fi; done; "
+                         "  kill -0 $pid 2>/dev/null || break; sleep 0.005; i=$((i+1)); "
+                         "done; "
+                         "kill -INT $pid 2>/dev/null; wait $pid )";
     CommandResult r = run_command(script);
     ASSERT_TRUE(contains(r.out, "saw-temp")) << "the write phase was not observed\n" << describe(r);
     expect_interrupted(r, dir, output);
@@ -1253,7 +1251,8 @@ TEST(CliInterrupt, SigintWhileReadingTheConfigurationIsReported) {
     EXPECT_EQ(r.exit_code, 2) << describe(r);
     EXPECT_TRUE(contains(r.err, "interrupted")) << describe(r);
     EXPECT_LT(seconds, 2.5) << "the interrupt should stop the reading of the remaining files";
-    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"big.toml"}) << "left behind: " << join(entries(dir.path()));
+    EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"big.toml"})
+        << "left behind: " << join(entries(dir.path()));
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -24,8 +24,8 @@ namespace {
 constexpr int kSamples = 80000;
 
 // §7 directly: Poisson count, then per sparkle L_1/E = cos α r S V(z) T_l T_v / (A Σ cos θ_l cos θ_v').
-std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], const double v[3],
-                                    double footprint, int channel, uint64_t seed) {
+std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], const double v[3], double footprint,
+                                    int channel, uint64_t seed) {
     BakeSetup setup = prepare_bake(c);
     const auto& p = setup.params_double;
     auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
@@ -63,8 +63,8 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
         for (uint32_t i = 0; i < 65536; ++i) {
             double d = law.quantile(pool_rng.uniform(0, i, 0));
             double z = p.layer_thickness * pool_rng.uniform(0, i, 1);
-            double phi = visible_fraction_sample(law, c.flake_density, p.layer_thickness, p.projected_area_factor, d,
-                                                 z, g.separation, uint32_t(seed), i);
+            double phi = visible_fraction_sample(law, c.flake_density, p.layer_thickness, p.projected_area_factor, d, z,
+                                                 g.separation, uint32_t(seed), i);
             pool.push_back({d, phi});
             first += d * d / mean_d2 * phi / 65536;
         }
@@ -80,7 +80,8 @@ std::vector<double> simulate_pixels(const BakeConfig& c, const double l[3], cons
         if (!pool.empty()) {
             double sum = 0;
             for (int n = 0; n < k; ++n) {
-                const auto& e = pool[std::min<size_t>(pool.size() - 1, size_t(rng.uniform(1 + n, s, draw++) * pool.size()))];
+                const auto& e =
+                    pool[std::min<size_t>(pool.size() - 1, size_t(rng.uniform(1 + n, s, draw++) * pool.size()))];
                 sum += per_area * (M_PI / 4 * e[0] * e[0]) * e[1];
             }
             out[s] = sum;
@@ -132,9 +133,9 @@ Comparison compare_at(const BakeConfig& c, const Lut& baked, int level, double t
     for (int s = 0; s < kSamples; ++s) r.lut_mean += from_lut[s] / kSamples, r.sim_mean += direct[s] / kSamples;
     r.model_mean = stats.mean[G];
     r.standard_error = std::sqrt(stats.var[G] / kSamples);
-    std::cout << "N = " << texel.count << " (level " << level << "): KS D = " << r.ks << " (critical "
-              << r.critical << "), means LUT " << r.lut_mean << ", direct " << r.sim_mean << ", model "
-              << r.model_mean << " ± " << r.standard_error << "\n";
+    std::cout << "N = " << texel.count << " (level " << level << "): KS D = " << r.ks << " (critical " << r.critical
+              << "), means LUT " << r.lut_mean << ", direct " << r.sim_mean << ", model " << r.model_mean << " ± "
+              << r.standard_error << "\n";
     return r;
 }
 

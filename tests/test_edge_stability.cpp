@@ -157,7 +157,8 @@ TEST(DrawUniform, PresenceProbabilityIsPDownToTinyN) {
         }
         EXPECT_FALSE(LutSampler::sparkle_present({whole + 1, 0.5 / two24}, p));
         uint64_t boundary = 0;
-        for (uint32_t b = 0; b < (1u << 24); ++b) boundary += LutSampler::sparkle_present({whole, (b + 0.5) / two24}, p);
+        for (uint32_t b = 0; b < (1u << 24); ++b)
+            boundary += LutSampler::sparkle_present({whole, (b + 0.5) / two24}, p);
         const double present = (whole * two24 + double(boundary)) / (two24 * two24);
         EXPECT_LE(std::fabs(present / double(p) - 1), 1.0 / (two24 * two24 * double(p)) + 1e-9) << "N = " << n;
         // What the 24-bit uniform gave.

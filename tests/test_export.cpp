@@ -69,8 +69,8 @@ Image read_image(const std::string& path) {
         EXPECT_NE(ch, nullptr) << path << " has no channel " << names[c];
         if (ch) im.half = ch->type == Imf::HALF;
         im.rgba[c].assign(size_t(im.width) * im.height, -1.0f);
-        frame.insert(names[c], Imf::Slice(Imf::FLOAT, (char*)im.rgba[c].data(), sizeof(float),
-                                          sizeof(float) * im.width));
+        frame.insert(names[c],
+                     Imf::Slice(Imf::FLOAT, (char*)im.rgba[c].data(), sizeof(float), sizeof(float) * im.width));
     }
     file.setFrameBuffer(frame);
     file.readPixels(w.min.y, w.max.y);
@@ -91,7 +91,9 @@ std::string describe(const test::CommandResult& r) {
 std::map<std::string, std::string> folder_contents(const std::string& dir) {
     std::map<std::string, std::string> files;
     for (const auto& e : fs::recursive_directory_iterator(dir))
-        files[fs::relative(e.path(), dir).string()] = e.is_symlink() ? "link" : e.is_regular_file() ? read_text(e.path()) : "dir";
+        files[fs::relative(e.path(), dir).string()] = e.is_symlink()        ? "link"
+                                                      : e.is_regular_file() ? read_text(e.path())
+                                                                            : "dir";
     return files;
 }
 
@@ -172,7 +174,8 @@ TEST(Export, OpenImageIoReadsEachTextureAsStated) {
         ASSERT_EQ(info.exit_code, 0) << describe(info);
         std::string header = std::to_string(lut.config.theta_h_res) + " x +" + std::to_string(height) +
                              ", 4 channel, " + (tex.half ? "half" : "float") + " openexr";
-        EXPECT_TRUE(std::regex_search(info.out, std::regex(header))) << "expected \"" << header << "\" in\n" << info.out;
+        EXPECT_TRUE(std::regex_search(info.out, std::regex(header))) << "expected \"" << header << "\" in\n"
+                                                                     << info.out;
         EXPECT_NE(info.out.find("channel list: R, G, B, A"), std::string::npos) << info.out;
         std::smatch m;
         ASSERT_TRUE(std::regex_search(info.out, m, std::regex("Stats Min: ([^\\n(]*)")));
@@ -303,7 +306,8 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
     auto bilinear = [&](const Image& im, int ch, double u, double v, int layer) {
         double x = std::clamp(u * c.theta_h_res - 0.5, 0.0, double(c.theta_h_res - 1));
         double y = std::clamp(v * c.theta_d_res - 0.5, 0.0, double(c.theta_d_res - 1));
-        int x0 = int(x), y0 = int(y), x1 = std::min(x0 + 1, c.theta_h_res - 1), y1 = std::min(y0 + 1, c.theta_d_res - 1);
+        int x0 = int(x), y0 = int(y), x1 = std::min(x0 + 1, c.theta_h_res - 1),
+            y1 = std::min(y0 + 1, c.theta_d_res - 1);
         double fx = x - x0, fy = y - y0;
         int base = layer * c.theta_d_res;
         return (im.at(ch, x0, base + y0) * (1 - fx) + im.at(ch, x1, base + y0) * fx) * (1 - fy) +
@@ -336,20 +340,20 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
                 if (channel < 0 || channel == SPK_CH_P0) continue;
                 double got = bilinear(images[t], ch, u, vv, level * c.phi_d_res + k0) * (1 - f) +
                              bilinear(images[t], ch, u, vv, level * c.phi_d_res + k1) * f;
-                double ref = channel == SPK_CH_N ? want.count
-                             : channel < SPK_CH_SPARKLE ? want.mean[channel - SPK_CH_MEAN]
-                             : channel < SPK_CH_VAR ? want.sparkle[channel - SPK_CH_SPARKLE]
+                double ref = channel == SPK_CH_N         ? want.count
+                             : channel < SPK_CH_SPARKLE  ? want.mean[channel - SPK_CH_MEAN]
+                             : channel < SPK_CH_VAR      ? want.sparkle[channel - SPK_CH_SPARKLE]
                              : channel < SPK_CH_QUANTILE ? want.var[channel - SPK_CH_VAR]
                                                          : want.quantile[channel - SPK_CH_QUANTILE];
                 double scale = std::max(std::fabs(ref), 1e-30);
                 double error = std::fabs(got - ref) / scale;
                 if (channel >= SPK_CH_QUANTILE && ref == 0) error = std::fabs(got - ref);
                 if (report.textures[t].half)
-                    worst_half = std::max(worst_half, channel >= SPK_CH_QUANTILE ? std::fabs(got - ref) /
-                                                                                      std::max(want.quantile[14] - want.quantile[5], 1e-30)
-                                                                                : error);
-                else
-                    worst_float = std::max(worst_float, error);
+                    worst_half = std::max(worst_half, channel >= SPK_CH_QUANTILE
+                                                          ? std::fabs(got - ref) /
+                                                                std::max(want.quantile[14] - want.quantile[5], 1e-30)
+                                                          : error);
+                else worst_float = std::max(worst_float, error);
             }
     }
     EXPECT_LT(worst_float, 1e-5) << "float textures against the consumer, " << samples << " lookups";
@@ -377,8 +381,8 @@ TEST(Export, HalfRefusedWhereATextureExceedsTheToleranceAndNothingIsWritten) {
 TEST(Export, CliReportsAndJsonSummary) {
     std::string base = test::make_temp_dir("export-cli");
     std::string dir = base + "/textures";
-    test::CommandResult r =
-        test::run_command(test::cli_path() + " export " + quote(small_lut_file()) + " -o " + quote(dir) + " --json");
+    test::CommandResult r = test::run_command(test::cli_path() + " export " + quote(small_lut_file()) + " -o " +
+                                              quote(dir) + " --json");
     ASSERT_EQ(r.exit_code, 0) << describe(r);
     nlohmann::json j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["folder"], dir);

@@ -54,9 +54,7 @@ std::string slurp(const std::string& path) {
 
 std::string shell_quote(const std::string& s) { return "'" + s + "'"; }
 
-bool have_tool(const std::string& name) {
-    return test::run_command("command -v " + name).exit_code == 0;
-}
+bool have_tool(const std::string& name) { return test::run_command("command -v " + name).exit_code == 0; }
 
 // glslang 12 accepts -D only together with -l; --glsl-version stands in for the #version line
 // the include leaves to the including shader.
@@ -80,7 +78,8 @@ int64_t parse_glsl_int(std::string text) {
 TEST(Glsl, CompilesAsFragmentShader) {
     ASSERT_TRUE(have_tool("glslangValidator"))
         << "glslangValidator not found: install glslang-tools (scripts/install-deps.sh)";
-    for (const char* extra : {"", "-DSPK_LUT_EXACT_FILTER", "-DSPK_LUT_FLIP_V", "-DSPK_LUT_EXACT_FILTER -DSPK_LUT_FLIP_V"}) {
+    for (const char* extra :
+         {"", "-DSPK_LUT_EXACT_FILTER", "-DSPK_LUT_FLIP_V", "-DSPK_LUT_EXACT_FILTER -DSPK_LUT_FLIP_V"}) {
         test::CommandResult r = test::run_command(glslang(extra));
         EXPECT_EQ(r.exit_code, 0) << "glslangValidator " << extra << ":\n" << r.out << r.err;
     }
@@ -90,8 +89,8 @@ TEST(Glsl, CompilesToSpirvForOpenGlAndVulkan) {
     ASSERT_TRUE(have_tool("glslangValidator"));
     std::string dir = test::make_temp_dir("glsl");
     for (const char* target : {"-G", "-V"}) {
-        test::CommandResult r =
-            test::run_command(glslang(std::string(target) + " -o " + shell_quote(dir + "/out.spv")));
+        test::CommandResult r = test::run_command(
+            glslang(std::string(target) + " -o " + shell_quote(dir + "/out.spv")));
         EXPECT_EQ(r.exit_code, 0) << "glslangValidator " << target << ":\n" << r.out << r.err;
     }
     std::filesystem::remove_all(dir);
@@ -128,14 +127,14 @@ TEST(Glsl, HashConstantsMatchTheConsumer) {
 TEST(Glsl, QuantileLevelsMatchTheConsumer) {
     std::string glsl = slurp(shader_path());
     std::smatch m;
-    ASSERT_TRUE(std::regex_search(glsl, m, std::regex("SPK_QUANTILE_LEVELS\\[SPK_QUANTILES\\] = "
-                                                      "float\\[SPK_QUANTILES\\]\\(([^)]*)\\)")));
+    ASSERT_TRUE(std::regex_search(glsl, m,
+                                  std::regex("SPK_QUANTILE_LEVELS\\[SPK_QUANTILES\\] = "
+                                             "float\\[SPK_QUANTILES\\]\\(([^)]*)\\)")));
     std::stringstream list(m[1].str());
     std::vector<float> levels;
     for (std::string item; std::getline(list, item, ',');) levels.push_back(std::stof(item));
     ASSERT_EQ(levels.size(), size_t(kQuantileCount));
-    for (int i = 0; i < kQuantileCount; ++i)
-        EXPECT_EQ(levels[i], float(quantile_levels()[i])) << "level " << i;
+    for (int i = 0; i < kQuantileCount; ++i) EXPECT_EQ(levels[i], float(quantile_levels()[i])) << "level " << i;
 }
 
 TEST(Glsl, KnownAnswersOfTheConsumer) {
@@ -196,10 +195,9 @@ TEST(Glsl, ShaderHashGivesTheKnownAnswers) {
     uint32_t mask = uint32_t(std::stoul(constant[1]));
     EXPECT_EQ(mask & 0xff00u, 0u) << "the draw uniform's fine part differs from draw_uniform (rows 8..15)";
     for (int bit = 0; bit < 8; ++bit)
-        EXPECT_FALSE(mask & (1u << bit)) << "GLSL hash chain differs from cell_uniform at "
-                                         << kKnownAnswers[bit].x << ", " << kKnownAnswers[bit].y
-                                         << ", level " << kKnownAnswers[bit].level << ", seed "
-                                         << kKnownAnswers[bit].seed;
+        EXPECT_FALSE(mask & (1u << bit)) << "GLSL hash chain differs from cell_uniform at " << kKnownAnswers[bit].x
+                                         << ", " << kKnownAnswers[bit].y << ", level " << kKnownAnswers[bit].level
+                                         << ", seed " << kKnownAnswers[bit].seed;
 }
 
 // The draw uniform's fine part (docs/lut-format.md §8 step 4, §9): the harness's SPK_TEST_FINE rows

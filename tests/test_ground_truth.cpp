@@ -67,15 +67,13 @@ Outcome summarise(const FlakeSimulation& sim, const TexelStats& stats, int level
     o.ks = test::ks_statistic(truth, drawn);
     o.critical = test::ks_critical_001(texels, texels);
     o.largest_hit_fraction = sim.largest_hit_fraction;
-    std::cout << "level " << level << ": sparkles/texel " << o.count_mean << " vs N " << o.lut_count
-              << "; <L>/E " << o.lum_mean << " ± " << o.lum_se << " vs " << o.lut_mean << "; KS D " << o.ks
-              << " (critical " << o.critical << "); hits within " << o.largest_hit_fraction
-              << " of the cone\n";
+    std::cout << "level " << level << ": sparkles/texel " << o.count_mean << " vs N " << o.lut_count << "; <L>/E "
+              << o.lum_mean << " ± " << o.lum_se << " vs " << o.lut_mean << "; KS D " << o.ks << " (critical "
+              << o.critical << "); hits within " << o.largest_hit_fraction << " of the cone\n";
     return o;
 }
 
-Outcome compare(const BakeConfig& c, int level, double target_count, unsigned seed,
-                const FlakeSimOptions& options) {
+Outcome compare(const BakeConfig& c, int level, double target_count, unsigned seed, const FlakeSimOptions& options) {
     LutSampler sampler(bake(c));
     test::Texel texel = test::find_texel(sampler.lut(), level, target_count);
     double l[3], v[3];
@@ -116,11 +114,10 @@ BakeConfig coarse_paint() {
 }  // namespace
 
 TEST(GroundTruth, PhiloxKnownAnswersAndRandom123) {
-    const unsigned int cases[3][10] = {
-        {0, 0, 0, 0, 0, 0, 0x6627e8d5, 0xe169c58d, 0xbc57ac4c, 0x9b00dbd8},
-        {~0u, ~0u, ~0u, ~0u, ~0u, ~0u, 0x408f276d, 0x41c83b0e, 0xa20bc7c6, 0x6d5451fd},
-        {0x243f6a88, 0x85a308d3, 0x13198a2e, 0x03707344, 0xa4093822, 0x299f31d0, 0xd16cfe09, 0x94fdcceb,
-         0x5001e420, 0x24126ea1}};
+    const unsigned int cases[3][10] = {{0, 0, 0, 0, 0, 0, 0x6627e8d5, 0xe169c58d, 0xbc57ac4c, 0x9b00dbd8},
+                                       {~0u, ~0u, ~0u, ~0u, ~0u, ~0u, 0x408f276d, 0x41c83b0e, 0xa20bc7c6, 0x6d5451fd},
+                                       {0x243f6a88, 0x85a308d3, 0x13198a2e, 0x03707344, 0xa4093822, 0x299f31d0,
+                                        0xd16cfe09, 0x94fdcceb, 0x5001e420, 0x24126ea1}};
     for (const auto& k : cases) {
         unsigned int out[4];
         ref_double::spk_philox(k, k + 4, out);
@@ -239,8 +236,7 @@ void explicit_report(const BakeConfig& c, int level, double target_count, unsign
     test::RatioEstimate sa = test::ratio_of_sums(green(s), green(a)), ia = test::ratio_of_sums(green(i), green(a)),
                         si = test::ratio_of_sums(green(s), green(i));
     long sparkles = 0, visible = 0, dark = 0;
-    for (unsigned t = 0; t < texels; ++t)
-        sparkles += s.sparkles[t], visible += s.visible[t], dark += s.visible[t] == 0;
+    for (unsigned t = 0; t < texels; ++t) sparkles += s.sparkles[t], visible += s.visible[t], dark += s.visible[t] == 0;
     std::printf("  shared/LUT %.4f ± %.4f; same flakes: shared/analytic %.4f ± %.4f, independent/analytic %.4f ± %.4f, "
                 "shared/independent %.4f ± %.4f\n  visible %.4f of the sparkles, fully hidden %.4f; P0 LUT %.4f, "
                 "shared %.4f\n",

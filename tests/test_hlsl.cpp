@@ -57,9 +57,7 @@ std::string slurp(const std::string& path) {
 
 std::string shell_quote(const std::string& s) { return "'" + s + "'"; }
 
-bool have_tool(const std::string& name) {
-    return test::run_command("command -v " + name).exit_code == 0;
-}
+bool have_tool(const std::string& name) { return test::run_command("command -v " + name).exit_code == 0; }
 
 // glslang's HLSL front end (-D) compiles HLSL only to SPIR-V: every call has -V (Vulkan
 // semantics) and an output file. -e names the harness's entry point, -S the stage.
@@ -72,8 +70,7 @@ std::string glslang(const std::string& extra) {
 int64_t parse_int(std::string text) {
     text = std::regex_replace(text, std::regex("^\\s+|\\s+$"), "");
     size_t minus = text.find(" - ");
-    if (minus != std::string::npos)
-        return parse_int(text.substr(0, minus)) - parse_int(text.substr(minus + 3));
+    if (minus != std::string::npos) return parse_int(text.substr(0, minus)) - parse_int(text.substr(minus + 3));
     if (!text.empty() && (text.back() == 'u' || text.back() == 'U')) text.pop_back();
     return std::stoll(text, nullptr, 0);
 }
@@ -113,10 +110,10 @@ TEST(Hlsl, CompilesAsPixelShader) {
     bool validate = have_tool("spirv-val");
     std::string dir = test::make_temp_dir("hlsl");
     std::string spv = dir + "/out.spv";
-    for (const char* extra : {"", "-DSPK_LUT_EXACT_FILTER", "-DSPK_LUT_FLIP_V", "-DSPK_LUT_EXACT_FILTER -DSPK_LUT_FLIP_V"}) {
+    for (const char* extra :
+         {"", "-DSPK_LUT_EXACT_FILTER", "-DSPK_LUT_FLIP_V", "-DSPK_LUT_EXACT_FILTER -DSPK_LUT_FLIP_V"}) {
         std::filesystem::remove(spv);
-        test::CommandResult r =
-            test::run_command(glslang(std::string(extra) + " -V -o " + shell_quote(spv)));
+        test::CommandResult r = test::run_command(glslang(std::string(extra) + " -V -o " + shell_quote(spv)));
         EXPECT_EQ(r.exit_code, 0) << "glslangValidator " << extra << ":\n" << r.out << r.err;
         if (r.exit_code != 0 || !validate) continue;
         r = test::run_command("spirv-val " + shell_quote(spv));
@@ -136,17 +133,16 @@ TEST(Hlsl, RegisterMacrosMoveTheBindings) {
         std::string defines;
         int lut_set, lut_binding, sampler_set, sampler_binding;
     };
-    for (const Case& c : {Case{"", 0, 0, 0, 0},
-                          Case{"'-DSPK_LUT_REGISTER=t4, space1' -DSPK_LUT_SAMPLER_REGISTER=s2", 1, 4, 0, 2}}) {
+    for (const Case& c :
+         {Case{"", 0, 0, 0, 0}, Case{"'-DSPK_LUT_REGISTER=t4, space1' -DSPK_LUT_SAMPLER_REGISTER=s2", 1, 4, 0, 2}}) {
         test::CommandResult r = test::run_command(glslang(c.defines + " -V -o " + shell_quote(spv)));
         ASSERT_EQ(r.exit_code, 0) << c.defines << ":\n" << r.out << r.err;
         r = test::run_command("spirv-dis " + shell_quote(spv));
         ASSERT_EQ(r.exit_code, 0) << r.err;
-        for (const std::string& line :
-             {"OpDecorate %spk_lut DescriptorSet " + std::to_string(c.lut_set),
-              "OpDecorate %spk_lut Binding " + std::to_string(c.lut_binding),
-              "OpDecorate %spk_lut_sampler DescriptorSet " + std::to_string(c.sampler_set),
-              "OpDecorate %spk_lut_sampler Binding " + std::to_string(c.sampler_binding)})
+        for (const std::string& line : {"OpDecorate %spk_lut DescriptorSet " + std::to_string(c.lut_set),
+                                        "OpDecorate %spk_lut Binding " + std::to_string(c.lut_binding),
+                                        "OpDecorate %spk_lut_sampler DescriptorSet " + std::to_string(c.sampler_set),
+                                        "OpDecorate %spk_lut_sampler Binding " + std::to_string(c.sampler_binding)})
             EXPECT_TRUE(std::regex_search(r.out, std::regex(line + "\\n"))) << c.defines << ": no " << line;
     }
     std::filesystem::remove_all(dir);
@@ -188,21 +184,21 @@ TEST(Hlsl, HashConstantsMatchTheConsumerAndTheGlsl) {
 TEST(Hlsl, QuantileLevelsMatchTheConsumer) {
     std::string hlsl = slurp(shader_path());
     std::smatch m;
-    ASSERT_TRUE(std::regex_search(hlsl, m, std::regex("static const float SPK_QUANTILE_LEVELS"
-                                                      "\\[SPK_QUANTILES\\] = \\{([^}]*)\\}")));
+    ASSERT_TRUE(std::regex_search(hlsl, m,
+                                  std::regex("static const float SPK_QUANTILE_LEVELS"
+                                             "\\[SPK_QUANTILES\\] = \\{([^}]*)\\}")));
     std::stringstream list(m[1].str());
     std::vector<float> levels;
     for (std::string item; std::getline(list, item, ',');) levels.push_back(std::stof(item));
     ASSERT_EQ(levels.size(), size_t(kQuantileCount));
-    for (int i = 0; i < kQuantileCount; ++i)
-        EXPECT_EQ(levels[i], float(quantile_levels()[i])) << "level " << i;
-    EXPECT_NE(hlsl.find("#define SPK_QUANTILES " + std::to_string(kQuantileCount) + "\n"),
-              std::string::npos);
+    for (int i = 0; i < kQuantileCount; ++i) EXPECT_EQ(levels[i], float(quantile_levels()[i])) << "level " << i;
+    EXPECT_NE(hlsl.find("#define SPK_QUANTILES " + std::to_string(kQuantileCount) + "\n"), std::string::npos);
     // The same text as the GLSL's list.
     std::string glsl = slurp(glsl_path());
     std::smatch g;
-    ASSERT_TRUE(std::regex_search(glsl, g, std::regex("SPK_QUANTILE_LEVELS\\[SPK_QUANTILES\\] = "
-                                                      "float\\[SPK_QUANTILES\\]\\(([^)]*)\\)")));
+    ASSERT_TRUE(std::regex_search(glsl, g,
+                                  std::regex("SPK_QUANTILE_LEVELS\\[SPK_QUANTILES\\] = "
+                                             "float\\[SPK_QUANTILES\\]\\(([^)]*)\\)")));
     EXPECT_EQ(m[1].str(), g[1].str());
 }
 
@@ -240,8 +236,7 @@ TEST(Hlsl, ShaderHashGivesTheKnownAnswers) {
     std::filesystem::remove_all(dir);
     // The out parameter is the Output variable %spk_test_hash_mismatch, stored once.
     std::regex store_re("OpStore %spk_test_hash_mismatch (%\\w+)");
-    auto stores = std::distance(std::sregex_iterator(r.out.begin(), r.out.end(), store_re),
-                                std::sregex_iterator());
+    auto stores = std::distance(std::sregex_iterator(r.out.begin(), r.out.end(), store_re), std::sregex_iterator());
     std::smatch store;
     ASSERT_TRUE(std::regex_search(r.out, store, store_re))
         << "no store to spk_test_hash_mismatch in the optimised shader";
@@ -253,10 +248,9 @@ TEST(Hlsl, ShaderHashGivesTheKnownAnswers) {
     uint32_t mask = uint32_t(std::stoul(constant[1]));
     EXPECT_EQ(mask, 0u);
     for (int bit = 0; bit < 8; ++bit)
-        EXPECT_FALSE(mask & (1u << bit)) << "HLSL hash chain differs from cell_uniform at "
-                                         << kKnownAnswers[bit].x << ", " << kKnownAnswers[bit].y
-                                         << ", level " << kKnownAnswers[bit].level << ", seed "
-                                         << kKnownAnswers[bit].seed;
+        EXPECT_FALSE(mask & (1u << bit)) << "HLSL hash chain differs from cell_uniform at " << kKnownAnswers[bit].x
+                                         << ", " << kKnownAnswers[bit].y << ", level " << kKnownAnswers[bit].level
+                                         << ", seed " << kKnownAnswers[bit].seed;
 }
 
 // The draw uniform's fine part (docs/lut-format.md §8 step 4, §9): the harness's SPK_TEST_FINE rows

@@ -41,7 +41,7 @@ BakeConfig random_config(const test::CounterRng& rng, uint32_t i) {
 struct Mismatch {
     double worst = 0;  // the largest error as a fraction of its tolerance
     std::string where;
-    size_t ties = 0;   // texels where float and double chose a different law or source treatment
+    size_t ties = 0;  // texels where float and double chose a different law or source treatment
 };
 
 Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double absolute) {
@@ -75,7 +75,8 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
             if (!(err <= tol) && m.worst < 1e300) {  // NaN counts as a failure
                 m.worst = std::isfinite(err) ? std::max(m.worst, err / tol) : 1e300;
                 m.where = channel_names()[ch] + " texel " + std::to_string(t) + ": kernel " +
-                          test::format_precise(lut.value(ch, t)) + ", reference " + test::format_precise(reference[t]) + ", tolerance " + test::format_precise(tol);
+                          test::format_precise(lut.value(ch, t)) + ", reference " + test::format_precise(reference[t]) +
+                          ", tolerance " + test::format_precise(tol);
             }
         }
     }

@@ -78,14 +78,15 @@ std::string with_value(std::string toml, const std::string& key, const std::stri
 void expect_refused(const std::string& path, const std::vector<std::string>& parts) {
     try {
         Lut lut = read_lut(path);
-        ADD_FAILURE() << path << " was read (levels " << lut.config.levels << ", phi-d-res "
-                      << lut.config.phi_d_res << ")";
+        ADD_FAILURE() << path << " was read (levels " << lut.config.levels << ", phi-d-res " << lut.config.phi_d_res
+                      << ")";
     } catch (const std::bad_alloc&) {
         ADD_FAILURE() << "std::bad_alloc instead of a message";
     } catch (const std::runtime_error& e) {
         std::string what = e.what();
         EXPECT_NE(what.find(path), std::string::npos) << what;
-        for (const auto& part : parts) EXPECT_NE(what.find(part), std::string::npos) << "no \"" << part << "\" in: " << what;
+        for (const auto& part : parts)
+            EXPECT_NE(what.find(part), std::string::npos) << "no \"" << part << "\" in: " << what;
     } catch (const std::exception& e) {
         ADD_FAILURE() << "not a std::runtime_error (read_lut's contract): " << e.what();
     }
@@ -186,7 +187,8 @@ TEST(LutIo, UnknownOrMalformedTomlKeysAreRejected) {
         ADD_FAILURE() << "a repeated key was read";
     } catch (const std::invalid_argument& e) {
         EXPECT_NE(std::string(e.what()).find("configuration key metal-n is given twice (lines 1 and 3)"),
-                  std::string::npos) << e.what();
+                  std::string::npos)
+            << e.what();
     }
     // Not a repetition: a key inside a value, a comment.
     EXPECT_EQ(config_from_toml("# levels = 3\nlevels = 2\n").levels, 2);
@@ -234,13 +236,30 @@ TEST(LutIo, ConfigurationFilesAreTomlOneZero) {
 // The TOML v1.0 specification's own examples of numbers and strings (toml.io/en/v1.0.0), as the
 // values of a real, an integer and a choice key: each reads to the value the specification gives.
 TEST(LutIo, TomlSpecificationExamplesReadAsSpecified) {
-    const std::pair<const char*, double> reals[] = {
-        {"+1.0", 1.0}, {"3.1415", 3.1415}, {"-0.01", -0.01}, {"5e+22", 5e22}, {"1e06", 1e6},
-        {"-2E-2", -0.02}, {"6.626e-34", 6.626e-34}, {"224_617.445_991_228", 224617.445991228},
-        {"+99", 99}, {"42", 42}, {"0", 0}, {"-17", -17}, {"1_000", 1000}, {"5_349_221", 5349221},
-        {"53_49_221", 5349221}, {"1_2_3_4_5", 12345}, {"0xDEADBEEF", 3735928559.0}, {"0xdead_beef", 3735928559.0},
-        {"0o01234567", 342391}, {"0o755", 493}, {"0b11010110", 214}, {"inf", INFINITY}, {"+inf", INFINITY},
-        {"-inf", -INFINITY}};
+    const std::pair<const char*, double> reals[] = {{"+1.0", 1.0},
+                                                    {"3.1415", 3.1415},
+                                                    {"-0.01", -0.01},
+                                                    {"5e+22", 5e22},
+                                                    {"1e06", 1e6},
+                                                    {"-2E-2", -0.02},
+                                                    {"6.626e-34", 6.626e-34},
+                                                    {"224_617.445_991_228", 224617.445991228},
+                                                    {"+99", 99},
+                                                    {"42", 42},
+                                                    {"0", 0},
+                                                    {"-17", -17},
+                                                    {"1_000", 1000},
+                                                    {"5_349_221", 5349221},
+                                                    {"53_49_221", 5349221},
+                                                    {"1_2_3_4_5", 12345},
+                                                    {"0xDEADBEEF", 3735928559.0},
+                                                    {"0xdead_beef", 3735928559.0},
+                                                    {"0o01234567", 342391},
+                                                    {"0o755", 493},
+                                                    {"0b11010110", 214},
+                                                    {"inf", INFINITY},
+                                                    {"+inf", INFINITY},
+                                                    {"-inf", -INFINITY}};
     for (const auto& [text, value] : reals)
         EXPECT_EQ(config_from_toml(std::string("tilt-spread = ") + text + "\n").tilt_spread, value) << text;
     EXPECT_TRUE(std::isnan(config_from_toml("tilt-spread = nan\n").tilt_spread));
@@ -253,13 +272,14 @@ TEST(LutIo, TomlSpecificationExamplesReadAsSpecified) {
         {"\"I'm a string. \\\"You can quote me\\\". Tab\\t\"", "I'm a string. \"You can quote me\". Tab\t"},
         {"'C:\\Users\\nodejs\\templates'", "C:\\Users\\nodejs\\templates"},
         {"\"\"\"\nThe quick brown \\\n\n  fox\"\"\"", "The quick brown fox"},
-        {"\'\'\'\nThe first newline is\ntrimmed in raw strings.\'\'\'", "The first newline is\ntrimmed in raw strings."},
+        {"\'\'\'\nThe first newline is\ntrimmed in raw strings.\'\'\'",
+         "The first newline is\ntrimmed in raw strings."},
         {"\"\\u00e9\\U0001F600\"", "\u00e9\U0001F600"}};
     for (const auto& [text, value] : strings)
         EXPECT_EQ(config_from_toml(std::string("flake-kind = ") + text + "\n").flake_kind, value) << text;
     // Its invalid examples: a bare key with no value, leading zeros, a separator not between digits.
-    for (const char* text : {"tilt-spread = \n", "tilt-spread = 03.14\n", "tilt-spread = 1__2\n",
-                             "tilt-spread = _1\n", "tilt-spread = 1.\n", "tilt-spread = .7\n", "tilt-spread = 3.e+20\n"})
+    for (const char* text : {"tilt-spread = \n", "tilt-spread = 03.14\n", "tilt-spread = 1__2\n", "tilt-spread = _1\n",
+                             "tilt-spread = 1.\n", "tilt-spread = .7\n", "tilt-spread = 3.e+20\n"})
         EXPECT_THROW(config_from_toml(text), std::invalid_argument) << text;
 }
 
@@ -357,12 +377,17 @@ TEST(LutIo, ReaderRefusesAnInvalidEmbeddedConfiguration) {
     std::vector<Case> cases = {
         // levels = phi-d-res = -1: the product levels * phi * theta_d is theta_d, the window check
         // passed, and inspect overflowed its buffers.
-        {"negative-levels", with_value(with_value(base, "levels", "-1"), "phi-d-res", "-1"), 16, 8,
+        {"negative-levels",
+         with_value(with_value(base, "levels", "-1"), "phi-d-res", "-1"),
+         16,
+         8,
          {"--levels = -1", "--phi-d-res = -1", "sparkleConfig"}},
         // 715827883 * 3 * 2 wraps to 2 in 32-bit int: the window check passed, then bad_alloc.
         {"overflowing-levels",
          with_value(with_value(with_value(base, "levels", "715827883"), "phi-d-res", "3"), "theta-d-res", "2"),
-         16, 2, {"--levels = 715827883", "sparkleConfig"}},
+         16,
+         2,
+         {"--levels = 715827883", "sparkleConfig"}},
         {"nan-tilt", with_value(base, "tilt-spread", "nan"), 16, 128, {"--tilt-spread = nan"}},
         {"unknown-kind", with_value(base, "flake-kind", "\"plastic\""), 16, 128, {"--flake-kind", "plastic"}},
         {"negative-theta-h", with_value(base, "theta-h-res", "-16"), 16, 128, {"--theta-h-res = -16"}},
@@ -434,8 +459,8 @@ TEST(LutIo, HugeGridInATinyFileIsRefusedBeforeAllocating) {
     ASSERT_TRUE(validate(c).empty());
     const int width = c.theta_h_res, height = c.levels * c.phi_d_res * c.theta_d_res, chunks = height / 16;
     std::string huge = dir + "/huge.exr", block = dir + "/block.exr", path = dir + "/crafted.exr";
-    test::write_crafted_lut(huge, to_toml(c), width, height, false);   // header + zero offset table
-    test::write_crafted_lut(block, to_toml(c), width, 16, true);       // one ZIP block of that width
+    test::write_crafted_lut(huge, to_toml(c), width, height, false);  // header + zero offset table
+    test::write_crafted_lut(block, to_toml(c), width, 16, true);      // one ZIP block of that width
     std::string header = read_bytes(huge), one = read_bytes(block);
     ASSERT_GT(header.size(), size_t(8) * chunks);
     header.resize(header.size() - size_t(8) * chunks);  // the offset table is last
@@ -617,8 +642,8 @@ TEST(LutIo, WriteRemovesStaleTemporariesOfDeadWriters) {
     pid_t dead = dead_pid();
     ASSERT_EQ(kill(dead, 0), -1);
     std::string stale = dir + "/.a.exr.tmp-" + std::to_string(dead);
-    std::string alive = dir + "/.a.exr.tmp-1";                              // pid 1 runs
-    std::string other = dir + "/.b.exr.tmp-" + std::to_string(dead);        // another output's
+    std::string alive = dir + "/.a.exr.tmp-1";                               // pid 1 runs
+    std::string other = dir + "/.b.exr.tmp-" + std::to_string(dead);         // another output's
     std::string unlike = dir + "/.a.exr.tmp-" + std::to_string(dead) + "x";  // not a temporary's name
     for (const std::string& p : {stale, alive, other, unlike}) std::ofstream(p) << "partial LUT";
     write_lut(dir + "/a.exr", synthetic_lut());

@@ -64,16 +64,16 @@ TEST(Model, WorkedNumbersOfSection9) {
     direction(45, 0, l);
     direction(45, 180, v);
     Moments m = moments(p, l, v, 0.030);
-    EXPECT_NEAR(p.tilt_density_norm, 3.68, 0.01);                        // p(0) sr⁻¹
-    EXPECT_NEAR(p.source_solid_angle, 6.80e-5, 0.01e-5);                 // A
-    EXPECT_NEAR(p.flakes_per_area * 0.030, 480, 15);                     // ≈ 490 flakes
+    EXPECT_NEAR(p.tilt_density_norm, 3.68, 0.01);         // p(0) sr⁻¹
+    EXPECT_NEAR(p.source_solid_angle, 6.80e-5, 0.01e-5);  // A
+    EXPECT_NEAR(p.flakes_per_area * 0.030, 480, 15);      // ≈ 490 flakes
     double pr = m.values[SPK_CH_N] / (p.flakes_per_area * 0.030);
     EXPECT_NEAR(pr, 2.5e-5, 0.1e-5);
     EXPECT_NEAR(m.values[SPK_CH_N], 0.012, 0.0006);
-    EXPECT_NEAR(m.values[SPK_CH_MEAN + G], 0.21, 0.01);                  // flake BRDF, sr⁻¹
+    EXPECT_NEAR(m.values[SPK_CH_MEAN + G], 0.21, 0.01);  // flake BRDF, sr⁻¹
     // One top-layer sparkle (z = 0, mean area) against a white diffuse surface, L = E/π.
     double top = m.values[SPK_CH_SPARKLE + G] / ref_double::spk_depth_mean(m.depth[G]);
-    EXPECT_NEAR(top * 7.7e4, 7.9e6, 0.3e6);                              // cd/m² at E = 7.7e4 lx
+    EXPECT_NEAR(top * 7.7e4, 7.9e6, 0.3e6);  // cd/m² at E = 7.7e4 lx
     EXPECT_NEAR(top * M_PI, 320, 15);
 }
 
@@ -94,8 +94,7 @@ TEST(Model, MeanLuminanceIndependentOfSourceAndFootprintAndCountProportional) {
             double scale = p.source_solid_angle * footprint / (base.source_solid_angle * 0.01);
             EXPECT_NEAR(m.values[SPK_CH_N] / (ref.values[SPK_CH_N] * scale), 1.0, 1e-12);
             // N · <L_1> = <L>: the count and the single sparkle carry the same model.
-            EXPECT_NEAR(m.values[SPK_CH_N] * m.values[SPK_CH_SPARKLE + G] / m.values[SPK_CH_MEAN + G],
-                        1.0, 1e-12);
+            EXPECT_NEAR(m.values[SPK_CH_N] * m.values[SPK_CH_SPARKLE + G] / m.values[SPK_CH_MEAN + G], 1.0, 1e-12);
         }
     }
 }

@@ -102,9 +102,8 @@ TEST(MultiBounce, DefaultPaintConservesEnergy) {
     s.box_side = 0.2;
     auto r = trace_multi_bounce(s, 30, 4, 4000, 5, 2);
     for (int c = 0; c < 3; ++c) {
-        auto sum = r.estimate([c](const MultiBounceTally& t) {
-            return total(t, c) + t.absorbed_flakes[c] + t.absorbed_substrate[c];
-        });
+        auto sum = r.estimate(
+            [c](const MultiBounceTally& t) { return total(t, c) + t.absorbed_flakes[c] + t.absorbed_substrate[c]; });
         EXPECT_NEAR(sum.value, 1.0, 4 * sum.error + 1e-4) << c;
     }
     // Black substrate: one flake reflection then an internal reflection cannot leave.

@@ -128,7 +128,7 @@ TEST(MultiDeviceCompare, AllDeviceSetsGaveBitIdenticalLuts) {
     Lut first = read_lut(dir + "/set0.exr");
     for (int i = 1; i < sets; ++i) {
         Lut other = read_lut(dir + "/set" + std::to_string(i) + ".exr");
-        EXPECT_EQ(other.data, first.data) << "set " << i << " (" << other.devices << ") differs from set 0 ("
-                                          << first.devices << ")";
+        EXPECT_EQ(other.data, first.data)
+            << "set " << i << " (" << other.devices << ") differs from set 0 (" << first.devices << ")";
     }
 }

@@ -141,8 +141,8 @@ TEST(Occluders, OneHorizontalLayerClosedForms) {
         unsigned clear[2] = {0, 0}, clear_both = 0;
         int truncated = 0;
         for (unsigned f = 0; f < kFields; ++f) {
-            int count = ref_double::spk_occluder_field(&P, &S, f, unsigned(field_index), 0, centre, 0.0, plane + h,
-                                                       w, 3, occ.data(), 0, &truncated);
+            int count = ref_double::spk_occluder_field(&P, &S, f, unsigned(field_index), 0, centre, 0.0, plane + h, w,
+                                                       3, occ.data(), 0, &truncated);
             bool ok[2];
             for (int k = 0; k < 2; ++k) {
                 double T[3] = {1, 1, 1};

@@ -60,7 +60,9 @@ std::vector<Probe> probes(const ParamSpec& s) {
     std::vector<Probe> p;
     if (s.type == ParamType::Integer) return {{s.lo, true}, {s.hi, true}, {s.lo - 1, false}, {s.hi + 1, false}};
     if (s.min_nonzero > 0) {
-        p = {{0, true}, {s.min_nonzero, true}, {std::nextafter(s.min_nonzero, 0.0), false},
+        p = {{0, true},
+             {s.min_nonzero, true},
+             {std::nextafter(s.min_nonzero, 0.0), false},
              {std::nextafter(0.0, -1.0), false}};
     } else {
         double smallest = s.lo_inclusive ? s.lo : std::nextafter(s.lo, kInf);
@@ -92,8 +94,8 @@ void expect_bakes_and_reads_back(const BakeConfig& c, const std::string& what) {
         FAIL() << what << ": an allowed configuration did not bake: " << e.what();
     }
     for (size_t i = 0; i < lut.data.size(); ++i)
-        ASSERT_TRUE(std::isfinite(lut.data[i])) << what << ": channel " << channel_names()[i / lut.texel_count()]
-                                                << " = " << lut.data[i];
+        ASSERT_TRUE(std::isfinite(lut.data[i]))
+            << what << ": channel " << channel_names()[i / lut.texel_count()] << " = " << lut.data[i];
     std::string dir = test::make_temp_dir("ranges");
     std::string path = dir + "/lut.exr";
     ASSERT_NO_THROW(write_lut(path, lut)) << what;
@@ -160,9 +162,9 @@ TEST(RangeEnds, InterferenceFilmEnds) {
 // The cases, through the CLI: refused with the real bound, exit 2, nothing written.
 TEST(RangeEnds, TheReportedValuesAreRefusedByTheCli) {
     std::string dir = test::make_temp_dir("ranges-cli");
-    for (const std::string args : {"--tilt-spread 1e-308", "--base-texel 1e-20 --levels 2",
-                                   "--diameter-spread 1e-150", "--flake-density 4.9e-324",
-                                   "--metal-n 1e-310 1 1", "--resin-index 1.0000000000000002"}) {
+    for (const std::string args :
+         {"--tilt-spread 1e-308", "--base-texel 1e-20 --levels 2", "--diameter-spread 1e-150",
+          "--flake-density 4.9e-324", "--metal-n 1e-310 1 1", "--resin-index 1.0000000000000002"}) {
         test::CommandResult r = test::run_command(
             test::cli_path() + " bake --theta-h-res 4 --theta-d-res 2 --phi-d-res 1 -q " +
             (std::string(args).find("--levels") == std::string::npos ? "--levels 1 " : "") + args + " -o " + dir +
@@ -235,8 +237,8 @@ TEST(BakeSelfCheck, NonFiniteValueIsAnErrorNamingTexelAndChannel) {
     std::string output = dir + "/lut.exr";
     std::ofstream(output) << "previous LUT";
     test::CommandResult r = test::run_command(
-        test::cli_path() + " bake --theta-h-res 4 --theta-d-res 2 --phi-d-res 1 --levels 1 -q --kernel-dir " +
-        kernels + " -o " + output);
+        test::cli_path() + " bake --theta-h-res 4 --theta-d-res 2 --phi-d-res 1 --levels 1 -q --kernel-dir " + kernels +
+        " -o " + output);
     EXPECT_EQ(r.exit_code, 2) << r.err;
     EXPECT_NE(r.err.find("var.G = inf"), std::string::npos) << r.err;
     std::ifstream in(output);

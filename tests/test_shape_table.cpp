@@ -19,13 +19,10 @@ using namespace sparkle;
 
 namespace {
 
-std::vector<double> levels_vector() {
-    return std::vector<double>(quantile_levels().begin(), quantile_levels().end());
-}
+std::vector<double> levels_vector() { return std::vector<double>(quantile_levels().begin(), quantile_levels().end()); }
 
 // Samples of X given K >= 1 (rejecting K = 0 draws), in units of the mean sparkle.
-std::vector<double> simulate_sum(const DiameterLaw& law, double depth, double count, int samples,
-                                 uint64_t seed) {
+std::vector<double> simulate_sum(const DiameterLaw& law, double depth, double count, int samples, uint64_t seed) {
     test::CounterRng rng(seed);
     double mean_d2 = law.raw_moment(2);
     double mean_g = ref_double::spk_depth_mean(depth);
@@ -58,8 +55,7 @@ std::vector<double> simulate_sum(const DiameterLaw& law, double depth, double co
 // The simulated CDF must reach the level within tolerance somewhere in [q − 1.5h, q + 1.5h]: a
 // lattice of step h cannot place a quantile more finely (this matters where a deep layer piles up
 // mass near zero: at Hκ = 20 a third of the sparkles are below 1e-3 mean sparkles).
-void expect_quantiles_match(const std::vector<double>& q, double h, std::vector<double> sample,
-                            const char* what) {
+void expect_quantiles_match(const std::vector<double>& q, double h, std::vector<double> sample, const char* what) {
     std::sort(sample.begin(), sample.end());
     auto cdf = [&](double x) {
         return double(std::upper_bound(sample.begin(), sample.end(), x) - sample.begin()) / sample.size();
@@ -143,41 +139,41 @@ TEST(ShapeTable, QuantileErrorOfNonFiniteValuesIsInfinite) {
 // default tolerance and two tighter ones (which get denser tables: shape_rows_per_octave).
 TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
     for (const char* kind : {"interference", "metal"})
-    for (double tolerance : {0.01, 0.002, 0.001}) {
-        BakeConfig c;
-        c.flake_kind = kind;
-        c.tolerance = tolerance;
-        c.occlusion = "independent";  // the paint's own sparkle law; the simulated one: next test
-        BakeSetup setup = prepare_bake(c);
-        const auto& p = setup.params_double;
-        if (std::string(kind) == "interference") ASSERT_GT(setup.shape.depth_count, 1);
-        SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
-        double worst_interp = 0, worst_approx = 0, worst_mean = 0;
-        // 26 octaves at 3 points each, none on a table row; three depths, none on a column.
-        for (int step = 0; step < 78; ++step) {
-            double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
-            for (double f : {0.06, 0.5, 0.93}) {
-                double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
-                double q[kQuantileCount];
-                int method = ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
-                auto exact = compound_poisson_quantiles(law, depth, count, levels_vector());
-                // The stored quantiles are scaled so that piecewise-linear sampling keeps the
-                // exact mean N / (1 − e^{−N}); compare like with like.
-                double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
-                double exact_mean = 1 / ref_double::spk_depth_mean(count);
-                worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));
-                double err = quantile_error(std::vector<double>(q, q + kQuantileCount), exact, count);
-                double& worst = method == SPK_SUM_EXACT_TABLE ? worst_interp : worst_approx;
-                worst = std::max(worst, err);
-                EXPECT_LE(err, tolerance) << "tolerance " << tolerance << ", N = " << count << ", Hκ = " << depth
-                                          << ", law " << method;
+        for (double tolerance : {0.01, 0.002, 0.001}) {
+            BakeConfig c;
+            c.flake_kind = kind;
+            c.tolerance = tolerance;
+            c.occlusion = "independent";  // the paint's own sparkle law; the simulated one: next test
+            BakeSetup setup = prepare_bake(c);
+            const auto& p = setup.params_double;
+            if (std::string(kind) == "interference") ASSERT_GT(setup.shape.depth_count, 1);
+            SparkleLaw law = sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread));
+            double worst_interp = 0, worst_approx = 0, worst_mean = 0;
+            // 26 octaves at 3 points each, none on a table row; three depths, none on a column.
+            for (int step = 0; step < 78; ++step) {
+                double count = 1.3e-4 * std::pow(2.0, step / 3.0 + 0.137);
+                for (double f : {0.06, 0.5, 0.93}) {
+                    double depth = setup.shape.depth_min + f * setup.shape.depth_step * (setup.shape.depth_count - 1);
+                    double q[kQuantileCount];
+                    int method = ref_double::spk_sum_quantiles(&p, setup.shape.values.data(), count, depth, q);
+                    auto exact = compound_poisson_quantiles(law, depth, count, levels_vector());
+                    // The stored quantiles are scaled so that piecewise-linear sampling keeps the
+                    // exact mean N / (1 − e^{−N}); compare like with like.
+                    double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
+                    double exact_mean = 1 / ref_double::spk_depth_mean(count);
+                    worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));
+                    double err = quantile_error(std::vector<double>(q, q + kQuantileCount), exact, count);
+                    double& worst = method == SPK_SUM_EXACT_TABLE ? worst_interp : worst_approx;
+                    worst = std::max(worst, err);
+                    EXPECT_LE(err, tolerance)
+                        << "tolerance " << tolerance << ", N = " << count << ", Hκ = " << depth << ", law " << method;
+                }
             }
+            std::cout << kind << ", tolerance " << tolerance << ": " << setup.shape.depth_count << " columns, table "
+                      << shape_rows_per_octave(tolerance) << " rows per octave to N = " << setup.shape.switch_count
+                      << ", worst interpolation error " << worst_interp << ", approximations " << worst_approx
+                      << "; largest bias of the uncorrected piecewise-linear mean " << worst_mean << "\n";
         }
-        std::cout << kind << ", tolerance " << tolerance << ": " << setup.shape.depth_count << " columns, table " << shape_rows_per_octave(tolerance)
-                  << " rows per octave to N = " << setup.shape.switch_count << ", worst interpolation error "
-                  << worst_interp << ", approximations " << worst_approx
-                  << "; largest bias of the uncorrected piecewise-linear mean " << worst_mean << "\n";
-    }
 }
 
 // Opaque flakes under shared occluders: the table's columns are the simulated law of one visible
@@ -207,8 +203,7 @@ TEST(ShapeTable, SimulatedColumnsMeetTheToleranceAtAndBetweenTheirNodes) {
             bool node = sub % 4 == 0;
             double& worst = method != SPK_SUM_EXACT_TABLE ? worst_approx : node ? worst_node : worst_between;
             worst = std::max(worst, err);
-            EXPECT_LE(err, c.tolerance)
-                << "N = " << count << ", Δ = " << separation << ", law " << method;
+            EXPECT_LE(err, c.tolerance) << "N = " << count << ", Δ = " << separation << ", law " << method;
         }
     }
     std::cout << "simulated columns: table to N = " << setup.shape.switch_count << ", worst error at the nodes "
@@ -234,7 +229,8 @@ TEST(ShapeTable, WholeLawLatticeMatchesTheExactLawWhereTheyCoincide) {
     std::vector<double> masses(cells);
     ref_double::spk_sparkle_lattice(&law.setup, law.integral.data(), h, depth, cells, masses.data());
     for (double count : {1e-3, 0.3, 3.0, 30.0, 3.5e5}) {  // the last in a window far from 0
-        double e0 = quantile_error(compound_poisson_quantiles_of_lattice(sized.masses, sized.step, count, levels_vector()),
+        double e0 = quantile_error(compound_poisson_quantiles_of_lattice(sized.masses, sized.step, count,
+                                                                         levels_vector()),
                                    compound_poisson_quantiles(law, 0.0, count, levels_vector()), count);
         double e1 = quantile_error(compound_poisson_quantiles_of_lattice(masses, h, count, levels_vector()),
                                    compound_poisson_quantiles(law, depth, count, levels_vector()), count);
@@ -262,8 +258,8 @@ TEST(ShapeTable, ToleranceChoosesWhereCornishFisherTakesOver) {
         double tolerance = t == &loose ? 0.01 : 0.002;
         EXPECT_LE(approximation_error(SPK_SUM_CORNISH_FISHER, law, 5.88, count, exact), tolerance) << "N = " << count;
     }
-    std::cout << "tolerance 0.01: exact up to N = " << loose.switch_count << "; 0.002: up to N = "
-              << tight.switch_count << "\n";
+    std::cout << "tolerance 0.01: exact up to N = " << loose.switch_count << "; 0.002: up to N = " << tight.switch_count
+              << "\n";
 }
 
 // A closed-form limit: as N → 0 with no depth attenuation (Hκ = 0), X | K ≥ 1 is one sparkle,
@@ -304,7 +300,8 @@ TEST(ShapeTable, DeepLayersMeetTheToleranceOrSaySo) {
         double q[kQuantileCount];
         ref_double::spk_sum_quantiles(&setup.params_double, setup.shape.values.data(), count, setup.shape.depth_min, q);
         auto fine = compound_poisson_quantiles(law, setup.shape.depth_min, count, levels_vector(), 0.0008);
-        EXPECT_LE(quantile_error(std::vector<double>(q, q + kQuantileCount), fine, count), c.tolerance) << "N = " << count;
+        EXPECT_LE(quantile_error(std::vector<double>(q, q + kQuantileCount), fine, count), c.tolerance)
+            << "N = " << count;
     }
     c.flake_density = 300000;  // Hκ = 110
     BakeSetup deep = prepare_bake(c);

@@ -92,8 +92,7 @@ void frame_around(const Vec3& w, Vec3* t, Vec3* b) {
 
 // A unit vector uniform by solid angle in the cone of half-angle c around w, from two uniforms.
 // 1 − cos γ = u1 (1 − cos c), with 1 − cos c = 2 sin²(c/2) to keep precision for tiny cones.
-Vec3 sample_cone(const Vec3& w, const Vec3& t, const Vec3& b, double one_minus_cos_c, double u1,
-                 double u2) {
+Vec3 sample_cone(const Vec3& w, const Vec3& t, const Vec3& b, double one_minus_cos_c, double u1, double u2) {
     double omc = u1 * one_minus_cos_c;
     double cos_g = 1.0 - omc, sin_g = std::sqrt(omc * (2.0 - omc));
     double ca = std::cos(2 * kPi * u2), sa = std::sin(2 * kPi * u2);
@@ -119,8 +118,7 @@ struct MonteCarloResult {
 
 // Does a flake with unit normal m reflect some point of the source disk into the eye?  The eye ray
 // is traced backwards (reciprocity): v refracted into the resin, mirrored about m, refracted out.
-bool flake_hits_source(const Vec3& v_internal, const Vec3& m, double n, const Vec3& l,
-                       double source_radius) {
+bool flake_hits_source(const Vec3& v_internal, const Vec3& m, double n, const Vec3& l, double source_radius) {
     Vec3 r = reflect_about(v_internal, m);
     if (r[2] <= 0.0) return false;  // reflected down into the paint
     Vec3 air;
@@ -161,8 +159,7 @@ MonteCarloResult monte_carlo_probability(const Case& c, uint64_t stream, uint32_
     res.cone_half_angle = cone;
     double sum = 0, sum2 = 0;
     for (uint32_t i = 0; i < samples; ++i) {
-        Vec3 m = sample_cone(h, t, b, one_minus_cos_c, rng.uniform(stream, i, 0),
-                             rng.uniform(stream, i, 1));
+        Vec3 m = sample_cone(h, t, b, one_minus_cos_c, rng.uniform(stream, i, 0), rng.uniform(stream, i, 1));
         if (!flake_hits_source(vi, m, c.n, l, source_radius)) continue;
         double x = omega_cone * tilt_density(inclination(m), sigma, z_norm);
         sum += x;
@@ -193,9 +190,7 @@ double formula_probability(const Case& c, double constant) {
 // the tolerance on Pr_MC / Pr_formula is max(4 standard errors, 1 %).
 constexpr uint32_t kSamples = 2000000;
 
-double tolerance_of(const MonteCarloResult& mc) {
-    return std::max(4.0 * mc.standard_error / mc.pr, 0.01);
-}
+double tolerance_of(const MonteCarloResult& mc) { return std::max(4.0 * mc.standard_error / mc.pr, 0.01); }
 
 void check_case(const Case& c, uint64_t stream) {
     MonteCarloResult mc = monte_carlo_probability(c, stream, kSamples);
@@ -207,9 +202,9 @@ void check_case(const Case& c, uint64_t stream) {
     double ratio = mc.pr / pr4, tol = tolerance_of(mc);
     double implied_constant = 4.0 * pr4 / mc.pr;
     std::ostringstream msg;
-    msg << c.name << ": Pr_MC = " << mc.pr << " ± " << mc.standard_error << " (" << mc.hits
-        << " hits of " << kSamples << "), Pr_formula = " << pr4 << ", ratio = " << ratio
-        << ", tolerance = " << tol << ", implied constant = " << implied_constant
+    msg << c.name << ": Pr_MC = " << mc.pr << " ± " << mc.standard_error << " (" << mc.hits << " hits of " << kSamples
+        << "), Pr_formula = " << pr4 << ", ratio = " << ratio << ", tolerance = " << tol
+        << ", implied constant = " << implied_constant
         << ", max hit angle / cone = " << mc.max_hit_angle / mc.cone_half_angle;
     std::cout << msg.str() << std::endl;
     ::testing::Test::RecordProperty("ratio", std::to_string(ratio));
@@ -262,7 +257,8 @@ TEST(SparkleProbability, ConstantEightIsRejected) {
 // with N > 1e-9 of the peak's.
 TEST(SourceChoice, SmallSourceServesOnlyWhereItMeetsItsBound) {
     using namespace sparkle;
-    for (auto [diameter, sigma] : {std::pair{2.0, 12.0}, std::pair{5.0, 12.0}, std::pair{6.5, 12.0}, std::pair{30.0, 5.0}}) {
+    for (auto [diameter, sigma] :
+         {std::pair{2.0, 12.0}, std::pair{5.0, 12.0}, std::pair{6.5, 12.0}, std::pair{30.0, 5.0}}) {
         BakeConfig c = test::small_config();
         c.theta_h_res = 32;
         c.theta_d_res = 16;
@@ -316,7 +312,8 @@ TEST(SourceIrradiance, ClosedFormIsTheIntegralOverTheDisksPartAboveTheHorizon) {
         const double rho = radius_deg * M_PI / 180, versine = 1 - std::cos(rho);
         for (double theta_deg : {0.0, 30.0, 60.0, 74.0, 76.0, 80.0, 85.0, 89.9, 90.0, 91.0, 95.0, 104.0, 110.0}) {
             const double th = theta_deg * M_PI / 180;
-            const double c[3] = {std::sin(th), 0, std::cos(th)}, t1[3] = {std::cos(th), 0, -std::sin(th)}, t2[3] = {0, 1, 0};
+            const double c[3] = {std::sin(th), 0, std::cos(th)}, t1[3] = {std::cos(th), 0, -std::sin(th)},
+                         t2[3] = {0, 1, 0};
             const int rings = 1000, azimuths = 2000;
             const double d_omega = 2 * M_PI * versine / (rings * azimuths);
             double e = 0;
@@ -330,7 +327,8 @@ TEST(SourceIrradiance, ClosedFormIsTheIntegralOverTheDisksPartAboveTheHorizon) {
             }
             double closed = sparkle::source_irradiance(rho, std::cos(th));
             double whole = M_PI * std::sin(rho) * std::sin(rho) * std::max(std::cos(th), 0.0);
-            EXPECT_NEAR(closed, e, 2e-4 * std::max(e, whole) + 1e-12) << "radius " << radius_deg << "°, centre " << theta_deg << "°";
+            EXPECT_NEAR(closed, e, 2e-4 * std::max(e, whole) + 1e-12)
+                << "radius " << radius_deg << "°, centre " << theta_deg << "°";
         }
     }
 }

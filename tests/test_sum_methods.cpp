@@ -62,11 +62,14 @@ TEST(SumMethods, ApproximationsMatchTheFftWhereTheBakeUsesThem) {
         for (double depth : {0.0, 2.0, 5.88}) {
             for (double count : {300.0, 3000.0}) {
                 SumPoint p{count, depth};
-                EXPECT_LE(quantile_error(as_vector(sum_quantiles_host(in, SPK_SUM_CORNISH_FISHER, p)), exact(c, p), count), 0.01)
+                EXPECT_LE(quantile_error(as_vector(sum_quantiles_host(in, SPK_SUM_CORNISH_FISHER, p)), exact(c, p),
+                                         count),
+                          0.01)
                     << kind << ": Cornish–Fisher at N = " << count << ", Hκ = " << depth;
             }
             SumPoint p{3e5, depth};
-            EXPECT_LE(quantile_error(as_vector(sum_quantiles_host(in, SPK_SUM_GAUSSIAN, p)), exact(c, p), p.count), 0.01)
+            EXPECT_LE(quantile_error(as_vector(sum_quantiles_host(in, SPK_SUM_GAUSSIAN, p)), exact(c, p), p.count),
+                      0.01)
                 << kind << ": Gaussian at N = 3e5, Hκ = " << depth;
         }
     }
@@ -82,11 +85,12 @@ TEST(SumMethods, MonteCarloMatchesTheFftWithinItsStatisticalError) {
     o.lattice_max = o.samples = 20000;
     auto in = sum_method_inputs(c, nullptr, o);
     const auto& u = quantile_levels();
-    for (SumPoint p : {SumPoint{1e-9, 5.88}, SumPoint{1e-3, 0.0}, SumPoint{0.2, 5.88}, SumPoint{3, 5.88}, SumPoint{30, 0.5}}) {
+    for (SumPoint p :
+         {SumPoint{1e-9, 5.88}, SumPoint{1e-3, 0.0}, SumPoint{0.2, 5.88}, SumPoint{3, 5.88}, SumPoint{30, 0.5}}) {
         auto q = sum_quantiles_host(in, SPK_SUM_MONTE_CARLO, p);
         auto e = exact(c, p);
-        double lattice_step = plan_lattice(sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread)), p.depth,
-                                           p.count).step;
+        double lattice_step =
+            plan_lattice(sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread)), p.depth, p.count).step;
         // Compare at the exact conditional mean, as the kernels scale both.
         double mean = 1 / ref_double::spk_depth_mean(p.count);
         double se = ref_double::spk_sampled_mean(in.params.quantile_level, e.data());
@@ -130,7 +134,7 @@ TEST(SumMethods, KernelsMatchTheHostReference) {
                 double e = quantile_error(as_vector(result.quantiles[i]), as_vector(host), points[i].count);
                 double bound = dbl ? 1e-6 : (method == SPK_SUM_PANJER || method == SPK_SUM_MONTE_CARLO ? 2e-4 : 1e-5);
                 EXPECT_LE(e, bound) << sum_method_name(method) << (dbl ? " double" : " float")
-                                                << " N = " << points[i].count;
+                                    << " N = " << points[i].count;
             }
         }
     }
@@ -167,45 +171,47 @@ TEST(SumMethods, LargeCountsStayFinite) {
 // texel's Δ (exact_sum_quantiles: the nearest node of a simulation with 4× the bake's nodes).
 TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
     for (const char* occlusion : {"independent", "shared"}) {
-    BakeConfig c = test::small_config();
-    c.levels = 10;
-    c.base_texel = 2;
-    c.occlusion = occlusion;
-    Lut lut = bake(c);
-    BakeSetup setup = prepare_bake(c);
-    ASSERT_TRUE(std::isfinite(setup.shape.gaussian_switch_count));
-    size_t per_level = lut.texels_per_level();
-    std::vector<size_t> served[3];
-    for (size_t t = 0; t < lut.texel_count(); ++t) {
-        float m = lut.value(SPK_CH_METHOD, t);
-        ASSERT_TRUE(m == 0 || m == 1 || m == 2) << "texel " << t << ": method " << m;
-        float count = lut.value(SPK_CH_N, t);
-        ASSERT_EQ(int(m), ref_float::spk_sum_method(&setup.params_float, count)) << "texel " << t << ", N = " << count;
-        if (count > 0) served[int(m)].push_back(t);
-    }
-    for (int m = 0; m < 3; ++m) {
-        ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
-        std::sort(served[m].begin(), served[m].end(),
-                  [&](size_t a, size_t b) { return lut.value(SPK_CH_N, a) < lut.value(SPK_CH_N, b); });
-        size_t picks = std::min<size_t>(12, served[m].size());
-        double worst = 0, bound = c.tolerance + 1e-4;
-        for (size_t k = 0; k < picks; ++k) {
-            size_t t = served[m][k * (served[m].size() - 1) / std::max<size_t>(picks - 1, 1)];
-            double base[SPK_CH_QUANTILE], depth[3];
-            ref_double::spk_angular_moments(&setup.params_double, int(t % per_level), base, depth);
-            double shaping = 0;
-            for (int ch = 0; ch < 3; ++ch) shaping += setup.params_double.luminance_weight[ch] * depth[ch];
-            double count = lut.value(SPK_CH_N, t);
-            std::vector<double> q(kQuantileCount);
-            for (int i = 0; i < kQuantileCount; ++i) q[i] = lut.value(SPK_CH_QUANTILE + i, t);
-            double e = quantile_error(q, exact_sum_quantiles(c, shaping, count), count);
-            EXPECT_LE(e, bound) << occlusion << ": " << sum_method_name(m) << " at texel " << t << ", N = " << count;
-            worst = std::max(worst, e);
+        BakeConfig c = test::small_config();
+        c.levels = 10;
+        c.base_texel = 2;
+        c.occlusion = occlusion;
+        Lut lut = bake(c);
+        BakeSetup setup = prepare_bake(c);
+        ASSERT_TRUE(std::isfinite(setup.shape.gaussian_switch_count));
+        size_t per_level = lut.texels_per_level();
+        std::vector<size_t> served[3];
+        for (size_t t = 0; t < lut.texel_count(); ++t) {
+            float m = lut.value(SPK_CH_METHOD, t);
+            ASSERT_TRUE(m == 0 || m == 1 || m == 2) << "texel " << t << ": method " << m;
+            float count = lut.value(SPK_CH_N, t);
+            ASSERT_EQ(int(m), ref_float::spk_sum_method(&setup.params_float, count))
+                << "texel " << t << ", N = " << count;
+            if (count > 0) served[int(m)].push_back(t);
         }
-        std::cout << occlusion << " occluders, " << sum_method_name(m) << ": " << served[m].size() << " texels, N "
-                  << lut.value(SPK_CH_N, served[m].front()) << " .. " << lut.value(SPK_CH_N, served[m].back())
-                  << ", worst error of " << picks << " checked " << worst << " of the spread\n";
-    }
+        for (int m = 0; m < 3; ++m) {
+            ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
+            std::sort(served[m].begin(), served[m].end(),
+                      [&](size_t a, size_t b) { return lut.value(SPK_CH_N, a) < lut.value(SPK_CH_N, b); });
+            size_t picks = std::min<size_t>(12, served[m].size());
+            double worst = 0, bound = c.tolerance + 1e-4;
+            for (size_t k = 0; k < picks; ++k) {
+                size_t t = served[m][k * (served[m].size() - 1) / std::max<size_t>(picks - 1, 1)];
+                double base[SPK_CH_QUANTILE], depth[3];
+                ref_double::spk_angular_moments(&setup.params_double, int(t % per_level), base, depth);
+                double shaping = 0;
+                for (int ch = 0; ch < 3; ++ch) shaping += setup.params_double.luminance_weight[ch] * depth[ch];
+                double count = lut.value(SPK_CH_N, t);
+                std::vector<double> q(kQuantileCount);
+                for (int i = 0; i < kQuantileCount; ++i) q[i] = lut.value(SPK_CH_QUANTILE + i, t);
+                double e = quantile_error(q, exact_sum_quantiles(c, shaping, count), count);
+                EXPECT_LE(e, bound) << occlusion << ": " << sum_method_name(m) << " at texel " << t
+                                    << ", N = " << count;
+                worst = std::max(worst, e);
+            }
+            std::cout << occlusion << " occluders, " << sum_method_name(m) << ": " << served[m].size() << " texels, N "
+                      << lut.value(SPK_CH_N, served[m].front()) << " .. " << lut.value(SPK_CH_N, served[m].back())
+                      << ", worst error of " << picks << " checked " << worst << " of the spread\n";
+        }
     }
 }
 

@@ -75,9 +75,7 @@ std::string make_temp_dir(const std::string& tag) {
     return buf.data();
 }
 
-CounterRng::CounterRng(uint64_t seed) {
-    key_ = {{uint32_t(seed), uint32_t(seed >> 32)}};
-}
+CounterRng::CounterRng(uint64_t seed) { key_ = {{uint32_t(seed), uint32_t(seed >> 32)}}; }
 
 double CounterRng::uniform(uint64_t stream, uint32_t index, uint32_t k) const {
     r123::Philox4x32 philox;
@@ -185,8 +183,7 @@ namespace sparkle::test {
 
 std::string small_config_text() { return to_toml(small_config()); }
 
-void write_crafted_lut(const std::string& path, const std::string& config_text, int width, int height,
-                       bool pixels) {
+void write_crafted_lut(const std::string& path, const std::string& config_text, int width, int height, bool pixels) {
     // The header write_lut makes, taken from a real file of the small grid.
     std::string dir = make_temp_dir("craft");
     Lut lut;

@@ -62,7 +62,7 @@ double ks_critical_001(size_t n, size_t m);
 namespace sparkle::test {
 // %.9g: enough digits to tell floats apart in a failure message.
 std::string format_precise(double x);
-}
+}  // namespace sparkle::test
 
 #include "sparkle/lut.hpp"
 

@@ -81,8 +81,9 @@ TEST(VisibleFraction, EstimatedSamplingErrorBoundsTheErrorAgainstALargerSimulati
         VisibleSparkleLaw a = visible_sparkle_law(p.diameters, bake, k, step);
         VisibleSparkleLaw b = visible_sparkle_law(p.diameters, reference, k, step);
         for (double n : {1e-3, 0.1, 1.0})
-            worst = std::max(worst, quantile_error(compound_poisson_quantiles_of_lattice(a.masses, a.step, n, levels),
-                                                   compound_poisson_quantiles_of_lattice(b.masses, b.step, n, levels), n));
+            worst = std::max(worst,
+                             quantile_error(compound_poisson_quantiles_of_lattice(a.masses, a.step, n, levels),
+                                            compound_poisson_quantiles_of_lattice(b.masses, b.step, n, levels), n));
     }
     RecordProperty("flakes", bake.flakes);
     std::printf("flakes %d, estimated sampling error %.4f, worst error against 2^20 flakes %.4f\n", bake.flakes,
@@ -138,8 +139,8 @@ TEST(VisibleFraction, CacheGivesTheSimulatedTableAndReplacesACorruptOne) {
     Paint p;
     std::string dir = test::make_temp_dir("visible-cache");
     auto table = [&](const std::string& cache) {
-        return bake_visible_fraction_table(p.diameters, p.density, p.thickness, p.area_factor, p.separation_max,
-                                           0.05, 0.01, 0, cache);
+        return bake_visible_fraction_table(p.diameters, p.density, p.thickness, p.area_factor, p.separation_max, 0.05,
+                                           0.01, 0, cache);
     };
     VisibleFractionTable simulated = table("");
     VisibleFractionTable first = table(dir), second = table(dir);

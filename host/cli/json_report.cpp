@@ -163,12 +163,8 @@ json export_json(const ExportReport& report) {
                             {"half_allowed", t.half_allowed},
                             {"half_error", errors}});
     }
-    return {{"folder", report.folder},
-            {"json", report.json_file},
-            {"files", report.files},
-            {"tolerance", report.tolerance},
-            {"layers", report.layers},
-            {"layer_size", {report.width, report.height}},
+    return {{"folder", report.folder},       {"json", report.json_file}, {"files", report.files},
+            {"tolerance", report.tolerance}, {"layers", report.layers},  {"layer_size", {report.width, report.height}},
             {"textures", textures}};
 }
 

@@ -18,6 +18,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <system_error>
 
 #include "json_report.hpp"
 #include "sparkle/baker.hpp"
@@ -33,7 +34,10 @@ using namespace sparkle;
 namespace fs = std::filesystem;
 
 std::atomic<bool> interrupted{false};
-extern "C" void on_signal(int) { interrupted = true; }
+extern "C" void on_signal(int /*signal*/) { interrupted = true; }
+
+// strerror's text, thread-safe.
+std::string errno_text(int err) { return std::generic_category().message(err); }
 
 int fail(const std::string& command, const std::string& message) {
     std::cerr << "sparkle " << command << ": error: " << message << "\n";
@@ -47,14 +51,13 @@ std::string dash_value_problem(const std::string& option, const std::string& val
                                const std::string& why_not_stdio) {
     if (value == "-") return option + " = -: " + why_not_stdio + "; write ./- for a " + what + " named -";
     if (!value.empty() && value[0] == '-')
-        return option + " needs a value (" + what + "), not the option " + value + "; write ./" + value +
-               " for a " + what + " whose name starts with '-'";
+        return option + " needs a value (" + what + "), not the option " + value + "; write ./" + value + " for a " +
+               what + " whose name starts with '-'";
     return "";
 }
 
-const char* kNoStdout =
-    "a LUT cannot be written to standard output (it is written to a temporary file beside the "
-    "output and renamed into place)";
+const char* kNoStdout = "a LUT cannot be written to standard output (it is written to a temporary file beside the "
+                        "output and renamed into place)";
 
 // The output folder must exist and take a new file, and the output path must not exist or be a
 // regular file (the atomic rename would replace a FIFO, a device node or a symbolic link itself).
@@ -71,8 +74,7 @@ std::string check_output(const std::string& path) {
     std::error_code ec;
     if (fs::exists(folder, ec) && !fs::is_directory(folder, ec))
         return "--output = " + path + ": " + folder.string() + " is not a folder";
-    if (!fs::is_directory(folder, ec))
-        return "--output = " + path + ": folder " + folder.string() + " does not exist";
+    if (!fs::is_directory(folder, ec)) return "--output = " + path + ": folder " + folder.string() + " does not exist";
     struct stat st;
     if (::lstat(path.c_str(), &st) == 0) {
         if (S_ISDIR(st.st_mode)) return "--output = " + path + " is a folder";
@@ -80,13 +82,13 @@ std::string check_output(const std::string& path) {
             return "--output = " + path + " exists and is " + file_kind(st.st_mode) +
                    ", not a regular file: a bake only replaces a regular file (remove it or choose another path)";
     } else if (errno != ENOENT) {
-        return "--output = " + path + ": " + std::strerror(errno);
+        return "--output = " + path + ": " + errno_text(errno);
     }
     long name_max = ::pathconf(folder.c_str(), _PC_NAME_MAX);
     size_t name_length = target.filename().string().size();
     if (name_max > 0 && name_length > size_t(name_max))
         return "--output = " + path + ": cannot create a file in folder " + folder.string() + ": " +
-               std::strerror(ENAMETOOLONG) + " (the name has " + std::to_string(name_length) +
+               errno_text(ENAMETOOLONG) + " (the name has " + std::to_string(name_length) +
                " bytes, the folder allows " + std::to_string(name_max) + ")";
     remove_stale_temporaries(path);
     std::string probe = lut_temporary_path(path, getpid());
@@ -98,10 +100,8 @@ std::string check_output(const std::string& path) {
     if (fd < 0) {
         int err = errno;
         if (err == EACCES || err == EPERM || err == EROFS || err == ENOENT)
-            return "--output = " + path + ": folder " + folder.string() + " is not writable (" +
-                   std::strerror(err) + ")";
-        return "--output = " + path + ": cannot create a file in folder " + folder.string() + ": " +
-               std::strerror(err);
+            return "--output = " + path + ": folder " + folder.string() + " is not writable (" + errno_text(err) + ")";
+        return "--output = " + path + ": cannot create a file in folder " + folder.string() + ": " + errno_text(err);
     }
     ::close(fd);
     ::unlink(probe.c_str());
@@ -125,8 +125,8 @@ public:
             std::fprintf(stderr, "\r%s %5.1f%% computed  %.3g texels/s  ETA %.1f s ", bar(frac).c_str(), 100 * frac,
                          rate, eta);
         } else if (seconds(last_line_) >= 2.0 && done < total) {
-            std::fprintf(stderr, "sparkle bake: %.1f%% of %zu texels, %.3g texels/s, ETA %.1f s\n",
-                         100 * frac, total, rate, eta);
+            std::fprintf(stderr, "sparkle bake: %.1f%% of %zu texels, %.3g texels/s, ETA %.1f s\n", 100 * frac, total,
+                         rate, eta);
             last_line_ = Clock::now();
         }
     }
@@ -157,8 +157,7 @@ private:
     Clock::time_point start_, last_line_ = Clock::now(), write_start_ = Clock::now();
 };
 
-void add_bake_options(CLI::App& cmd, BakeConfig& config,
-                      std::map<std::string, std::vector<double>>& triplets) {
+void add_bake_options(CLI::App& cmd, BakeConfig& config, std::map<std::string, std::vector<double>>& triplets) {
     for (const ParamSpec& s : param_specs()) {
         std::string name = std::string("--") + s.key;
         std::string help = std::string(s.help) + " [" + allowed_range(s) + "]";
@@ -178,7 +177,9 @@ void add_bake_options(CLI::App& cmd, BakeConfig& config,
         opt->capture_default_str()->group(s.group);
         if (s.type != ParamType::Choice)
             opt->check(CLI::Validator(
-                [](std::string& value) { return value.empty() ? std::string("an empty value is not a number") : std::string(); },
+                [](std::string& value) {
+                    return value.empty() ? std::string("an empty value is not a number") : std::string();
+                },
                 "", "NotEmpty"));
     }
 }
@@ -220,8 +221,11 @@ std::string merge_config_file(const CLI::App& cmd, const std::string& path, Bake
     return "";
 }
 
-int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>& triplets,
-             const std::string& output, BakeOptions options, bool quiet, bool json) {
+// `config` by value: the triplets are written into it through member pointers (which
+// performance-unnecessary-value-param does not see).
+int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
+             const std::map<std::string, std::vector<double>>& triplets, const std::string& output, BakeOptions options,
+             bool quiet, bool json) {
     if (interrupted) return fail("bake", "interrupted; nothing was written");
     std::string dash = dash_value_problem("--kernel-dir", options.kernel_dir, "folder",
                                           "kernel sources are not read from standard input");
@@ -229,8 +233,7 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
     for (const ParamSpec& s : param_specs())
         if (s.type == ParamType::Triplet) {
             const auto& v = triplets.at(s.key);
-            if (v.size() != 3)
-                return fail("bake", std::string("--") + s.key + " takes exactly 3 values (R G B)");
+            if (v.size() != 3) return fail("bake", std::string("--") + s.key + " takes exactly 3 values (R G B)");
             std::copy(v.begin(), v.end(), (config.*s.triplet_field).begin());
         }
     std::string problem = check_output(output);
@@ -275,29 +278,24 @@ int run_bake(BakeConfig config, const std::map<std::string, std::vector<double>>
         f_max = std::max(f_max, lut.value(SPK_CH_MEAN + 1, t));
     }
     std::printf("wrote %s: %d x %d x %d (theta_h, theta_d, phi_d) x %d levels, %zu texels, %zu channels\n",
-                output.c_str(), config.theta_h_res, config.theta_d_res, config.phi_d_res,
-                config.levels, lut.texel_count(), channel_names().size());
+                output.c_str(), config.theta_h_res, config.theta_d_res, config.phi_d_res, config.levels,
+                lut.texel_count(), channel_names().size());
     std::printf("paint: %s flakes, %s /mm^2, d = %s +- %s um, tilt %s deg, H = %s um, n = %s; "
                 "source %s deg\n",
                 config.flake_kind.c_str(), format_number(config.flake_density).c_str(),
-                format_number(config.diameter_mean).c_str(),
-                format_number(config.diameter_spread).c_str(),
-                format_number(config.tilt_spread).c_str(),
-                format_number(config.layer_thickness).c_str(),
-                format_number(config.resin_index).c_str(),
-                format_number(config.source_diameter).c_str());
+                format_number(config.diameter_mean).c_str(), format_number(config.diameter_spread).c_str(),
+                format_number(config.tilt_spread).c_str(), format_number(config.layer_thickness).c_str(),
+                format_number(config.resin_index).c_str(), format_number(config.source_diameter).c_str());
     std::printf("levels: footprint %.4g .. %.4g mm^2 (distance %.4g .. %.4g m at %s arcmin per pixel)\n",
-                level_footprint(config, 0), level_footprint(config, config.levels - 1),
-                level_distance(config, 0), level_distance(config, config.levels - 1),
-                format_number(config.pixel_angle).c_str());
+                level_footprint(config, 0), level_footprint(config, config.levels - 1), level_distance(config, 0),
+                level_distance(config, config.levels - 1), format_number(config.pixel_angle).c_str());
     std::printf("peak: flake BRDF <L>/E = %.4g /sr (green); max sparkle count N = %.4g\n", f_max, n_max);
     std::printf("time: %.3f s (shape table %.3f s while the programs build, all ready after %.3f s; "
                 "kernels %.3f s)\n",
                 seconds, report.setup_seconds, report.build_seconds, report.compute_seconds);
     for (const auto& d : report.devices)
-        std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index,
-                    d.name.c_str(), 100.0 * d.texels / plane, d.chunks,
-                    d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0,
+        std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index, d.name.c_str(),
+                    100.0 * d.texels / plane, d.chunks, d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0,
                     d.error.empty() ? "" : " (failed)");
     return 0;
 }
@@ -320,8 +318,8 @@ int run_devices(bool json) {
         std::printf("%d: %s [%s] platform \"%s\", %u compute units, %.1f GiB, max alloc %.1f GiB, "
                     "fp64 %s, %s, driver %s\n",
                     d.index, d.name.c_str(), d.type.c_str(), d.platform.c_str(), d.compute_units,
-                    d.global_memory / 1073741824.0, d.max_allocation / 1073741824.0,
-                    d.fp64 ? "yes" : "no", d.version.c_str(), d.driver.c_str());
+                    d.global_memory / 1073741824.0, d.max_allocation / 1073741824.0, d.fp64 ? "yes" : "no",
+                    d.version.c_str(), d.driver.c_str());
     return 0;
 }
 
@@ -331,8 +329,8 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
     const BakeConfig& c = lut.config;
     const char* names[3] = {"exact table", "Cornish-Fisher", "Gaussian"};
     const char letters[3] = {'E', 'C', 'G'};
-    std::printf("sum law per texel (share of each level's texels):\n  level %12s %15s %9s\n", names[0],
-                names[1], names[2]);
+    std::printf("sum law per texel (share of each level's texels):\n  level %12s %15s %9s\n", names[0], names[1],
+                names[2]);
     size_t per_level = lut.texels_per_level();
     for (int level = 0; level < c.levels; ++level) {
         size_t counts[3] = {0, 0, 0};
@@ -345,7 +343,8 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
     }
     if (map_level < 0) return 0;  // no --method-map (run_inspect checked the values)
     std::printf("method map, level %d, phi_d slice %d (E exact table, C Cornish-Fisher, G Gaussian; "
-                "rows theta_d from 0, columns theta_h from 0):\n", map_level, map_phi);
+                "rows theta_d from 0, columns theta_h from 0):\n",
+                map_level, map_phi);
     for (int j = 0; j < c.theta_d_res; ++j) {
         std::string row = "  ";
         for (int i = 0; i < c.theta_h_res; ++i) {
@@ -394,21 +393,20 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
                 lut.software.c_str(), lut.devices.c_str());
     std::printf("axes: theta_h %d texels, warped theta_h = (pi/2) u^2, u = (i + 0.5)/%d\n", c.theta_h_res,
                 c.theta_h_res);
-    std::printf("      theta_d %d texels on [0, pi/2]; phi_d %d texels on [0, pi] (cell centres)\n",
-                c.theta_d_res, c.phi_d_res);
+    std::printf("      theta_d %d texels on [0, pi/2]; phi_d %d texels on [0, pi] (cell centres)\n", c.theta_d_res,
+                c.phi_d_res);
     std::printf("      atlas %d x %d: x = i, y = (level * %d + k) * %d + j\n", c.theta_h_res,
                 c.levels * c.phi_d_res * c.theta_d_res, c.phi_d_res, c.theta_d_res);
     std::printf("levels (footprint x4, distance x2 per level; %s arcmin pixels):\n",
                 format_number(c.pixel_angle).c_str());
     for (int k = 0; k < c.levels; ++k)
-        std::printf("  %2d: footprint %-10.4g mm^2  side %-8.4g mm  distance %-8.4g m\n", k,
-                    level_footprint(c, k), std::sqrt(level_footprint(c, k)), level_distance(c, k));
+        std::printf("  %2d: footprint %-10.4g mm^2  side %-8.4g mm  distance %-8.4g m\n", k, level_footprint(c, k),
+                    std::sqrt(level_footprint(c, k)), level_distance(c, k));
     SourceQuadrature source = source_quadrature(c);
     size_t disk = 0, per_level = lut.texels_per_level();
     for (size_t t = 0; t < per_level; ++t) disk += lut.value(SPK_CH_SOURCE, t) > 0.5f;
     std::printf("source: %s deg disk, %s; disk integrated at %.1f%% of the angular texels\n",
-                format_number(c.source_diameter).c_str(), source_method_text(source).c_str(),
-                100.0 * disk / per_level);
+                format_number(c.source_diameter).c_str(), source_method_text(source).c_str(), 100.0 * disk / per_level);
     std::printf("occlusion: %s\n",
                 c.occlusion == "independent"
                     ? "independent: the way in and the way out to a flake attenuated independently, "
@@ -457,9 +455,9 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
     std::printf("%s: the reference consumer's lookup at %zu random (light, view, level) points against the "
                 "model at those exact directions (%.2f s setup, %.2f s check)\n",
                 path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
-    const char* units[kCheckQuantityCount] = {
-        "relative; values below 1e-3 of the level's largest against that floor", "relative, worst of R, G, B",
-        "relative, worst of R, G, B", "worst of the 20, as a fraction of the exact 0.1-0.9 spread"};
+    const char* units[kCheckQuantityCount] = {"relative; values below 1e-3 of the level's largest against that floor",
+                                              "relative, worst of R, G, B", "relative, worst of R, G, B",
+                                              "worst of the 20, as a fraction of the exact 0.1-0.9 spread"};
     for (int q = 0; q < kCheckQuantityCount; ++q) {
         std::printf("\nerror of %s (%s)\n  %-18s %7s %9s %9s %9s %9s\n", check_quantity_name(q), units[q], "region",
                     "points", "median", "p90", "p99", "max");
@@ -471,14 +469,15 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
 }
 
 // `sparkle export LUT -o DIR`: the engine textures of docs/lut-format.md §7 and §13.
-int run_export(const std::string& path, const std::string& folder, const std::string& storage_name,
-               double tolerance, bool split_layers, bool quiet, bool json) {
+int run_export(const std::string& path, const std::string& folder, const std::string& storage_name, double tolerance,
+               bool split_layers, bool quiet, bool json) {
     if (folder.empty()) return fail("export", "-o is empty: it must name the folder to export into");
     std::string dash = dash_value_problem("-o", folder, "folder", "textures are written into a folder");
     if (!dash.empty()) return fail("export", dash);
     ExportOptions options;
-    options.storage = storage_name == "half" ? TextureStorage::Half
-                      : storage_name == "float" ? TextureStorage::Float : TextureStorage::Auto;
+    options.storage = storage_name == "half"    ? TextureStorage::Half
+                      : storage_name == "float" ? TextureStorage::Float
+                                                : TextureStorage::Auto;
     options.tolerance = tolerance;
     options.split_layers = split_layers;
     options.source = path;
@@ -507,13 +506,12 @@ int run_export(const std::string& path, const std::string& folder, const std::st
     }
     if (quiet) return 0;
     std::printf("%s: %zu files; each texture %d x %d pixels = %d layers of %d x %d (layer = level * %d + k)\n",
-                folder.c_str(), report.files, report.width, report.layers * report.height, report.layers,
-                report.width, report.height, lut.config.phi_d_res);
+                folder.c_str(), report.files, report.width, report.layers * report.height, report.layers, report.width,
+                report.height, lut.config.phi_d_res);
     std::printf("half-float error, worst texel per channel (tolerance %s):\n", format_number(report.tolerance).c_str());
     for (const ExportedTexture& t : report.textures) {
         std::string errors;
-        for (const HalfError& e : t.errors)
-        {
+        for (const HalfError& e : t.errors) {
             char value[32] = "overflow";
             if (std::isfinite(e.max_error)) std::snprintf(value, sizeof value, "%.2g", e.max_error);
             errors += (errors.empty() ? "" : ", ") + e.channel + " " + value;
@@ -530,7 +528,8 @@ int run_export(const std::string& path, const std::string& folder, const std::st
 std::string subcommand_of(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
-        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices") return word;
+        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices")
+            return word;
     }
     return "";
 }
@@ -540,7 +539,8 @@ std::string unknown_subcommand(int argc, char** argv) {
         std::string word = argv[i];
         if (!word.empty() && word[0] == '-') continue;
         if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices") return "";
-        return "unknown subcommand \"" + word + "\": allowed are bake, inspect, export, check and devices (see sparkle --help)";
+        return "unknown subcommand \"" + word +
+               "\": allowed are bake, inspect, export, check and devices (see sparkle --help)";
     }
     return "";
 }
@@ -557,8 +557,10 @@ std::string missing_path_value(int argc, char** argv) {
         std::string option = word == "-o" ? "--output" : word;
         std::string problem;
         if (option == "--output") problem = dash_value_problem(option, next, "file", kNoStdout);
-        if (option == "--config") problem = dash_value_problem(option, next, "TOML file", "a configuration is not read from standard input");
-        if (option == "--kernel-dir") problem = dash_value_problem(option, next, "folder", "kernel sources are not read from standard input");
+        if (option == "--config")
+            problem = dash_value_problem(option, next, "TOML file", "a configuration is not read from standard input");
+        if (option == "--kernel-dir")
+            problem = dash_value_problem(option, next, "folder", "kernel sources are not read from standard input");
         if (!problem.empty()) return problem;
         // A numeric option whose value is missing (`--tilt-spread -q`, `--tilt-spread= -q`): CLI11
         // took the next option as its value and said "Could not convert: --tilt-spread = -q".
@@ -590,9 +592,8 @@ std::string missing_path_value(int argc, char** argv) {
     return "";
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+// main's body: everything but the last resort for exceptions.
+int run_main(int argc, char** argv) {
     // First of all: from here on a SIGINT or SIGTERM is reported (a bake stops and writes nothing,
     // inspect stops reading) instead of killing the process silently with status 130.
     std::signal(SIGINT, on_signal);
@@ -617,22 +618,32 @@ int main(int argc, char** argv) {
     bool quiet = false;
     CLI::App* bake_cmd = app.add_subcommand("bake", "bake a sparkle LUT to an OpenEXR file");
     std::vector<std::string> config_paths;
-    bake_cmd->add_option("--config", config_paths,
-                         "read parameters from a TOML file, keys spelled as the options "
-                         "(`sparkle inspect --config LUT` prints one); may be given several "
-                         "times (a paint, then a light): later files override earlier ones, and "
-                         "options given on the command line override every file")
-        ->take_all()->allow_extra_args(false);
+    bake_cmd
+        ->add_option("--config", config_paths,
+                     "read parameters from a TOML file, keys spelled as the options "
+                     "(`sparkle inspect --config LUT` prints one); may be given several "
+                     "times (a paint, then a light): later files override earlier ones, and "
+                     "options given on the command line override every file")
+        ->take_all()
+        ->allow_extra_args(false);
     add_bake_options(*bake_cmd, config, triplets);
     bake_cmd->add_option("-o,--output", output, "the LUT file to write (atomically)")
-        ->capture_default_str()->group("Output");
-    bake_cmd->add_option("--devices", options.devices,
-                         "OpenCL devices: all, indices, cpu/gpu/accelerator or name substrings")
-        ->capture_default_str()->group("Devices")->delimiter(',')->configurable(false);
-    bake_cmd->add_option("--kernel-dir", options.kernel_dir,
-                         "read kernel sources from this folder instead of the embedded ones "
-                         "(default: $SPARKLE_KERNEL_DIR if set)")
-        ->group("Devices")->configurable(false)->envname("SPARKLE_KERNEL_DIR");
+        ->capture_default_str()
+        ->group("Output");
+    bake_cmd
+        ->add_option("--devices", options.devices,
+                     "OpenCL devices: all, indices, cpu/gpu/accelerator or name substrings")
+        ->capture_default_str()
+        ->group("Devices")
+        ->delimiter(',')
+        ->configurable(false);
+    bake_cmd
+        ->add_option("--kernel-dir", options.kernel_dir,
+                     "read kernel sources from this folder instead of the embedded ones "
+                     "(default: $SPARKLE_KERNEL_DIR if set)")
+        ->group("Devices")
+        ->configurable(false)
+        ->envname("SPARKLE_KERNEL_DIR");
     bake_cmd->add_flag("-q,--quiet", quiet, "no progress bar and no summary")->configurable(false);
     bool json = false;
     bake_cmd->add_flag("--json", json, "the summary as JSON on stdout (the progress bar stays on stderr unless -q)")
@@ -647,19 +658,22 @@ int main(int argc, char** argv) {
     int map_level = -1, map_phi = 0;
     CLI::Option* map_option = inspect_cmd->add_option(
         "--method-map", map_level, "print which sum law served each texel of this level (theta_d x theta_h)");
-    CLI::Option* phi_option = inspect_cmd->add_option("--phi-d", map_phi, "the phi_d slice of --method-map (default 0)");
+    CLI::Option* phi_option = inspect_cmd->add_option("--phi-d", map_phi,
+                                                      "the phi_d slice of --method-map (default 0)");
 
     std::string export_path, export_folder, export_storage = "auto";
     double export_tolerance = -1;
     bool split_layers = false;
-    CLI::App* export_cmd =
-        app.add_subcommand("export", "write the textures an engine imports (docs/lut-format.md sec. 7, 13)");
+    CLI::App* export_cmd = app.add_subcommand("export",
+                                              "write the textures an engine imports (docs/lut-format.md sec. 7, 13)");
     export_cmd->add_option("LUT", export_path, "a LUT written by `sparkle bake`")->required();
     export_cmd->add_option("-o,--output", export_folder, "the folder to write into (created if missing)")->required();
-    export_cmd->add_option("--storage", export_storage,
-                           "auto: half floats per texture where the error they add stays within --tolerance, "
-                           "else float; float; half (refused if a texture exceeds the tolerance)")
-        ->check(CLI::IsMember({"auto", "float", "half"}))->capture_default_str();
+    export_cmd
+        ->add_option("--storage", export_storage,
+                     "auto: half floats per texture where the error they add stays within --tolerance, "
+                     "else float; float; half (refused if a texture exceeds the tolerance)")
+        ->check(CLI::IsMember({"auto", "float", "half"}))
+        ->capture_default_str();
     export_cmd->add_option("--tolerance", export_tolerance,
                            "the largest half-float error allowed per channel (relative for N, mean, sparkle, "
                            "var; absolute for P0; of the 0.1-0.9 spread for the quantiles); default: the "
@@ -686,7 +700,8 @@ int main(int argc, char** argv) {
     // Exit status (README, "Exit status"): 0 done; 2 not done, for any reason, with the reason on
     // stderr — CLI11's own parse errors included, whose own codes (104–114) are not passed on.
     if (argc == 1) {
-        std::cerr << app.help() << "\nsparkle: error: a subcommand is required: bake, inspect, export, check or devices\n";
+        std::cerr << app.help()
+                  << "\nsparkle: error: a subcommand is required: bake, inspect, export, check or devices\n";
         return 2;
     }
     try {
@@ -709,7 +724,16 @@ int main(int argc, char** argv) {
     }
     if (const char* fault = std::getenv("SPARKLE_INJECT_FAULT")) {
         // Test hook "DEVICE:CHUNKS": that device fails after completing CHUNKS chunks.
-        std::sscanf(fault, "%d:%d", &options.fail_device, &options.fail_after_chunks);
+        char* end = nullptr;
+        long device = std::strtol(fault, &end, 10);
+        if (end != fault) {
+            options.fail_device = int(device);
+            if (*end == ':') {
+                const char* chunks = end + 1;
+                long after = std::strtol(chunks, &end, 10);
+                if (end != chunks) options.fail_after_chunks = int(after);
+            }
+        }
     }
     if (bake_cmd->parsed()) {
         for (const std::string& path : config_paths) {
@@ -731,4 +755,19 @@ int main(int argc, char** argv) {
     if (check_cmd->parsed()) return run_check(check_path, check_samples, check_seed, json);
     if (devices_cmd->parsed()) return run_devices(json);
     return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    // An exception nothing else caught is still "not done" (status 2, README "Exit status"), with
+    // its reason, rather than std::terminate's abort.
+    try {
+        return run_main(argc, argv);
+    } catch (const std::exception& e) {
+        std::cerr << "sparkle: error: " << e.what() << "\n";
+    } catch (...) {
+        std::cerr << "sparkle: error: unknown exception\n";
+    }
+    return 2;
 }

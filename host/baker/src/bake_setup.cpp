@@ -18,7 +18,6 @@ namespace {
 constexpr double kWavelengths[3] = {650.0, 550.0, 450.0};
 constexpr double kRec709Luminance[3] = {0.2126, 0.7152, 0.0722};
 
-
 // The lattice step of the simulated laws of one visible sparkle (units of its mean): the shape
 // table's columns are these laws, whole on the lattice (compound_poisson_quantiles_of_lattice),
 // whose error is about proportional to the step: 0.0017 of the spread at 0.01 (the default paint),
@@ -43,7 +42,8 @@ std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const Di
     static std::map<std::array<double, 9>, std::shared_ptr<const VisibleLaws>> cache;
     const double step = visible_law_step(c.tolerance);
     std::array<double, 9> key{c.diameter_mean, c.diameter_spread, c.flake_density, c.layer_thickness,
-                              area_factor, separation_max, double(refine), step, c.tolerance};
+                              area_factor,     separation_max,    double(refine),  step,
+                              c.tolerance};
     std::lock_guard<std::mutex> lock(mutex);
     auto found = cache.find(key);
     if (found != cache.end()) return found->second;
@@ -52,11 +52,12 @@ std::shared_ptr<const VisibleLaws> visible_laws_of(const BakeConfig& c, const Di
     VisibleLaws& v = *made;
     const int nodes = refine * (SPK_HIDDEN_NODES - 1) + 1;
     v.table = bake_visible_fraction_table(diameters, c.flake_density, c.layer_thickness * 1e-3, area_factor,
-                                          separation_max, visible_sampling_target(c.tolerance), step, refine > 1 ? nodes : 0,
-                                          visible_fraction_cache_dir());
+                                          separation_max, visible_sampling_target(c.tolerance), step,
+                                          refine > 1 ? nodes : 0, visible_fraction_cache_dir());
     v.laws.resize(nodes);
     std::vector<std::thread> threads;
     const int workers = std::max(1, std::min(nodes, int(std::thread::hardware_concurrency())));
+    threads.reserve(workers);
     for (int w = 0; w < workers; ++w)
         threads.emplace_back([&, w] {
             for (int k = w; k < nodes; k += workers) v.laws[k] = visible_sparkle_law(diameters, v.table, k, step);
@@ -73,8 +74,8 @@ std::vector<double> exact_sum_quantiles(const BakeConfig& c, double coordinate, 
     if (c.flake_kind == "metal" && c.occlusion == "shared") {
         double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
         double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
-        std::shared_ptr<const VisibleLaws> laws =
-            visible_laws_of(c, diameters, area_factor, separation_max, std::max(1, refine));
+        std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max,
+                                                                  std::max(1, refine));
         const VisibleLaws& v = *laws;
         int nodes = int(v.laws.size());
         int k = std::clamp(int(std::lround(coordinate / separation_max * (nodes - 1))), 0, nodes - 1);
@@ -117,7 +118,8 @@ std::string source_method_text(const SourceQuadrature& source) {
 }
 
 // The parameters travel as one kernel argument: OpenCL 1.2 guarantees 1024 bytes for all of them.
-static_assert(sizeof(ref_double::SparkleParams) <= 1024, "kernel parameters beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
+static_assert(sizeof(ref_double::SparkleParams) <= 1024,
+              "kernel parameters beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
 
 template <class Params>
 Params make_params(const BakeConfig& c, const ShapeTable& shape) {
@@ -175,7 +177,8 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     // error grows with; they span at most the depth where E reaches 28 (spk_visibility_moments),
     // so the coverage that counts is capped at 30. Against a fine quadrature the default paint's
     // 18 panels are within 1.1e-5 on <V> and 5.3e-5 on <V²> (tests/test_model.cpp checks 2.9–1800).
-    p.visibility_panels = 2 * std::clamp(int(std::ceil(2.8 * std::fmin(c.flake_density * diameters.mean_area(), 30.0))), 8, 84);
+    p.visibility_panels = 2 * std::clamp(int(std::ceil(2.8 * std::fmin(c.flake_density * diameters.mean_area(), 30.0))),
+                                         8, 84);
     p.occlusion = c.occlusion == "independent" ? SPK_OCCLUSION_INDEPENDENT : SPK_OCCLUSION_SHARED;
     // Opaque flakes under shared occluders: the law of the visible fraction, simulated once per
     // paint (visible_fraction.cpp) at SPK_HIDDEN_NODES separations 0 … Δ_max.
@@ -199,10 +202,8 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     return p;
 }
 
-template ref_double::SparkleParams make_params<ref_double::SparkleParams>(const BakeConfig&,
-                                                                          const ShapeTable&);
-template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const BakeConfig&,
-                                                                        const ShapeTable&);
+template ref_double::SparkleParams make_params<ref_double::SparkleParams>(const BakeConfig&, const ShapeTable&);
+template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const BakeConfig&, const ShapeTable&);
 
 BakeSetup prepare_bake(const BakeConfig& c) {
     BakeSetup s;
@@ -261,7 +262,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         const VisibleLaws& visible = *laws;
         auto law_at = [&](int column, double step) {
             return step == visible.laws[column].step ? visible.laws[column]
-                                           : visible_sparkle_law(diameters, visible.table, column, step);
+                                                     : visible_sparkle_law(diameters, visible.table, column, step);
         };
         s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, visible_law_step(c.tolerance),
                                     c.tolerance, count_max);

@@ -29,12 +29,10 @@ namespace sparkle {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t) {
-    return std::chrono::duration<double>(Clock::now() - t).count();
-}
+double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-constexpr size_t kGranule = 64;          // chunk sizes are multiples of this (work-group friendly)
-constexpr size_t kFirstChunk = 1024;     // before a device's throughput is known
+constexpr size_t kGranule = 64;       // chunk sizes are multiples of this (work-group friendly)
+constexpr size_t kFirstChunk = 1024;  // before a device's throughput is known
 constexpr size_t kMinChunk = 256;
 constexpr size_t kMaxChunk = 1 << 20;
 // PoCL 3.1 caches a kernel binary per launch shape and reuses one made for a wider grid, but
@@ -43,7 +41,7 @@ constexpr size_t kMaxChunk = 1 << 20;
 // pocl_release_dlhandle_cache). So on PoCL every launch has the same width, its chunk capacity,
 // and the surplus work-items return at once.
 constexpr size_t kPoclMaxChunk = 16384;
-constexpr double kChunkSeconds = 0.05;   // target time of one chunk on its device
+constexpr double kChunkSeconds = 0.05;  // target time of one chunk on its device
 
 struct Chunk {
     size_t first = 0, count = 0;
@@ -142,7 +140,7 @@ struct Worker {
     cl::CommandQueue transfer;  // read-backs, each waiting for its kernel: overlaps the next kernel
     cl::Kernel kernel;
     cl::Buffer shape;
-    cl::Buffer output[2];  // double buffering: one chunk computes while the other is read back
+    cl::Buffer output[2];    // double buffering: one chunk computes while the other is read back
     FloatBuffer staging[2];  // their host copies, reused from chunk to chunk
     size_t group_size = kGranule;
     size_t max_chunk = kMaxChunk;
@@ -172,11 +170,11 @@ std::string describe(const cl::Error& e) {
 // The parameter block is passed by value: only `real` and int members, ints last, so that the
 // float block has no padding and the double one pads only at its end.
 static_assert(sizeof(ref_float::SparkleParams) ==
-                  4 * (SPK_PARAMS_REAL_COUNT + SPK_PARAMS_FLOAT_COUNT + SPK_PARAMS_INT_COUNT),
+                  sizeof(float) * (SPK_PARAMS_REAL_COUNT + SPK_PARAMS_FLOAT_COUNT + SPK_PARAMS_INT_COUNT),
               "the float parameter block has padding or members SPK_PARAMS_* do not list");
-static_assert(offsetof(ref_double::SparkleParams, overlap_table) == 8 * SPK_PARAMS_REAL_COUNT &&
+static_assert(offsetof(ref_double::SparkleParams, overlap_table) == sizeof(double) * SPK_PARAMS_REAL_COUNT &&
                   offsetof(ref_double::SparkleParams, flake_kind) ==
-                      8 * SPK_PARAMS_REAL_COUNT + 4 * SPK_PARAMS_FLOAT_COUNT,
+                      sizeof(double) * SPK_PARAMS_REAL_COUNT + sizeof(float) * SPK_PARAMS_FLOAT_COUNT,
               "the double parameter block has padding or members SPK_PARAMS_* do not list");
 
 // Whether the device reads the parameter block as the host writes it: every member of a block
@@ -187,9 +185,12 @@ std::string params_layout_problem(Worker& w, cl::Program& program) {
     Params p;
     std::memset(&p, 0, sizeof p);
     int r = 0, f = 0, n = 0;
-#define SPK_FILL_REAL(name, count) for (int e = 0; e < (count); ++e) ((Real*)&p.name)[e] = Real(1 + r++ / 64.0);
-#define SPK_FILL_FLOAT(name, count) for (int e = 0; e < (count); ++e) ((float*)&p.name)[e] = -float(1 + f++ / 64.0);
-#define SPK_FILL_INT(name, count) for (int e = 0; e < (count); ++e) ((int*)&p.name)[e] = 1000 + n++;
+#define SPK_FILL_REAL(name, count) \
+    for (int e = 0; e < (count); ++e) ((Real*)&p.name)[e] = Real(1 + r++ / 64.0);
+#define SPK_FILL_FLOAT(name, count) \
+    for (int e = 0; e < (count); ++e) ((float*)&p.name)[e] = -float(1 + f++ / 64.0);
+#define SPK_FILL_INT(name, count) \
+    for (int e = 0; e < (count); ++e) ((int*)&p.name)[e] = 1000 + n++;
     SPK_PARAMS_REALS(SPK_FILL_REAL)
     SPK_PARAMS_FLOATS(SPK_FILL_FLOAT)
     SPK_PARAMS_INTS(SPK_FILL_INT)
@@ -218,9 +219,10 @@ std::string params_layout_problem(Worker& w, cl::Program& program) {
             problem = std::string("member ") + name + "[" + std::to_string(e) + "]: the host wrote " +
                       format_number(wrote) + ", the device read " + format_number(read);
     };
-#define SPK_CHECK(kind, got, Type, name, count)                                                 \
-    for (int e = 0; e < (count); ++e, ++kind)                                                  \
-        if (got[kind] != ((const Type*)&p.name)[e]) mismatch(#name, e, double(((const Type*)&p.name)[e]), double(got[kind]));
+#define SPK_CHECK(kind, got, Type, name, count)       \
+    for (int e = 0; e < (count); ++e, ++(kind))       \
+        if ((got)[kind] != ((const Type*)&p.name)[e]) \
+            mismatch(#name, e, double(((const Type*)&p.name)[e]), double((got)[kind]));
 #define SPK_CHECK_REAL(name, count) SPK_CHECK(r, got_reals, Real, name, count)
 #define SPK_CHECK_FLOAT(name, count) SPK_CHECK(f, got_floats, float, name, count)
 #define SPK_CHECK_INT(name, count) SPK_CHECK(n, got_ints, int, name, count)
@@ -236,8 +238,7 @@ std::string params_layout_problem(Worker& w, cl::Program& program) {
 
 // Context, queue and program of one device; a build failure leaves the worker not ready with the
 // build log in its report, and so does a device that lays out the parameter block otherwise.
-void prepare_worker(Worker& w, std::string source, bool double_precision, int levels,
-                    bool inject_build_failure) {
+void prepare_worker(Worker& w, std::string source, bool double_precision, int levels, bool inject_build_failure) {
     block_termination_signals();
     if (inject_build_failure) source += "\n#error injected build failure (SPARKLE_INJECT_FAULT)\n";
     try {
@@ -270,8 +271,7 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
         size_t limit = w.kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(w.info.device);
         while (w.group_size > 1 && w.group_size > limit) w.group_size /= 2;
         for (auto& b : w.output)
-            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY,
-                           w.max_chunk * levels * kChannelCount * sizeof(float));
+            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY, w.max_chunk * levels * kChannelCount * sizeof(float));
         w.ready = true;
     } catch (const cl::Error& e) {
         w.report.error = "setup failed: " + describe(e);
@@ -288,9 +288,8 @@ struct InFlight {
 // are read back (on the transfer queue) and scattered into the planar LUT on the host.
 // `total` is the number of angular texels (the work units); the LUT has `levels` times as many.
 template <class Params>
-void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates,
-                FloatBuffer& data, size_t total, int levels, const BakeOptions& options,
-                std::mutex& progress_mutex, size_t& progress_done) {
+void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates, FloatBuffer& data, size_t total,
+                int levels, const BakeOptions& options, std::mutex& progress_mutex, size_t& progress_done) {
     const size_t texel_total = total * levels;
     block_termination_signals();
     std::deque<InFlight> flight;
@@ -305,7 +304,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
         for (;;) {
             while (flight.size() < 2) {
                 if (options.cancel && *options.cancel) break;
-                double rate = w.report.texels > 0 ? w.report.texels / levels / seconds_since(started) : 0.0;
+                double rate = w.report.texels > 0 ? double(w.report.texels) / levels / seconds_since(started) : 0.0;
                 Chunk c;
                 if (!work.next(c, rate, rates.share(w.slot), flight.empty(), w.max_chunk)) break;
                 flight.push_back({c, next_buffer, {}});
@@ -319,21 +318,20 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 w.kernel.setArg(2, w.output[f.buffer]);
                 w.kernel.setArg(3, cl_int(c.first));
                 w.kernel.setArg(4, cl_int(c.count));
-                size_t global = w.fixed_launch_width ? w.max_chunk
-                                                     : (c.count + kGranule - 1) / kGranule * kGranule;
+                size_t global = w.fixed_launch_width ? w.max_chunk : (c.count + kGranule - 1) / kGranule * kGranule;
                 // A fixed work-group size: drivers that specialise kernels per launch shape (PoCL
                 // does) then compile once, whatever the chunk sizes.
                 cl::Event kernel_done;
-                w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global),
-                                             cl::NDRange(w.group_size), nullptr, &kernel_done);
+                w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global), cl::NDRange(w.group_size),
+                                             nullptr, &kernel_done);
                 FloatBuffer& staging = w.staging[f.buffer];
                 staging.resize(std::max(staging.size(), c.count * levels * kChannelCount));
                 // On the transfer queue: the next chunk's kernel does not wait for this read. A
                 // buffer is only reused once the host has waited for its previous read.
                 std::vector<cl::Event> after_kernel{kernel_done};
                 w.transfer.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
-                                             c.count * levels * kChannelCount * sizeof(float),
-                                             staging.data(), &after_kernel, &f.read_done);
+                                             c.count * levels * kChannelCount * sizeof(float), staging.data(),
+                                             &after_kernel, &f.read_done);
                 w.queue.flush();
                 w.transfer.flush();
             }
@@ -354,7 +352,7 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
             w.report.texels += c.count * levels;
             w.report.chunks += 1;
             w.report.busy_seconds = seconds_since(started);
-            rates.set(w.slot, w.report.texels / levels / w.report.busy_seconds);
+            rates.set(w.slot, double(w.report.texels) / levels / w.report.busy_seconds);
             work.finished(c);
             flight.pop_front();
             if (options.progress) {
@@ -418,8 +416,8 @@ void check_memory(const BakeConfig& c, const std::vector<Worker>& workers) {
     };
     if (::getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
         consider(double(rl.rlim_cur) - double(proc_kib_field("/proc/self/status", "VmSize")),
-                 "the address-space limit (RLIMIT_AS, ulimit -v) of " + gib(double(rl.rlim_cur)) +
-                     ", less the " + gib(double(proc_kib_field("/proc/self/status", "VmSize"))) + " mapped now");
+                 "the address-space limit (RLIMIT_AS, ulimit -v) of " + gib(double(rl.rlim_cur)) + ", less the " +
+                     gib(double(proc_kib_field("/proc/self/status", "VmSize"))) + " mapped now");
     if (::getrlimit(RLIMIT_DATA, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
         consider(double(rl.rlim_cur) - double(proc_kib_field("/proc/self/status", "VmData")),
                  "the data limit (RLIMIT_DATA, ulimit -d) of " + gib(double(rl.rlim_cur)) + ", less the " +
@@ -428,9 +426,9 @@ void check_memory(const BakeConfig& c, const std::vector<Worker>& workers) {
         consider(double(mem), "the memory available on this machine (MemAvailable in /proc/meminfo)");
     if (need <= available) return;
     throw BakeError("this bake needs about " + gib(need) + " of memory (the LUT " + gib(lut) +
-                    ", the devices' chunk buffers " + gib(chunks) + ", writing " + gib(write) +
-                    ", setup and drivers " + gib(margin) + ") but only " + gib(std::max(available, 0.0)) +
-                    " is available: " + limit + "; nothing was computed or written. The LUT grows with "
+                    ", the devices' chunk buffers " + gib(chunks) + ", writing " + gib(write) + ", setup and drivers " +
+                    gib(margin) + ") but only " + gib(std::max(available, 0.0)) + " is available: " + limit +
+                    "; nothing was computed or written. The LUT grows with "
                     "--theta-h-res × --theta-d-res × --phi-d-res × --levels (" +
                     std::to_string(c.theta_h_res) + " × " + std::to_string(c.theta_d_res) + " × " +
                     std::to_string(c.phi_d_res) + " × " + std::to_string(c.levels) +
@@ -474,11 +472,11 @@ void check_finite(const Lut& lut) {
         }
     }
     throw BakeError("the bake computed a non-finite value, channel " + channel_names()[bad.channel] + " = " +
-                    format_number(bad.value) + " at texel " + std::to_string(bad.texel) + " (" +
-                    where + ")" +
+                    format_number(bad.value) + " at texel " + std::to_string(bad.texel) + " (" + where + ")" +
                     (bad.count > 1 ? ", and " + std::to_string(bad.count - 1) + " more non-finite values" : "") +
                     "; nothing was written. These parameters are beyond what the model computes in float "
-                    "arithmetic; the likely ones for this channel: " + options);
+                    "arithmetic; the likely ones for this channel: " +
+                    options);
 }
 
 // What a checked request hands on to the phases after it.
@@ -547,8 +545,8 @@ std::vector<Worker> plan_workers(const BakeConfig& config, const BakeOptions& op
 // shape buffer. A device that cannot run is left out with a warning. Fills report.setup_seconds
 // and build_seconds; hands on the setup and how many devices are ready (their rate-board slots
 // are 0 to that count).
-size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig& config,
-               const BakeOptions& options, const Request& request, BakeReport& report) {
+size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig& config, const BakeOptions& options,
+               const Request& request, BakeReport& report) {
     auto t1 = Clock::now();
     {
         std::vector<std::thread> threads;
@@ -557,8 +555,8 @@ size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig&
                 w.report.error = "no cl_khr_fp64: cannot run --precision double";
                 continue;
             }
-            threads.emplace_back(prepare_worker, std::ref(w), request.source, request.double_precision,
-                                 request.levels, w.info.index == options.fail_build_device);
+            threads.emplace_back(prepare_worker, std::ref(w), request.source, request.double_precision, request.levels,
+                                 w.info.index == options.fail_build_device);
         }
         // The shape table is computed on this thread while the devices build their programs.
         auto t_setup = Clock::now();
@@ -624,8 +622,7 @@ void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, B
                   "in ln N and %s%s) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
                   "there %.2g of the 0.1-0.9 spread); %s; tolerance %.2g; the exact law's own lattice "
                   "error %.2g",
-                  axis, simulated_text,
-                  setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
+                  axis, simulated_text, setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
                   setup.shape.lattice_error);
     lut.sum_method = method;
     lut.source_method = source_method_text(source_quadrature(config));
@@ -644,7 +641,7 @@ void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, B
                           "lattice of 2^20 points resolves one sparkle's law there (it spans too many "
                           "decades; docs/accuracy.md)",
                           config.tolerance, axis, setup.shape.lattice_error_depth);
-        report.warnings.push_back(text);
+        report.warnings.emplace_back(text);
     }
     if (simulated && !(setup.shape.sampling_error <= visible_sampling_target(config.tolerance))) {
         char text[320];
@@ -653,7 +650,7 @@ void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, B
                       "per node (the most) its estimated sampling error is %.2g of the spread, and twice that "
                       "exceeds the tolerance (docs/accuracy.md)",
                       config.tolerance, setup.shape.simulated_flakes, setup.shape.sampling_error);
-        report.warnings.push_back(text);
+        report.warnings.emplace_back(text);
     }
     if (setup.shape.switch_error > config.tolerance)
         report.warnings.push_back("--tolerance = " + format_number(config.tolerance) +
@@ -681,11 +678,11 @@ bool compute(FloatBuffer& data, std::vector<Worker>& workers, size_t ready, cons
             if (!w.ready) continue;
             threads.emplace_back([&, wp = &w] {
                 if (request.double_precision)
-                    run_worker(*wp, setup.params_double, work, rates, data, total, levels,
-                               options, progress_mutex, progress_done);
+                    run_worker(*wp, setup.params_double, work, rates, data, total, levels, options, progress_mutex,
+                               progress_done);
                 else
-                    run_worker(*wp, setup.params_float, work, rates, data, total, levels,
-                               options, progress_mutex, progress_done);
+                    run_worker(*wp, setup.params_float, work, rates, data, total, levels, options, progress_mutex,
+                               progress_done);
             });
         }
         for (auto& t : threads) t.join();
@@ -697,14 +694,13 @@ bool compute(FloatBuffer& data, std::vector<Worker>& workers, size_t ready, cons
 // The devices' reports (a warning for each that failed mid-bake) and lut.devices, handed to the
 // caller's report before the bake is judged: interrupted, incomplete (every device failed or
 // none could run), or with a non-finite value, it throws BakeError; otherwise the LUT is done.
-void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool complete,
-             const BakeOptions& options, BakeReport& report, BakeReport* report_out) {
+void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool complete, const BakeOptions& options,
+             BakeReport& report, BakeReport* report_out) {
     std::string used;
     for (const Worker& w : workers) {
         if (w.ready && !w.report.error.empty())
             report.warnings.push_back("device " + std::to_string(w.info.index) + " (" + w.info.name +
-                                      ") failed mid-bake, its unfinished work went to the others: " +
-                                      w.report.error);
+                                      ") failed mid-bake, its unfinished work went to the others: " + w.report.error);
         if (w.report.texels > 0) used += (used.empty() ? "" : ", ") + w.info.name;
         report.devices.push_back(w.report);
     }

@@ -26,12 +26,10 @@ double cone_half_angle(double source_radius, double n, double cos_alpha) {
 // ∫_cone p(m) dω over the normals of the upper hemisphere: Gauss–Legendre in the polar angle
 // (fixed 16-point rule on [0, c]) times 64 azimuths; p is smooth on the cone's scale.
 double cone_probability(const Params& p, const double axis[3], double c) {
-    static const double x[8] = {0.0950125098376374, 0.2816035507792589, 0.4580167776572274,
-                                0.6178762444026438, 0.7554044083550030, 0.8656312023878318,
-                                0.9445750230732326, 0.9894009349916499};
-    static const double w[8] = {0.1894506104550685, 0.1826034150449236, 0.1691565193950025,
-                                0.1495959888165767, 0.1246289712555339, 0.0951585116824928,
-                                0.0622535239386479, 0.0271524594117541};
+    static const double x[8] = {0.0950125098376374, 0.2816035507792589, 0.4580167776572274, 0.6178762444026438,
+                                0.7554044083550030, 0.8656312023878318, 0.9445750230732326, 0.9894009349916499};
+    static const double w[8] = {0.1894506104550685, 0.1826034150449236, 0.1691565193950025, 0.1495959888165767,
+                                0.1246289712555339, 0.0951585116824928, 0.0622535239386479, 0.0271524594117541};
     double t1[3], t2[3];
     ref_double::spk_orthonormal_frame(axis, t1, t2);
     double sum = 0;
@@ -52,8 +50,8 @@ double cone_probability(const Params& p, const double axis[3], double c) {
 }
 
 // Everything a texel's simulation needs for one (light, view) pair and level.
-Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], const double v[3],
-                 int level, unsigned seed, const FlakeSimOptions& options) {
+Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], const double v[3], int level,
+                 unsigned seed, const FlakeSimOptions& options) {
     double n = config.resin_index;
     auto g = ref_double::spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]);
     double li[3] = {l[0] / n, l[1] / n, g.cos_li}, vi[3] = {v[0] / n, v[1] / n, g.cos_vi};
@@ -81,14 +79,14 @@ Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], c
     double tilt = o.tilt_spread.value_or(config.tilt_spread);
     s.clear_coat = o.clear_coat.value_or(0.0);
     if (!(s.clear_coat >= 0)) throw std::invalid_argument("flake simulation: clear coat out of range");
-    if (!(s.occluders_per_area >= 0) || !(s.occluder_bottom >= s.occluder_top) ||
-        !(tilt >= 0 && tilt < 90) || options.disc_points < 1)
+    if (!(s.occluders_per_area >= 0) || !(s.occluder_bottom >= s.occluder_top) || !(tilt >= 0 && tilt < 90) ||
+        options.disc_points < 1)
         throw std::invalid_argument("flake simulation: occluder overrides out of range");
     s.occluder_diameter_max = (config.diameter_mean + 6 * config.diameter_spread) * 1e-3;
     s.occluder_tilt_sigma = tilt * M_PI / 180;
     double var = s.occluder_tilt_sigma * s.occluder_tilt_sigma;
     s.occluder_tilt_cut = tilt > 0 ? -std::expm1(-(M_PI / 2) * (M_PI / 2) / (2 * var)) : 0.0;
-    s.occlusion = options.occlusion == Occlusion::Analytic  ? SPK_SIM_ANALYTIC
+    s.occlusion = options.occlusion == Occlusion::Analytic ? SPK_SIM_ANALYTIC
                   : options.occlusion == Occlusion::Shared ? SPK_SIM_SHARED
                                                            : SPK_SIM_INDEPENDENT;
     s.disc_points = options.disc_points;
@@ -98,8 +96,7 @@ Setup make_setup(const BakeConfig& config, const Params& p, const double l[3], c
 // The float copy of a setup (the kernel's argument).
 ref_float::FlakeSimSetup to_float(const Setup& d) {
     ref_float::FlakeSimSetup f{};
-    for (int i = 0; i < 3; ++i)
-        f.l[i] = float(d.l[i]), f.v[i] = float(d.v[i]), f.cone_axis[i] = float(d.cone_axis[i]);
+    for (int i = 0; i < 3; ++i) f.l[i] = float(d.l[i]), f.v[i] = float(d.v[i]), f.cone_axis[i] = float(d.cone_axis[i]);
     f.cone_versine = float(d.cone_versine);
     f.source_chord2 = float(d.source_chord2);
     f.cone_flakes = float(d.cone_flakes);
@@ -148,13 +145,13 @@ void store(FlakeSimulation& sim, unsigned t, const double* out) {
 
 ref_double::SparkleParams flake_sim_params(const BakeConfig& config) { return flat_params<Params>(config); }
 
-ref_double::FlakeSimSetup flake_sim_setup(const BakeConfig& config, const double l[3], const double v[3],
-                                          int level, unsigned seed, const FlakeSimOptions& options) {
+ref_double::FlakeSimSetup flake_sim_setup(const BakeConfig& config, const double l[3], const double v[3], int level,
+                                          unsigned seed, const FlakeSimOptions& options) {
     return make_setup(config, flake_sim_params(config), l, v, level, seed, options);
 }
 
-FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
-                                int level, unsigned texels, unsigned seed, const FlakeSimOptions& options) {
+FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3], int level,
+                                unsigned texels, unsigned seed, const FlakeSimOptions& options) {
     Params p = flat_params<Params>(config);
     Setup s = make_setup(config, p, l, v, level, seed, options);
     FlakeSimulation sim;
@@ -186,9 +183,9 @@ namespace sparkle {
 
 // The same simulation as an OpenCL kernel (float) on the first device `devices` selects: one
 // work-item per texel, the same counter-based random numbers.
-FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3],
-                                       int level, unsigned texels, unsigned seed,
-                                       const std::vector<std::string>& devices, const FlakeSimOptions& options) {
+FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3], int level,
+                                       unsigned texels, unsigned seed, const std::vector<std::string>& devices,
+                                       const FlakeSimOptions& options) {
     auto chosen = select_devices(list_devices(), devices);
     if (chosen.empty()) throw std::runtime_error("no OpenCL device for the flake simulation");
     const cl::Device& device = chosen.front().device;
@@ -207,7 +204,7 @@ FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[
     kernel.setArg(2, out);
     kernel.setArg(3, cl_int(0));
     kernel.setArg(4, cl_int(texels));
-    queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange((texels + 63) / 64 * 64), cl::NDRange(64));
+    queue.enqueueNDRangeKernel(kernel, cl::NullRange, cl::NDRange((size_t(texels) + 63) / 64 * 64), cl::NDRange(64));
     std::vector<float> host(size_t(texels) * SPK_SIM_OUTPUTS);
     queue.enqueueReadBuffer(out, CL_TRUE, 0, host.size() * sizeof(float), host.data());
 

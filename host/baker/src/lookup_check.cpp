@@ -118,16 +118,17 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
             p.error[kCheckN] = relative(got.count, ref[SPK_CH_N], SPK_CH_N);
             p.error[kCheckMean] = p.error[kCheckVar] = 0;
             for (int k = 0; k < 3; ++k) {
-                p.error[kCheckMean] =
-                    std::max(p.error[kCheckMean], relative(got.mean[k], ref[SPK_CH_MEAN + k], SPK_CH_MEAN + k));
-                p.error[kCheckVar] = std::max(p.error[kCheckVar], relative(got.var[k], ref[SPK_CH_VAR + k], SPK_CH_VAR + k));
+                p.error[kCheckMean] = std::max(p.error[kCheckMean],
+                                               relative(got.mean[k], ref[SPK_CH_MEAN + k], SPK_CH_MEAN + k));
+                p.error[kCheckVar] = std::max(p.error[kCheckVar],
+                                              relative(got.var[k], ref[SPK_CH_VAR + k], SPK_CH_VAR + k));
             }
             const double spread = ref[SPK_CH_QUANTILE + 14] - ref[SPK_CH_QUANTILE + 5];  // u = 0.9, 0.1
             p.error[kCheckQuantiles] = 0;
             for (int q = 0; q < kQuantileCount; ++q) {
                 double exact = ref[SPK_CH_QUANTILE + q], diff = std::fabs(got.quantile[q] - exact);
-                p.error[kCheckQuantiles] =
-                    std::max(p.error[kCheckQuantiles], spread > 0 ? diff / spread : diff / std::max(std::fabs(exact), 1e-30));
+                p.error[kCheckQuantiles] = std::max(
+                    p.error[kCheckQuantiles], spread > 0 ? diff / spread : diff / std::max(std::fabs(exact), 1e-30));
             }
         }
     };
@@ -154,7 +155,8 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     for (const auto& [lo, hi] : check_bands()) {
         char name[64];
         std::snprintf(name, sizeof name, "%g-%g deg", lo, hi);
-        summarise(name, [lo = lo, hi = hi](const LookupPoint& p) { return p.max_angle_deg >= lo && p.max_angle_deg < hi; });
+        summarise(name,
+                  [lo = lo, hi = hi](const LookupPoint& p) { return p.max_angle_deg >= lo && p.max_angle_deg < hi; });
     }
     summarise("peak, < 85 deg", [](const LookupPoint& p) { return p.peak && p.max_angle_deg < kPeakFlankMaxAngle; });
     summarise("flank, < 85 deg", [](const LookupPoint& p) { return !p.peak && p.max_angle_deg < kPeakFlankMaxAngle; });

@@ -182,7 +182,7 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
                 }
                 for (int i = 0; i < 3; ++i) w[i] -= 2 * mw * d.m[i];
                 double len = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-                for (int i = 0; i < 3; ++i) w[i] /= len;
+                for (double& wi : w) wi /= len;
                 skip = d.id;
                 ++k;
                 tally.reflections += scale;
@@ -198,7 +198,7 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
                     int kc = std::min(k, kBounceClasses - 1);
                     for (int c = 0; c < 3; ++c) tally.energy[kc][internal > 0][sub][a][c] += wgt[c] * (1 - F);
                     tally.by_internal[std::min(internal, kInternalCounts - 1)] += wgt[1] * (1 - F);
-                    for (int c = 0; c < 3; ++c) wgt[c] *= F;
+                    for (double& wc : wgt) wc *= F;
                 }
                 w[2] = -w[2];
                 ++internal;
@@ -226,7 +226,7 @@ void trace_batch(const MultiBounceSetup& s, double theta_l, long long photons, u
             if (top < kRouletteWeight * scale) {
                 double survive = top / (kRouletteWeight * scale);
                 if (U(rng) >= survive) break;
-                for (int c = 0; c < 3; ++c) wgt[c] /= survive;
+                for (double& wc : wgt) wc /= survive;
             }
         }
         tally.segments_max = std::max(tally.segments_max, double(segments));
@@ -272,6 +272,7 @@ MultiBounceResult trace_multi_bounce(const MultiBounceSetup& setup, double theta
     threads = std::max(1, std::min(threads, batches));
     double theta = theta_l_deg * kPi / 180;
     std::vector<std::thread> pool;
+    pool.reserve(threads);
     for (int t = 0; t < threads; ++t)
         pool.emplace_back([&, t] {
             for (int b = t; b < batches; b += threads)
@@ -288,8 +289,8 @@ MultiBounceResult trace_multi_bounce(const MultiBounceSetup& setup, double theta
         for (size_t i = 0; i < kTallyValues; ++i) mean[i] += v[i] / batches;
         r.flakes_per_box += flakes[b] / batches;
     }
-    for (size_t b = 0; b < tallies.size(); ++b) {
-        const double* v = values(tallies[b]);
+    for (MultiBounceTally& tally : tallies) {
+        const double* v = values(tally);
         for (size_t i = 0; i < kTallyValues; ++i) err[i] += (v[i] - mean[i]) * (v[i] - mean[i]);
     }
     for (size_t i = 0; i < kTallyValues; ++i)
@@ -310,8 +311,7 @@ MultiBounceResult::Estimate MultiBounceResult::estimate(const std::function<doub
     return {mean, b > 1 ? std::sqrt(var / (double(b - 1) * double(b))) : 0.0};
 }
 
-double model_albedo(const ref_double::SparkleParams& p, double theta_l_deg, int channel, int mu_steps,
-                    int phi_steps) {
+double model_albedo(const ref_double::SparkleParams& p, double theta_l_deg, int channel, int mu_steps, int phi_steps) {
     double t = theta_l_deg * M_PI / 180;
     double l[3] = {std::sin(t), 0.0, std::cos(t)};
     double sum = 0;
@@ -319,7 +319,8 @@ double model_albedo(const ref_double::SparkleParams& p, double theta_l_deg, int 
         double mu = (i + 0.5) / mu_steps, s = std::sqrt(1 - mu * mu);
         for (int j = 0; j < phi_steps; ++j) {
             double phi = 2 * M_PI * (j + 0.5) / phi_steps;
-            auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], s * std::cos(phi), s * std::sin(phi), mu);
+            auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], s * std::cos(phi), s * std::sin(phi),
+                                              mu);
             double out[kChannelCount], depth[3];
             ref_double::spk_texel_moments(&p, g, p.base_footprint, out, depth);
             sum += out[SPK_CH_MEAN + channel] * mu;

@@ -115,15 +115,14 @@ std::vector<DeviceInfo> select_devices(const std::vector<DeviceInfo>& devices,
 }
 
 std::string program_source(const std::string& dir) {
-    if (dir.empty())
-        return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedBake;
+    if (dir.empty()) return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedBake;
     return read_file(dir + "/prelude.cl") + "\n" + read_file(dir + "/sparkle_model.h") + "\n" +
            read_file(dir + "/bake.cl");
 }
 
 std::string flake_sim_source() {
-    return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedFlakeSimHeader +
-           "\n" + kEmbeddedFlakeSim;
+    return std::string(kEmbeddedPrelude) + "\n" + kEmbeddedModel + "\n" + kEmbeddedFlakeSimHeader + "\n" +
+           kEmbeddedFlakeSim;
 }
 
 std::string sum_methods_source() {

@@ -13,19 +13,20 @@ double normal_cdf(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
 // three steps reach double resolution (the bisection it replaces took ~56 erfc per quantile, and
 // the visible-fraction simulation draws one per flake).
 double normal_quantile(double p) {
-    if (p <= 0) return -INFINITY;
-    if (p >= 1) return INFINITY;
+    if (p <= 0) return -HUGE_VAL;
+    if (p >= 1) return HUGE_VAL;
     const bool upper = p > 0.5;
     const double tail = upper ? 1 - p : p;  // exact for p > 0.5 up to p's own rounding
     double t = std::sqrt(-2 * std::log(tail));
-    double x = t - (2.515517 + 0.802853 * t + 0.010328 * t * t) / (1 + 1.432788 * t + 0.189269 * t * t + 0.001308 * t * t * t);
+    double x = t - (2.515517 + 0.802853 * t + 0.010328 * t * t) /
+                       (1 + 1.432788 * t + 0.189269 * t * t + 0.001308 * t * t * t);
     // x > 0 is the quantile of the upper tail `tail`: solve Φ̄(x) = tail.
     for (int i = 0; i < 6; ++i) {
         double survival = 0.5 * std::erfc(x / std::sqrt(2.0));
         double density = std::exp(-0.5 * x * x) / std::sqrt(2 * M_PI);
         if (!(density > 0)) break;
         double e = (survival - tail) / density;  // Newton's step for Φ̄(x) − tail (Φ̄' = −φ, Φ̄'' = xφ)
-        double step = e / (1 - 0.5 * x * e);      // Halley's
+        double step = e / (1 - 0.5 * x * e);     // Halley's
         x += step;
         if (std::fabs(step) <= 1e-16 * std::fabs(x)) break;
     }
@@ -55,9 +56,7 @@ double DiameterLaw::raw_moment(int k) const {
 
 double DiameterLaw::mean_area() const { return M_PI / 4 * raw_moment(2); }
 
-double DiameterLaw::size_moment(int k) const {
-    return raw_moment(2 * k) / std::pow(raw_moment(2), k);
-}
+double DiameterLaw::size_moment(int k) const { return raw_moment(2 * k) / std::pow(raw_moment(2), k); }
 
 double DiameterLaw::cdf(double d) const {
     if (d <= 0) return 0;
@@ -99,8 +98,7 @@ double tilt_mean_cosine(double sigma) {
 // Λ = 4a³ [that], T = min(x/2a, 1) (Λ(∞) = 8a³/3). The mean over the diameter law is a midpoint
 // rule in probability (kMidpoints quantiles), normalised by the same rule's <πa²> so that
 // Ω'(0) = 1 exactly.
-std::vector<double> overlap_table(const DiameterLaw& diameters, double area_factor, double x_max,
-                                  int nodes) {
+std::vector<double> overlap_table(const DiameterLaw& diameters, double area_factor, double x_max, int nodes) {
     constexpr int kMidpoints = 400;
     std::vector<double> radius(kMidpoints);
     double area = 0;

@@ -23,7 +23,7 @@ constexpr int kMinLatticeSize = 8192;
 constexpr int kMaxLatticeSize = 1 << 20;
 constexpr double kTargetStep = 0.02;  // in mean sparkles: the lattice adds at most h²/4 of variance per sparkle
 constexpr double kShapeNMin = 1e-4;
-constexpr double kShapeNMax = 65536;  // rows are only computed up to where Cornish–Fisher suffices
+constexpr double kShapeNMax = 65536;          // rows are only computed up to where Cornish–Fisher suffices
 constexpr double kGaussianCheckNMax = 4.2e6;  // the Gaussian is looked for up to here
 
 // exp(z) − 1 without cancellation: (e^a − 1) cos b − 2 sin²(b/2) + i e^a sin b.
@@ -59,6 +59,9 @@ struct FftBuffers {
     int size = 0;
     double* real = nullptr;
     fftw_complex* spectrum = nullptr;
+    FftBuffers() = default;
+    FftBuffers(const FftBuffers&) = delete;  // owns its buffers
+    FftBuffers& operator=(const FftBuffers&) = delete;
     ~FftBuffers() {
         fftw_free(real);
         fftw_free(spectrum);
@@ -232,9 +235,8 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
 // the masses' or, where the spread allows, up to σ/500 and at most 0.1 (plan_lattice's: linear
 // splitting adds at most h²/4 to one sparkle's E[Y²]) in 2^j steps, coarser only where 2^20
 // points would not hold the window.
-std::vector<double> compound_poisson_quantiles_of_lattice(const std::vector<double>& masses, double step,
-                                                          double count, const std::vector<double>& levels,
-                                                          double step_max) {
+std::vector<double> compound_poisson_quantiles_of_lattice(const std::vector<double>& masses, double step, double count,
+                                                          const std::vector<double>& levels, double step_max) {
     double second = 0;
     for (size_t m = 0; m < masses.size(); ++m) second += masses[m] * (m * step) * (m * step);
     double sigma = std::sqrt(count * second), y_max = masses.size() * step;
@@ -311,10 +313,8 @@ double approximation_error(int method, const DiameterLaw& diameters, double dept
         p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
     }
     std::vector<double> q(kQuantileCount);
-    if (method == SPK_SUM_GAUSSIAN)
-        ref_double::spk_sum_gaussian(&p, count, depth, q.data());
-    else
-        ref_double::spk_sum_cornish_fisher(&p, count, depth, q.data());
+    if (method == SPK_SUM_GAUSSIAN) ref_double::spk_sum_gaussian(&p, count, depth, q.data());
+    else ref_double::spk_sum_cornish_fisher(&p, count, depth, q.data());
     return quantile_error(q, exact, count);
 }
 
@@ -331,10 +331,8 @@ double approximation_error_of_moments(int method, const double* moment, double c
         p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
     }
     std::vector<double> q(kQuantileCount);
-    if (method == SPK_SUM_GAUSSIAN)
-        ref_double::spk_sum_gaussian(&p, count, 0.0, q.data());
-    else
-        ref_double::spk_sum_cornish_fisher(&p, count, 0.0, q.data());
+    if (method == SPK_SUM_GAUSSIAN) ref_double::spk_sum_gaussian(&p, count, 0.0, q.data());
+    else ref_double::spk_sum_cornish_fisher(&p, count, 0.0, q.data());
     return quantile_error(q, exact, count);
 }
 
@@ -385,8 +383,8 @@ struct ColumnLaw {
 };
 
 // The rows of §7's table for any columns; see build_shape_table below.
-ShapeTable build_table(const std::vector<ColumnLaw>& columns, double depth_min, double depth_step,
-                       double tolerance, double count_max) {
+ShapeTable build_table(const std::vector<ColumnLaw>& columns, double depth_min, double depth_step, double tolerance,
+                       double count_max) {
     ShapeTable t;
     const int depth_count = int(columns.size());
     const int rows_per_octave = shape_rows_per_octave(tolerance);
@@ -470,11 +468,10 @@ ShapeTable build_table(const std::vector<ColumnLaw>& columns, double depth_min, 
     return t;
 }
 
-
 }  // namespace
 
-ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count, double tolerance, double count_max) {
+ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max, int depth_count,
+                             double tolerance, double count_max) {
     std::vector<double> levels(quantile_levels().begin(), quantile_levels().end());
     SparkleLaw law = sparkle_law(diameters);
     double depth_step = depth_count > 1 ? (depth_max - depth_min) / (depth_count - 1) : 1.0;
@@ -505,9 +502,9 @@ ShapeTable build_shape_table(const std::function<VisibleSparkleLaw(int column, d
         if (d == 0 || d == columns_count / 2 || d == columns_count - 1) {  // the first, middle and last
             VisibleSparkleLaw finer = law_at(d, step / 2);
             for (double n : {0.3, 1.0})
-                err = std::max(err, quantile_error(compound_poisson_quantiles_of_lattice(laws[d].masses, step, n, levels),
-                                                   compound_poisson_quantiles_of_lattice(finer.masses, step / 2, n, levels),
-                                                   n));
+                err = std::max(
+                    err, quantile_error(compound_poisson_quantiles_of_lattice(laws[d].masses, step, n, levels),
+                                        compound_poisson_quantiles_of_lattice(finer.masses, step / 2, n, levels), n));
         }
         columns[d].check = {d * column_step, 0.0, err};
         const VisibleSparkleLaw* law = &laws[d];

@@ -13,12 +13,12 @@ namespace sparkle {
 
 const char* sum_method_name(int method) {
     switch (method) {
-        case SPK_SUM_EXACT_TABLE: return "exact-table";
-        case SPK_SUM_CORNISH_FISHER: return "cornish-fisher";
-        case SPK_SUM_GAUSSIAN: return "gaussian";
-        case SPK_SUM_PANJER: return "panjer";
-        case SPK_SUM_MONTE_CARLO: return "monte-carlo";
-        default: return "unknown";
+    case SPK_SUM_EXACT_TABLE: return "exact-table";
+    case SPK_SUM_CORNISH_FISHER: return "cornish-fisher";
+    case SPK_SUM_GAUSSIAN: return "gaussian";
+    case SPK_SUM_PANJER: return "panjer";
+    case SPK_SUM_MONTE_CARLO: return "monte-carlo";
+    default: return "unknown";
     }
 }
 
@@ -46,8 +46,7 @@ Setup make_reference_setup(const SparkleLaw& law, const SumMethodOptions& o) {
 
 }  // namespace
 
-SumMethodInputs sum_method_inputs(const BakeConfig& config, const ShapeTable* table,
-                                  const SumMethodOptions& options) {
+SumMethodInputs sum_method_inputs(const BakeConfig& config, const ShapeTable* table, const SumMethodOptions& options) {
     if (options.lattice_max < 64) throw std::invalid_argument("lattice_max must be at least 64");
     ShapeTable flat;
     flat.n_count = flat.depth_count = 1;
@@ -70,8 +69,8 @@ SumMethodInputs sum_method_inputs(const BakeConfig& config, const ShapeTable* ta
 SumQuantiles sum_quantiles_host(const SumMethodInputs& in, int method, SumPoint point, unsigned index) {
     std::vector<double> scratch(size_t(in.setup.lattice_max));
     SumQuantiles q{};
-    ref_double::spk_sum_by_method(&in.params, &in.setup, method, in.table.data(), in.cdf_integral.data(),
-                                  point.count, point.depth, index, scratch.data(), q.data());
+    ref_double::spk_sum_by_method(&in.params, &in.setup, method, in.table.data(), in.cdf_integral.data(), point.count,
+                                  point.depth, index, scratch.data(), q.data());
     return q;
 }
 
@@ -118,8 +117,7 @@ SumMethodKernels::Result SumMethodKernels::evaluate(int method, const std::vecto
                      const_cast<float*>(in.table.data()));
     std::vector<float> integral_float(in.cdf_integral.begin(), in.cdf_integral.end());
     void* integral = m.double_precision ? (void*)in.cdf_integral.data() : (void*)integral_float.data();
-    cl::Buffer atoms(m.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, in.cdf_integral.size() * real_size,
-                     integral);
+    cl::Buffer atoms(m.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, in.cdf_integral.size() * real_size, integral);
     cl::Buffer pts(m.context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, flat.size() * sizeof(float), flat.data());
     bool needs_scratch = method == SPK_SUM_PANJER || method == SPK_SUM_MONTE_CARLO;
     cl::Buffer scratch(m.context, CL_MEM_READ_WRITE,
@@ -144,7 +142,8 @@ SumMethodKernels::Result SumMethodKernels::evaluate(int method, const std::vecto
     std::vector<float> host(n * kQuantileCount);
     m.queue.enqueueReadBuffer(out, CL_TRUE, 0, host.size() * sizeof(float), host.data());
     result.seconds = (done.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
-                      done.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-9;
+                      done.getProfilingInfo<CL_PROFILING_COMMAND_START>()) *
+                     1e-9;
     result.quantiles.resize(n);
     for (size_t i = 0; i < n; ++i)
         for (int k = 0; k < kQuantileCount; ++k) result.quantiles[i][k] = host[i * kQuantileCount + k];

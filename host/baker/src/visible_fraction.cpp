@@ -40,7 +40,8 @@ public:
             unit_x_[i] = rho * std::cos(angle);
             unit_y_[i] = rho * std::sin(angle);
         }
-        for (int i = 0; i <= kRadiusSteps; ++i) radius_table_[i] = shrink_ * diameters.quantile(double(i) / kRadiusSteps);
+        for (int i = 0; i <= kRadiusSteps; ++i)
+            radius_table_[i] = shrink_ * diameters.quantile(double(i) / kRadiusSteps);
     }
 
     int points() const { return points_; }
@@ -58,9 +59,12 @@ public:
         uint32_t draw = 1;
         double reach = a + largest_, half_x = 0.5 * z * separation_max + reach;
         double expected = density_ * 2 * half_x * 2 * reach * z;
-        int count = 0;  // Poisson(expected) by inversion in parts of mean <= 64 (e^{−64} stays normal)
-        for (double left = expected; left > 0; left -= 64) {
-            double m = std::min(left, 64.0), term = std::exp(-m), cdf = term;
+        // Poisson(expected) by inversion in parts of mean <= 64 (e^{−64} stays normal): part p has
+        // mean min(expected − 64p, 64), for p < ⌈expected/64⌉ (64p and the difference are exact).
+        int count = 0;
+        const long long parts = expected > 0 ? (long long)std::ceil(expected / 64) : 0;
+        for (long long part = 0; part < parts; ++part) {
+            double m = std::min(expected - 64.0 * double(part), 64.0), term = std::exp(-m), cdf = term;
             uniforms(key, index, draw++, u);
             for (int j = 1; u[0] > cdf && j < 100000; ++j) {
                 term *= m / j;
@@ -102,12 +106,12 @@ public:
             if (++since_check == 8) {
                 since_check = 0;
                 int32_t all = -1;
-                for (int i = 0; i < 64; ++i) all &= blocked[i];
+                for (int32_t b : blocked) all &= b;
                 if (all) return 0;
             }
         }
         int count = 0;
-        for (int i = 0; i < 64; ++i) count += blocked[i] == 0;
+        for (int32_t b : blocked) count += b == 0;
         return count;
     }
 
@@ -132,24 +136,25 @@ private:
         return radius_table_[i] + (x - i) * (radius_table_[i + 1] - radius_table_[i]);
     }
 
+    // Largest alignment first (optin.performance.Padding).
+    alignas(64) float px_[64] = {}, py_[64] = {};
+    double a_ = 0, unit_x_[64] = {}, unit_y_[64] = {}, radius_table_[kRadiusSteps + 1] = {};
     const DiameterLaw diameters_;
     double density_, shrink_, largest_;
-    int points_;
-    double a_ = 0, unit_x_[64] = {}, unit_y_[64] = {}, radius_table_[kRadiusSteps + 1] = {};
-    alignas(64) float px_[64] = {}, py_[64] = {};
     std::vector<Occluder> occluders_;
+    int points_;
 };
 
 // Depths are stratified over [0, z_max], z_max = H·min(1, 28/μH): deeper flakes are hidden but
 // for e^{−28} (a point's visibility is at most e^{−μz}, §4), and count as hidden; diameters are
 // stratified by an odd-multiplier permutation of the same strata.
 struct SimulatedFlakes {
-    double extent = 1;             // z_max / H
+    double extent = 1;  // z_max / H
     int flakes = 0, points = 0;
     std::vector<double> separation;
-    std::vector<double> size;      // s = d²/<d²> per flake
-    std::vector<uint32_t> stratum; // the flake's diameter stratum [stratum, stratum + 1)/flakes
-    std::vector<int> visible;      // [node][flake]: points seen
+    std::vector<double> size;       // s = d²/<d²> per flake
+    std::vector<uint32_t> stratum;  // the flake's diameter stratum [stratum, stratum + 1)/flakes
+    std::vector<int> visible;       // [node][flake]: points seen
 };
 
 SimulatedFlakes simulate_flakes(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,
@@ -172,6 +177,7 @@ SimulatedFlakes simulate_flakes(const DiameterLaw& diameters, double flakes_per_
     const uint32_t multiplier = uint32_t(std::floor(flakes * 0.6180339887498949 / 2)) * 2 + 1;
     int workers = std::max(1, std::min(int(std::thread::hardware_concurrency()), flakes));
     std::vector<std::thread> threads;
+    threads.reserve(workers);
     for (int w = 0; w < workers; ++w)
         threads.emplace_back([&, w] {
             BooleanModel model(diameters, flakes_per_area, layer_thickness, area_factor, points);
@@ -230,11 +236,10 @@ VisibleFractionTable summarise(const SimulatedFlakes& sim, int part, int parts) 
 }  // namespace
 
 VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
-                                            double layer_thickness, double area_factor,
-                                            double separation_max, int nodes, int flakes, int points,
-                                            int replicates) {
-    SimulatedFlakes sim = simulate_flakes(diameters, flakes_per_area, layer_thickness, area_factor,
-                                          separation_max, nodes, flakes, points);
+                                            double layer_thickness, double area_factor, double separation_max,
+                                            int nodes, int flakes, int points, int replicates) {
+    SimulatedFlakes sim = simulate_flakes(diameters, flakes_per_area, layer_thickness, area_factor, separation_max,
+                                          nodes, flakes, points);
     VisibleFractionTable t = summarise(sim, 0, 1);
     for (int r = 0; r < replicates; ++r) t.replicates.push_back(summarise(sim, r, replicates));
     return t;
@@ -330,6 +335,7 @@ double visible_law_sampling_error(const DiameterLaw& diameters, const VisibleFra
     std::vector<double> worst(nodes, 0.0);
     std::vector<std::thread> threads;
     const int workers = std::max(1, std::min(nodes, int(std::thread::hardware_concurrency())));
+    threads.reserve(workers);
     for (int w = 0; w < workers; ++w)
         threads.emplace_back([&, w] {
             for (int k = w; k < nodes; k += workers) {
@@ -369,10 +375,9 @@ VisibleFractionTable bake_visible_fraction_table(const DiameterLaw& diameters, d
                       "area_factor %.17g; separation_max %.17g; sampling_target %.17g; step %.17g; nodes %d; "
                       "refined %d; flakes %d..%d..%d, occluders %.17g; replicates %d; classes %d; points 64",
                       kVersion, kVisibleFractionRevision, diameters.mean(), diameters.spread(), flakes_per_area,
-                      layer_thickness, area_factor, separation_max, sampling_target, step, SPK_HIDDEN_NODES,
-                      nodes, kVisibleFractionFlakesLeast, kVisibleFractionFlakesFirst, kVisibleFractionFlakesMost,
-                      kVisibleFractionOccluderBudget, kVisibleFractionReplicates,
-                      kVisibleFractionClasses);
+                      layer_thickness, area_factor, separation_max, sampling_target, step, SPK_HIDDEN_NODES, nodes,
+                      kVisibleFractionFlakesLeast, kVisibleFractionFlakesFirst, kVisibleFractionFlakesMost,
+                      kVisibleFractionOccluderBudget, kVisibleFractionReplicates, kVisibleFractionClasses);
         return std::string(key);
     };
     auto cached = [&](int nodes, const auto& simulate) {
@@ -392,7 +397,8 @@ VisibleFractionTable bake_visible_fraction_table(const DiameterLaw& diameters, d
     // fewer flakes rather than minutes.
     const double cover = flakes_per_area * diameters.mean_area() * area_factor;
     const double z_max = layer_thickness * (cover > 28 ? 28 / cover : 1.0);
-    const double reach = 0.5 * diameters.mean() + 0.5 * std::sqrt(area_factor) * (diameters.mean() + 6 * diameters.spread());
+    const double reach = 0.5 * diameters.mean() +
+                         0.5 * std::sqrt(area_factor) * (diameters.mean() + 6 * diameters.spread());
     const double per_flake = flakes_per_area / layer_thickness * 2 * reach *
                              (separation_max * z_max * z_max / 3 + reach * z_max);
     int most = kVisibleFractionFlakesMost;
@@ -421,8 +427,8 @@ VisibleFractionTable bake_visible_fraction_table(const DiameterLaw& diameters, d
 }
 
 double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,
-                               double area_factor, double diameter, double depth, double separation,
-                               uint32_t key, uint32_t index, int points) {
+                               double area_factor, double diameter, double depth, double separation, uint32_t key,
+                               uint32_t index, int points) {
     // One model per thread and paint: building its radius table costs 4097 quantiles, and tests
     // draw tens of thousands of single flakes of one paint.
     struct Cached {
@@ -430,8 +436,8 @@ double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_a
         std::unique_ptr<BooleanModel> model;
     };
     static thread_local Cached cached;
-    const std::array<double, 6> paint{diameters.mean(), diameters.spread(), flakes_per_area, layer_thickness,
-                                      area_factor, double(points)};
+    const std::array<double, 6> paint{diameters.mean(), diameters.spread(), flakes_per_area,
+                                      layer_thickness,  area_factor,        double(points)};
     if (!cached.model || cached.paint != paint) {
         cached.model = std::make_unique<BooleanModel>(diameters, flakes_per_area, layer_thickness, area_factor, points);
         cached.paint = paint;

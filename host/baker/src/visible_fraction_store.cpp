@@ -90,7 +90,8 @@ bool read_visible_fraction_table(const std::string& path, const std::string& key
     while ((got = std::fread(buffer, 1, sizeof buffer, f)) > 0 && bytes.size() <= kLargest) bytes.append(buffer, got);
     std::fclose(f);
     const std::string head = std::string(kMagic) + key + "\n";
-    if (bytes.size() > kLargest || bytes.size() < head.size() + sizeof(uint64_t) || bytes.compare(0, head.size(), head) != 0)
+    if (bytes.size() > kLargest || bytes.size() < head.size() + sizeof(uint64_t) ||
+        bytes.compare(0, head.size(), head) != 0)
         return false;
     uint64_t stored;
     std::memcpy(&stored, bytes.data() + bytes.size() - sizeof stored, sizeof stored);

@@ -17,20 +17,19 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-ParamSpec real(const char* key, const char* group, const char* unit, const char* help, double lo,
-               double hi, bool lo_inc, bool hi_inc, double BakeConfig::*field) {
+ParamSpec real(const char* key, const char* group, const char* unit, const char* help, double lo, double hi,
+               bool lo_inc, bool hi_inc, double BakeConfig::*field) {
     ParamSpec s{key, ParamType::Real, group, unit, help, lo, hi, lo_inc, hi_inc, {}};
     s.real_field = field;
     return s;
 }
-ParamSpec integer(const char* key, const char* group, const char* help, int lo, int hi,
-                  int BakeConfig::*field) {
+ParamSpec integer(const char* key, const char* group, const char* help, int lo, int hi, int BakeConfig::*field) {
     ParamSpec s{key, ParamType::Integer, group, "", help, double(lo), double(hi), true, true, {}};
     s.int_field = field;
     return s;
 }
-ParamSpec choice(const char* key, const char* group, const char* help,
-                 std::vector<std::string> choices, std::string BakeConfig::*field) {
+ParamSpec choice(const char* key, const char* group, const char* help, std::vector<std::string> choices,
+                 std::string BakeConfig::*field) {
     ParamSpec s{key, ParamType::Choice, group, "", help, 0, 0, true, true, std::move(choices)};
     s.text_field = field;
     return s;
@@ -61,54 +60,46 @@ bool in_range(const ParamSpec& s, double x) {
 const std::vector<ParamSpec>& param_specs() {
     using C = BakeConfig;
     static const std::vector<ParamSpec> specs = {
-        real("flake-density", "Paint", "flakes/mm²", "flakes per unit paint surface (D·H)", 1e-12,
-             1e9, true, true, &C::flake_density),
-        real("diameter-mean", "Paint", "µm", "mean flake diameter", 0.1, 1000, true, true,
-             &C::diameter_mean),
-        zero_or_from(real("diameter-spread", "Paint", "µm", "standard deviation of the flake diameter",
-                          0, 1000, true, true, &C::diameter_spread),
+        real("flake-density", "Paint", "flakes/mm²", "flakes per unit paint surface (D·H)", 1e-12, 1e9, true, true,
+             &C::flake_density),
+        real("diameter-mean", "Paint", "µm", "mean flake diameter", 0.1, 1000, true, true, &C::diameter_mean),
+        zero_or_from(real("diameter-spread", "Paint", "µm", "standard deviation of the flake diameter", 0, 1000, true,
+                          true, &C::diameter_spread),
                      1e-3),
-        real("tilt-spread", "Paint", "degrees", "σ of the flake tilt (2-D normal law of normals)", 0.01,
-             90, true, false, &C::tilt_spread),
-        real("layer-thickness", "Paint", "µm", "thickness H of the flake layer", 0.01, 10000, true,
-             true, &C::layer_thickness),
-        real("resin-index", "Paint", "", "refractive index n of the resin", 1.0001, 3, true, true,
-             &C::resin_index),
+        real("tilt-spread", "Paint", "degrees", "σ of the flake tilt (2-D normal law of normals)", 0.01, 90, true,
+             false, &C::tilt_spread),
+        real("layer-thickness", "Paint", "µm", "thickness H of the flake layer", 0.01, 10000, true, true,
+             &C::layer_thickness),
+        real("resin-index", "Paint", "", "refractive index n of the resin", 1.0001, 3, true, true, &C::resin_index),
         choice("flake-kind", "Paint",
                "metal: opaque flake with a complex index per RGB; interference: lossless thin film",
                {"metal", "interference"}, &C::flake_kind),
-        zero_or_from(triplet("metal-n", "Paint", "real part of the metal's index at 650, 550, 450 nm",
-                             0, 100, &C::metal_n),
+        zero_or_from(triplet("metal-n", "Paint", "real part of the metal's index at 650, 550, 450 nm", 0, 100,
+                             &C::metal_n),
                      1e-6),
-        zero_or_from(triplet("metal-k", "Paint",
-                             "imaginary part of the metal's index at 650, 550, 450 nm", 0, 100,
+        zero_or_from(triplet("metal-k", "Paint", "imaginary part of the metal's index at 650, 550, 450 nm", 0, 100,
                              &C::metal_k),
                      1e-6),
-        real("film-index", "Paint", "", "index of an interference flake's film (> resin-index)", 1,
-             5, false, true, &C::film_index),
-        real("film-thickness", "Paint", "nm", "thickness of an interference flake's film", 0.1, 5000,
-             true, true, &C::film_thickness),
+        real("film-index", "Paint", "", "index of an interference flake's film (> resin-index)", 1, 5, false, true,
+             &C::film_index),
+        real("film-thickness", "Paint", "nm", "thickness of an interference flake's film", 0.1, 5000, true, true,
+             &C::film_thickness),
         choice("occlusion", "Paint",
                "shared: the way in and the way out to a flake are blocked by the same occluding flakes "
                "(docs/model.md section 4); independent: attenuated independently (Ershov et al. 1999)",
                {"shared", "independent"}, &C::occlusion),
-        real("source-diameter", "Light", "degrees", "angular diameter of the light source", 0.001, 180,
-             true, false, &C::source_diameter),
-        integer("theta-h-res", "Grid", "texels along the warped half angle θ_h", 2, 1024,
-                &C::theta_h_res),
-        integer("theta-d-res", "Grid", "texels along the difference angle θ_d", 2, 1024,
-                &C::theta_d_res),
-        integer("phi-d-res", "Grid", "texels along the difference azimuth φ_d", 1, 1024,
-                &C::phi_d_res),
-        integer("levels", "Grid", "distance levels (footprint ×4, distance ×2 per level)", 1, 24,
-                &C::levels),
-        real("base-texel", "Grid", "mm", "side of a level-0 texel's square footprint", 1e-4, 1e4, true,
-             true, &C::base_texel),
-        real("pixel-angle", "Grid", "arcmin",
-             "camera pixel angle used to state each level's distance", 0.001, 600, true, true,
-             &C::pixel_angle),
-        choice("precision", "Numerics", "kernel arithmetic (double needs cl_khr_fp64)",
-               {"float", "double"}, &C::precision),
+        real("source-diameter", "Light", "degrees", "angular diameter of the light source", 0.001, 180, true, false,
+             &C::source_diameter),
+        integer("theta-h-res", "Grid", "texels along the warped half angle θ_h", 2, 1024, &C::theta_h_res),
+        integer("theta-d-res", "Grid", "texels along the difference angle θ_d", 2, 1024, &C::theta_d_res),
+        integer("phi-d-res", "Grid", "texels along the difference azimuth φ_d", 1, 1024, &C::phi_d_res),
+        integer("levels", "Grid", "distance levels (footprint ×4, distance ×2 per level)", 1, 24, &C::levels),
+        real("base-texel", "Grid", "mm", "side of a level-0 texel's square footprint", 1e-4, 1e4, true, true,
+             &C::base_texel),
+        real("pixel-angle", "Grid", "arcmin", "camera pixel angle used to state each level's distance", 0.001, 600,
+             true, true, &C::pixel_angle),
+        choice("precision", "Numerics", "kernel arithmetic (double needs cl_khr_fp64)", {"float", "double"},
+               &C::precision),
         real("tolerance", "Numerics", "",
              "largest quantile error of the sum's law, as a fraction of its 0.1-0.9 spread, "
              "allowed for the approximate laws (Cornish-Fisher, Gaussian) that replace the exact "
@@ -140,10 +131,8 @@ std::string allowed_range(const ParamSpec& s) {
         return out.str();
     }
     if (s.type == ParamType::Triplet) out << "three finite numbers, each ";
-    if (s.min_nonzero > 0)
-        out << "0 or " << format_number(s.min_nonzero) << " <= " << s.key;
-    else
-        out << format_number(s.lo) << (s.lo_inclusive ? " <= " : " < ") << s.key;
+    if (s.min_nonzero > 0) out << "0 or " << format_number(s.min_nonzero) << " <= " << s.key;
+    else out << format_number(s.lo) << (s.lo_inclusive ? " <= " : " < ") << s.key;
     if (std::isfinite(s.hi)) out << (s.hi_inclusive ? " <= " : " < ") << format_number(s.hi);
     if (*s.unit) out << " (" << s.unit << ")";
     return out.str();
@@ -152,8 +141,7 @@ std::string allowed_range(const ParamSpec& s) {
 std::vector<std::string> validate(const BakeConfig& c) {
     std::vector<std::string> errors;
     auto fail = [&](const ParamSpec& s, const std::string& value, const std::string& allowed) {
-        errors.push_back("--" + std::string(s.key) + " = " + value + " is not allowed: must be " +
-                         allowed);
+        errors.push_back("--" + std::string(s.key) + " = " + value + " is not allowed: must be " + allowed);
     };
     for (const ParamSpec& s : param_specs()) {
         switch (s.type) {
@@ -172,9 +160,7 @@ std::vector<std::string> validate(const BakeConfig& c) {
         case ParamType::Triplet: {
             const auto& v = c.*s.triplet_field;
             if (!in_range(s, v[0]) || !in_range(s, v[1]) || !in_range(s, v[2]))
-                fail(s,
-                     "[" + format_number(v[0]) + ", " + format_number(v[1]) + ", " +
-                         format_number(v[2]) + "]",
+                fail(s, "[" + format_number(v[0]) + ", " + format_number(v[1]) + ", " + format_number(v[2]) + "]",
                      allowed_range(s));
             break;
         }
@@ -183,11 +169,12 @@ std::vector<std::string> validate(const BakeConfig& c) {
     if (c.flake_kind == "interference" && !(c.film_index > c.resin_index))
         errors.push_back("--film-index = " + format_number(c.film_index) +
                          " is not allowed: an interference film must be denser than the resin, "
-                         "film-index > resin-index = " + format_number(c.resin_index));
+                         "film-index > resin-index = " +
+                         format_number(c.resin_index));
     double texels = double(c.theta_h_res) * c.theta_d_res * c.phi_d_res * c.levels;
     if (texels > 1 << 26)
-        errors.push_back("--theta-h-res × --theta-d-res × --phi-d-res × --levels = " +
-                         format_number(texels) + " texels is not allowed: must be <= 67108864");
+        errors.push_back("--theta-h-res × --theta-d-res × --phi-d-res × --levels = " + format_number(texels) +
+                         " texels is not allowed: must be <= 67108864");
     if (errors.empty()) {
         // What a LUT's header stores must read back: a configuration whose TOML does not is refused.
         std::string problem = toml_round_trip_problem(c);
@@ -354,8 +341,7 @@ std::string shown(const toml::node& node) {
 // arrays of tables are refused, so are keys that are not options; values are typed (a real takes
 // an integer or a float, an integer key a TOML integer, a choice a string, a triplet an array of
 // three numbers).
-BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
-                            std::vector<std::string>* keys) {
+BakeConfig config_from_toml(const std::string& text, const BakeConfig& base, std::vector<std::string>* keys) {
     BakeConfig config = base;
     toml::table document;
     try {
@@ -387,27 +373,27 @@ BakeConfig config_from_toml(const std::string& text, const BakeConfig& base,
                                          ": malformed value, expected " + expected);
         };
         auto number = [&](const toml::node& n) {
-            if (auto i = n.as_integer()) return double(i->get());
-            if (auto f = n.as_floating_point()) return f->get();
+            if (const auto* i = n.as_integer()) return double(i->get());
+            if (const auto* f = n.as_floating_point()) return f->get();
             throw malformed(spec->type == ParamType::Triplet ? "three numbers [R, G, B]" : "a number");
         };
         switch (spec->type) {
         case ParamType::Real: config.*spec->real_field = number(node); break;
         case ParamType::Integer: {
-            auto i = node.as_integer();
+            const auto* i = node.as_integer();
             if (!i) throw malformed("a whole number (a TOML integer, such as 10)");
             if (!(std::llabs(i->get()) < 2000000000)) throw malformed("a whole number of at most 9 digits");
             config.*spec->int_field = int(i->get());
             break;
         }
         case ParamType::Choice: {
-            auto str = node.as_string();
+            const auto* str = node.as_string();
             if (!str) throw malformed("a word in quotes (a TOML string, such as \"metal\")");
             config.*spec->text_field = str->get();
             break;
         }
         case ParamType::Triplet: {
-            auto array = node.as_array();
+            const auto* array = node.as_array();
             if (!array || array->size() != 3) throw malformed("three numbers [R, G, B]");
             for (int i = 0; i < 3; ++i) (config.*spec->triplet_field)[i] = number(*array->get(size_t(i)));
             break;

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 
-
 namespace sparkle {
 
 HalfDiffAngles half_diff_angles(const double l[3], const double v[3]) {
@@ -97,8 +96,7 @@ TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) c
     double values[kChannelCount] = {};
     for (int corner = 0; corner < 8; ++corner) {
         int i = corner & 1 ? hi[0] : lo[0], j = corner & 2 ? hi[1] : lo[1], k = corner & 4 ? hi[2] : lo[2];
-        double w = (corner & 1 ? f[0] : 1 - f[0]) * (corner & 2 ? f[1] : 1 - f[1]) *
-                   (corner & 4 ? f[2] : 1 - f[2]);
+        double w = (corner & 1 ? f[0] : 1 - f[0]) * (corner & 2 ? f[1] : 1 - f[1]) * (corner & 4 ? f[2] : 1 - f[2]);
         if (w == 0) continue;
         size_t t = lut_.texel_index(level, k, j, i);
         for (int ch = 0; ch < kChannelCount; ++ch) values[ch] += w * lut_.value(ch, t);
@@ -149,8 +147,8 @@ void LutSampler::draw(const TexelStats& s, double u, double rgb[3]) {
     for (int c = 0; c < 3; ++c) rgb[c] = s.mean[c] * x / mean_x;
 }
 
-void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm,
-                       double y_mm, uint32_t seed, double delta[3]) const {
+void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
+                       double delta[3]) const {
     double level = level_of_footprint(footprint);
     int k = int(std::floor(level));
     double frac = level - k;

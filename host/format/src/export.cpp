@@ -17,6 +17,7 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
+#include <system_error>
 
 #include "exr_staging.hpp"
 
@@ -43,8 +44,9 @@ const std::vector<EngineTexture>& engine_textures() {
                                         {"var", {8, 9, 10, -1}}};
         static const char* names[5] = {"quantiles0", "quantiles1", "quantiles2", "quantiles3", "quantiles4"};
         for (int m = 0; m < 5; ++m)
-            t.push_back({names[m], {kFirstQuantile + 4 * m, kFirstQuantile + 4 * m + 1, kFirstQuantile + 4 * m + 2,
-                                    kFirstQuantile + 4 * m + 3}});
+            t.push_back({names[m],
+                         {kFirstQuantile + 4 * m, kFirstQuantile + 4 * m + 1, kFirstQuantile + 4 * m + 2,
+                          kFirstQuantile + 4 * m + 3}});
         return t;
     }();
     return textures;
@@ -97,9 +99,10 @@ bool prepare_folder(const std::string& folder, const std::string& option) {
                                         ", not a folder: textures are exported into a folder");
         return false;
     }
-    if (errno != ENOENT) throw std::runtime_error(folder + ": " + std::strerror(errno));
+    if (errno != ENOENT) throw std::runtime_error(folder + ": " + std::generic_category().message(errno));
     if (::mkdir(folder.c_str(), 0777) != 0)
-        throw std::runtime_error("cannot create the folder " + option + " = " + folder + ": " + std::strerror(errno));
+        throw std::runtime_error("cannot create the folder " + option + " = " + folder + ": " +
+                                 std::generic_category().message(errno));
     return true;
 }
 
@@ -153,10 +156,8 @@ nlohmann::ordered_json error_json(const HalfError& e) {
     nlohmann::ordered_json j;
     j["measure"] = e.measure;
     // JSON has no infinity: an overflow is said in words.
-    if (std::isfinite(e.max_error))
-        j["max"] = e.max_error;
-    else
-        j["max"] = "overflow";
+    if (std::isfinite(e.max_error)) j["max"] = e.max_error;
+    else j["max"] = "overflow";
     j["texel"] = e.texel;
     j["value"] = e.value;
     return j;
@@ -203,7 +204,8 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
     }
     if (!refused.empty())
         throw std::invalid_argument("--storage = half: these textures cannot be stored as half floats within "
-                                    "--tolerance = " + format_number(report.tolerance) + ":" + refused +
+                                    "--tolerance = " +
+                                    format_number(report.tolerance) + ":" + refused +
                                     "\nallowed: --storage auto (half where it meets the tolerance) or float; "
                                     "nothing was written");
 
@@ -302,8 +304,7 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
                 std::snprintf(name, sizeof name, "/%s_%03d.exr", t.name.c_str(), layer);
                 std::string layer_path = layers_folder + name;
                 staged.emplace_back(
-                    stage_texture(lut, engine_textures()[i], t.half, layer, 1, layer_path, options.cancel),
-                    layer_path);
+                    stage_texture(lut, engine_textures()[i], t.half, layer, 1, layer_path, options.cancel), layer_path);
             }
         }
         report.json_file = folder + "/" + kExportJsonName;

@@ -28,9 +28,8 @@ void check_target(const std::string& path, const std::string& what = "a LUT");
 // temporary of `path`, synced to disk, and returns the temporary's path; `path` is not touched.
 // Removes stale temporaries of `path` first. Cancellation (LutWriteCancelled) is checked every
 // 256 rows; `progress` hears the share of rows written. On any error the temporary is removed.
-std::string stage_exr(const std::string& path, const Imf::Header& header, const Imf::FrameBuffer& frame,
-                      int height, const std::atomic<bool>* cancel = nullptr,
-                      const std::function<void(double)>& progress = {});
+std::string stage_exr(const std::string& path, const Imf::Header& header, const Imf::FrameBuffer& frame, int height,
+                      const std::atomic<bool>* cancel = nullptr, const std::function<void(double)>& progress = {});
 
 // The same for a file of `bytes` (a text file).
 std::string stage_bytes(const std::string& path, const std::string& bytes);

@@ -13,7 +13,7 @@
 #include <ImfThreading.h>
 #include <ImfVersion.h>
 #include <fcntl.h>
-#include <signal.h>
+#include <signal.h>  // NOLINT(modernize-deprecated-headers): POSIX kill(), not <csignal>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -29,30 +29,28 @@
 #include <new>
 #include <sstream>
 #include <stdexcept>
+#include <system_error>
 #include <thread>
 
 #include "sparkle/lut.hpp"
 #include "exr_staging.hpp"
 
 namespace sparkle {
-using detail::check_target;
 using detail::commit_staged;
 using detail::stage_exr;
 namespace {
 
-const char* kUnits =
-    "N: mean count of visible sparkles in the texel footprint (1); P0: probability of no sparkle (1); "
-    "mean: <L>/E, mean flake luminance per unit irradiance (sr^-1); sparkle: <L_1>/E, mean "
-    "luminance of one visible sparkle spread over the footprint (sr^-1); var: variance of the texel's "
-    "sparkle sum / E^2 (sr^-2); quantile: quantiles of the sum given at least one sparkle, in "
-    "units of one mean sparkle (1); method: the law of the sum that served the texel (code: 0 "
-    "exact table, 1 Cornish-Fisher, 2 Gaussian); source: how the source entered (code: 0 "
-    "small-source formula, 1 disk integrated); footprints: mm^2; distances: m; angles: radians";
+const char* kUnits = "N: mean count of visible sparkles in the texel footprint (1); P0: probability of no sparkle (1); "
+                     "mean: <L>/E, mean flake luminance per unit irradiance (sr^-1); sparkle: <L_1>/E, mean "
+                     "luminance of one visible sparkle spread over the footprint (sr^-1); var: variance of the texel's "
+                     "sparkle sum / E^2 (sr^-2); quantile: quantiles of the sum given at least one sparkle, in "
+                     "units of one mean sparkle (1); method: the law of the sum that served the texel (code: 0 "
+                     "exact table, 1 Cornish-Fisher, 2 Gaussian); source: how the source entered (code: 0 "
+                     "small-source formula, 1 disk integrated); footprints: mm^2; distances: m; angles: radians";
 
-const char* kAxes =
-    "x: i in [0, thetaHRes), theta_h = (pi/2) ((i + 0.5) / thetaHRes)^2; "
-    "y: ((level * phiDRes + k) * thetaDRes + j), theta_d = (pi/2) (j + 0.5) / thetaDRes, "
-    "phi_d = pi (k + 0.5) / phiDRes; level: footprint baseFootprint * 4^level, distance ×2 per level";
+const char* kAxes = "x: i in [0, thetaHRes), theta_h = (pi/2) ((i + 0.5) / thetaHRes)^2; "
+                    "y: ((level * phiDRes + k) * thetaDRes + j), theta_d = (pi/2) (j + 0.5) / thetaDRes, "
+                    "phi_d = pi (k + 0.5) / phiDRes; level: footprint baseFootprint * 4^level, distance ×2 per level";
 
 std::string join(const std::vector<float>& v) {
     std::ostringstream out;
@@ -69,7 +67,7 @@ const A& attribute(const Imf::Header& h, const char* name, const std::string& pa
 
 namespace fs = std::filesystem;
 
-std::string errno_text(int err) { return std::strerror(err); }
+std::string errno_text(int err) { return std::generic_category().message(err); }  // strerror, thread-safe
 
 }  // namespace
 
@@ -85,9 +83,7 @@ std::string file_kind(unsigned int mode) {
 
 namespace {
 
-fs::path folder_of(const fs::path& target) {
-    return target.has_parent_path() ? target.parent_path() : fs::path(".");
-}
+fs::path folder_of(const fs::path& target) { return target.has_parent_path() ? target.parent_path() : fs::path("."); }
 
 // The temporary's name up to the PID: ".NAME.tmp-". Where that and a 10-digit PID would exceed
 // the folder's limit on a name (NAME_MAX, 255 bytes on Linux file systems), NAME is cut and
@@ -144,6 +140,8 @@ class FdIStream : public Imf::IStream {
 public:
     FdIStream(int fd, const std::string& name, uint64_t size)
         : Imf::IStream(name.c_str()), fd_(fd), name_(name), size_(size) {}
+    FdIStream(const FdIStream&) = delete;  // owns its descriptor
+    FdIStream& operator=(const FdIStream&) = delete;
     ~FdIStream() override { ::close(fd_); }
     bool read(char c[], int n) override {
         if (n < 0) throw Iex::InputExc("negative read size");
@@ -183,11 +181,30 @@ uint32_t little_endian_u32(const unsigned char* b) {
 // know, kept opaque) need nothing more; idmanifest is refused: its reader's layout changed
 // between OpenEXR releases and a LUT has no use for it. Returns "" or what is wrong.
 std::string value_length_problem(const std::string& type, const std::vector<unsigned char>& v) {
-    static const std::map<std::string, size_t> fixed = {
-        {"box2i", 16}, {"box2f", 16}, {"chromaticities", 32}, {"compression", 1}, {"deepImageState", 1},
-        {"double", 8}, {"envmap", 1}, {"float", 4}, {"int", 4}, {"keycode", 28}, {"lineOrder", 1},
-        {"m33f", 36}, {"m33d", 72}, {"m44f", 64}, {"m44d", 128}, {"rational", 8}, {"tiledesc", 9},
-        {"timecode", 8}, {"v2i", 8}, {"v2f", 8}, {"v2d", 16}, {"v3i", 12}, {"v3f", 12}, {"v3d", 24}};
+    static const std::map<std::string, size_t> fixed = {{"box2i", 16},
+                                                        {"box2f", 16},
+                                                        {"chromaticities", 32},
+                                                        {"compression", 1},
+                                                        {"deepImageState", 1},
+                                                        {"double", 8},
+                                                        {"envmap", 1},
+                                                        {"float", 4},
+                                                        {"int", 4},
+                                                        {"keycode", 28},
+                                                        {"lineOrder", 1},
+                                                        {"m33f", 36},
+                                                        {"m33d", 72},
+                                                        {"m44f", 64},
+                                                        {"m44d", 128},
+                                                        {"rational", 8},
+                                                        {"tiledesc", 9},
+                                                        {"timecode", 8},
+                                                        {"v2i", 8},
+                                                        {"v2f", 8},
+                                                        {"v2d", 16},
+                                                        {"v3i", 12},
+                                                        {"v3f", 12},
+                                                        {"v3d", 24}};
     const size_t size = v.size();
     auto length = [&](size_t expected) {
         return expected == size ? std::string()
@@ -196,7 +213,8 @@ std::string value_length_problem(const std::string& type, const std::vector<unsi
     };
     if (auto it = fixed.find(type); it != fixed.end()) return length(it->second);
     if (type == "floatvector")
-        return size % 4 == 0 ? "" : "has a size field of " + std::to_string(size) + " bytes, not a whole number of floats";
+        return size % 4 == 0 ? ""
+                             : "has a size field of " + std::to_string(size) + " bytes, not a whole number of floats";
     if (type == "idmanifest") return "is not read: a sparkle LUT has no ID manifest";
     if (type == "chlist") {
         // Channels: a name of 1 to 255 bytes and its NUL, then 16 bytes; an empty name ends the list.
@@ -217,7 +235,8 @@ std::string value_length_problem(const std::string& type, const std::vector<unsi
         while (at < size) {
             if (size - at < 4) return length(at + 4);
             uint32_t n = little_endian_u32(&v[at]);
-            if (n > size - at - 4) return "has a string of " + std::to_string(n) + " bytes that runs past its size field";
+            if (n > size - at - 4)
+                return "has a string of " + std::to_string(n) + " bytes that runs past its size field";
             at += 4 + n;
         }
         return "";
@@ -225,7 +244,7 @@ std::string value_length_problem(const std::string& type, const std::vector<unsi
     if (type == "preview") {
         // Width and height (4 bytes each), then 4 bytes per pixel.
         if (size < 8) return length(8);
-        uint64_t w = little_endian_u32(&v[0]), h = little_endian_u32(&v[4]), pixels = 0;
+        uint64_t w = little_endian_u32(v.data()), h = little_endian_u32(v.data() + 4), pixels = 0;
         if (__builtin_mul_overflow(w, h, &pixels) || pixels > (size - 8) / 4)
             return "has a preview of " + std::to_string(w) + " x " + std::to_string(h) +
                    " pixels, more than its size field (" + std::to_string(size) + " bytes) holds";
@@ -239,7 +258,8 @@ std::string value_length_problem(const std::string& type, const std::vector<unsi
 // scanline image whose every attribute lies within the file. Returns the version field.
 int check_file_structure(FdIStream& in, const std::string& path) {
     unsigned char head[8];
-    if (in.size() < 8) throw std::runtime_error(path + ": not an OpenEXR file (" + std::to_string(in.size()) + " bytes)");
+    if (in.size() < 8)
+        throw std::runtime_error(path + ": not an OpenEXR file (" + std::to_string(in.size()) + " bytes)");
     in.read(reinterpret_cast<char*>(head), 8);
     if (!Imf::isImfMagic(reinterpret_cast<const char*>(head))) throw std::runtime_error(path + ": not an OpenEXR file");
     int version = int(little_endian_u32(head + 4));
@@ -316,13 +336,12 @@ constexpr size_t kMaxTexels = size_t(1) << 26;
 
 // Checks a header OpenEXR has read against the sparkle format and its own configuration;
 // returns the configuration. Nothing is allocated for the pixels yet.
-void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdIStream& in,
-                  uint64_t table_start) {
+void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdIStream& in, uint64_t table_start) {
     int version = attribute<Imf::IntAttribute>(h, "sparkleFormatVersion", path).value();
     if (version != kLutFormatVersion)
         throw std::runtime_error(path + ": LUT format version " + std::to_string(version) +
-                                 " is not supported (this build reads version " +
-                                 std::to_string(kLutFormatVersion) + ")");
+                                 " is not supported (this build reads version " + std::to_string(kLutFormatVersion) +
+                                 ")");
     // The paint and the rest of the bake, from the embedded configuration (for inspect --config
     // and a re-bake): it must be one a bake makes; its every problem is listed.
     const std::string& toml = attribute<Imf::StringAttribute>(h, "sparkleConfig", path).value();
@@ -417,15 +436,13 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
 }  // namespace
 
 const std::array<double, kQuantileCount>& quantile_levels() {
-    static const std::array<double, kQuantileCount> levels = {
-        0.0001, 0.001, 0.01, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3, 0.4,
-        0.5,    0.6,   0.7,  0.8,  0.9,  0.95, 0.98, 0.995, 0.999, 0.9999};
+    static const std::array<double, kQuantileCount> levels = {0.0001, 0.001, 0.01, 0.03,  0.06,  0.1,   0.15,
+                                                              0.2,    0.3,   0.4,  0.5,   0.6,   0.7,   0.8,
+                                                              0.9,    0.95,  0.98, 0.995, 0.999, 0.9999};
     return levels;
 }
 
-double level_footprint(const BakeConfig& c, int level) {
-    return c.base_texel * c.base_texel * std::pow(4.0, level);
-}
+double level_footprint(const BakeConfig& c, int level) { return c.base_texel * c.base_texel * std::pow(4.0, level); }
 
 double level_distance(const BakeConfig& c, int level) {
     double side_m = c.base_texel * 1e-3 * std::pow(2.0, level);
@@ -440,24 +457,24 @@ const std::vector<std::string>& channel_names() {
         for (int q = 0; q < kQuantileCount; ++q) {
             char buf[32];
             std::snprintf(buf, sizeof buf, "quantile.%02d", q);
-            n.push_back(buf);
+            n.emplace_back(buf);
         }
-        n.push_back("method");
-        n.push_back("source");
+        n.emplace_back("method");
+        n.emplace_back("source");
         return n;
     }();
     return names;
 }
 
 // Non-finite floats have every exponent bit set: counted with integer operations, which vectorise.
-size_t count_non_finite(const float* x, size_t n) {
-    size_t count = 0;
-    for (size_t i = 0; i < n; ++i) {
+size_t count_non_finite(const float* values, size_t count) {
+    size_t found = 0;
+    for (size_t i = 0; i < count; ++i) {
         uint32_t bits;
-        std::memcpy(&bits, x + i, 4);
-        count += (bits & 0x7f800000u) == 0x7f800000u;
+        std::memcpy(&bits, values + i, 4);
+        found += (bits & 0x7f800000u) == 0x7f800000u;
     }
-    return count;
+    return found;
 }
 
 NonFiniteValues find_non_finite(const Lut& lut) {
@@ -467,7 +484,9 @@ NonFiniteValues find_non_finite(const Lut& lut) {
     std::vector<size_t> counts(workers, 0);
     std::vector<std::thread> threads;
     for (int w = 1; w < workers; ++w)
-        threads.emplace_back([&, w] { counts[w] = count_non_finite(lut.data.data() + n * w / workers, n * (w + 1) / workers - n * w / workers); });
+        threads.emplace_back([&, w] {
+            counts[w] = count_non_finite(lut.data.data() + n * w / workers, n * (w + 1) / workers - n * w / workers);
+        });
     counts[0] = count_non_finite(lut.data.data(), n / workers);
     for (auto& t : threads) t.join();
     for (size_t c : counts) found.count += c;
@@ -492,7 +511,6 @@ std::string describe_texel(const Lut& lut, size_t texel) {
            ", theta_h " + std::to_string(i);
 }
 
-
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel,
                const std::function<void(double)>& progress) {
     const BakeConfig& c = lut.config;
@@ -508,11 +526,11 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
                                  round_trip + "; nothing was written");
     NonFiniteValues bad = find_non_finite(lut);
     if (bad.count)
-        throw std::runtime_error("cannot write " + path + ": channel " + channel_names()[bad.channel] + " = " +
-                                 format_number(bad.value) + " at texel " + std::to_string(bad.texel) + " (" +
-                                 describe_texel(lut, bad.texel) + ")" +
-                                 (bad.count > 1 ? ", and " + std::to_string(bad.count - 1) + " more non-finite values" : "") +
-                                 ": a LUT holds finite values only; nothing was written");
+        throw std::runtime_error(
+            "cannot write " + path + ": channel " + channel_names()[bad.channel] + " = " + format_number(bad.value) +
+            " at texel " + std::to_string(bad.texel) + " (" + describe_texel(lut, bad.texel) + ")" +
+            (bad.count > 1 ? ", and " + std::to_string(bad.count - 1) + " more non-finite values" : "") +
+            ": a LUT holds finite values only; nothing was written");
 
     Imf::Header header(width, height);
     header.compression() = Imf::ZIP_COMPRESSION;
@@ -523,8 +541,7 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
     size_t plane = lut.texel_count();
     for (size_t ch = 0; ch < channel_names().size(); ++ch) {
         char* base = (char*)(lut.data.data() + ch * plane);
-        frame.insert(channel_names()[ch],
-                     Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * width));
+        frame.insert(channel_names()[ch], Imf::Slice(Imf::FLOAT, base, sizeof(float), sizeof(float) * width));
     }
 
     commit_staged(stage_exr(path, header, frame, height, cancel, progress), path);
@@ -539,8 +556,8 @@ void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
     for (int k = 0; k < c.levels; ++k) {
         footprints.push_back(float(level_footprint(c, k)));
         distances.push_back(float(level_distance(c, k)));
-        level_text << "level " << k << ": footprint " << format_number(footprints.back())
-                   << " mm^2, distance " << format_number(distances.back()) << " m; ";
+        level_text << "level " << k << ": footprint " << format_number(footprints.back()) << " mm^2, distance "
+                   << format_number(distances.back()) << " m; ";
     }
     for (double q : quantile_levels()) levels.push_back(float(q));
     header.insert("sparkleFormatVersion", Imf::IntAttribute(kLutFormatVersion));
@@ -574,8 +591,8 @@ void check_target(const std::string& path, const std::string& what) {
         throw std::runtime_error("cannot write " + path + ": " + errno_text(errno));
     }
     if (!S_ISREG(st.st_mode))
-        throw std::runtime_error(path + " exists and is " + file_kind(st.st_mode) + ", not a regular file: " +
-                                 what + " only replaces a regular file");
+        throw std::runtime_error(path + " exists and is " + file_kind(st.st_mode) + ", not a regular file: " + what +
+                                 " only replaces a regular file");
 }
 
 namespace {
@@ -607,8 +624,8 @@ void sync_and_close(int& fd, const std::string& temp) {
 
 }  // namespace
 
-std::string stage_exr(const std::string& path, const Imf::Header& header, const Imf::FrameBuffer& frame,
-                      int height, const std::atomic<bool>* cancel, const std::function<void(double)>& progress) {
+std::string stage_exr(const std::string& path, const Imf::Header& header, const Imf::FrameBuffer& frame, int height,
+                      const std::atomic<bool>* cancel, const std::function<void(double)>& progress) {
     // ZIP compression dominates writing large files; OpenEXR compresses blocks on its thread pool.
     static const bool threads_set = [] {
         Imf::setGlobalThreadCount(int(std::max(1u, std::thread::hardware_concurrency())));

@@ -43,23 +43,22 @@ struct FlakeSimOptions {
 
 struct FlakeSimulation {
     std::vector<std::array<double, 3>> luminance;  // per texel: RGB sparkle sum per unit irradiance
-    std::vector<int> sparkles;   // per texel: aligned flakes that reflect the eye ray into the source
-    std::vector<int> visible;    // per texel: of those, the ones with green flux > 0
-    std::vector<double> transmitted;  // per texel: sum over its sparkles of the green visible fraction
-    double cone_flakes = 0;      // mean flakes per texel simulated (normal inside the cone)
-    double largest_hit_fraction = 0;  // largest (hit normal's angle from the axis) / cone angle
-    long truncated = 0;          // flakes whose occluder field was cut short (must be 0)
+    std::vector<int> sparkles;                     // per texel: aligned flakes that reflect the eye ray into the source
+    std::vector<int> visible;                      // per texel: of those, the ones with green flux > 0
+    std::vector<double> transmitted;               // per texel: sum over its sparkles of the green visible fraction
+    double cone_flakes = 0;                        // mean flakes per texel simulated (normal inside the cone)
+    double largest_hit_fraction = 0;               // largest (hit normal's angle from the axis) / cone angle
+    long truncated = 0;                            // flakes whose occluder field was cut short (must be 0)
 };
 
 // `texels` independent texels of footprint level_footprint(config, level); `l` and `v` are air
 // unit vectors (normal +z) to the source's centre and to the eye. Deterministic in `seed`.
-FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3],
-                                int level, unsigned texels, unsigned seed,
-                                const FlakeSimOptions& options = {});
+FlakeSimulation simulate_flakes(const BakeConfig& config, const double l[3], const double v[3], int level,
+                                unsigned texels, unsigned seed, const FlakeSimOptions& options = {});
 
 // The same in float on an OpenCL device (the first one `devices` selects): fast, for large runs.
-FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3],
-                                       int level, unsigned texels, unsigned seed,
+FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[3], const double v[3], int level,
+                                       unsigned texels, unsigned seed,
                                        const std::vector<std::string>& devices = {"all"},
                                        const FlakeSimOptions& options = {});
 
@@ -67,7 +66,7 @@ FlakeSimulation simulate_flakes_opencl(const BakeConfig& config, const double l[
 // the paint's parameters and the setup for one (light, view) pair and level. Throws
 // std::invalid_argument for overrides out of range.
 ref_double::SparkleParams flake_sim_params(const BakeConfig& config);
-ref_double::FlakeSimSetup flake_sim_setup(const BakeConfig& config, const double l[3], const double v[3],
-                                          int level, unsigned seed, const FlakeSimOptions& options = {});
+ref_double::FlakeSimSetup flake_sim_setup(const BakeConfig& config, const double l[3], const double v[3], int level,
+                                          unsigned seed, const FlakeSimOptions& options = {});
 
 }  // namespace sparkle

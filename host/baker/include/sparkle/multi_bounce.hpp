@@ -33,25 +33,25 @@
 namespace sparkle {
 
 struct MultiBounceSetup {
-    double flakes_per_area = 16000.0;  // per mm² of paint
-    double diameter_mean = 0.015;      // mm
-    double diameter_spread = 0.003;    // mm
+    double flakes_per_area = 16000.0;                      // per mm² of paint
+    double diameter_mean = 0.015;                          // mm
+    double diameter_spread = 0.003;                        // mm
     double tilt_sigma = 12.0 * 3.141592653589793 / 180.0;  // rad; 0: every flake horizontal
-    double layer_thickness = 0.015;    // mm, H
+    double layer_thickness = 0.015;                        // mm, H
     double resin_index = 1.5;
     std::array<double, 3> metal_n{1.49, 0.96, 0.62};
     std::array<double, 3> metal_k{7.82, 6.69, 5.47};
-    double flake_reflectance = -1.0;   // >= 0: every flake reflects this at any incidence (checks)
-    double substrate_albedo = 0.0;     // Lambertian substrate; 0: black
+    double flake_reflectance = -1.0;  // >= 0: every flake reflects this at any incidence (checks)
+    double substrate_albedo = 0.0;    // Lambertian substrate; 0: black
     // The resin surface lies clear_coat above the flake layer's top (depth 0), the substrate
     // substrate_gap below its bottom (depth H); flakes are cut by both. 0, 0: the brief's paint,
     // surface at depth 0 and substrate at H, so tilted flakes near either are partly cut off (their
     // parts outside the resin do not exist); a few µm each keep (nearly) every flake whole, as the
     // model's <L> (D<S> of flake area per depth) assumes.
-    double clear_coat = 0.0;           // mm
-    double substrate_gap = 0.0;        // mm
-    double box_side = 0.5;             // mm, the periodic box
-    double cell_side = 0.02;           // mm, the lateral grid that finds flakes along a ray
+    double clear_coat = 0.0;     // mm
+    double substrate_gap = 0.0;  // mm
+    double box_side = 0.5;       // mm, the periodic box
+    double cell_side = 0.02;     // mm, the lateral grid that finds flakes along a ray
 };
 
 // The default paint of a configuration (metal flakes; its interference settings are not used).
@@ -69,21 +69,21 @@ struct MultiBounceTally {
     // energy[k][ir][sub][angle][channel], per unit incident energy
     double energy[kBounceClasses][2][2][kAngleClasses][3] = {};
     double by_internal[kInternalCounts] = {};  // green energy that left after j internal reflections
-    double absorbed_flakes[3] = {};           // absorbed by the metal
+    double absorbed_flakes[3] = {};            // absorbed by the metal
     double absorbed_substrate[3] = {};
-    double reflections = 0;                    // flake reflections per photon
-    double segments_max = 0;                   // longest path in segments (largest over photons)
+    double reflections = 0;   // flake reflections per photon
+    double segments_max = 0;  // longest path in segments (largest over photons)
 
     // Sum of energy over the classes that pass the filters (−1: any), channel c.
     double sum(int k, int ir, int sub, int angle, int c) const;
 };
 
 struct MultiBounceResult {
-    MultiBounceTally mean;    // over the batches
-    MultiBounceTally error;   // standard error of the mean over batches (each its own box)
+    MultiBounceTally mean;   // over the batches
+    MultiBounceTally error;  // standard error of the mean over batches (each its own box)
     int batches = 0;
     long long photons_per_batch = 0;
-    double flakes_per_box = 0; // mean count of flakes drawn per box
+    double flakes_per_box = 0;  // mean count of flakes drawn per box
     std::vector<MultiBounceTally> per_batch;
 
     // Mean over batches and its standard error of any quantity of one batch's tally.

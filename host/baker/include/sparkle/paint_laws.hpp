@@ -15,10 +15,10 @@ double normal_quantile(double p);
 class DiameterLaw {
 public:
     DiameterLaw(double mean, double spread);
-    double raw_moment(int k) const;  // E[d^k], exact for the truncated law, k <= 8
-    double mean_area() const;        // <S> = (π/4) E[d²]
-    double size_moment(int k) const; // E[s^k] = E[d^{2k}] / E[d²]^k
-    double quantile(double p) const; // inverse CDF of d
+    double raw_moment(int k) const;   // E[d^k], exact for the truncated law, k <= 8
+    double mean_area() const;         // <S> = (π/4) E[d²]
+    double size_moment(int k) const;  // E[s^k] = E[d^{2k}] / E[d²]^k
+    double quantile(double p) const;  // inverse CDF of d
     double cdf(double d) const;
     double mean() const { return mean_; }
     double spread() const { return spread_; }
@@ -38,8 +38,7 @@ double tilt_mean_cosine(double sigma_rad);
 // x_k = x_max·k/(nodes − 1): pairs Ω(x_k), Ω'(x_k), with Ω(x) = ∫₀^x <lens(a, s)> ds / <πa²>,
 // lens(a, s) the overlap of two discs of radius a at distance s, a = (d/2)√area_factor over the
 // diameter law. Ω'(0) = 1, Ω → <8a³/3>/<πa²> for x beyond the largest diameter.
-std::vector<double> overlap_table(const DiameterLaw& diameters, double area_factor, double x_max,
-                                  int nodes);
+std::vector<double> overlap_table(const DiameterLaw& diameters, double area_factor, double x_max, int nodes);
 
 // Solid angle of a disk of the given angular diameter: A = 2π (1 − cos(δ/2)).
 double source_solid_angle(double diameter_deg);

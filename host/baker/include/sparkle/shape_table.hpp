@@ -47,23 +47,22 @@ std::vector<double> compound_poisson_quantiles(const SparkleLaw& law, double dep
 // The same quantiles for a sparkle law given by lattice masses (mass m at m·step, E[Y] = 1), the
 // whole law on the lattice: the exact law of a law known only by simulation (shared occlusion's
 // visible fractions, visible_sparkle_law).
-std::vector<double> compound_poisson_quantiles_of_lattice(const std::vector<double>& masses, double step,
-                                                          double count, const std::vector<double>& levels,
-                                                          double step_max = 0);
+std::vector<double> compound_poisson_quantiles_of_lattice(const std::vector<double>& masses, double step, double count,
+                                                          const std::vector<double>& levels, double step_max = 0);
 
 struct ShapeTable {
     double log_n_min = 0, log_n_step = 1;
     int n_count = 0;
-    double switch_count = 0;   // the last row's N: above it the kernels use Cornish–Fisher
-    double switch_error = 0;   // Cornish–Fisher's worst quantile error there (fraction of spread)
+    double switch_count = 0;                  // the last row's N: above it the kernels use Cornish–Fisher
+    double switch_error = 0;                  // Cornish–Fisher's worst quantile error there (fraction of spread)
     double gaussian_switch_count = INFINITY;  // from here on the Gaussian meets the tolerance
     double gaussian_switch_error = 0;         // the Gaussian's worst quantile error there
-    double lattice_error = 0;        // the exact law's own discretisation error (check_lattice), worst
-    double lattice_error_depth = 0;  // column; infinite where no finer lattice could verify it
+    double lattice_error = 0;                 // the exact law's own discretisation error (check_lattice), worst
+    double lattice_error_depth = 0;           // column; infinite where no finer lattice could verify it
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
-    int simulated_flakes = 0;        // columns from simulated laws (shared occlusion): flakes per node
-    double sampling_error = 0;       // and their estimated sampling error (visible_law_sampling_error)
+    int simulated_flakes = 0;   // columns from simulated laws (shared occlusion): flakes per node
+    double sampling_error = 0;  // and their estimated sampling error (visible_law_sampling_error)
     std::vector<float> values;  // [depth][n][quantile], quantiles divided by their sampled mean
 };
 
@@ -88,8 +87,8 @@ int shape_depth_columns(double tolerance);
 // Beyond the table, exact check rows one octave apart (not stored) find where the Gaussian meets
 // the tolerance at two consecutive rows: gaussian_switch_count (infinite if not by N = 4.2e6, or
 // not below count_max, the largest N the bake can meet: the search stops an octave above it).
-ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max,
-                             int depth_count, double tolerance, double count_max = INFINITY);
+ShapeTable build_shape_table(const DiameterLaw& diameters, double depth_min, double depth_max, int depth_count,
+                             double tolerance, double count_max = INFINITY);
 
 // The same table whose columns are simulated laws of one sparkle (opaque flakes under shared
 // occluders: law_at(column, step), the column's visible-sparkle law on a lattice of `step`, at the
@@ -102,8 +101,7 @@ ShapeTable build_shape_table(const std::function<VisibleSparkleLaw(int column, d
 double approximation_error(int method, const DiameterLaw& diameters, double depth, double count,
                            const std::vector<double>& exact);
 // The same for a law given by its moments E[Y^k], k = 0 … 4 (moment[2 … 4] are used).
-double approximation_error_of_moments(int method, const double* moment, double count,
-                                      const std::vector<double>& exact);
+double approximation_error_of_moments(int method, const double* moment, double count, const std::vector<double>& exact);
 
 // The worst quantile error of q against exact, as a fraction of exact's 0.1–0.9 spread, after
 // both are scaled to the conditional mean N / (1 − e^{−N}) as the kernels scale theirs; infinite

@@ -24,9 +24,9 @@ struct SumPoint {
 using SumQuantiles = std::array<double, kQuantileCount>;
 
 struct SumMethodOptions {
-    int lattice_max = 8192;         // Panjer's lattice and Monte Carlo's samples, reals per point
-    int samples = 4096;             // Monte Carlo: sums per point
-    double lattice_step_min = 0.02; // Panjer: finest lattice step, mean sparkles (the FFT's own)
+    int lattice_max = 8192;          // Panjer's lattice and Monte Carlo's samples, reals per point
+    int samples = 4096;              // Monte Carlo: sums per point
+    double lattice_step_min = 0.02;  // Panjer: finest lattice step, mean sparkles (the FFT's own)
     unsigned seed = 1;
 };
 
@@ -40,15 +40,13 @@ struct SumMethodInputs {
     ref_double::SumReferenceSetup setup{};
     ref_float::SparkleParams params_float{};
     ref_float::SumReferenceSetup setup_float{};
-    std::vector<double> cdf_integral;        // one sparkle's exact law (SparkleLaw::integral)
-    std::vector<float> table;       // shape table values (empty: no table)
+    std::vector<double> cdf_integral;  // one sparkle's exact law (SparkleLaw::integral)
+    std::vector<float> table;          // shape table values (empty: no table)
 };
-SumMethodInputs sum_method_inputs(const BakeConfig& config, const ShapeTable* table,
-                                  const SumMethodOptions& options);
+SumMethodInputs sum_method_inputs(const BakeConfig& config, const ShapeTable* table, const SumMethodOptions& options);
 
 // The host's double-precision evaluation of one method at one point (single-threaded).
-SumQuantiles sum_quantiles_host(const SumMethodInputs& inputs, int method, SumPoint point,
-                                unsigned point_index = 0);
+SumQuantiles sum_quantiles_host(const SumMethodInputs& inputs, int method, SumPoint point, unsigned point_index = 0);
 
 // One method at many points on an OpenCL device; `seconds` is the kernel's own time (profiling
 // events), the cost column of the map.
@@ -57,6 +55,8 @@ public:
     // The first device `devices` selects; double precision needs cl_khr_fp64 (throws otherwise).
     SumMethodKernels(const SumMethodInputs& inputs, bool double_precision,
                      const std::vector<std::string>& devices = {"all"});
+    SumMethodKernels(const SumMethodKernels&) = delete;
+    SumMethodKernels& operator=(const SumMethodKernels&) = delete;
     ~SumMethodKernels();
     struct Result {
         std::vector<SumQuantiles> quantiles;

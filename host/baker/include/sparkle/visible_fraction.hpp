@@ -49,9 +49,8 @@ constexpr int kVisibleFractionClasses = 64;
 // random numbers, so the table is smooth in Δ); deterministic. coverage = D·H (flakes per mm²),
 // lengths in mm.
 VisibleFractionTable visible_fraction_table(const DiameterLaw& diameters, double flakes_per_area,
-                                            double layer_thickness, double area_factor,
-                                            double separation_max, int nodes, int flakes, int points = 64,
-                                            int replicates = 0);
+                                            double layer_thickness, double area_factor, double separation_max,
+                                            int nodes, int flakes, int points = 64, int replicates = 0);
 
 // One visible sparkle's flux at one node, Y = sφ / E[sφ | φ > 0], as masses on a lattice.
 //   Within a size class the visible fraction is taken independent of the size: then Y's law is the
@@ -94,7 +93,7 @@ VisibleFractionTable bake_visible_fraction_table(const DiameterLaw& diameters, d
 // in its own occluder field, stream (key, index): the law the table summarises, for tests that
 // simulate the per-pixel algorithm with it.
 double visible_fraction_sample(const DiameterLaw& diameters, double flakes_per_area, double layer_thickness,
-                               double area_factor, double diameter, double depth, double separation,
-                               uint32_t key, uint32_t index, int points = 64);
+                               double area_factor, double diameter, double depth, double separation, uint32_t key,
+                               uint32_t index, int points = 64);
 
 }  // namespace sparkle

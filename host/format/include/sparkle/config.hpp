@@ -11,20 +11,20 @@ namespace sparkle {
 
 struct BakeConfig {
     // Paint
-    double flake_density = 16000.0;  // flakes per mm² of paint (D·H)
-    double diameter_mean = 15.0;     // µm
-    double diameter_spread = 3.0;    // µm, standard deviation of the diameter
-    double tilt_spread = 12.0;       // degrees, σ of the 2-D normal flake tilt
-    double layer_thickness = 15.0;   // µm, H
-    double resin_index = 1.5;        // n
-    std::string flake_kind = "metal";  // metal | interference
+    double flake_density = 16000.0;                   // flakes per mm² of paint (D·H)
+    double diameter_mean = 15.0;                      // µm
+    double diameter_spread = 3.0;                     // µm, standard deviation of the diameter
+    double tilt_spread = 12.0;                        // degrees, σ of the 2-D normal flake tilt
+    double layer_thickness = 15.0;                    // µm, H
+    double resin_index = 1.5;                         // n
+    std::string flake_kind = "metal";                 // metal | interference
     std::array<double, 3> metal_n{1.49, 0.96, 0.62};  // aluminium at 650, 550, 450 nm
     std::array<double, 3> metal_k{7.82, 6.69, 5.47};
-    double film_index = 2.5;          // interference flake: film index (TiO₂-like)
-    double film_thickness = 160.0;    // nm
+    double film_index = 2.5;           // interference flake: film index (TiO₂-like)
+    double film_thickness = 160.0;     // nm
     std::string occlusion = "shared";  // shared | independent (docs/model.md §4)
     // Light
-    double source_diameter = 0.533;   // degrees (the sun)
+    double source_diameter = 0.533;  // degrees (the sun)
     // Grid
     int theta_h_res = 64;
     int theta_d_res = 16;
@@ -44,7 +44,7 @@ struct ParamSpec {
     const char* group;  // Paint, Light, Grid, Numerics
     const char* unit;
     const char* help;
-    double lo, hi;                 // allowed range of a number (each element of a triplet)
+    double lo, hi;  // allowed range of a number (each element of a triplet)
     bool lo_inclusive, hi_inclusive;
     std::vector<std::string> choices;
     // Where lo is an inclusive 0: 0 itself is allowed, and any other value must be at least this

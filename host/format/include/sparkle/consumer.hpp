@@ -83,8 +83,8 @@ public:
     // nearest levels by a hash of the coarser cell), find the surface cell of that level containing
     // (x, y) mm, draw its sum with the cell's hash, and return sum − <L>, per unit irradiance, to be
     // added to the paint's regular luminance: L_pixel = L_paint + E · delta.
-    void shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm,
-               uint32_t seed, double delta[3]) const;
+    void shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
+               double delta[3]) const;
 
 private:
     Lut lut_;

@@ -40,10 +40,10 @@ enum class TextureStorage { Auto, Float, Half };
 
 struct ExportOptions {
     TextureStorage storage = TextureStorage::Auto;  // Auto: half per texture where it meets `tolerance`
-    double tolerance = -1;      // the largest half error allowed; < 0: the LUT's own --tolerance
-    bool split_layers = false;  // also one file per layer, DIR/layers/NAME_LLL.exr (importers that
-                                // build an array from 2D textures, e.g. Unreal)
-    std::string source = "";    // the LUT's path, recorded in the JSON
+    double tolerance = -1;                          // the largest half error allowed; < 0: the LUT's own --tolerance
+    bool split_layers = false;                      // also one file per layer, DIR/layers/NAME_LLL.exr (importers that
+                                                    // build an array from 2D textures, e.g. Unreal)
+    std::string source;                             // the LUT's path, recorded in the JSON
     const std::atomic<bool>* cancel = nullptr;
 };
 

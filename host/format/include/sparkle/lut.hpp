@@ -27,7 +27,7 @@ struct UninitialisedAllocator : std::allocator<T> {
     };
     UninitialisedAllocator() = default;
     template <class U>
-    UninitialisedAllocator(const UninitialisedAllocator<U>&) noexcept {}
+    UninitialisedAllocator(const UninitialisedAllocator<U>& /*other*/) noexcept {}
     template <class U>
     void construct(U* p) noexcept {
         ::new (static_cast<void*>(p)) U;
@@ -53,16 +53,14 @@ double level_distance(const BakeConfig& config, int level);
 const std::vector<std::string>& channel_names();
 
 struct Lut {
-    BakeConfig config;                  // the effective configuration it was baked with
-    FloatBuffer data;                   // planar: data[channel * texel_count() + texel]
-    std::string software = "";          // "sparkle x.y.z"
-    std::string devices = "";           // the devices that computed texels (the data do not depend on them)
-    std::string sum_method = "";        // which law of the sum served which N (the bake fills it)
-    std::string source_method = "";     // how the source was treated per texel (the bake fills it)
+    BakeConfig config;          // the effective configuration it was baked with
+    FloatBuffer data;           // planar: data[channel * texel_count() + texel]
+    std::string software;       // "sparkle x.y.z"
+    std::string devices;        // the devices that computed texels (the data do not depend on them)
+    std::string sum_method;     // which law of the sum served which N (the bake fills it)
+    std::string source_method;  // how the source was treated per texel (the bake fills it)
 
-    size_t texels_per_level() const {
-        return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res;
-    }
+    size_t texels_per_level() const { return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res; }
     size_t texel_count() const { return texels_per_level() * config.levels; }
     // Texel t = ((level·phi_d_res + k)·theta_d_res + j)·theta_h_res + i; the EXR atlas row of
     // (level, k, j) is t / theta_h_res and its column i.

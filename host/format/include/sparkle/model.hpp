@@ -6,13 +6,25 @@
 
 namespace sparkle {
 
+// clang-format off: one `using` list, as the kernels see their maths functions.
 #define SPARKLE_MODEL_NAMESPACE_BODY \
-    using std::atan2; using std::cos; using std::erfc; using std::exp; using std::expm1; using std::floor; \
-    using std::fmax; using std::fmin; using std::log; using std::log1p; using std::sin; using std::sqrt;
+    using std::atan2;                \
+    using std::cos;                  \
+    using std::erfc;                 \
+    using std::exp;                  \
+    using std::expm1;                \
+    using std::floor;                \
+    using std::fmax;                 \
+    using std::fmin;                 \
+    using std::log;                  \
+    using std::log1p;                \
+    using std::sin;                  \
+    using std::sqrt;
+// clang-format on
 
 namespace ref_double {
 SPARKLE_MODEL_NAMESPACE_BODY
-typedef double real;
+using real = double;
 #define SPARKLE_REAL_DOUBLE
 #include "sparkle_model.h"
 #include "flake_sim.h"
@@ -22,7 +34,7 @@ typedef double real;
 
 namespace ref_float {
 SPARKLE_MODEL_NAMESPACE_BODY
-typedef float real;
+using real = float;
 #include "sparkle_model.h"
 #include "flake_sim.h"
 #include "sum_reference.h"
