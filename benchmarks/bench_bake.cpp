@@ -147,6 +147,20 @@ void BM_DefaultBake(benchmark::State& state) {
     totals.report(state, false);
 }
 
+// write_lut of the default LUT with each codec of `sparkle bake --compression` (the range: 0 zip,
+// 1 zips, 2 rle, 3 none): the write's time, and the file's size as the counter `bytes`.
+void BM_WriteLut(benchmark::State& state) {
+    if (!warm_up(state)) return;
+    static const Lut lut = bake(BakeConfig{});
+    const auto codec = LutCompression(state.range(0));
+    const std::string path = temp_lut_path();
+    for (auto _ : state) write_lut(path, lut, nullptr, {}, codec);
+    std::error_code ec;
+    state.counters["bytes"] = double(std::filesystem::file_size(path, ec));
+    state.SetLabel(compression_name(codec));
+    std::filesystem::remove(path, ec);
+}
+
 // The host-side setup alone: paint laws, kernel parameters and the shape table.
 void BM_ShapeTable(benchmark::State& state) {
     const BakeConfig config;
@@ -188,6 +202,14 @@ double stat_min(const std::vector<double>& v) { return *std::min_element(v.begin
 double stat_max(const std::vector<double>& v) { return *std::max_element(v.begin(), v.end()); }
 
 BENCHMARK(BM_DefaultBake)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond)
+    ->Repetitions(5)
+    ->ReportAggregatesOnly(true)
+    ->ComputeStatistics("min", stat_min)
+    ->ComputeStatistics("max", stat_max);
+BENCHMARK(BM_WriteLut)
+    ->DenseRange(0, 3)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond)
     ->Repetitions(5)

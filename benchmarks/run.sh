@@ -5,7 +5,8 @@
 #      PoCL kernel cache and an empty cache of simulated visible fractions, fresh folders per run),
 #      a new paint (warm kernels, no visible-fraction cache: SPARKLE_CACHE_DIR=none) and warm (the
 #      caches one cold run filled), N runs each: median, min, max;
-#   2. the library benchmarks BM_DefaultBake and BM_ShapeTable (bench_bake, default PoCL devices);
+#   2. the library benchmarks BM_DefaultBake, BM_ShapeTable and BM_WriteLut per codec (bench_bake,
+#      default PoCL devices);
 #   3. BM_HeavyBake on one and on two equal single-threaded PoCL devices (POCL_DEVICES=basic and
 #      "basic basic", POCL_MAX_PTHREAD_COUNT=1), alternating one bake each for HEAVY_ROUNDS rounds
 #      (default 5): speed-up T1/T2 and parallel efficiency T1/(2·T2) per round, median and spread;
@@ -168,9 +169,9 @@ run_bench() {  # OUT.csv FILTER [env assignments...]
     --benchmark_filter="$filter" --benchmark_out="$out" --benchmark_out_format=csv \
     2> >(grep -v 'Library was built as DEBUG' >&2)
 }
-log "bench_bake: BM_DefaultBake, BM_ShapeTable (POCL_DEVICES=${POCL_DEVICES:-unset: PoCL default})"
+log "bench_bake: BM_DefaultBake, BM_ShapeTable, BM_WriteLut (POCL_DEVICES=${POCL_DEVICES:-unset: PoCL default})"
 begin_section
-run_bench "$TMP/default.csv" '^BM_(DefaultBake|ShapeTable)' >&2
+run_bench "$TMP/default.csv" '^BM_(DefaultBake|ShapeTable|WriteLut)' >&2
 end_section library
 # One and two devices alternate, one bake each per round, so that a slow spell of this shared
 # machine hits both alike: sequential blocks of five made the one-device median drift by up to 20 %
@@ -197,6 +198,12 @@ done
 ST_MED=$(num "$(field "$TMP/default.csv" BM_ShapeTable_median real_time)" %.1f)
 ST_MIN=$(num "$(field "$TMP/default.csv" BM_ShapeTable_min real_time)" %.1f)
 ST_MAX=$(num "$(field "$TMP/default.csv" BM_ShapeTable_max real_time)" %.1f)
+WRITE_LINES=""
+for k in 0 1 2 3; do
+  name=$(echo "zip zips rle none" | cut -d' ' -f$((k + 1)))
+  WRITE_LINES+="| $name | $(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_median" real_time)" %.1f) ms | $(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_min" real_time)" %.1f)..$(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_max" real_time)" %.1f) ms | $(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_median" bytes)" %.0f) |
+"
+done
 
 # run_field FILE COLUMN: COLUMN of the single run's row (no aggregates with one repetition).
 run_field() {
@@ -306,6 +313,13 @@ Target: default bake under 1 s with warm caches: **$(verdict "$WARM_MED" 1 "<")*
 
 - BM_DefaultBake (bake() + write_lut, no process start): median $DB_MED s (min $DB_MIN, max $DB_MAX); median parts: ${DB_PARTS%, } s
 - BM_ShapeTable (prepare_bake of the default): median $ST_MED ms (min $ST_MIN, max $ST_MAX)
+
+BM_WriteLut: write_lut of the default LUT per \`--compression\` codec, 5 repetitions:
+
+| codec | median | min..max | bytes |
+|---|---|---|---|
+${WRITE_LINES%
+}
 
 ## Two equal devices: BM_HeavyBake $HEAVY (compute only), POCL_MAX_PTHREAD_COUNT=1, $ROUNDS alternating rounds
 

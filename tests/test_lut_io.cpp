@@ -740,3 +740,30 @@ TEST(LutIo, FuzzCorpusIsReadOrRefused) {
     }
     EXPECT_GE(files, 5);
 }
+
+// --compression: each lossless codec writes a file whose header says it and whose every value reads
+// back bit for bit; the CLI refuses another codec with the allowed ones.
+TEST(LutIo, EveryCompressionCodecRoundTripsBitForBit) {
+    std::string dir = test::make_temp_dir("codecs");
+    Lut lut = synthetic_lut();
+    const std::pair<LutCompression, Imf::Compression> codecs[] = {{LutCompression::Zip, Imf::ZIP_COMPRESSION},
+                                                                  {LutCompression::Zips, Imf::ZIPS_COMPRESSION},
+                                                                  {LutCompression::Rle, Imf::RLE_COMPRESSION},
+                                                                  {LutCompression::None, Imf::NO_COMPRESSION}};
+    for (const auto& [codec, exr] : codecs) {
+        std::string path = dir + "/" + compression_name(codec) + ".exr";
+        write_lut(path, lut, nullptr, {}, codec);
+        EXPECT_EQ(Imf::InputFile(path.c_str()).header().compression(), exr) << compression_name(codec);
+        Lut back = read_lut(path);
+        ASSERT_EQ(back.data.size(), lut.data.size());
+        EXPECT_EQ(std::memcmp(back.data.data(), lut.data.data(), lut.data.size() * sizeof(float)), 0)
+            << compression_name(codec);
+        EXPECT_EQ(compression_from_name(compression_name(codec)), codec);
+    }
+    EXPECT_THROW(compression_from_name("piz"), std::invalid_argument);
+    test::CommandResult r = test::run_command(test::cli_path() + " bake --compression piz -o '" + dir + "/x.exr'");
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_NE(r.err.find("--compression"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(dir + "/x.exr"));
+    fs::remove_all(dir);
+}

@@ -225,7 +225,7 @@ std::string merge_config_file(const CLI::App& cmd, const std::string& path, Bake
 // performance-unnecessary-value-param does not see).
 int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
              const std::map<std::string, std::vector<double>>& triplets, const std::string& output, BakeOptions options,
-             bool quiet, bool json) {
+             bool quiet, bool json, LutCompression compression) {
     if (interrupted) return fail("bake", "interrupted; nothing was written");
     std::string dash = dash_value_problem("--kernel-dir", options.kernel_dir, "folder",
                                           "kernel sources are not read from standard input");
@@ -259,7 +259,8 @@ int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
     if (interrupted) return fail("bake", "interrupted; nothing was written");
     try {
         bar.writing(0, output);
-        write_lut(output, lut, &interrupted, [&](double frac) { bar.writing(frac, output); });
+        write_lut(
+            output, lut, &interrupted, [&](double frac) { bar.writing(frac, output); }, compression);
     } catch (const LutWriteCancelled&) {
         return fail("bake", "interrupted; nothing was written");
     } catch (const std::exception& e) {
@@ -630,6 +631,14 @@ int run_main(int argc, char** argv) {
     bake_cmd->add_option("-o,--output", output, "the LUT file to write (atomically)")
         ->capture_default_str()
         ->group("Output");
+    std::string compression = "zip";
+    bake_cmd
+        ->add_option("--compression", compression,
+                     "the file's lossless OpenEXR codec: zip (16-scanline zlib), zips (one-scanline zlib), rle, none")
+        ->check(CLI::IsMember({"zip", "zips", "rle", "none"}))
+        ->capture_default_str()
+        ->group("Output")
+        ->configurable(false);
     bake_cmd
         ->add_option("--devices", options.devices,
                      "OpenCL devices: all, indices, cpu/gpu/accelerator or name substrings")
@@ -741,7 +750,7 @@ int run_main(int argc, char** argv) {
             std::string error = merge_config_file(*bake_cmd, path, config, triplets);
             if (!error.empty()) return fail("bake", error);
         }
-        return run_bake(config, triplets, output, options, quiet, json);
+        return run_bake(config, triplets, output, options, quiet, json, compression_from_name(compression));
     }
     if (inspect_cmd->parsed()) {
         if (phi_option->count() > 0 && map_option->count() == 0)

@@ -511,8 +511,38 @@ std::string describe_texel(const Lut& lut, size_t texel) {
            ", theta_h " + std::to_string(i);
 }
 
+const char* compression_name(LutCompression compression) {
+    switch (compression) {
+    case LutCompression::Zip: return "zip";
+    case LutCompression::Zips: return "zips";
+    case LutCompression::Rle: return "rle";
+    case LutCompression::None: return "none";
+    }
+    return "zip";
+}
+
+LutCompression compression_from_name(const std::string& name) {
+    for (LutCompression c : {LutCompression::Zip, LutCompression::Zips, LutCompression::Rle, LutCompression::None})
+        if (name == compression_name(c)) return c;
+    throw std::invalid_argument("--compression = " + name +
+                                " is not a codec a LUT is written with: allowed zip, zips, "
+                                "rle, none");
+}
+
+namespace {
+Imf::Compression exr_compression(LutCompression compression) {
+    switch (compression) {
+    case LutCompression::Zip: return Imf::ZIP_COMPRESSION;
+    case LutCompression::Zips: return Imf::ZIPS_COMPRESSION;
+    case LutCompression::Rle: return Imf::RLE_COMPRESSION;
+    case LutCompression::None: return Imf::NO_COMPRESSION;
+    }
+    return Imf::ZIP_COMPRESSION;
+}
+}  // namespace
+
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel,
-               const std::function<void(double)>& progress) {
+               const std::function<void(double)>& progress, LutCompression compression) {
     const BakeConfig& c = lut.config;
     int width = c.theta_h_res;
     int height = c.levels * c.phi_d_res * c.theta_d_res;
@@ -533,7 +563,7 @@ void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>*
             ": a LUT holds finite values only; nothing was written");
 
     Imf::Header header(width, height);
-    header.compression() = Imf::ZIP_COMPRESSION;
+    header.compression() = exr_compression(compression);
     for (const std::string& name : channel_names()) header.channels().insert(name, Imf::Channel(Imf::FLOAT));
     detail::insert_sparkle_attributes(header, lut);
 

@@ -101,9 +101,18 @@ public:
 // writers killed during their write left behind (remove_stale_temporaries). Throws
 // std::exception; LutWriteCancelled when `cancel` is set and becomes true before the rename.
 // `progress`, when given, hears the share of the pixels written (after each block of 256 rows).
+// `compression`: the codec (ZIP by default).
 // Two writes of the same path at once in one process are not supported (they share a temporary).
+// The lossless OpenEXR codecs a LUT is written with, all of which read_lut reads (docs/lut-format.md
+// §1): ZIP (16-scanline zlib blocks), ZIPS (one-scanline zlib), RLE and none.
+enum class LutCompression { Zip, Zips, Rle, None };
+// "zip", "zips", "rle", "none": the values of `sparkle bake --compression`.
+const char* compression_name(LutCompression compression);
+// The codec of a name; std::invalid_argument naming the allowed ones otherwise.
+LutCompression compression_from_name(const std::string& name);
+
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr,
-               const std::function<void(double)>& progress = {});
+               const std::function<void(double)>& progress = {}, LutCompression compression = LutCompression::Zip);
 
 // The temporary that process `pid` writes `path` through: ".NAME.tmp-PID" in the same folder;
 // where that would exceed the folder's limit on a name (255 bytes), NAME is cut and followed by a
