@@ -364,16 +364,24 @@ int print_methods(const Lut& lut, int map_level, int map_phi) {
     return 0;
 }
 
+// Reads the LUT a subcommand works on; on failure reports it (as `command`, `interrupted` being
+// the message for an interrupt) and returns false.
+bool read_lut_for(const std::string& command, const std::string& path, const std::string& interrupted_text, Lut& lut) {
+    try {
+        lut = read_lut(path, &interrupted);
+        return true;
+    } catch (const LutReadCancelled&) {
+        fail(command, interrupted_text);
+    } catch (const std::exception& e) {
+        fail(command, e.what());
+    }
+    return false;
+}
+
 // `map_given`: --method-map was given (`map_level`, any value, is then checked against the file).
 int run_inspect(const std::string& path, bool config_only, bool map_given, int map_level, int map_phi, bool json) {
     Lut lut;
-    try {
-        lut = read_lut(path, &interrupted);
-    } catch (const LutReadCancelled&) {
-        return fail("inspect", "interrupted");
-    } catch (const std::exception& e) {
-        return fail("inspect", e.what());
-    }
+    if (!read_lut_for("inspect", path, "interrupted", lut)) return 2;
     if (map_given && (map_level < 0 || map_level >= lut.config.levels))
         return fail("inspect", "--method-map = " + std::to_string(map_level) + " is not a level: allowed 0.." +
                                    std::to_string(lut.config.levels - 1));
@@ -435,13 +443,7 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
     if (samples < 3 || samples > 100000000)
         return fail("check", "--samples = " + std::to_string(samples) + " is not allowed: 3 .. 100000000");
     Lut lut;
-    try {
-        lut = read_lut(path, &interrupted);
-    } catch (const LutReadCancelled&) {
-        return fail("check", "interrupted");
-    } catch (const std::exception& e) {
-        return fail("check", e.what());
-    }
+    if (!read_lut_for("check", path, "interrupted", lut)) return 2;
     LookupCheck check;
     try {
         check = check_lookup(lut, samples, seed);
@@ -484,13 +486,7 @@ int run_export(const std::string& path, const std::string& folder, const std::st
     options.source = path;
     options.cancel = &interrupted;
     Lut lut;
-    try {
-        lut = read_lut(path, &interrupted);
-    } catch (const LutReadCancelled&) {
-        return fail("export", "interrupted; nothing was written");
-    } catch (const std::exception& e) {
-        return fail("export", e.what());
-    }
+    if (!read_lut_for("export", path, "interrupted; nothing was written", lut)) return 2;
     ExportReport report;
     try {
         report = export_engine_textures(lut, folder, options);
