@@ -45,6 +45,7 @@
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/baker.hpp"
+#include "sparkle/consumer.hpp"
 #include "sparkle/shape_table.hpp"
 #include "sparkle/sum_methods.hpp"
 #include "sparkle/visible_fraction.hpp"
@@ -425,16 +426,14 @@ void grazing_bake(const std::string& dir) {
     };
     std::vector<Bin> by_row(c.theta_d_res), by_grazing(grazing_edges.size());
     for (int j = 0; j < c.theta_d_res; ++j)
-        by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res) * 180 / M_PI;
+        by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res, c.resin_index) * 180 / M_PI;
     for (size_t b = 0; b < grazing_edges.size(); ++b) by_grazing[b].angle = grazing_edges[b];
     for (size_t t = 0; t < texels; ++t) {
         size_t a = t % per_level;
         int i = int(a % c.theta_h_res), j = int((a / c.theta_h_res) % c.theta_d_res),
             k = int(a / c.theta_h_res / c.theta_d_res);
         double l[3], v[3];
-        ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
-                                         ref_double::spk_theta_d_of_index(j, c.theta_d_res),
-                                         ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+        if (!texel_air_directions(c, i, j, k, l, v)) continue;  // beyond the critical cone: no real pair
         double grazing = std::acos(std::clamp(std::min(l[2], v[2]), -1.0, 1.0)) * 180 / M_PI;
         size_t b = 0;
         while (b + 1 < grazing_edges.size() && grazing > grazing_edges[b]) ++b;

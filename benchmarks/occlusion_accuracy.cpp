@@ -39,7 +39,7 @@ TexelStats model_stats(const BakeSetup& setup, const double l[3], const double v
     auto g = ref_double::spk_geometry(p.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
     double base[kChannelCount], depth[3], out[kChannelCount];
     ref_double::spk_texel_moments(&p, g, p.base_footprint, base, depth);
-    ref_double::spk_level_statistics(&p, setup.shape.values.data(), base, depth, 0, level, out);
+    ref_double::spk_level_statistics(&p, setup.shape.values.data(), base, depth, 0, level, 1.0, out);
     TexelStats s;
     s.count = out[SPK_CH_N];
     s.p0 = out[SPK_CH_P0];

@@ -9,10 +9,10 @@ __kernel void bake_texels(const SparkleParams params, __global const float* shap
                           const int first_texel, const int count) {
     int g = (int)get_global_id(0);
     if (g >= count) return;
-    real base[SPK_CH_QUANTILE], depth[3], values[SPK_CHANNELS];
-    int source = spk_angular_moments(&params, first_texel + g, base, depth);
+    real base[SPK_CH_QUANTILE], depth[3], values[SPK_CHANNELS], light;
+    int source = spk_angular_moments(&params, first_texel + g, base, depth, &light);
     for (int level = 0; level < params.levels; ++level) {
-        spk_level_statistics(&params, shape, base, depth, source, level, values);
+        spk_level_statistics(&params, shape, base, depth, source, level, light, values);
         for (int c = 0; c < SPK_CHANNELS; ++c) out[(level * SPK_CHANNELS + c) * count + g] = (float)values[c];
     }
 }

@@ -11,10 +11,13 @@
  */
 
 #undef RL
+#undef SPK_EPSILON
 #ifdef SPARKLE_REAL_DOUBLE
 #define RL(x) (x)
+#define SPK_EPSILON 2.220446049250313e-16 /* the precision's machine epsilon */
 #else
 #define RL(x) (x##f)
+#define SPK_EPSILON 1.1920929e-07f
 #endif
 
 #ifndef SPARKLE_MODEL_COMMON
@@ -37,7 +40,8 @@
 #define SPK_CH_QUANTILE 11
 #define SPK_CH_METHOD (SPK_CH_QUANTILE + SPK_QUANTILES) /* the sum law that served the texel */
 #define SPK_CH_SOURCE (SPK_CH_METHOD + 1) /* 0: small-source formula (§3); 1: the disk integrated */
-#define SPK_CHANNELS (SPK_CH_SOURCE + 1)
+#define SPK_CH_SHAPE (SPK_CH_SOURCE + 1)  /* the coordinate of the sum's shape: Hκ, or Δ (shared occluders) */
+#define SPK_CHANNELS (SPK_CH_SHAPE + 1)
 
 /* Laws of the texel's sparkle sum, cheapest last; the first three serve bakes, chosen per texel
  * (spk_sum_method); the last two are per-texel references (sum_reference.h). */
@@ -88,6 +92,7 @@ typedef struct {
     real projected_area_factor; /* c̄ = E[cos β]: an occluder's mean footprint is c̄·S (§4) */
     real overlap_step;        /* mm: spacing of the overlap table's nodes in x = zΔ */
     real hidden_step;         /* spacing in Δ of the visible-fraction table's nodes */
+    real theta_h_warp;        /* exponent p of the θ_h' axis: θ_h' = θ_c (i/(res − 1))^p */
     float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
     float visible_law[4 * SPK_HIDDEN_NODES];    /* h, E[Y²], E[Y³], E[Y⁴] of one visible sparkle at Δ_k (§4; visible_sparkle_law) */
     int flake_kind;
@@ -110,7 +115,8 @@ typedef struct {
     X(source_solid_angle, 1) X(source_versine, 1) X(size_moment, 5) X(base_footprint, 1) \
     X(shape_log_n_min, 1) X(shape_log_n_step, 1) X(shape_depth_min, 1) X(shape_depth_step, 1) \
     X(gaussian_switch_count, 1) X(source_error_max, 1) X(quantile_level, SPK_QUANTILES) \
-    X(quantile_z, SPK_QUANTILES) X(projected_area_factor, 1) X(overlap_step, 1) X(hidden_step, 1)
+    X(quantile_z, SPK_QUANTILES) X(projected_area_factor, 1) X(overlap_step, 1) X(hidden_step, 1) \
+    X(theta_h_warp, 1)
 #define SPK_PARAMS_FLOATS(X) X(overlap_table, 2 * SPK_OVERLAP_NODES) X(visible_law, 4 * SPK_HIDDEN_NODES)
 #define SPK_PARAMS_INTS(X) X(flake_kind, 1) X(occlusion, 1) X(visibility_panels, 1) X(visible_fraction, 1) \
     X(res_theta_h, 1) X(res_theta_d, 1) X(res_phi_d, 1) X(levels, 1) X(shape_n_count, 1) \
@@ -210,24 +216,97 @@ SPK_FN real spk_tilt_density(const SparkleParams* P, real beta) {
     return P->tilt_density_norm * exp(-beta * beta * P->inv_two_tilt_var);
 }
 
-/* Geometry of a (light, view) pair given as air unit vectors with the paint normal along z.
- * Refraction keeps the azimuth and divides the tangential part by n; the fortunate flake normal
- * is the internal half vector h' = (l' + v') / |l' + v'|. β from atan2 stays accurate near 0. */
-SPK_FN SparkleGeometry spk_geometry(real n, real lx, real ly, real lz, real vx, real vy, real vz) {
+/* Geometry of a (light, view) pair given as unit vectors in the resin, l' and v', with the paint
+ * normal along z. The fortunate flake normal is the internal half vector h' = (l' + v') / |l' + v'|;
+ * β from atan2 stays accurate near 0. The air cosines are those of the directions that refract to
+ * l' and v' (spk_air_cosine): 0 beyond the critical cone, where no air direction does, and within
+ * the rounding of 1 − n² sin²θ' of its edge (64 ε: below an air cosine of 1e-7 in double, 3.5e-3
+ * in float), so that the texels on the edge are beyond it in either precision. */
+SPK_FN real spk_air_cosine(real n, const real* r) {
+    real s = n * sqrt(r[0] * r[0] + r[1] * r[1]);
+    real t = (RL(1.0) - s) * (RL(1.0) + s);
+    return t > RL(64.0) * SPK_EPSILON ? sqrt(t) : RL(0.0);
+}
+SPK_FN SparkleGeometry spk_geometry_resin(real n, const real* l, const real* v) {
     SparkleGeometry g;
+    g.valid = (l[2] > RL(0.0) && v[2] > RL(0.0)) ? 1 : 0;
+    g.cos_l = spk_air_cosine(n, l);
+    g.cos_v = spk_air_cosine(n, v);
+    g.cos_li = l[2];
+    g.cos_vi = v[2];
+    real hx = l[0] + v[0], hy = l[1] + v[1], hz = l[2] + v[2];
+    real hlen = sqrt(hx * hx + hy * hy + hz * hz);
+    g.cos_alpha = (l[0] * hx + l[1] * hy + l[2] * hz) / hlen;
+    g.beta = atan2(sqrt(hx * hx + hy * hy), hz);
+    real sx = l[0] / g.cos_li - v[0] / g.cos_vi, sy = l[1] / g.cos_li - v[1] / g.cos_vi;
+    g.separation = sqrt(sx * sx + sy * sy);
+    return g;
+}
+
+/* The refracted direction in the resin of a unit air direction w above the horizon: refraction
+ * keeps the azimuth and divides the tangential part by n. */
+SPK_FN void spk_refract_in(real n, const real* w, real* r) {
+    r[0] = w[0] / n;
+    r[1] = w[1] / n;
+    r[2] = sqrt(fmax(RL(1.0) - (r[0] * r[0] + r[1] * r[1]), RL(0.0)));
+}
+
+/* The same for air unit vectors l, v (the LUT's callers and the tests). */
+SPK_FN SparkleGeometry spk_geometry(real n, real lx, real ly, real lz, real vx, real vy, real vz) {
+    real l[3] = {lx, ly, lz}, v[3] = {vx, vy, vz}, li[3], vi[3];
+    spk_refract_in(n, l, li);
+    spk_refract_in(n, v, vi);
+    SparkleGeometry g = spk_geometry_resin(n, li, vi);
     g.valid = (lz > RL(0.0) && vz > RL(0.0)) ? 1 : 0;
     g.cos_l = lz;
     g.cos_v = vz;
-    real ilx = lx / n, ily = ly / n, ivx = vx / n, ivy = vy / n;
-    g.cos_li = sqrt(fmax(RL(1.0) - (ilx * ilx + ily * ily), RL(0.0)));
-    g.cos_vi = sqrt(fmax(RL(1.0) - (ivx * ivx + ivy * ivy), RL(0.0)));
-    real hx = ilx + ivx, hy = ily + ivy, hz = g.cos_li + g.cos_vi;
-    real hlen = sqrt(hx * hx + hy * hy + hz * hz);
-    g.cos_alpha = (ilx * hx + ily * hy + g.cos_li * hz) / hlen;
-    g.beta = atan2(sqrt(hx * hx + hy * hy), hz);
-    real sx = ilx / g.cos_li - ivx / g.cos_vi, sy = ily / g.cos_li - ivy / g.cos_vi;
-    g.separation = sqrt(sx * sx + sy * sy);
     return g;
+}
+
+/* Fresnel transmittance from air into the resin at air cosine cos θ (either way, by reciprocity). */
+SPK_FN real spk_transmittance(real n, real cos_air) { return RL(1.0) - spk_fresnel_dielectric(cos_air, n); }
+
+/* The source's visible cosine: the irradiance per unit radiance of a uniform disk of angular radius
+ * ρ (sin²ρ = `sin2_rho`) centred at cos θ from the normal, counting its part above the horizon,
+ * over the disk's π sin²ρ. It is cos θ where the disk is wholly above the horizon (cos²θ > sin²ρ),
+ * 0 wholly below, and where the horizon cuts it, with x = cot ρ and y = −x cot θ, the closed form
+ * for a clipped cap (Lagarde and de Rousiers 2014, "Moving Frostbite to PBR"):
+ *   E = (cos θ acos(y) − x sin θ √(1 − y²)) sin²ρ + atan(sin θ √(1 − y²) / x).
+ * It is the LUT's light factor (docs/lut-format.md §5): smooth through the horizon, where cos θ is
+ * not for a source of finite size. */
+SPK_FN real spk_source_cosine(real sin2_rho, real cos_theta) {
+    cos_theta = fmin(fmax(cos_theta, RL(-1.0)), RL(1.0));
+    if (!(sin2_rho > RL(0.0))) return fmax(cos_theta, RL(0.0));
+    if (cos_theta * cos_theta > sin2_rho) return cos_theta > RL(0.0) ? cos_theta : RL(0.0);
+    real sin_theta = sqrt(RL(1.0) - cos_theta * cos_theta);
+    real x = sqrt(fmax(RL(1.0) / sin2_rho - RL(1.0), RL(0.0)));
+    real y = fmin(fmax(-x * cos_theta / fmax(sin_theta, RL(1e-30)), RL(-1.0)), RL(1.0));
+    real root = sin_theta * sqrt(RL(1.0) - y * y);
+    real e = (cos_theta * acos(y) - x * root) * sin2_rho + atan2(root, x);
+    return fmax(e, RL(0.0)) / (RL(3.14159265358979323846) * sin2_rho);
+}
+SPK_FN real spk_sin2_rho(const SparkleParams* P) { return P->source_versine * (RL(2.0) - P->source_versine); }
+
+/* The air-side factors of a (light, view) pair (docs/lut-format.md §5): the LUT stores N, mean,
+ * sparkle and var divided by them, which leaves functions of the refracted directions alone,
+ * smooth through the horizon; the consumer multiplies them back exactly per pixel:
+ *   N = N̂ c_l,  mean = mean̂ T_l T_v,  sparkle = sparklê T_l T_v / c_l,  var = var̂ (T_l T_v)² / c_l
+ * with c_l the source's visible cosine, T_l = T(c_l) and T_v = T(cos θ_v). For the sun's texels (the
+ * small-source formula) these are exactly the air factors of §3, §5 and §6. */
+typedef struct {
+    real light, t_l, t_v;
+} SparkleAirFactors;
+SPK_FN SparkleAirFactors spk_air_factors(real n, real sin2_rho, real cos_l, real cos_v) {
+    SparkleAirFactors a;
+    a.light = spk_source_cosine(sin2_rho, cos_l);
+    a.t_l = spk_transmittance(n, a.light);
+    a.t_v = spk_transmittance(n, cos_v);
+    return a;
+}
+SPK_FN SparkleAirFactors spk_no_air_factors(void) {
+    SparkleAirFactors a;
+    a.light = a.t_l = a.t_v = RL(1.0);
+    return a;
 }
 
 /* Shared occluders (docs/model.md §4). A point of a flake at depth z sees the source along l' and
@@ -356,10 +435,21 @@ SPK_FN void spk_visible_law(const SparkleParams* P, real separation, real* hidde
     for (i = 0; i < 3; ++i) moment[i] = (real)a[1 + i] + u * ((real)a[5 + i] - (real)a[1 + i]);
 }
 
-/* Directions of a texel's cell centre in the half/difference parameterisation (docs/lut-format.md):
- * θ_h = (π/2)·u², u = (i + ½)/res (squared warp: fine steps at the specular peak), θ_d and φ_d
- * linear on [0, π/2] and [0, π].  l is d rotated from the half-vector frame by θ_h about y; v is l
- * mirrored about h. */
+/* The LUT's axes (docs/lut-format.md §3) are the half/difference angles of the *refracted*
+ * directions l', v' (Rusinkiewicz's, in the resin): θ_h' is the fortunate flake's tilt β itself, so
+ * the specular peak lies along θ_h' = 0 at every angle of incidence, and the critical cone
+ * θ' ≤ θ_c = asin(1/n), into which refraction maps the whole hemisphere above the paint, spans both
+ * axes. The texels are the axes' nodes, ends included (no half cell clamped at an edge):
+ * θ_h' = θ_c·u^p, u = i/(res − 1), texel 0 on the peak, p from 1 (linear) for broad flake laws
+ * to 2 (fine steps at the peak) for narrow ones (theta_h_warp, host/format/src/lut_io.cpp);
+ * θ_d' = asin(sin(90°·j/(res − 1))/n), uniform in the air angle of a direction θ_d' from the
+ * normal (at the peak l' and v' are both θ_d' from it), which puts fine steps where the air angles
+ * near the horizon crowd into the cone's edge; φ_d' = π·k/(res − 1) (π/2 for one texel). l' is d
+ * rotated from the half-vector frame by θ_h' about y; v' is l' mirrored about h'. Texels whose l'
+ * or v' lies beyond the critical cone stand for no pair of air directions: they hold the
+ * continuation of the same resin-side functions, so that interpolation inside the cone stays right
+ * up to its edge (the horizon). */
+SPK_FN real spk_critical_angle(real n) { return asin(RL(1.0) / n); }
 SPK_FN void spk_texel_directions(real theta_h, real theta_d, real phi_d, real* l, real* v) {
     real sd = sin(theta_d), cd = cos(theta_d);
     real dx = sd * cos(phi_d), dy = sd * sin(phi_d), dz = cd;
@@ -374,15 +464,22 @@ SPK_FN void spk_texel_directions(real theta_h, real theta_d, real phi_d, real* l
     v[2] = RL(2.0) * ldoth * hz - l[2];
 }
 
-SPK_FN real spk_theta_h_of_index(int i, int res) {
-    real u = ((real)i + RL(0.5)) / (real)res;
-    return RL(1.57079632679489661923) * u * u;
+SPK_FN real spk_theta_h_of_index(int i, int res, real range, real warp) {
+    real u = (real)i / (real)(res - 1);
+    return range * pow(u, warp);
 }
-SPK_FN real spk_theta_d_of_index(int j, int res) {
-    return RL(1.57079632679489661923) * ((real)j + RL(0.5)) / (real)res;
+SPK_FN real spk_theta_d_of_index(int j, int res, real n) {
+    return asin(sin(RL(1.57079632679489661923) * (real)j / (real)(res - 1)) / n);
 }
 SPK_FN real spk_phi_d_of_index(int k, int res) {
-    return RL(3.14159265358979323846) * ((real)k + RL(0.5)) / (real)res;
+    return res > 1 ? RL(3.14159265358979323846) * (real)k / (real)(res - 1) : RL(1.57079632679489661923);
+}
+/* The refracted directions l', v' of texel (i, j, k)'s cell centre, for resin index n. */
+SPK_FN void spk_texel_resin_directions(real n, real warp, int i, int j, int k, int res_h, int res_d, int res_phi,
+                                       real* l, real* v) {
+    real range = spk_critical_angle(n);
+    spk_texel_directions(spk_theta_h_of_index(i, res_h, range, warp), spk_theta_d_of_index(j, res_d, n),
+                         spk_phi_d_of_index(k, res_phi), l, v);
 }
 
 /* The per-texel statistics that do not involve the shape of the distribution (§3–§7).
@@ -392,10 +489,12 @@ SPK_FN real spk_phi_d_of_index(int k, int res) {
  *   <L_1>/E   = cos α r <S> <V> T_l T_v / (A Σ cos θ_l cos θ_v')           (§5, mean over S, z)
  *   Var       = N <L_1>² E[s²] E[g²],  g = V(z)/<V>,  E[g²] = <V²>/<V>²                   (§7)
  * with V(z) the visibility of §4 (spk_visibility: e^{−zκ} in the independent reading, so that
- * <V> = (1 − e^{−Hκ})/(Hκ)). `depth_out` receives per channel the optical depth that shapes the
- * sum (Hκ, or its equivalent for shared occluders). Everything is 0 (and P0 = 1) below the horizon. */
-SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real footprint, real* out,
-                              real* depth_out) {
+ * <V> = (1 − e^{−Hκ})/(Hκ)). The air-side factors cos θ_l, T_l and T_v are `air`'s: the air
+ * directions' own for the physical values, 1 for the LUT's reduced ones (spk_air_factors).
+ * `depth_out` receives per channel the optical depth that shapes the sum (Hκ, or its equivalent
+ * for shared occluders). Everything is 0 (and P0 = 1) where the geometry is not valid. */
+SPK_FN void spk_texel_moments_factored(const SparkleParams* P, SparkleGeometry g, SparkleAirFactors air,
+                                       real footprint, real* out, real* depth_out) {
     int c;
     for (c = 0; c < SPK_CH_QUANTILE; ++c) out[c] = RL(0.0);
     out[SPK_CH_P0] = RL(1.0);
@@ -403,11 +502,10 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     if (!g.valid) return;
     real n = P->resin_index;
     real n2 = n * n;
-    real t_l = RL(1.0) - spk_fresnel_dielectric(g.cos_l, n);
-    real t_v = RL(1.0) - spk_fresnel_dielectric(g.cos_v, n);
+    real t_l = air.t_l, t_v = air.t_v;
     real p = spk_tilt_density(P, g.beta);
     real A = P->source_solid_angle;
-    real prob = p * A * g.cos_l / (RL(4.0) * n2 * g.cos_alpha * g.cos_li);
+    real prob = p * A * air.light / (RL(4.0) * n2 * g.cos_alpha * g.cos_li);
     real count = P->flakes_per_area * footprint * prob;
     /* Opaque flakes under shared occluders: N counts the visible sparkles, N(1 − h); the mean
      * stays N_aligned·<L₁>, so one visible sparkle is <L₁>/(1 − h), and the variance
@@ -429,7 +527,7 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
         real mean = P->flakes_per_area * P->mean_flake_area * r * p * t_l * t_v * attenuation /
                     (RL(4.0) * n2 * g.cos_li * g.cos_vi);
         real sparkle = g.cos_alpha * r * P->mean_flake_area * attenuation * t_l * t_v /
-                       (A * footprint * g.cos_l * g.cos_vi);
+                       (A * footprint * air.light * g.cos_vi);
         real g2 = second / (attenuation * attenuation);
         out[SPK_CH_MEAN + c] = mean;
         out[SPK_CH_SPARKLE + c] = sparkle / visible;
@@ -443,6 +541,15 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     }
 }
 
+/* The physical moments: the air factors of g's own air directions. */
+SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real footprint, real* out, real* depth_out) {
+    SparkleAirFactors air;
+    air.light = g.cos_l;
+    air.t_l = spk_transmittance(P->resin_index, g.cos_l);
+    air.t_v = spk_transmittance(P->resin_index, g.cos_v);
+    spk_texel_moments_factored(P, g, air, footprint, out, depth_out);
+}
+
 /* A source too large for §3's small-source formula (an overcast sky; chosen in make_params):
  * a uniform disk of angular radius ρ around l, each of its directions s a small source of its own.
  * With E = L_src ∫ cos θ_s dω_s the irradiance of the whole disk, §3, §5 and §6 integrate to
@@ -453,19 +560,19 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
  *             <L₁(s)> = T_s r(α_s) T_v <e^{−zκ_s}> <S> cos α_s / (Σ cos θ_v')  per unit radiance
  * and the optical depth that shapes the sum is w-weighted. Parts of the disk below the horizon
  * do not light the paint. Quadrature: `source_rings` rings of equal solid angle (midpoints in
- * 1 − cos r) times `source_azimuths` azimuths around l. */
-SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, const real* v, real footprint,
-                                       real* out, real* depth_out) {
+ * 1 − cos r) times `source_azimuths` azimuths around l. l is the disk's centre in air, v the view
+ * direction in the resin (refracted), T_v its transmittance `t_v` (1 for the LUT's reduced values). */
+SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* v, real t_v, real footprint,
+                             real* out, real* depth_out) {
     int c, ring, az;
     for (c = 0; c < SPK_CH_QUANTILE; ++c) out[c] = RL(0.0);
     out[SPK_CH_P0] = RL(1.0);
     for (c = 0; c < 3; ++c) depth_out[c] = RL(0.0);
-    if (v[2] <= RL(0.0) || l[2] <= RL(0.0)) return;
+    if (v[2] <= RL(0.0) || l[2] < RL(0.0)) return;
     real n = P->resin_index, n2 = n * n;
     real t1[3], t2[3];
     spk_orthonormal_frame(l, t1, t2);
     real d_omega = RL(6.283185307179586) * P->source_versine / (real)(P->source_rings * P->source_azimuths);
-    real t_v = RL(1.0) - spk_fresnel_dielectric(v[2], n);
     real irradiance = RL(0.0), prob = RL(0.0), mean[3], second[3], depth_w[3];
     for (c = 0; c < 3; ++c) mean[c] = second[c] = depth_w[c] = RL(0.0);
     for (ring = 0; ring < P->source_rings; ++ring) {
@@ -478,8 +585,10 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
             real sy = cr * l[1] + sr * (cp * t1[1] + sp * t2[1]);
             real sz = cr * l[2] + sr * (cp * t1[2] + sp * t2[2]);
             if (sz <= RL(0.0)) continue;
-            SparkleGeometry g = spk_geometry(n, sx, sy, sz, v[0], v[1], v[2]);
-            real t_s = RL(1.0) - spk_fresnel_dielectric(sz, n);
+            real s[3] = {sx, sy, sz}, si[3];
+            spk_refract_in(n, s, si);
+            SparkleGeometry g = spk_geometry_resin(n, si, v);
+            real t_s = spk_transmittance(n, sz);
             real p = spk_tilt_density(P, g.beta);
             real w = p * sz / (RL(4.0) * n2 * g.cos_alpha * g.cos_li) * d_omega;
             real hidden = RL(0.0), law[3] = {RL(1.0), RL(1.0), RL(1.0)};
@@ -519,6 +628,15 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
         out[SPK_CH_VAR + c] = P->flakes_per_area * footprint * second[c] / (irradiance * irradiance);
         depth_out[c] = prob > RL(0.0) ? depth_w[c] / prob : RL(0.0);
     }
+}
+
+/* The same with v in air, physical. */
+SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, const real* v, real footprint, real* out,
+                                       real* depth_out) {
+    real vi[3];
+    spk_refract_in(P->resin_index, v, vi);
+    spk_disk_moments(P, l, vi, v[2] > RL(0.0) ? spk_transmittance(P->resin_index, v[2]) : RL(0.0), footprint, out,
+                     depth_out);
 }
 
 /* E[Y^k] of one sparkle in units of the mean sparkle, k = 2 … 4, at the shape coordinate `depth`:
@@ -587,35 +705,48 @@ SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real dept
     spk_scale_to_conditional_mean(P, count, q);
 }
 
+/* Bilinear lookup in (ln N, coordinate) of a table of quantiles divided by their sampled mean,
+ * laid out [column][row][quantile], rows ln N = log_n_min + r·log_n_step, columns
+ * coordinate_min + c·coordinate_step, both clamped to the table; times E[X | K ≥ 1] = N/(1 − e^{−N}),
+ * so the result has the conditional mean exactly. The bake's exact-law table (spk_sum_exact_table)
+ * and the LUT's shape table that the consumer and the shaders read per pixel (docs/lut-format.md §5)
+ * are both read this way. */
+SPK_FN void spk_shape_table_quantiles(SPK_GLOBAL const float* table, int rows, int columns, real log_n_min,
+                                      real log_n_step, real coordinate_min, real coordinate_step, real count,
+                                      real coordinate, real* q) {
+    int i;
+    real x = (log(fmax(count, RL(1e-30))) - log_n_min) / log_n_step;
+    x = fmin(fmax(x, RL(0.0)), (real)(rows - 1));
+    int i0 = (int)floor(x);
+    if (i0 > rows - 2) i0 = rows - 2;
+    if (i0 < 0) i0 = 0;
+    real fx = rows > 1 ? x - (real)i0 : RL(0.0);
+    int i1 = rows > 1 ? i0 + 1 : i0;
+    real y = columns > 1 ? (coordinate - coordinate_min) / coordinate_step : RL(0.0);
+    y = fmin(fmax(y, RL(0.0)), (real)(columns - 1));
+    int j0 = (int)floor(y);
+    if (j0 > columns - 2) j0 = columns - 2;
+    if (j0 < 0) j0 = 0;
+    real fy = columns > 1 ? y - (real)j0 : RL(0.0);
+    int j1 = columns > 1 ? j0 + 1 : j0;
+    int stride = SPK_QUANTILES, row = rows * SPK_QUANTILES;
+    real conditional_mean = RL(1.0) / spk_depth_mean(count); /* N / (1 − e^{−N}) */
+    for (i = 0; i < SPK_QUANTILES; ++i) {
+        real a = (real)table[j0 * row + i0 * stride + i], b = (real)table[j0 * row + i1 * stride + i];
+        real c = (real)table[j1 * row + i0 * stride + i], d = (real)table[j1 * row + i1 * stride + i];
+        real lo = a + (b - a) * fx, hi = c + (d - c) * fx;
+        q[i] = (lo + (hi - lo) * fy) * conditional_mean;
+    }
+}
+
 /* The exact law (lattice FFT of the characteristic function, once per bake: shape_table.cpp),
  * bilinear in (ln N, Hκ) between the table's rows and columns; the table stores quantiles divided
  * by their sampled mean (smooth in ln N), so the result has the conditional mean exactly. Below
  * the first row (N = 1e-4) the law is that of one sparkle to O(N) and the first row serves. */
 SPK_FN void spk_sum_exact_table(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
                                 real depth, real* q) {
-    int i;
-    real x = (log(fmax(count, RL(1e-30))) - P->shape_log_n_min) / P->shape_log_n_step;
-    x = fmin(fmax(x, RL(0.0)), (real)(P->shape_n_count - 1));
-    int i0 = (int)floor(x);
-    if (i0 > P->shape_n_count - 2) i0 = P->shape_n_count - 2;
-    if (i0 < 0) i0 = 0;
-    real fx = P->shape_n_count > 1 ? x - (real)i0 : RL(0.0);
-    int i1 = P->shape_n_count > 1 ? i0 + 1 : i0;
-    real y = P->shape_depth_count > 1 ? (depth - P->shape_depth_min) / P->shape_depth_step : RL(0.0);
-    y = fmin(fmax(y, RL(0.0)), (real)(P->shape_depth_count - 1));
-    int j0 = (int)floor(y);
-    if (j0 > P->shape_depth_count - 2) j0 = P->shape_depth_count - 2;
-    if (j0 < 0) j0 = 0;
-    real fy = P->shape_depth_count > 1 ? y - (real)j0 : RL(0.0);
-    int j1 = P->shape_depth_count > 1 ? j0 + 1 : j0;
-    int stride = SPK_QUANTILES, row = P->shape_n_count * SPK_QUANTILES;
-    real conditional_mean = RL(1.0) / spk_depth_mean(count); /* N / (1 − e^{−N}) */
-    for (i = 0; i < SPK_QUANTILES; ++i) {
-        real a = (real)shape[j0 * row + i0 * stride + i], b = (real)shape[j0 * row + i1 * stride + i];
-        real c = (real)shape[j1 * row + i0 * stride + i], d = (real)shape[j1 * row + i1 * stride + i];
-        real lo = a + (b - a) * fx, hi = c + (d - c) * fx;
-        q[i] = (lo + (hi - lo) * fy) * conditional_mean;
-    }
+    spk_shape_table_quantiles(shape, P->shape_n_count, P->shape_depth_count, P->shape_log_n_min,
+                              P->shape_log_n_step, P->shape_depth_min, P->shape_depth_step, count, depth, q);
 }
 
 /* The cheapest law that meets the bake's tolerance at this N (the table's build measured each
@@ -643,64 +774,133 @@ SPK_FN int spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* sha
  * w(l) + (ρ²/8)∇²w + O(ρ⁴), and on the disk's tangent plane the five-point stencil gives
  * ∇²w ≈ (Σ± w(l ± ρ t_i) − 4 w(l))/ρ², so the error is ≈ |Σ± w − 4 w(l)| / (8 w(l)), with
  * w(s) = p(h'_s) cos θ_s / (cos α_s cos θ_s') (§3 up to constants) and w = 0 below the horizon,
- * which also catches a disk cut by the horizon. */
-SPK_FN real spk_source_w(const SparkleParams* P, real sx, real sy, real sz, const real* v) {
+ * which also catches a disk cut by the horizon. For opaque flakes under shared occluders N also
+ * has the visible share 1 − h(Δ_s), whose kink at Δ = 0 (the hot spot of a retro-reflecting pair)
+ * the disk averages to first order: the same stencil on it, ×4/3 (for a cone the stencil gives
+ * ¾ of the disk's mean), is added to the estimate rather than combined with w's, whose curvature
+ * can cancel it in the stencil but not in the disk (the small-source formula was 0.2 % off at a
+ * retro-reflecting pair under a 2° source while the combined stencil estimated 0.02 %). l in air,
+ * v in the resin. */
+SPK_FN real spk_source_w(const SparkleParams* P, real sx, real sy, real sz, const real* v, real* visible) {
+    *visible = RL(1.0);
     if (sz <= RL(0.0)) return RL(0.0);
-    SparkleGeometry g = spk_geometry(P->resin_index, sx, sy, sz, v[0], v[1], v[2]);
+    real s[3] = {sx, sy, sz}, si[3];
+    spk_refract_in(P->resin_index, s, si);
+    SparkleGeometry g = spk_geometry_resin(P->resin_index, si, v);
+    if (P->visible_fraction) {
+        real hidden, law[3];
+        spk_visible_law(P, g.separation, &hidden, law);
+        *visible = RL(1.0) - hidden;
+    }
     return spk_tilt_density(P, g.beta) * sz / (g.cos_alpha * g.cos_li);
 }
 SPK_FN real spk_small_source_error(const SparkleParams* P, const real* l, const real* v) {
-    real t1[3], t2[3], sum = RL(0.0);
+    real t1[3], t2[3], sum = RL(0.0), sum_visible = RL(0.0), visible0, visible;
     int i;
     spk_orthonormal_frame(l, t1, t2);
     real vers = P->source_versine, cr = RL(1.0) - vers, sr = sqrt(vers * (RL(2.0) - vers));
-    real w0 = spk_source_w(P, l[0], l[1], l[2], v);
+    real w0 = spk_source_w(P, l[0], l[1], l[2], v, &visible0);
     for (i = 0; i < 4; ++i) {
         real a = (i == 0) ? RL(1.0) : (i == 1 ? RL(-1.0) : RL(0.0));
         real b = (i == 2) ? RL(1.0) : (i == 3 ? RL(-1.0) : RL(0.0));
         sum += spk_source_w(P, cr * l[0] + sr * (a * t1[0] + b * t2[0]), cr * l[1] + sr * (a * t1[1] + b * t2[1]),
-                            cr * l[2] + sr * (a * t1[2] + b * t2[2]), v);
+                            cr * l[2] + sr * (a * t1[2] + b * t2[2]), v, &visible);
+        sum_visible += visible;
     }
     if (!(w0 > RL(0.0))) return sum > RL(0.0) ? RL(1.0) : RL(0.0);
-    return fabs(sum - RL(4.0) * w0) / (RL(8.0) * w0);
+    real error = fabs(sum - RL(4.0) * w0) / (RL(8.0) * w0);
+    if (visible0 > RL(0.0)) error += fabs(sum_visible - RL(4.0) * visible0) / (RL(6.0) * visible0);
+    return error;
+}
+SPK_FN int spk_needs_disk(const SparkleParams* P, const real* l, const real* v) {
+    return P->source_rings > 0 &&
+           (P->source_error_max < RL(0.0) || spk_small_source_error(P, l, v) > P->source_error_max);
 }
 
-/* The level-0 moments (channels N … var) at the air directions l, v, and the optical depths that
- * shape the sum; every level follows from them (spk_level_statistics). The cheaper source
- * treatment that meets source_error_max serves: returns 0 for §3's small-source formula, 1 for
- * the integral over the disk (the SPK_CH_SOURCE channel). spk_angular_moments: the same at the
- * cell centre of angular texel a = (k·res_d + j)·res_h + i; `sparkle check` calls it at any
- * direction. */
+/* The level-0 moments (channels N … var) at the air directions l, v, physical (air factors
+ * included), and the optical depths that shape the sum; every level follows from them
+ * (spk_level_statistics, with light factor 1). The cheaper source treatment that meets
+ * source_error_max serves: returns 0 for §3's small-source formula, 1 for the integral over the
+ * disk (the SPK_CH_SOURCE channel). `sparkle check` calls it at any direction. */
 SPK_FN int spk_direction_moments(const SparkleParams* P, const real* l, const real* v, real* base, real* depth) {
-    if (P->source_rings > 0 &&
-        (P->source_error_max < RL(0.0) || spk_small_source_error(P, l, v) > P->source_error_max)) {
-        spk_texel_moments_extended(P, l, v, P->base_footprint, base, depth);
+    real n = P->resin_index, vi[3];
+    spk_refract_in(n, v, vi);
+    if (spk_needs_disk(P, l, vi)) {
+        spk_disk_moments(P, l, vi, spk_transmittance(n, v[2]), P->base_footprint, base, depth);
         return 1;
     }
-    SparkleGeometry g = spk_geometry(P->resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
-    spk_texel_moments(P, g, P->base_footprint, base, depth);
+    spk_texel_moments(P, spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]), P->base_footprint, base, depth);
     return 0;
 }
-SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth) {
+
+/* The same, reduced (divided by spk_air_factors), at the cell centre of angular texel
+ * a = (k·res_d + j)·res_h + i: what the LUT stores. `light` receives c_l, by which N̂ is multiplied
+ * to give the texel's N for its law (0 beyond the critical cone). Small-source texels are the
+ * resin-side functions themselves, there and beyond the cone. Disk-integrated ones (the disk's
+ * parts in air) are divided by the factors at the disk's centre; beyond the cone, where l' has no
+ * air direction, they take the value at the horizon (l of the same azimuth at θ_l = 90°), and they
+ * serve there only where the disk would be needed 2ρ above the horizon. */
+SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth, real* light) {
     int i = a % P->res_theta_h;
     int rest = a / P->res_theta_h;
     int j = rest % P->res_theta_d;
     int k = rest / P->res_theta_d;
-    real l[3], v[3];
-    spk_texel_directions(spk_theta_h_of_index(i, P->res_theta_h), spk_theta_d_of_index(j, P->res_theta_d),
-                         spk_phi_d_of_index(k, P->res_phi_d), l, v);
-    return spk_direction_moments(P, l, v, base, depth);
+    real n = P->resin_index;
+    real li[3], vi[3], l[3];
+    spk_texel_resin_directions(n, P->theta_h_warp, i, j, k, P->res_theta_h, P->res_theta_d, P->res_phi_d, li, vi);
+    SparkleGeometry g = spk_geometry_resin(n, li, vi);
+    real cos_l = g.cos_l;
+    int disk;
+    if (cos_l > RL(0.0)) {
+        l[0] = n * li[0];
+        l[1] = n * li[1];
+        l[2] = cos_l;
+        disk = spk_needs_disk(P, l, vi);
+        *light = spk_source_cosine(spk_sin2_rho(P), cos_l);
+    } else {
+        /* beyond the cone: the azimuth of l' at elevation 2ρ (the disk and the stencil's points
+         * wholly above the horizon) to choose the treatment, the horizon itself to evaluate the disk */
+        real rho_cos = RL(1.0) - P->source_versine, rho_sin = sqrt(spk_sin2_rho(P));
+        real up_cos = rho_cos * rho_cos - rho_sin * rho_sin, up_sin = RL(2.0) * rho_sin * rho_cos;
+        real axy = sqrt(li[0] * li[0] + li[1] * li[1]);
+        real ex = axy > RL(0.0) ? li[0] / axy : RL(1.0), ey = axy > RL(0.0) ? li[1] / axy : RL(0.0);
+        real up[3] = {ex * up_cos, ey * up_cos, up_sin};
+        disk = P->source_rings > 0 && (P->source_error_max < RL(0.0) || spk_needs_disk(P, up, vi));
+        l[0] = ex;
+        l[1] = ey;
+        l[2] = RL(0.0);
+        *light = RL(0.0);
+    }
+    if (disk) {
+        spk_disk_moments(P, l, vi, RL(1.0), P->base_footprint, base, depth);
+        SparkleAirFactors air = spk_air_factors(n, spk_sin2_rho(P), l[2], RL(1.0));
+        real tl = air.t_l, c = air.light;
+        int ch;
+        if (c > RL(0.0) && tl > RL(0.0)) {
+            base[SPK_CH_N] /= c;
+            for (ch = 0; ch < 3; ++ch) {
+                base[SPK_CH_MEAN + ch] /= tl;
+                base[SPK_CH_SPARKLE + ch] *= c / tl;
+                base[SPK_CH_VAR + ch] *= c / (tl * tl);
+            }
+        }
+        return 1;
+    }
+    spk_texel_moments_factored(P, g, spk_no_air_factors(), P->base_footprint, base, depth);
+    return 0;
 }
 
 /* Level `level` from the level-0 moments: the footprint is ×4^level, so N ×4^level, <L₁> and the
- * variance (N <L₁>²) ÷4^level, <L> and the optical depth unchanged; then the sum's quantiles. */
+ * variance (N <L₁>²) ÷4^level, <L> and the optical depth unchanged; then the sum's quantiles, at the
+ * texel's own N = N̂·`light` (1 for physical moments), as P0 = e^{−N}. */
 SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float* shape, const real* base,
-                                 const real* depth, int source, int level, real* out) {
+                                 const real* depth, int source, int level, real light, real* out) {
     int c, lv;
     real scale = RL(1.0);
     for (lv = 0; lv < level; ++lv) scale *= RL(4.0);
     out[SPK_CH_N] = base[SPK_CH_N] * scale;
-    out[SPK_CH_P0] = exp(-out[SPK_CH_N]);
+    real count = out[SPK_CH_N] * light;
+    out[SPK_CH_P0] = exp(-count);
     for (c = 0; c < 3; ++c) {
         out[SPK_CH_MEAN + c] = base[SPK_CH_MEAN + c];
         out[SPK_CH_SPARKLE + c] = base[SPK_CH_SPARKLE + c] / scale;
@@ -708,14 +908,15 @@ SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float*
     }
     real shaping_depth = P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
                          P->luminance_weight[2] * depth[2];
-    out[SPK_CH_METHOD] = (real)spk_sum_quantiles(P, shape, out[SPK_CH_N], shaping_depth, out + SPK_CH_QUANTILE);
+    out[SPK_CH_METHOD] = (real)spk_sum_quantiles(P, shape, count, shaping_depth, out + SPK_CH_QUANTILE);
     out[SPK_CH_SOURCE] = (real)source;
+    out[SPK_CH_SHAPE] = shaping_depth;
 }
 
 /* All statistics of one texel, the flattened index t = level·(res_φ·res_d·res_h) + angular index. */
 SPK_FN void spk_evaluate_texel(const SparkleParams* P, SPK_GLOBAL const float* shape, int t, real* out) {
     int per_level = P->res_theta_h * P->res_theta_d * P->res_phi_d;
-    real base[SPK_CH_QUANTILE], depth[3];
-    int source = spk_angular_moments(P, t % per_level, base, depth);
-    spk_level_statistics(P, shape, base, depth, source, t / per_level, out);
+    real base[SPK_CH_QUANTILE], depth[3], light;
+    int source = spk_angular_moments(P, t % per_level, base, depth, &light);
+    spk_level_statistics(P, shape, base, depth, source, t / per_level, light, out);
 }

@@ -1,24 +1,26 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 3) in GLSL 4.50;
-// the format's `method` and `source` channels are informational and not needed here.
+// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 4) in GLSL 4.50;
+// the format's quantile, `method` and `source` channels are informational and not needed here.
 // The same recipe as the reference consumer, host/format/src/consumer.cpp (LutSampler::shade), in float.
 //
 // This file is an include: it has no #version line; the including shader starts with
 // `#version 450`. Compile check of the functions with the harness at the end:
 //     glslangValidator -l -S frag --glsl-version 450 -DSPARKLE_LUT_GLSL_TEST shaders/sparkle_lut.glsl
 //
-// Textures (docs/lut-format.md, sec. 7 "Uploading the atlas"): nine RGBA32F GL_TEXTURE_2D_ARRAY
-// textures of thetaHRes x thetaDRes texels and levels*phiDRes layers, layer = level*phiDRes + k.
+// Textures (docs/lut-format.md, sec. 7 "Uploading the atlas"): four RGBA32F GL_TEXTURE_2D_ARRAY
+// textures of thetaHRes x thetaDRes texels and levels*phiDRes layers, layer = level*phiDRes + k,
+// holding the reduced statistics (sec. 5), and the shape law spk_law, an RGBA32F
+// GL_TEXTURE_2D_ARRAY of lawRows x lawColumns texels and 5 layers.
 // Every texture: GL_LINEAR min and mag filter, no mipmaps, GL_CLAMP_TO_EDGE on S and T.
-//     spk_lut[0] = (N, P0, 0, 0)
+//     spk_lut[0] = (N, P0, shape coordinate, 0)
 //     spk_lut[1] = (mean.R, mean.G, mean.B, 0)
 //     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
 //     spk_lut[3] = (var.R, var.G, var.B, 0)
-//     spk_lut[4 + m] = (quantile.4m, quantile.4m+1, quantile.4m+2, quantile.4m+3), m = 0..4
+//     spk_law layer m = quantiles 4m .. 4m+3 over their conditional mean, m = 0..4
 // `sparkle export LUT -o DIR` writes these textures, one OpenEXR file each (docs/lut-format.md sec.
 // 13): RGBA32F, or RGBA16F where its sparkle_textures.json says "storage": "half".
 // Define SPK_LUT_FLIP_V where an importer puts each layer's top image row at t = 1 (the JSON's
-// probes tell). Define SPK_LUT_BINDING before including to move the nine texture units (default 0..8). Define
+// probes tell). Define SPK_LUT_BINDING before including to move the five texture units (default 0..4). Define
 // SPK_LUT_EXACT_FILTER to replace the hardware bilinear filter (whose weights most GPUs round to
 // 8 bits) by four texelFetch taps with float weights, as the reference consumer does.
 
@@ -29,14 +31,14 @@
 #define SPK_TEX_MEAN 1
 #define SPK_TEX_SPARKLE 2
 #define SPK_TEX_VAR 3
-#define SPK_TEX_QUANTILE 4
-#define SPK_TEX_COUNT 9
+#define SPK_TEX_COUNT 4
 #define SPK_QUANTILES 20
 
 #ifndef SPK_LUT_BINDING
 #define SPK_LUT_BINDING 0
 #endif
 layout(binding = SPK_LUT_BINDING) uniform sampler2DArray spk_lut[SPK_TEX_COUNT];
+layout(binding = SPK_LUT_BINDING + SPK_TEX_COUNT) uniform sampler2DArray spk_law;
 
 // The header attributes the recipe needs (docs/lut-format.md, sec. 6 "Header attributes").
 struct SpkLutInfo {
@@ -46,6 +48,15 @@ struct SpkLutInfo {
     int levels;           // sparkleLevels
     float baseFootprint;  // sparkleBaseFootprint, Sigma0 in mm^2
     float baseTexel;      // s0 = sqrt(Sigma0) in mm (base-texel in sparkleConfig)
+    float resinIndex;     // sparkleResinIndex, n
+    float sourceRadius;   // sparkleSourceRadius, the source disk's angular radius in radians
+    float thetaHWarp;     // sparkleThetaHWarp, the exponent p of the theta_h' axis
+    int lawRows;          // sparkleShapeRows
+    int lawColumns;       // sparkleShapeColumns
+    float lawLogNMin;     // sparkleShapeLogNMin
+    float lawLogNStep;    // sparkleShapeLogNStep
+    float lawCoordinateMin;   // sparkleShapeCoordinateMin
+    float lawCoordinateStep;  // sparkleShapeCoordinateStep
 };
 
 // One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
@@ -76,9 +87,17 @@ vec3 spk_to_local(vec3 n, vec3 w) {
     return vec3(dot(t, w), dot(b, w), dot(n, w));
 }
 
-// docs/lut-format.md, sec. 4 "Angles", steps 2-4: (theta_h, theta_d, phi_d) of unit l, v in the
-// local frame (normal +z); phi_d folded to [0, pi]. Same as half_diff_angles() in consumer.cpp;
-// theta_d by atan instead of acos(d.z), the same angle without float loss near theta_d = 0.
+// docs/lut-format.md, sec. 4 "Angles", step 2: the refracted direction in the resin of a unit air
+// direction w above the horizon (the azimuth kept, the tangential part divided by n).
+vec3 spk_refract_in(float n, vec3 w) {
+    vec2 t = w.xy / n;
+    return vec3(t, sqrt(max(1.0 - dot(t, t), 0.0)));
+}
+
+// docs/lut-format.md, sec. 4 "Angles", steps 3-5: (theta_h, theta_d, phi_d) of unit l, v (the
+// refracted directions) in the local frame (normal +z); phi_d folded to [0, pi]. Same as
+// half_diff_angles() in consumer.cpp; theta_d by atan instead of acos(d.z), the same angle without
+// float loss near theta_d = 0.
 vec3 spk_half_diff_angles(vec3 l, vec3 v) {
     vec3 h = normalize(l + v);
     float theta_h = atan(length(h.xy), h.z);
@@ -90,29 +109,78 @@ vec3 spk_half_diff_angles(vec3 l, vec3 v) {
     return vec3(theta_h, atan(length(vec2(dx, y)), dz), abs(atan(y, dx)));
 }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear in (theta_h, theta_d) inside
-// one layer of texture t; uv are the normalised coordinates (sqrt(theta_h/(pi/2)), theta_d/(pi/2)).
-vec4 spk_fetch_layer(int t, vec2 uv, int layer, SpkLutInfo info) {
+// docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear inside one layer of a texture
+// array of res texels; uv are the normalised coordinates (c + 0.5)/res of the continuous texel
+// coordinates c (texel i at c = i).
+vec4 spk_fetch_layer(sampler2DArray t, vec2 uv, int layer, ivec2 res) {
 #ifdef SPK_LUT_EXACT_FILTER
     // The same clamp-and-lerp as LutSampler::lookup: coordinate uv*res - 1/2, clamped to [0, res - 1].
-    vec2 res = vec2(info.thetaHRes, info.thetaDRes);
-    vec2 x = clamp(uv * res - 0.5, vec2(0.0), res - 1.0);
-    ivec2 lo = min(ivec2(x), ivec2(res) - 1);
-    ivec2 hi = min(lo + 1, ivec2(res) - 1);
+    vec2 x = clamp(uv * vec2(res) - 0.5, vec2(0.0), vec2(res) - 1.0);
+    ivec2 lo = min(ivec2(x), res - 1);
+    ivec2 hi = min(lo + 1, res - 1);
     vec2 f = x - vec2(lo);
-    vec4 a = texelFetch(spk_lut[t], ivec3(lo.x, lo.y, layer), 0);
-    vec4 b = texelFetch(spk_lut[t], ivec3(hi.x, lo.y, layer), 0);
-    vec4 c = texelFetch(spk_lut[t], ivec3(lo.x, hi.y, layer), 0);
-    vec4 d = texelFetch(spk_lut[t], ivec3(hi.x, hi.y, layer), 0);
+    vec4 a = texelFetch(t, ivec3(lo.x, lo.y, layer), 0);
+    vec4 b = texelFetch(t, ivec3(hi.x, lo.y, layer), 0);
+    vec4 c = texelFetch(t, ivec3(lo.x, hi.y, layer), 0);
+    vec4 d = texelFetch(t, ivec3(hi.x, hi.y, layer), 0);
     return (a * (1.0 - f.x) + b * f.x) * (1.0 - f.y) + (c * (1.0 - f.x) + d * f.x) * f.y;
 #else
-    return texture(spk_lut[t], vec3(uv, float(layer)));
+    return texture(t, vec3(uv, float(layer)));
 #endif
 }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 5: trilinear lookup at integer level `level`; hardware
-// bilinear in (theta_h, theta_d) inside a layer, a lerp between the two phi_d layers. l, v in the
-// local frame; zero statistics (P0 = 1) when either is below the horizon.
+// docs/lut-format.md, sec. 8 "Recipe", step 7: the source's visible cosine, the irradiance per unit
+// radiance of a uniform disk of angular radius rho (sin^2 rho = sin2_rho) centred at cos_theta from
+// the normal, counting its part above the horizon only, over the disk's pi sin^2 rho; cos_theta
+// where the disk is wholly above the horizon. As spk_source_cosine in kernels/sparkle_model.h.
+float spk_source_cosine(float sin2_rho, float cos_theta) {
+    cos_theta = clamp(cos_theta, -1.0, 1.0);
+    if (!(sin2_rho > 0.0)) return max(cos_theta, 0.0);
+    if (cos_theta * cos_theta > sin2_rho) return max(cos_theta, 0.0);
+    float sin_theta = sqrt(1.0 - cos_theta * cos_theta);
+    float x = sqrt(max(1.0 / sin2_rho - 1.0, 0.0));
+    float y = clamp(-x * cos_theta / max(sin_theta, 1e-30), -1.0, 1.0);
+    float root = sin_theta * sqrt(1.0 - y * y);
+    float e = (cos_theta * acos(y) - x * root) * sin2_rho + atan(root, x);
+    return max(e, 0.0) / (SPK_PI * sin2_rho);
+}
+
+// docs/lut-format.md, sec. 5: Fresnel transmittance from air into the resin at air cosine cos_i
+// (unpolarised), as spk_transmittance in kernels/sparkle_model.h.
+float spk_transmittance(float n, float cos_i) {
+    float sin2_t = (1.0 - cos_i * cos_i) / (n * n);
+    float cos_t = sqrt(max(1.0 - sin2_t, 0.0));
+    float rs = (cos_i - n * cos_t) / (cos_i + n * cos_t);
+    float rp = (n * cos_i - cos_t) / (n * cos_i + cos_t);
+    return 1.0 - 0.5 * (rs * rs + rp * rp);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5: the law of the sum at the pixel's own N and shape
+// coordinate: the shape law bilinear in (ln N, coordinate), clamped to its rows and columns, times
+// the conditional mean N / (1 - e^-N). As shape_quantiles() in consumer.cpp.
+void spk_law_quantiles(SpkLutInfo info, float count, float coordinate, out float q[SPK_QUANTILES]) {
+    float x = clamp((log(max(count, 1e-30)) - info.lawLogNMin) / info.lawLogNStep, 0.0, float(info.lawRows - 1));
+    float y = info.lawColumns > 1
+                  ? clamp((coordinate - info.lawCoordinateMin) / info.lawCoordinateStep, 0.0, float(info.lawColumns - 1))
+                  : 0.0;
+    ivec2 res = ivec2(info.lawRows, info.lawColumns);
+    vec2 uv = (vec2(x, y) + 0.5) / vec2(res);
+    // N / (1 - e^-N), by its series below 1e-3, where float cancels
+    float conditional = count < 1e-3 ? 1.0 + count * (0.5 + count / 12.0) : count / (1.0 - exp(-count));
+    for (int m = 0; m < 5; ++m) {
+        vec4 t = spk_fetch_layer(spk_law, uv, m, res) * conditional;
+        q[4 * m] = t.x;
+        q[4 * m + 1] = t.y;
+        q[4 * m + 2] = t.z;
+        q[4 * m + 3] = t.w;
+    }
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5: trilinear lookup at integer level `level` of the
+// reduced statistics in the refracted directions' angles (hardware bilinear in (theta_h', theta_d')
+// inside a layer, a lerp between the two phi_d' layers), times the pair's air factors; the law of
+// the sum from spk_law. l, v in the local frame; zero statistics (P0 = 1) when either is below the
+// horizon.
 SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     SpkStats s;
     s.count = 0.0;
@@ -120,13 +188,18 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     s.mean = s.sparkle = s.var = vec3(0.0);
     for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
     if (l.z <= 0.0 || v.z <= 0.0) return s;
-    vec3 a = spk_half_diff_angles(l, v);
-    // Normalised texture coordinates: (i + 1/2)/res at the centre of texel i (docs sec. 3 "Axes").
-    vec2 uv = vec2(sqrt(a.x / (0.5 * SPK_PI)), a.y / (0.5 * SPK_PI));
+    float n = info.resinIndex;
+    vec3 a = spk_half_diff_angles(spk_refract_in(n, l), spk_refract_in(n, v));
+    // Continuous texel coordinates (docs sec. 3 "Axes"), then normalised: (c + 1/2)/res.
+    ivec2 res = ivec2(info.thetaHRes, info.thetaDRes);
+    float range = asin(1.0 / n);
+    vec2 c = vec2(pow(a.x / range, 1.0 / info.thetaHWarp), asin(min(1.0, n * sin(a.y))) / (0.5 * SPK_PI)) *
+             vec2(res - 1);
+    vec2 uv = (c + 0.5) / vec2(res);
 #ifdef SPK_LUT_FLIP_V
     uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)
 #endif
-    float kx = clamp(a.z / SPK_PI * float(info.phiDRes) - 0.5, 0.0, float(info.phiDRes - 1));
+    float kx = clamp(a.z / SPK_PI * float(info.phiDRes - 1), 0.0, float(info.phiDRes - 1));
     int k0 = min(int(kx), info.phiDRes - 1);
     int k1 = min(k0 + 1, info.phiDRes - 1);
     float f = kx - float(k0);
@@ -134,14 +207,19 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     int layer0 = level * info.phiDRes + k0, layer1 = level * info.phiDRes + k1;
     vec4 tex[SPK_TEX_COUNT];
     for (int t = 0; t < SPK_TEX_COUNT; ++t)
-        tex[t] = spk_fetch_layer(t, uv, layer0, info) * (1.0 - f) +
-                 spk_fetch_layer(t, uv, layer1, info) * f;
-    s.count = tex[SPK_TEX_NP0].x;
+        tex[t] = spk_fetch_layer(spk_lut[t], uv, layer0, res) * (1.0 - f) +
+                 spk_fetch_layer(spk_lut[t], uv, layer1, res) * f;
+    // The air factors (docs sec. 5), exact at this pixel.
+    float sin_rho = sin(info.sourceRadius);
+    float light = spk_source_cosine(sin_rho * sin_rho, l.z);
+    float t_lv = spk_transmittance(n, light) * spk_transmittance(n, v.z);
+    if (!(light > 0.0)) return s;
+    s.count = tex[SPK_TEX_NP0].x * light;
     s.p0 = exp(-s.count);  // e^-N of the interpolated N, as spk_draw uses (not the P0 channel interpolated)
-    s.mean = tex[SPK_TEX_MEAN].xyz;
-    s.sparkle = tex[SPK_TEX_SPARKLE].xyz;
-    s.var = tex[SPK_TEX_VAR].xyz;
-    for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = tex[SPK_TEX_QUANTILE + i / 4][i % 4];
+    s.mean = tex[SPK_TEX_MEAN].xyz * t_lv;
+    s.sparkle = tex[SPK_TEX_SPARKLE].xyz * (t_lv / light);
+    s.var = tex[SPK_TEX_VAR].xyz * (t_lv * t_lv / light);
+    spk_law_quantiles(info, s.count, tex[SPK_TEX_NP0].z, s.q);
     return s;
 }
 
@@ -245,13 +323,7 @@ vec3 spk_draw(SpkStats s, vec2 u) {
 // part above the horizon only: the E the LUT is per. As source_irradiance() in consumer.cpp.
 float spk_source_irradiance(float radius, float cos_theta) {
     float s2 = sin(radius) * sin(radius);
-    cos_theta = clamp(cos_theta, -1.0, 1.0);
-    if (cos_theta * cos_theta > s2) return cos_theta > 0.0 ? SPK_PI * s2 * cos_theta : 0.0;
-    float sin_theta = sqrt(1.0 - cos_theta * cos_theta);
-    float x = sqrt(1.0 / s2 - 1.0);
-    float y = clamp(-x * cos_theta / sin_theta, -1.0, 1.0);
-    float root = sin_theta * sqrt(1.0 - y * y);
-    return max(0.0, (cos_theta * acos(y) - x * root) * s2 + atan(root / x));
+    return SPK_PI * s2 * spk_source_cosine(s2, cos_theta);
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
@@ -312,7 +384,7 @@ void main() {
 
     spk_test_hash_mismatch = mask;
 
-    SpkLutInfo info = SpkLutInfo(64, 16, 8, 10, 0.01, 0.1);
+    SpkLutInfo info = SpkLutInfo(64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22);
     vec3 n = normalize(spk_test_normal);
     vec3 l = spk_to_local(n, normalize(spk_test_to_sun));
     vec3 v = spk_to_local(n, normalize(spk_test_to_eye));

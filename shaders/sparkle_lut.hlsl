@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle_lut.hlsl - the engine recipe of docs/lut-format.md (LUT format version 3) in HLSL (Shader
-// Model 5.1 / 6 style); the format's `method` and `source` channels are informational and not
-// needed here. The same recipe as shaders/sparkle_lut.glsl and as the reference consumer,
+// sparkle_lut.hlsl - the engine recipe of docs/lut-format.md (LUT format version 4) in HLSL (Shader
+// Model 5.1 / 6 style); the format's quantile, `method` and `source` channels are informational
+// and not needed here. The same recipe as shaders/sparkle_lut.glsl and as the reference consumer,
 // host/format/src/consumer.cpp (LutSampler::shade), in float; the functions, structs and constants
 // have the same names as in the GLSL include.
 //
@@ -14,16 +14,17 @@
 //     dxc -T ps_6_0 -E spk_test_main -DSPARKLE_LUT_HLSL_TEST shaders/sparkle_lut.hlsl
 //
 // Textures: the ones written by `sparkle export` (the engine-ready export), the layout of
-// docs/lut-format.md sec. 7 "Uploading the atlas" and sec. 13: nine four-channel float 2D texture
+// docs/lut-format.md sec. 7 "Uploading the atlas" and sec. 13: four four-channel float 2D texture
 // arrays (Texture2DArray<float4>: DXGI_FORMAT_R32G32B32A32_FLOAT, or R16G16B16A16_FLOAT where the
 // export's sparkle_textures.json says "storage": "half") of thetaHRes x thetaDRes texels
-// (columns theta_h, rows theta_d) and levels*phiDRes slices, slice = level*phiDRes + k, one mip
-// level:
-//     spk_lut[0] = (N, P0, 0, 0)
+// (columns theta_h', rows theta_d') and levels*phiDRes slices, slice = level*phiDRes + k, one mip
+// level, holding the reduced statistics (sec. 5), and the shape law spk_law (float, lawRows x
+// lawColumns texels, 5 slices):
+//     spk_lut[0] = (N, P0, shape coordinate, 0)
 //     spk_lut[1] = (mean.R, mean.G, mean.B, 0)
 //     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
 //     spk_lut[3] = (var.R, var.G, var.B, 0)
-//     spk_lut[4 + m] = (quantile.4m, quantile.4m+1, quantile.4m+2, quantile.4m+3), m = 0..4
+//     spk_law slice m = quantiles 4m .. 4m+3 over their conditional mean, m = 0..4
 // Sampler spk_lut_sampler: linear min and mag filter, no mipmaps (the shader samples with
 // SampleLevel(..., 0), so the mip filter does not matter: e.g.
 // D3D12_FILTER_MIN_MAG_LINEAR_MIP_POINT), clamp addressing on U and V
@@ -32,8 +33,8 @@
 //
 // Define SPK_LUT_FLIP_V where an importer puts each layer's top image row at v = 1 (Unity's
 // texture convention; the JSON's probes tell, docs/lut-format.md sec. 13).
-// Define SPK_LUT_REGISTER (default t0: nine consecutive slots t0..t8) and SPK_LUT_SAMPLER_REGISTER
-// (default s0) before including to move them, e.g. `#define SPK_LUT_REGISTER t4, space1`; the
+// Define SPK_LUT_REGISTER (default t0: four consecutive slots t0..t3), SPK_LAW_REGISTER (default t4)
+// and SPK_LUT_SAMPLER_REGISTER (default s0) before including to move them, e.g. `#define SPK_LUT_REGISTER t4, space1`; the
 // counterpart of SPK_LUT_BINDING in the GLSL. (Compiled to SPIR-V, register tN / sN become
 // Binding N of DescriptorSet `space`, so t0 and s0 collide unless moved here or shifted with
 // glslang --shift-sampler-binding / dxc -fvk-s-shift.) Define SPK_LUT_EXACT_FILTER to replace
@@ -64,8 +65,7 @@
 #define SPK_TEX_MEAN 1
 #define SPK_TEX_SPARKLE 2
 #define SPK_TEX_VAR 3
-#define SPK_TEX_QUANTILE 4
-#define SPK_TEX_COUNT 9
+#define SPK_TEX_COUNT 4
 #define SPK_QUANTILES 20
 
 #ifndef SPK_LUT_REGISTER
@@ -74,7 +74,11 @@
 #ifndef SPK_LUT_SAMPLER_REGISTER
 #define SPK_LUT_SAMPLER_REGISTER s0
 #endif
+#ifndef SPK_LAW_REGISTER
+#define SPK_LAW_REGISTER t4
+#endif
 Texture2DArray<float4> spk_lut[SPK_TEX_COUNT] : register(SPK_LUT_REGISTER);
+Texture2DArray<float4> spk_law : register(SPK_LAW_REGISTER);
 SamplerState spk_lut_sampler : register(SPK_LUT_SAMPLER_REGISTER);
 
 // The header attributes the recipe needs (docs/lut-format.md, sec. 6 "Header attributes").
@@ -85,6 +89,15 @@ struct SpkLutInfo {
     int levels;           // sparkleLevels
     float baseFootprint;  // sparkleBaseFootprint, Sigma0 in mm^2
     float baseTexel;      // s0 = sqrt(Sigma0) in mm (base-texel in sparkleConfig)
+    float resinIndex;     // sparkleResinIndex, n
+    float sourceRadius;   // sparkleSourceRadius, the source disk's angular radius in radians
+    float thetaHWarp;     // sparkleThetaHWarp, the exponent p of the theta_h' axis
+    int lawRows;          // sparkleShapeRows
+    int lawColumns;       // sparkleShapeColumns
+    float lawLogNMin;     // sparkleShapeLogNMin
+    float lawLogNStep;    // sparkleShapeLogNStep
+    float lawCoordinateMin;   // sparkleShapeCoordinateMin
+    float lawCoordinateStep;  // sparkleShapeCoordinateStep
 };
 
 // One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
@@ -115,8 +128,15 @@ float3 spk_to_local(float3 n, float3 w) {
     return float3(dot(t, w), dot(b, w), dot(n, w));
 }
 
-// docs/lut-format.md, sec. 4 "Angles", steps 2-4: (theta_h, theta_d, phi_d) of unit l, v in the
-// local frame (normal +z); phi_d folded to [0, pi]. Same as half_diff_angles() in consumer.cpp;
+// docs/lut-format.md, sec. 4 "Angles", step 2: the refracted direction in the resin of a unit air
+// direction w above the horizon (the azimuth kept, the tangential part divided by n).
+float3 spk_refract_in(float n, float3 w) {
+    float2 t = w.xy / n;
+    return float3(t, sqrt(max(1.0 - dot(t, t), 0.0)));
+}
+
+// docs/lut-format.md, sec. 4 "Angles", steps 3-5: (theta_h, theta_d, phi_d) of unit l, v (the
+// refracted directions) in the local frame (normal +z); phi_d folded to [0, pi]. Same as half_diff_angles() in consumer.cpp;
 // theta_d by atan2 instead of acos(d.z), the same angle without float loss near theta_d = 0.
 // HLSL atan2(y, x) = GLSL atan(y, x).
 float3 spk_half_diff_angles(float3 l, float3 v) {
@@ -130,29 +150,91 @@ float3 spk_half_diff_angles(float3 l, float3 v) {
     return float3(theta_h, atan2(length(float2(dx, y)), dz), abs(atan2(y, dx)));
 }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear in (theta_h, theta_d) inside
-// one slice of texture t; uv are the normalised coordinates (sqrt(theta_h/(pi/2)), theta_d/(pi/2)).
-float4 spk_fetch_layer(int t, float2 uv, int layer, SpkLutInfo info) {
+// docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear inside one slice of texture t
+// of res texels; uv are the normalised coordinates (c + 0.5)/res of the continuous texel
+// coordinates c (texel i at c = i). spk_fetch_law: the same in the shape law.
+float4 spk_bilinear(float4 a, float4 b, float4 c, float4 d, float2 f) {
+    return (a * (1.0 - f.x) + b * f.x) * (1.0 - f.y) + (c * (1.0 - f.x) + d * f.x) * f.y;
+}
+float4 spk_fetch_layer(int t, float2 uv, int layer, int2 res) {
 #ifdef SPK_LUT_EXACT_FILTER
     // The same clamp-and-lerp as LutSampler::lookup: coordinate uv*res - 1/2, clamped to [0, res - 1].
-    float2 res = float2(info.thetaHRes, info.thetaDRes);
-    float2 x = clamp(uv * res - 0.5, float2(0.0, 0.0), res - 1.0);
-    int2 lo = min((int2)x, (int2)res - 1);
-    int2 hi = min(lo + 1, (int2)res - 1);
-    float2 f = x - (float2)lo;
-    float4 a = spk_lut[t].Load(int4(lo.x, lo.y, layer, 0));
-    float4 b = spk_lut[t].Load(int4(hi.x, lo.y, layer, 0));
-    float4 c = spk_lut[t].Load(int4(lo.x, hi.y, layer, 0));
-    float4 d = spk_lut[t].Load(int4(hi.x, hi.y, layer, 0));
-    return (a * (1.0 - f.x) + b * f.x) * (1.0 - f.y) + (c * (1.0 - f.x) + d * f.x) * f.y;
+    float2 x = clamp(uv * (float2)res - 0.5, float2(0.0, 0.0), (float2)res - 1.0);
+    int2 lo = min((int2)x, res - 1);
+    int2 hi = min(lo + 1, res - 1);
+    return spk_bilinear(spk_lut[t].Load(int4(lo.x, lo.y, layer, 0)), spk_lut[t].Load(int4(hi.x, lo.y, layer, 0)),
+                        spk_lut[t].Load(int4(lo.x, hi.y, layer, 0)), spk_lut[t].Load(int4(hi.x, hi.y, layer, 0)),
+                        x - (float2)lo);
 #else
     return spk_lut[t].SampleLevel(spk_lut_sampler, float3(uv, (float)layer), 0.0);
 #endif
 }
+float4 spk_fetch_law(float2 uv, int layer, int2 res) {
+#ifdef SPK_LUT_EXACT_FILTER
+    float2 x = clamp(uv * (float2)res - 0.5, float2(0.0, 0.0), (float2)res - 1.0);
+    int2 lo = min((int2)x, res - 1);
+    int2 hi = min(lo + 1, res - 1);
+    return spk_bilinear(spk_law.Load(int4(lo.x, lo.y, layer, 0)), spk_law.Load(int4(hi.x, lo.y, layer, 0)),
+                        spk_law.Load(int4(lo.x, hi.y, layer, 0)), spk_law.Load(int4(hi.x, hi.y, layer, 0)),
+                        x - (float2)lo);
+#else
+    return spk_law.SampleLevel(spk_lut_sampler, float3(uv, (float)layer), 0.0);
+#endif
+}
 
-// docs/lut-format.md, sec. 8 "Recipe", step 5: trilinear lookup at integer level `level`; hardware
-// bilinear in (theta_h, theta_d) inside a slice, a lerp between the two phi_d slices. l, v in the
-// local frame; zero statistics (P0 = 1) when either is below the horizon.
+// docs/lut-format.md, sec. 8 "Recipe", step 7: the source's visible cosine, the irradiance per unit
+// radiance of a uniform disk of angular radius rho (sin^2 rho = sin2_rho) centred at cos_theta from
+// the normal, counting its part above the horizon only, over the disk's pi sin^2 rho; cos_theta
+// where the disk is wholly above the horizon. As spk_source_cosine in kernels/sparkle_model.h.
+float spk_source_cosine(float sin2_rho, float cos_theta) {
+    cos_theta = clamp(cos_theta, -1.0, 1.0);
+    if (!(sin2_rho > 0.0)) return max(cos_theta, 0.0);
+    if (cos_theta * cos_theta > sin2_rho) return max(cos_theta, 0.0);
+    float sin_theta = sqrt(1.0 - cos_theta * cos_theta);
+    float x = sqrt(max(1.0 / sin2_rho - 1.0, 0.0));
+    float y = clamp(-x * cos_theta / max(sin_theta, 1e-30), -1.0, 1.0);
+    float root = sin_theta * sqrt(1.0 - y * y);
+    float e = (cos_theta * acos(y) - x * root) * sin2_rho + atan2(root, x);
+    return max(e, 0.0) / (SPK_PI * sin2_rho);
+}
+
+// docs/lut-format.md, sec. 5: Fresnel transmittance from air into the resin at air cosine cos_i
+// (unpolarised), as spk_transmittance in kernels/sparkle_model.h.
+float spk_transmittance(float n, float cos_i) {
+    float sin2_t = (1.0 - cos_i * cos_i) / (n * n);
+    float cos_t = sqrt(max(1.0 - sin2_t, 0.0));
+    float rs = (cos_i - n * cos_t) / (cos_i + n * cos_t);
+    float rp = (n * cos_i - cos_t) / (n * cos_i + cos_t);
+    return 1.0 - 0.5 * (rs * rs + rp * rp);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5: the law of the sum at the pixel's own N and shape
+// coordinate: the shape law bilinear in (ln N, coordinate), clamped to its rows and columns, times
+// the conditional mean N / (1 - e^-N). As shape_quantiles() in consumer.cpp.
+void spk_law_quantiles(SpkLutInfo info, float count, float coordinate, out float q[SPK_QUANTILES]) {
+    float x = clamp((log(max(count, 1e-30)) - info.lawLogNMin) / info.lawLogNStep, 0.0, (float)(info.lawRows - 1));
+    float y = info.lawColumns > 1
+                  ? clamp((coordinate - info.lawCoordinateMin) / info.lawCoordinateStep, 0.0,
+                          (float)(info.lawColumns - 1))
+                  : 0.0;
+    int2 res = int2(info.lawRows, info.lawColumns);
+    float2 uv = (float2(x, y) + 0.5) / (float2)res;
+    // N / (1 - e^-N), by its series below 1e-3, where float cancels
+    float conditional = count < 1e-3 ? 1.0 + count * (0.5 + count / 12.0) : count / (1.0 - exp(-count));
+    [unroll] for (int m = 0; m < 5; ++m) {
+        float4 t = spk_fetch_law(uv, m, res) * conditional;
+        q[4 * m] = t.x;
+        q[4 * m + 1] = t.y;
+        q[4 * m + 2] = t.z;
+        q[4 * m + 3] = t.w;
+    }
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 5: trilinear lookup at integer level `level` of the
+// reduced statistics in the refracted directions' angles (hardware bilinear in (theta_h', theta_d')
+// inside a slice, a lerp between the two phi_d' slices), times the pair's air factors; the law of
+// the sum from spk_law. l, v in the local frame; zero statistics (P0 = 1) when either is below the
+// horizon.
 SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     SpkStats s;
     s.count = 0.0;
@@ -160,13 +242,18 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     s.mean = s.sparkle = s.var = float3(0.0, 0.0, 0.0);
     [unroll] for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
     if (l.z <= 0.0 || v.z <= 0.0) return s;
-    float3 a = spk_half_diff_angles(l, v);
-    // Normalised texture coordinates: (i + 1/2)/res at the centre of texel i (docs sec. 3 "Axes").
-    float2 uv = float2(sqrt(a.x / (0.5 * SPK_PI)), a.y / (0.5 * SPK_PI));
+    float n = info.resinIndex;
+    float3 a = spk_half_diff_angles(spk_refract_in(n, l), spk_refract_in(n, v));
+    // Continuous texel coordinates (docs sec. 3 "Axes"), then normalised: (c + 1/2)/res.
+    int2 res = int2(info.thetaHRes, info.thetaDRes);
+    float range = asin(1.0 / n);
+    float2 c = float2(pow(a.x / range, 1.0 / info.thetaHWarp), asin(min(1.0, n * sin(a.y))) / (0.5 * SPK_PI)) *
+               (float2)(res - 1);
+    float2 uv = (c + 0.5) / (float2)res;
 #ifdef SPK_LUT_FLIP_V
     uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)
 #endif
-    float kx = clamp(a.z / SPK_PI * (float)info.phiDRes - 0.5, 0.0, (float)(info.phiDRes - 1));
+    float kx = clamp(a.z / SPK_PI * (float)(info.phiDRes - 1), 0.0, (float)(info.phiDRes - 1));
     int k0 = min((int)kx, info.phiDRes - 1);
     int k1 = min(k0 + 1, info.phiDRes - 1);
     float f = kx - (float)k0;
@@ -174,14 +261,19 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     int layer0 = level * info.phiDRes + k0, layer1 = level * info.phiDRes + k1;
     float4 tex[SPK_TEX_COUNT];
     [unroll] for (int t = 0; t < SPK_TEX_COUNT; ++t)
-        tex[t] = spk_fetch_layer(t, uv, layer0, info) * (1.0 - f) +
-                 spk_fetch_layer(t, uv, layer1, info) * f;
-    s.count = tex[SPK_TEX_NP0].x;
+        tex[t] = spk_fetch_layer(t, uv, layer0, res) * (1.0 - f) +
+                 spk_fetch_layer(t, uv, layer1, res) * f;
+    // The air factors (docs sec. 5), exact at this pixel.
+    float sin_rho = sin(info.sourceRadius);
+    float light = spk_source_cosine(sin_rho * sin_rho, l.z);
+    float t_lv = spk_transmittance(n, light) * spk_transmittance(n, v.z);
+    if (!(light > 0.0)) return s;
+    s.count = tex[SPK_TEX_NP0].x * light;
     s.p0 = exp(-s.count);  // e^-N of the interpolated N, as spk_draw uses (not the P0 channel interpolated)
-    s.mean = tex[SPK_TEX_MEAN].xyz;
-    s.sparkle = tex[SPK_TEX_SPARKLE].xyz;
-    s.var = tex[SPK_TEX_VAR].xyz;
-    [unroll] for (int j = 0; j < SPK_QUANTILES; ++j) s.q[j] = tex[SPK_TEX_QUANTILE + j / 4][j % 4];
+    s.mean = tex[SPK_TEX_MEAN].xyz * t_lv;
+    s.sparkle = tex[SPK_TEX_SPARKLE].xyz * (t_lv / light);
+    s.var = tex[SPK_TEX_VAR].xyz * (t_lv * t_lv / light);
+    spk_law_quantiles(info, s.count, tex[SPK_TEX_NP0].z, s.q);
     return s;
 }
 
@@ -292,13 +384,7 @@ float3 spk_draw(SpkStats s, float2 u) {
 // part above the horizon only: the E the LUT is per. As source_irradiance() in consumer.cpp.
 float spk_source_irradiance(float radius, float cos_theta) {
     float s2 = sin(radius) * sin(radius);
-    cos_theta = clamp(cos_theta, -1.0, 1.0);
-    if (cos_theta * cos_theta > s2) return cos_theta > 0.0 ? SPK_PI * s2 * cos_theta : 0.0;
-    float sin_theta = sqrt(1.0 - cos_theta * cos_theta);
-    float x = sqrt(1.0 / s2 - 1.0);
-    float y = clamp(-x * cos_theta / sin_theta, -1.0, 1.0);
-    float root = sin_theta * sqrt(1.0 - y * y);
-    return max(0.0, (cos_theta * acos(y) - x * root) * s2 + atan(root / x));
+    return SPK_PI * s2 * spk_source_cosine(s2, cos_theta);
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
@@ -359,7 +445,7 @@ void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space pos
 
     spk_test_hash_mismatch = mask;
 
-    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1};
+    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22};
     float3 n = normalize(spk_test_normal);
     float3 l = spk_to_local(n, normalize(spk_test_to_sun));
     float3 v = spk_to_local(n, normalize(spk_test_to_eye));

@@ -201,14 +201,13 @@ TEST(Distribution, SharedOcclusionAgreesWithDirectSimulation) {
     expect_agreement(compare_at(coarse, bake(coarse), 4, 1.0, 400));
 }
 
-// A KS test that cannot fail proves nothing: a LUT whose quantiles are off by 10 % is rejected.
+// A KS test that cannot fail proves nothing: a LUT whose law of the sum (the shape law the consumer
+// reads at each lookup, docs/lut-format.md §5) has its quantiles off by 10 % is rejected.
 TEST(Distribution, DetectsAWrongShape) {
     BakeConfig c = distribution_config();
     c.occlusion = "independent";  // where the unaltered LUT passes (MediumCount…)
     Lut lut = bake(c);
-    for (int q = 0; q < kQuantileCount; ++q)
-        for (size_t t = 0; t < lut.texel_count(); ++t)
-            lut.data[(SPK_CH_QUANTILE + q) * lut.texel_count() + t] *= (q < 10 ? 0.9f : 1.1f);
+    for (size_t v = 0; v < lut.shape.values.size(); ++v) lut.shape.values[v] *= (v % kQuantileCount < 10 ? 0.9f : 1.1f);
     Comparison r = compare_at(c, lut, 5, 3.0, 200);
     EXPECT_GT(r.ks, r.critical);
 }

@@ -106,6 +106,7 @@ double stored_error(const Lut& lut, int channel, size_t texel, float stored) {
         double spread = double(lut.value(SPK_CH_QUANTILE + 14, texel)) - double(lut.value(SPK_CH_QUANTILE + 5, texel));
         return spread > 0 ? diff / spread : diff / std::fabs(double(x));
     }
+    if (channel == SPK_CH_SHAPE) return diff / double(lut.shape.coordinate_step);
     return channel == SPK_CH_P0 ? diff : diff / std::fabs(double(x));
 }
 
@@ -121,8 +122,8 @@ TEST(Export, TexturesAreTheLutChannelsInTheTextureArrayLayout) {
     ExportReport report = export_engine_textures(lut, dir, options);
     const int layers = c.levels * c.phi_d_res;
     EXPECT_EQ(report.layers, layers);
-    EXPECT_EQ(report.files, engine_textures().size() * (1 + layers) + 1);
-    ASSERT_EQ(report.textures.size(), 9u);
+    EXPECT_EQ(report.files, engine_textures().size() * (1 + layers) + 2);  // + the law and the JSON
+    ASSERT_EQ(report.textures.size(), 4u);
     for (size_t t = 0; t < engine_textures().size(); ++t) {
         const EngineTexture& tex = engine_textures()[t];
         Image im = read_image(dir + "/" + report.textures[t].file);
@@ -156,6 +157,21 @@ TEST(Export, TexturesAreTheLutChannelsInTheTextureArrayLayout) {
                         ASSERT_EQ(slice.at(ch, i, j), im.at(ch, i, layer * c.theta_d_res + j)) << name;
         }
     }
+    // The shape law: layer m, row c (the coordinate's column), column r (the ln N row), RGBA =
+    // quantiles 4m … 4m + 3.
+    const ShapeLaw& law = lut.shape;
+    Image im = read_image(dir + "/" + kLawFile);
+    ASSERT_EQ(im.width, law.rows);
+    ASSERT_EQ(im.height, kLawLayers * law.columns);
+    EXPECT_FALSE(im.half);
+    size_t wrong = 0;
+    for (int m = 0; m < kLawLayers; ++m)
+        for (int col = 0; col < law.columns; ++col)
+            for (int r = 0; r < law.rows; ++r)
+                for (int ch = 0; ch < 4; ++ch)
+                    wrong += im.at(ch, r, m * law.columns + col) !=
+                             law.values[(size_t(col) * law.rows + r) * kQuantileCount + 4 * m + ch];
+    EXPECT_EQ(wrong, 0u) << "law";
     fs::remove_all(fs::path(dir).parent_path());
 }
 
@@ -247,9 +263,18 @@ TEST(Export, HalfOnlyWhereItsMeasuredErrorIsWithinTheTolerance) {
         for (const HalfError& e : tex.errors) any_over |= !(e.max_error <= report.tolerance);
         EXPECT_EQ(tex.half, !any_over) << tex.file;
     }
-    // Both kinds occur at the default tolerance: the quantiles fit half, N's smallest values do not.
-    EXPECT_GT(halves, 0u);
-    EXPECT_GT(floats, 0u);
+    EXPECT_GT(halves, 0u) << "the default tolerance: every texel texture of the small LUT fits half";
+    // At --tolerance 0.001 both kinds occur: mean, sparkle and var fit half (its rounding is within
+    // 2⁻¹¹ = 4.9e-4 relative), np0 does not (the shape coordinate's rounding is up to 2⁻¹⁰ at Δ ≈ 2,
+    // 4e-3 of the law's column step).
+    ExportOptions tight;
+    tight.tolerance = 1e-3;
+    ExportReport mixed = export_engine_textures(lut, dir, tight);
+    size_t mixed_halves = 0;
+    for (const ExportedTexture& tex : mixed.textures) mixed_halves += tex.half;
+    EXPECT_FALSE(mixed.textures[0].half) << "np0";
+    EXPECT_EQ(mixed_halves, 3u);
+    (void)floats;
     fs::remove_all(fs::path(dir).parent_path());
 }
 
@@ -268,17 +293,31 @@ TEST(Export, JsonStatesTheLayoutAndItsProbesAreTheFilesTexels) {
     EXPECT_EQ(float(j["baseTexel"]), float(c.base_texel));
     ASSERT_EQ(j["quantileLevels"].size(), size_t(kQuantileCount));
     for (int q = 0; q < kQuantileCount; ++q) EXPECT_EQ(float(j["quantileLevels"][q]), float(quantile_levels()[q]));
-    ASSERT_EQ(j["textures"].size(), 9u);
+    EXPECT_EQ(float(j["resinIndex"]), float(c.resin_index));
+    EXPECT_EQ(float(j["sourceRadius"]), float(c.source_diameter * M_PI / 360));
+    EXPECT_EQ(float(j["thetaHWarp"]), float(theta_h_warp(c)));
+    ASSERT_EQ(j["textures"].size(), 4u);
     std::map<std::string, Image> images;
-    for (size_t t = 0; t < 9; ++t) {
+    for (size_t t = 0; t < 4; ++t) {
         const auto& tj = j["textures"][t];
         EXPECT_EQ(tj["index"], t);
         EXPECT_EQ(tj["storage"], report.textures[t].half ? "half" : "float");
         images[tj["name"]] = read_image(dir + "/" + std::string(tj["file"]));
         EXPECT_EQ(images[tj["name"]].half, tj["storage"] == "half");
     }
-    EXPECT_EQ(j["textures"][0]["channels"], nlohmann::json({"N", "P0", "0", "0"}));
-    EXPECT_EQ(j["textures"][4]["channels"][0], "quantile.00");
+    EXPECT_EQ(j["textures"][0]["channels"], nlohmann::json({"N", "P0", "shape", "0"}));
+    const ShapeLaw& law = lut.shape;
+    EXPECT_EQ(j["law"]["file"], kLawFile);
+    EXPECT_EQ(j["law"]["rows"], law.rows);
+    EXPECT_EQ(j["law"]["columns"], law.columns);
+    EXPECT_EQ(j["law"]["layers"], kLawLayers);
+    EXPECT_EQ(float(j["law"]["logNMin"]), law.log_n_min);
+    EXPECT_EQ(float(j["law"]["logNStep"]), law.log_n_step);
+    EXPECT_EQ(float(j["law"]["coordinateMin"]), law.coordinate_min);
+    EXPECT_EQ(float(j["law"]["coordinateStep"]), law.coordinate_step);
+    Image law_image = read_image(dir + "/" + kLawFile);
+    for (int q = 0; q < kQuantileCount; ++q)
+        EXPECT_EQ(float(j["law"]["probe"][q]), law_image.at(q % 4, 0, (q / 4) * law.columns)) << "law probe " << q;
     ASSERT_GE(j["probes"].size(), 4u);
     for (const auto& p : j["probes"]) {
         int row = int(p["layer"]) * c.theta_d_res + int(p["row"]), column = p["column"];
@@ -290,11 +329,12 @@ TEST(Export, JsonStatesTheLayoutAndItsProbesAreTheFilesTexels) {
     fs::remove_all(fs::path(dir).parent_path());
 }
 
-// The textures as a GPU samples them (docs/lut-format.md §7: coordinates (√(θ_h/(π/2)),
-// θ_d/(π/2)), texel centres at (i + ½)/res, clamp to edge, bilinear within a layer, the φ_d lerp
-// in the shader, as shaders/sparkle_lut.glsl and .hlsl do) give the reference consumer's lookup at
-// random directions: exactly (to float rounding) from float textures, within the half error from
-// half ones.
+// The textures as a GPU samples them give the reference consumer's lookup at random directions:
+// the recipe of docs/lut-format.md §4, §5 and §8 written here from the document, not from the
+// consumer (the refracted directions' half/difference angles, texel coordinates (c + ½)/res with
+// texel i at c = i, clamp to edge, bilinear within a layer, the φ_d lerp, the air factors, the law
+// of the sum from the law texture at the pixel's N), as shaders/sparkle_lut.glsl and .hlsl do:
+// exactly (to float rounding) from float textures, within the half error from half ones.
 TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
     const Lut& lut = small_lut();
     const BakeConfig& c = lut.config;
@@ -302,64 +342,99 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
     ExportReport report = export_engine_textures(lut, dir);
     std::vector<Image> images;
     for (const ExportedTexture& t : report.textures) images.push_back(read_image(dir + "/" + t.file));
+    const Image law = read_image(dir + "/" + kLawFile);
+    nlohmann::json j = nlohmann::json::parse(read_text(dir + "/" + kExportJsonName));
+    const double n = j["resinIndex"], rho = j["sourceRadius"], warp = j["thetaHWarp"];
+    const int rows = j["law"]["rows"], columns = j["law"]["columns"];
+    const double log_n_min = j["law"]["logNMin"], log_n_step = j["law"]["logNStep"];
+    const double coordinate_min = j["law"]["coordinateMin"], coordinate_step = j["law"]["coordinateStep"];
     LutSampler sampler(lut);
-    auto bilinear = [&](const Image& im, int ch, double u, double v, int layer) {
-        double x = std::clamp(u * c.theta_h_res - 0.5, 0.0, double(c.theta_h_res - 1));
-        double y = std::clamp(v * c.theta_d_res - 0.5, 0.0, double(c.theta_d_res - 1));
-        int x0 = int(x), y0 = int(y), x1 = std::min(x0 + 1, c.theta_h_res - 1),
-            y1 = std::min(y0 + 1, c.theta_d_res - 1);
+    // Bilinear at continuous texel coordinates (x, y) of a w × h layer starting at image row `base`.
+    auto bilinear = [](const Image& im, int ch, double x, double y, int w, int h, int base) {
+        x = std::clamp(x, 0.0, double(w - 1));
+        y = std::clamp(y, 0.0, double(h - 1));
+        int x0 = int(x), y0 = int(y), x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
         double fx = x - x0, fy = y - y0;
-        int base = layer * c.theta_d_res;
         return (im.at(ch, x0, base + y0) * (1 - fx) + im.at(ch, x1, base + y0) * fx) * (1 - fy) +
                (im.at(ch, x0, base + y1) * (1 - fx) + im.at(ch, x1, base + y1) * fx) * fy;
     };
+    auto transmittance = [n](double cos_i) {
+        double cos_t = std::sqrt(1 - (1 - cos_i * cos_i) / (n * n));
+        double rs = (cos_i - n * cos_t) / (cos_i + n * cos_t), rp = (n * cos_i - cos_t) / (n * cos_i + cos_t);
+        return 1 - 0.5 * (rs * rs + rp * rp);
+    };
     test::CounterRng rng(20261221);
-    double worst_float = 0, worst_half = 0;
+    double worst_float = 0, worst_half = 0, worst_quantile = 0;
     const int samples = 2000;
-    for (int n = 0; n < samples; ++n) {
+    for (int s = 0; s < samples; ++s) {
         // Directions uniform over the hemisphere; every level.
-        double l[3], v[3];
+        double l[3], v[3], li[3], vi[3];
         for (double* w : {l, v}) {
-            double z = rng.uniform(n, w == l ? 0 : 1, 0), phi = 2 * M_PI * rng.uniform(n, w == l ? 0 : 1, 1);
+            double z = rng.uniform(s, w == l ? 0 : 1, 0), phi = 2 * M_PI * rng.uniform(s, w == l ? 0 : 1, 1);
             double r = std::sqrt(1 - z * z);
             w[0] = r * std::cos(phi);
             w[1] = r * std::sin(phi);
             w[2] = z;
         }
-        int level = n % c.levels;
+        for (int k = 0; k < 2; ++k) {
+            li[k] = l[k] / n;
+            vi[k] = v[k] / n;
+        }
+        li[2] = std::sqrt(1 - li[0] * li[0] - li[1] * li[1]);
+        vi[2] = std::sqrt(1 - vi[0] * vi[0] - vi[1] * vi[1]);
+        int level = s % c.levels;
         TexelStats want = sampler.lookup(l, v, level);
-        HalfDiffAngles a = half_diff_angles(l, v);
-        double u = std::sqrt(a.theta_h / (M_PI / 2)), vv = a.theta_d / (M_PI / 2);
-        double kx = std::clamp(a.phi_d / M_PI * c.phi_d_res - 0.5, 0.0, double(c.phi_d_res - 1));
+        HalfDiffAngles a = half_diff_angles(li, vi);
+        const double range = std::asin(1 / n);
+        double x = std::pow(a.theta_h / range, 1 / warp) * (c.theta_h_res - 1);
+        double y = std::asin(std::min(1.0, n * std::sin(a.theta_d))) / (M_PI / 2) * (c.theta_d_res - 1);
+        double kx = std::clamp(a.phi_d / M_PI * (c.phi_d_res - 1), 0.0, double(c.phi_d_res - 1));
         int k0 = int(kx), k1 = std::min(k0 + 1, c.phi_d_res - 1);
         double f = kx - k0;
-        for (size_t t = 0; t < images.size(); ++t)
-            for (int ch = 0; ch < 4; ++ch) {
-                int channel = engine_textures()[t].channels[ch];
-                // P0: the consumer gives e^{−N} of the interpolated N, not the channel interpolated.
-                if (channel < 0 || channel == SPK_CH_P0) continue;
-                double got = bilinear(images[t], ch, u, vv, level * c.phi_d_res + k0) * (1 - f) +
-                             bilinear(images[t], ch, u, vv, level * c.phi_d_res + k1) * f;
-                double ref = channel == SPK_CH_N         ? want.count
-                             : channel < SPK_CH_SPARKLE  ? want.mean[channel - SPK_CH_MEAN]
-                             : channel < SPK_CH_VAR      ? want.sparkle[channel - SPK_CH_SPARKLE]
-                             : channel < SPK_CH_QUANTILE ? want.var[channel - SPK_CH_VAR]
-                                                         : want.quantile[channel - SPK_CH_QUANTILE];
-                double scale = std::max(std::fabs(ref), 1e-30);
-                double error = std::fabs(got - ref) / scale;
-                if (channel >= SPK_CH_QUANTILE && ref == 0) error = std::fabs(got - ref);
-                if (report.textures[t].half)
-                    worst_half = std::max(worst_half, channel >= SPK_CH_QUANTILE
-                                                          ? std::fabs(got - ref) /
-                                                                std::max(want.quantile[14] - want.quantile[5], 1e-30)
-                                                          : error);
+        auto sample = [&](size_t t, int ch) {
+            return bilinear(images[t], ch, x, y, c.theta_h_res, c.theta_d_res,
+                            (level * c.phi_d_res + k0) * c.theta_d_res) *
+                       (1 - f) +
+                   bilinear(images[t], ch, x, y, c.theta_h_res, c.theta_d_res,
+                            (level * c.phi_d_res + k1) * c.theta_d_res) *
+                       f;
+        };
+        // The air factors: the sun's disk is wholly above the horizon here unless within ρ of it.
+        double light = l[2];
+        if (l[2] * l[2] <= std::sin(rho) * std::sin(rho)) light = source_irradiance(rho, l[2]) / (M_PI * std::sin(rho) * std::sin(rho));
+        const double t_lv = transmittance(light) * transmittance(v[2]);
+        double got[4][3];
+        got[0][0] = sample(0, 0) * light;
+        for (int ch = 0; ch < 3; ++ch) {
+            got[1][ch] = sample(1, ch) * t_lv;
+            got[2][ch] = sample(2, ch) * t_lv / light;
+            got[3][ch] = sample(3, ch) * t_lv * t_lv / light;
+        }
+        const double* ref[4] = {&want.count, want.mean, want.sparkle, want.var};
+        for (size_t t = 0; t < 4; ++t)
+            for (int ch = 0; ch < (t == 0 ? 1 : 3); ++ch) {
+                double error = std::fabs(got[t][ch] - ref[t][ch]) / std::max(std::fabs(ref[t][ch]), 1e-30);
+                if (report.textures[t].half) worst_half = std::max(worst_half, error);
                 else worst_float = std::max(worst_float, error);
             }
+        // The law at this pixel's N and its interpolated shape coordinate.
+        const double count = got[0][0], coordinate = sample(0, 2);
+        double lx = (std::log(std::max(count, 1e-30)) - log_n_min) / log_n_step;
+        double ly = columns > 1 ? (coordinate - coordinate_min) / coordinate_step : 0.0;
+        const double conditional = count > 0 ? count / -std::expm1(-count) : 1.0;
+        for (int q = 0; q < kQuantileCount; ++q) {
+            double value = bilinear(law, q % 4, lx, ly, rows, columns, (q / 4) * columns) * conditional;
+            worst_quantile = std::max(worst_quantile, std::fabs(value - want.quantile[q]) /
+                                                          std::max(want.quantile[14] - want.quantile[5], 1e-30));
+        }
     }
     EXPECT_LT(worst_float, 1e-5) << "float textures against the consumer, " << samples << " lookups";
     // An interpolation of half values is within the largest half error of the corners (a convex
-    // combination), up to the spread's own interpolation.
+    // combination).
     EXPECT_LT(worst_half, 2 * report.tolerance) << "half textures against the consumer";
+    // The law is float; it is read at the N and coordinate of np0, within its half error where np0 is half.
+    EXPECT_LT(worst_quantile, report.textures[0].half ? 2 * report.tolerance : 1e-5)
+        << "the law texture against the consumer's quantiles (of the spread)";
     fs::remove_all(fs::path(dir).parent_path());
 }
 
@@ -367,11 +442,11 @@ TEST(Export, HalfRefusedWhereATextureExceedsTheToleranceAndNothingIsWritten) {
     std::string base = test::make_temp_dir("export-refuse");
     std::string dir = base + "/textures";
     test::CommandResult r = test::run_command(test::cli_path() + " export " + quote(small_lut_file()) + " -o " +
-                                              quote(dir) + " --storage half");
+                                              quote(dir) + " --storage half --tolerance 0.001");
     EXPECT_EQ(r.exit_code, 2) << describe(r);
     EXPECT_NE(r.err.find("--storage = half"), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find("--tolerance = 0.01"), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find("np0: channel N"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--tolerance = 0.001"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("np0: channel shape"), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("nothing was written"), std::string::npos) << r.err;
     EXPECT_TRUE(r.out.empty());
     EXPECT_FALSE(fs::exists(dir)) << "the folder must not be created";
@@ -386,8 +461,8 @@ TEST(Export, CliReportsAndJsonSummary) {
     ASSERT_EQ(r.exit_code, 0) << describe(r);
     nlohmann::json j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["folder"], dir);
-    EXPECT_EQ(j["files"], 10);
-    ASSERT_EQ(j["textures"].size(), 9u);
+    EXPECT_EQ(j["files"], 6);  // four textures, the law and the JSON
+    ASSERT_EQ(j["textures"].size(), 4u);
     for (const auto& t : j["textures"]) EXPECT_TRUE(fs::is_regular_file(std::string(t["file"]))) << t["file"];
     test::CommandResult text = test::run_command(test::cli_path() + " export " + quote(small_lut_file()) + " -o " +
                                                  quote(dir) + " --storage float");
@@ -438,19 +513,19 @@ TEST(Export, FailedExportChangesNoFileAndAReExportKeepsOtherFiles) {
     auto before = folder_contents(dir);
 
     // A symbolic link where a texture goes.
-    fs::rename(dir + "/quantiles4.exr", base + "/q4");
-    fs::create_symlink(base + "/q4", dir + "/quantiles4.exr");
+    fs::rename(dir + "/var.exr", base + "/q4");
+    fs::create_symlink(base + "/q4", dir + "/var.exr");
     auto with_link = folder_contents(dir);
     try {
         export_engine_textures(lut, dir);
         ADD_FAILURE() << "an export over a symbolic link must fail";
     } catch (const std::runtime_error& e) {
-        EXPECT_NE(std::string(e.what()).find("quantiles4.exr exists and is a symbolic link"), std::string::npos)
+        EXPECT_NE(std::string(e.what()).find("var.exr exists and is a symbolic link"), std::string::npos)
             << e.what();
     }
     EXPECT_EQ(folder_contents(dir), with_link);
-    fs::remove(dir + "/quantiles4.exr");
-    fs::rename(base + "/q4", dir + "/quantiles4.exr");
+    fs::remove(dir + "/var.exr");
+    fs::rename(base + "/q4", dir + "/var.exr");
 
     // Cancelled.
     std::atomic<bool> cancel{true};

@@ -8,6 +8,8 @@
 // whose output is rounded to float like the reference: 2.5e-7 relative (two float roundings).
 #include <gtest/gtest.h>
 
+#include <cfloat>
+
 #include <algorithm>
 #include <cmath>
 
@@ -58,6 +60,12 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
         for (int ch : {SPK_CH_METHOD, SPK_CH_SOURCE})
             if (lut.value(ch, t) != float(all[t * kChannelCount + ch])) tie[t] = true;
     m.ties = size_t(std::count(tie.begin(), tie.end(), true));
+    std::vector<double> counts(n);
+    for (size_t t = 0; t < n; ++t) {
+        double base[SPK_CH_QUANTILE], depth[3], light;
+        ref_double::spk_angular_moments(&setup.params_double, int(t % lut.texels_per_level()), base, depth, &light);
+        counts[t] = all[t * kChannelCount + SPK_CH_N] * light;
+    }
     for (int ch = 0; ch < kChannelCount; ++ch) {
         std::vector<double> reference(n);
         double scale = 0;
@@ -67,10 +75,20 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
         }
         for (size_t t = 0; t < n; ++t) {
             if (tie[t]) continue;
-            // Quantiles are in mean sparkles: their natural scale is E[X | K >= 1] = N/(1 − e^{−N}).
-            double count = lut.value(SPK_CH_N, t);
-            double local = ch >= SPK_CH_QUANTILE ? 1 / ref_double::spk_depth_mean(count) : scale;
-            double tol = relative * std::fabs(reference[t]) + absolute * local;
+            // Quantiles are in mean sparkles: their natural scale is E[X | K >= 1] = N/(1 − e^{−N}),
+            // N the texel's own (the stored one times c_l). The shape coordinate is read against the
+            // law's columns: its scale is their step (near Δ = 0 its relative error is large).
+            double count = counts[t];
+            double local = ch == SPK_CH_SHAPE         ? setup.shape.depth_step
+                           : ch >= SPK_CH_QUANTILE && ch < SPK_CH_METHOD ? 1 / ref_double::spk_depth_mean(count)
+                                                                         : scale;
+            // The shape coordinate of interference flakes under shared occluders is the optical
+            // depth x whose E[g²] = 1 + x²/12 + … matches: from a ratio <V²>/<V>² known to 4ε (its
+            // sums, a product and a quotient) it is known to √(48ε) only (2.4e-3 in float; at such
+            // depths the law is one sparkle's to O(x²)).
+            const double epsilon = absolute > 1e-9 ? double(FLT_EPSILON) : DBL_EPSILON;
+            double tol = ch == SPK_CH_SHAPE ? relative * (std::fabs(reference[t]) + local) + std::sqrt(48 * epsilon)
+                                            : relative * std::fabs(reference[t]) + absolute * local;
             double err = std::fabs(lut.value(ch, t) - reference[t]);
             if (!(err <= tol) && m.worst < 1e300) {  // NaN counts as a failure
                 m.worst = std::isfinite(err) ? std::max(m.worst, err / tol) : 1e300;

@@ -62,6 +62,7 @@ Lut synthetic_lut() {
     lut.devices = "none";
     lut.data.resize(lut.texel_count() * kChannelCount);
     for (size_t i = 0; i < lut.data.size(); ++i) lut.data[i] = float(std::sin(double(i)) * 1e-7 * (i % 97));
+    lut.shape = test::minimal_shape_law();
     return lut;
 }
 

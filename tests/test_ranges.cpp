@@ -257,6 +257,7 @@ TEST(BakeSelfCheck, WriteLutRefusesWhatCannotBeReadBack) {
     Lut lut;
     lut.config = tiny_grid();
     lut.data.assign(lut.texel_count() * kChannelCount, 0.5f);
+    lut.shape = test::minimal_shape_law();
     lut.data[3 * lut.texel_count() + 2] = std::numeric_limits<float>::quiet_NaN();
     try {
         write_lut(path, lut);

@@ -270,6 +270,7 @@ TEST(SourceChoice, SmallSourceServesOnlyWhereItMeetsItsBound) {
         auto fine = setup.params_double;
         fine.source_rings = 48;
         fine.source_azimuths = 104;
+        const LutSampler sampler(lut);
         double peak = 0;
         for (size_t t = 0; t < lut.texels_per_level(); ++t) peak = std::max(peak, double(lut.value(SPK_CH_N, t)));
         int small = 0, disk = 0;
@@ -278,11 +279,11 @@ TEST(SourceChoice, SmallSourceServesOnlyWhereItMeetsItsBound) {
             int a = int(t);
             int i = a % c.theta_h_res, j = (a / c.theta_h_res) % c.theta_d_res, k = a / (c.theta_h_res * c.theta_d_res);
             double l[3], v[3], out[SPK_CH_QUANTILE], depth[3];
-            ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
-                                             ref_double::spk_theta_d_of_index(j, c.theta_d_res),
-                                             ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
+            // The physical N at the texel centre's air directions (none beyond the critical cone).
+            const double n_lut = sampler.texel(0, k, j, i, l, v).count;
+            if (l[2] <= 0 || v[2] <= 0) continue;
             ref_double::spk_texel_moments_extended(&fine, l, v, fine.base_footprint, out, depth);
-            double n_lut = lut.value(SPK_CH_N, t), n_disk = out[SPK_CH_N];
+            double n_disk = out[SPK_CH_N];
             if (n_disk < 1e-9 * peak) continue;
             double rel = std::fabs(n_lut / n_disk - 1);
             if (lut.value(SPK_CH_SOURCE, t) == 0) {

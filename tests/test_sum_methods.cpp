@@ -179,28 +179,39 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
         BakeSetup setup = prepare_bake(c);
         ASSERT_TRUE(std::isfinite(setup.shape.gaussian_switch_count));
         size_t per_level = lut.texels_per_level();
+        // The texel's own N, by which its law was chosen: the stored N times c_l (0 where l' is
+        // beyond the critical cone, docs/lut-format.md §5).
+        std::vector<double> physical(lut.texel_count());
+        for (size_t t = 0; t < lut.texel_count(); ++t) {
+            double base[SPK_CH_QUANTILE], depth[3], light;
+            ref_double::spk_angular_moments(&setup.params_double, int(t % per_level), base, depth, &light);
+            physical[t] = lut.value(SPK_CH_N, t) * light;
+        }
         std::vector<size_t> served[3];
         for (size_t t = 0; t < lut.texel_count(); ++t) {
             float m = lut.value(SPK_CH_METHOD, t);
             ASSERT_TRUE(m == 0 || m == 1 || m == 2) << "texel " << t << ": method " << m;
-            float count = lut.value(SPK_CH_N, t);
-            ASSERT_EQ(int(m), ref_float::spk_sum_method(&setup.params_float, count))
-                << "texel " << t << ", N = " << count;
+            double count = physical[t];
+            // The float kernel's N differs from this one in its last bits: a texel at the switch may
+            // go either way.
+            const int by_double = ref_float::spk_sum_method(&setup.params_float, float(count));
+            const int lower = ref_float::spk_sum_method(&setup.params_float, float(count * (1 - 1e-5)));
+            const int upper = ref_float::spk_sum_method(&setup.params_float, float(count * (1 + 1e-5)));
+            ASSERT_TRUE(int(m) == by_double || int(m) == lower || int(m) == upper) << "texel " << t << ", N = " << count;
             if (count > 0) served[int(m)].push_back(t);
         }
         for (int m = 0; m < 3; ++m) {
             ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
-            std::sort(served[m].begin(), served[m].end(),
-                      [&](size_t a, size_t b) { return lut.value(SPK_CH_N, a) < lut.value(SPK_CH_N, b); });
+            std::sort(served[m].begin(), served[m].end(), [&](size_t a, size_t b) { return physical[a] < physical[b]; });
             size_t picks = std::min<size_t>(12, served[m].size());
             double worst = 0, bound = c.tolerance + 1e-4;
             for (size_t k = 0; k < picks; ++k) {
                 size_t t = served[m][k * (served[m].size() - 1) / std::max<size_t>(picks - 1, 1)];
-                double base[SPK_CH_QUANTILE], depth[3];
-                ref_double::spk_angular_moments(&setup.params_double, int(t % per_level), base, depth);
+                double base[SPK_CH_QUANTILE], depth[3], light;
+                ref_double::spk_angular_moments(&setup.params_double, int(t % per_level), base, depth, &light);
                 double shaping = 0;
                 for (int ch = 0; ch < 3; ++ch) shaping += setup.params_double.luminance_weight[ch] * depth[ch];
-                double count = lut.value(SPK_CH_N, t);
+                double count = physical[t];
                 std::vector<double> q(kQuantileCount);
                 for (int i = 0; i < kQuantileCount; ++i) q[i] = lut.value(SPK_CH_QUANTILE + i, t);
                 double e = quantile_error(q, exact_sum_quantiles(c, shaping, count), count);
@@ -209,7 +220,7 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
                 worst = std::max(worst, e);
             }
             std::cout << occlusion << " occluders, " << sum_method_name(m) << ": " << served[m].size() << " texels, N "
-                      << lut.value(SPK_CH_N, served[m].front()) << " .. " << lut.value(SPK_CH_N, served[m].back())
+                      << physical[served[m].front()] << " .. " << physical[served[m].back()]
                       << ", worst error of " << picks << " checked " << worst << " of the spread\n";
         }
     }

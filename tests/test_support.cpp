@@ -127,18 +127,33 @@ std::string format_precise(double x) {
 }
 }  // namespace sparkle::test
 
+#include "sparkle/consumer.hpp"
 #include "sparkle/model.hpp"
 
 namespace sparkle::test {
 
+ShapeLaw minimal_shape_law() {
+    ShapeLaw law;
+    law.rows = 2;
+    law.columns = 1;
+    law.log_n_min = float(std::log(1e-4));
+    law.log_n_step = 1;
+    law.values.assign(size_t(2) * kQuantileCount, 1.0f);
+    return law;
+}
+
+// The texels' physical N (the stored one times the air factors: docs/lut-format.md §5); texels beyond
+// the critical cone, which stand for no real pair of directions, are never chosen.
 Texel find_texel(const Lut& lut, int level, double target) {
     const BakeConfig& c = lut.config;
+    const LutSampler sampler(lut);
     Texel best;
     double best_score = INFINITY;
     for (int k = 0; k < c.phi_d_res; ++k)
         for (int j = 0; j < c.theta_d_res; ++j)
             for (int i = 0; i < c.theta_h_res; ++i) {
-                double n = lut.value(SPK_CH_N, lut.texel_index(level, k, j, i));
+                double l[3], v[3];
+                double n = sampler.texel(level, k, j, i, l, v).count;
                 if (n <= 0) continue;
                 double score = std::fabs(std::log(n / target));
                 if (score < best_score) best = {level, k, j, i, n}, best_score = score;
@@ -148,24 +163,23 @@ Texel find_texel(const Lut& lut, int level, double target) {
 
 Texel find_texel_near(const Lut& lut, int level, const double l[3], const double v[3]) {
     const BakeConfig& c = lut.config;
+    const LutSampler sampler(lut);
     Texel best;
     double best_score = -INFINITY;
     for (int k = 0; k < c.phi_d_res; ++k)
         for (int j = 0; j < c.theta_d_res; ++j)
             for (int i = 0; i < c.theta_h_res; ++i) {
-                Texel t{level, k, j, i, lut.value(SPK_CH_N, lut.texel_index(level, k, j, i))};
                 double lc[3], vc[3];
-                texel_directions(c, t, lc, vc);
+                Texel t{level, k, j, i, sampler.texel(level, k, j, i, lc, vc).count};
+                if (!texel_directions(c, t, lc, vc)) continue;
                 double score = l[0] * lc[0] + l[1] * lc[1] + l[2] * lc[2] + v[0] * vc[0] + v[1] * vc[1] + v[2] * vc[2];
                 if (score > best_score) best = t, best_score = score;
             }
     return best;
 }
 
-void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]) {
-    ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(t.i, c.theta_h_res),
-                                     ref_double::spk_theta_d_of_index(t.j, c.theta_d_res),
-                                     ref_double::spk_phi_d_of_index(t.k, c.phi_d_res), l, v);
+bool texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]) {
+    return texel_air_directions(c, t.i, t.j, t.k, l, v);
 }
 
 }  // namespace sparkle::test
@@ -191,6 +205,7 @@ void write_crafted_lut(const std::string& path, const std::string& config_text, 
     lut.software = "sparkle test";
     lut.devices = "none";
     lut.data.assign(lut.texel_count() * kChannelCount, 0.0f);
+    lut.shape = minimal_shape_law();
     write_lut(dir + "/base.exr", lut);
     Imf::Header header = Imf::InputFile((dir + "/base.exr").c_str()).header();
     std::filesystem::remove_all(dir);

@@ -67,7 +67,10 @@ std::string format_precise(double x);
 #include "sparkle/lut.hpp"
 
 namespace sparkle::test {
-// A texel of a LUT's grid and its mean sparkle count.
+// A minimal shape law (2 rows, 1 column, every quantile at the conditional mean) for LUTs a test
+// builds by hand: write_lut requires one.
+ShapeLaw minimal_shape_law();
+// A texel of a LUT's grid and its mean sparkle count (physical: the stored N times c_l).
 struct Texel {
     int level = 0, k = 0, j = 0, i = 0;
     double count = 0;
@@ -77,8 +80,8 @@ Texel find_texel(const Lut& lut, int level, double target);
 // The level-`level` texel whose cell centre is nearest to the air directions l and v (largest
 // l·l_c + v·v_c).
 Texel find_texel_near(const Lut& lut, int level, const double l[3], const double v[3]);
-// The air directions of a texel's cell centre (docs/lut-format.md).
-void texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]);
+// The air directions of texel t's cell centre; false beyond the critical cone (no real pair).
+bool texel_directions(const BakeConfig& c, const Texel& t, double l[3], double v[3]);
 }  // namespace sparkle::test
 
 namespace sparkle::test {

@@ -194,6 +194,7 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     }
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
     p.res_theta_h = c.theta_h_res;
+    p.theta_h_warp = R(theta_h_warp(c));
     p.res_theta_d = c.theta_d_res;
     p.res_phi_d = c.phi_d_res;
     p.levels = c.levels;
@@ -233,12 +234,14 @@ BakeSetup prepare_bake(const BakeConfig& c) {
             int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
             int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
             double l[3], v[3], depths[3], moments[kChannelCount];
-            ref_double::spk_texel_directions(ref_double::spk_theta_h_of_index(i, c.theta_h_res),
-                                             ref_double::spk_theta_d_of_index(j, c.theta_d_res),
-                                             ref_double::spk_phi_d_of_index(k, c.phi_d_res), l, v);
-            auto g = ref_double::spk_geometry(c.resin_index, l[0], l[1], l[2], v[0], v[1], v[2]);
+            ref_double::spk_texel_resin_directions(c.resin_index, theta_h_warp(c), i, j, k, c.theta_h_res,
+                                                   c.theta_d_res, c.phi_d_res, l, v);
+            auto g = ref_double::spk_geometry_resin(c.resin_index, l, v);
             if (!g.valid) continue;
-            ref_double::spk_texel_moments(&probe, g, probe.base_footprint, moments, depths);
+            // The depth is the refracted directions' alone; the texels beyond the critical cone
+            // (the continuation, docs/lut-format.md §3) are looked up too.
+            ref_double::spk_texel_moments_factored(&probe, g, ref_double::spk_no_air_factors(), probe.base_footprint,
+                                                   moments, depths);
             double depth = 0;
             for (int ch = 0; ch < 3; ++ch) depth += probe.luminance_weight[ch] * depths[ch];
             depth_min = std::min(depth_min, depth);
@@ -252,7 +255,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     // √(1 − 1/n²) and §3's Pr ≤ p(0)·A / (4(n² − 1)); the disk integral obeys the same bound with A
     // the disk's solid angle. ×2 for rounding.
     double n2 = c.resin_index * c.resin_index;
-    double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
+    const double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
                        probe.tilt_density_norm / (4 * (n2 - 1));
     if (simulated) {
         // The same inputs as make_params's, so that the cached laws are found.
@@ -273,7 +276,33 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     }
     s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
     s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
+    s.count_max = count_max;
     return s;
+}
+
+ShapeLaw engine_shape_law(const BakeSetup& setup) {
+    const ShapeTable& t = setup.shape;
+    ShapeLaw law;
+    law.log_n_min = float(t.log_n_min);
+    law.log_n_step = float(t.log_n_step);
+    law.coordinate_min = float(t.depth_min);
+    law.coordinate_step = float(t.depth_step);
+    law.columns = std::max(1, t.depth_count);
+    law.rows = std::max(2, int(std::ceil((std::log(std::max(setup.count_max, 1e-3)) - law.log_n_min) /
+                                         law.log_n_step)) + 1);
+    law.values.resize(size_t(law.rows) * law.columns * kQuantileCount);
+    for (int c = 0; c < law.columns; ++c)
+        for (int r = 0; r < law.rows; ++r) {
+            // The nodes as a reader computes them from the float attributes.
+            const double count = std::exp(double(law.log_n_min) + r * double(law.log_n_step));
+            const double coordinate = double(law.coordinate_min) + c * double(law.coordinate_step);
+            double q[kQuantileCount];
+            ref_double::spk_sum_quantiles(&setup.params_double, t.values.data(), count, coordinate, q);
+            const double unit = ref_double::spk_depth_mean(count);  // 1 / E[X | K ≥ 1]
+            for (int m = 0; m < kQuantileCount; ++m)
+                law.values[(size_t(c) * law.rows + r) * kQuantileCount + m] = float(q[m] * unit);
+        }
+    return law;
 }
 
 }  // namespace sparkle

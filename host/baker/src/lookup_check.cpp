@@ -66,7 +66,7 @@ void direct_statistics(const BakeSetup& setup, const double l[3], const double v
     const ref_double::SparkleParams& P = setup.params_double;
     double base[SPK_CH_QUANTILE], depth[3];
     int source = ref_double::spk_direction_moments(&P, l, v, base, depth);
-    ref_double::spk_level_statistics(&P, setup.shape.values.data(), base, depth, source, level, out);
+    ref_double::spk_level_statistics(&P, setup.shape.values.data(), base, depth, source, level, 1.0, out);
 }
 
 const char* check_quantity_name(int quantity) {

@@ -58,31 +58,60 @@ bool LutSampler::sparkle_present(const DrawUniform& u, float p) {
     return float(u.coarse) < whole || (float(u.coarse) == whole && float(u.fine) < scaled - whole);
 }
 
-// A cap of angular radius ρ centred at θ from the normal: wholly above the horizon when
-// cos²θ > sin²ρ (and cos θ > 0), E = π sin²ρ cos θ. Otherwise, with x = cot ρ and
-// y = −x cot θ, the part above the horizon gives
-//   E = (cos θ acos(y) − x sin θ √(1 − y²)) sin²ρ + atan(sin θ √(1 − y²) / x).
 double source_irradiance(double radius, double cos_theta) {
     const double s2 = std::sin(radius) * std::sin(radius);
-    cos_theta = std::clamp(cos_theta, -1.0, 1.0);
-    if (cos_theta * cos_theta > s2) return cos_theta > 0 ? M_PI * s2 * cos_theta : 0.0;
-    const double sin_theta = std::sqrt(1 - cos_theta * cos_theta);
-    const double x = std::sqrt(1 / s2 - 1);
-    const double y = std::clamp(-x * cos_theta / sin_theta, -1.0, 1.0);
-    const double root = sin_theta * std::sqrt(1 - y * y);
-    return std::max(0.0, (cos_theta * std::acos(y) - x * root) * s2 + std::atan(root / x));
+    return M_PI * s2 * ref_double::spk_source_cosine(s2, cos_theta);
 }
 
-LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)) {}
+AirFactors air_factors(const BakeConfig& c, double cos_l, double cos_v) {
+    const double rho = c.source_diameter * M_PI / 360, s2 = std::sin(rho) * std::sin(rho);
+    const auto f = ref_double::spk_air_factors(c.resin_index, s2, cos_l, cos_v);
+    return {f.light, f.t_l, f.t_v};
+}
+
+void apply_air_factors(const AirFactors& f, TexelStats& s) {
+    const double t = f.t_l * f.t_v;
+    s.count *= f.light;
+    s.p0 = std::exp(-s.count);
+    for (int ch = 0; ch < 3; ++ch) {
+        s.mean[ch] *= t;
+        s.sparkle[ch] = f.light > 0 ? s.sparkle[ch] * t / f.light : 0;
+        s.var[ch] = f.light > 0 ? s.var[ch] * t * t / f.light : 0;
+    }
+}
+
+void shape_quantiles(const ShapeLaw& law, double count, double coordinate, double q[kQuantileCount]) {
+    ref_double::spk_shape_table_quantiles(law.values.data(), law.rows, law.columns, law.log_n_min, law.log_n_step,
+                                          law.coordinate_min, law.coordinate_step, count, coordinate, q);
+}
+
+bool texel_air_directions(const BakeConfig& c, int i, int j, int k, double l[3], double v[3]) {
+    const double n = c.resin_index;
+    double li[3], vi[3];
+    ref_double::spk_texel_resin_directions(n, theta_h_warp(c), i, j, k, c.theta_h_res, c.theta_d_res, c.phi_d_res, li,
+                                           vi);
+    const double cl = ref_double::spk_air_cosine(n, li), cv = ref_double::spk_air_cosine(n, vi);
+    l[0] = n * li[0], l[1] = n * li[1], l[2] = cl;
+    v[0] = n * vi[0], v[1] = n * vi[1], v[2] = cv;
+    return cl > 0 && cv > 0 && li[2] > 0 && vi[2] > 0;
+}
+
+LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)), warp_(theta_h_warp(lut_.config)) {}
 
 TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) const {
     const BakeConfig& c = lut_.config;
     TexelStats s;
     if (l[2] <= 0 || v[2] <= 0) return s;
-    HalfDiffAngles a = half_diff_angles(l, v);
-    // Continuous texel coordinates; texel i's centre is at coordinate i.
-    double coord[3] = {std::sqrt(a.theta_h / (M_PI / 2)) * c.theta_h_res - 0.5,
-                       a.theta_d / (M_PI / 2) * c.theta_d_res - 0.5, a.phi_d / M_PI * c.phi_d_res - 0.5};
+    // The refracted directions' half/difference angles (docs/lut-format.md §4).
+    const double n = c.resin_index, range = std::asin(1 / n);
+    double li[3], vi[3];
+    ref_double::spk_refract_in(n, l, li);
+    ref_double::spk_refract_in(n, v, vi);
+    HalfDiffAngles a = half_diff_angles(li, vi);
+    // Continuous texel coordinates; texel i is at coordinate i (docs/lut-format.md §3).
+    double coord[3] = {std::pow(a.theta_h / range, 1 / warp_) * (c.theta_h_res - 1),
+                       std::asin(std::min(1.0, n * std::sin(a.theta_d))) / (M_PI / 2) * (c.theta_d_res - 1),
+                       a.phi_d / M_PI * (c.phi_d_res - 1)};
     int res[3] = {c.theta_h_res, c.theta_d_res, c.phi_d_res};
     int lo[3], hi[3];
     double f[3];
@@ -102,15 +131,34 @@ TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) c
         for (int ch = 0; ch < kChannelCount; ++ch) values[ch] += w * lut_.value(ch, t);
     }
     s.count = values[SPK_CH_N];
-    // One quantity for "no sparkle": e^{−N} of the interpolated N, as the draw uses (the P0
-    // channel interpolated differs from it off texel centres, by up to 0.78 near the peak).
-    s.p0 = std::exp(-s.count);
     for (int ch = 0; ch < 3; ++ch) {
         s.mean[ch] = values[SPK_CH_MEAN + ch];
         s.sparkle[ch] = values[SPK_CH_SPARKLE + ch];
         s.var[ch] = values[SPK_CH_VAR + ch];
     }
-    for (int q = 0; q < kQuantileCount; ++q) s.quantile[q] = values[SPK_CH_QUANTILE + q];
+    // The air factors, exact at this pixel; p0 = e^{−N} of the interpolated N, as the draw uses
+    // (the P0 channel interpolated differs from it off texel centres, by up to 0.78 near the peak).
+    apply_air_factors(air_factors(c, l[2], v[2]), s);
+    // The law of the sum at this pixel's own N and shape coordinate, not the quantile channels
+    // interpolated: N changes by orders of magnitude across a cell near the horizon.
+    s.shape_coordinate = values[SPK_CH_SHAPE];
+    shape_quantiles(lut_.shape, s.count, s.shape_coordinate, s.quantile);
+    return s;
+}
+
+TexelStats LutSampler::texel(int level, int k, int j, int i, double l[3], double v[3]) const {
+    TexelStats s;
+    if (!texel_air_directions(lut_.config, i, j, k, l, v)) return s;
+    const size_t t = lut_.texel_index(level, k, j, i);
+    s.count = lut_.value(SPK_CH_N, t);
+    for (int ch = 0; ch < 3; ++ch) {
+        s.mean[ch] = lut_.value(SPK_CH_MEAN + ch, t);
+        s.sparkle[ch] = lut_.value(SPK_CH_SPARKLE + ch, t);
+        s.var[ch] = lut_.value(SPK_CH_VAR + ch, t);
+    }
+    for (int q = 0; q < kQuantileCount; ++q) s.quantile[q] = lut_.value(SPK_CH_QUANTILE + q, t);
+    s.shape_coordinate = lut_.value(SPK_CH_SHAPE, t);
+    apply_air_factors(air_factors(lut_.config, l[2], v[2]), s);
     return s;
 }
 

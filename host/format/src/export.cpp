@@ -37,18 +37,10 @@ float as_half(float x) { return float(half(x)); }
 }  // namespace
 
 const std::vector<EngineTexture>& engine_textures() {
-    static const std::vector<EngineTexture> textures = [] {
-        std::vector<EngineTexture> t = {{"np0", {kChannelN, kChannelP0, -1, -1}},
-                                        {"mean", {2, 3, 4, -1}},
-                                        {"sparkle", {5, 6, 7, -1}},
-                                        {"var", {8, 9, 10, -1}}};
-        static const char* names[5] = {"quantiles0", "quantiles1", "quantiles2", "quantiles3", "quantiles4"};
-        for (int m = 0; m < 5; ++m)
-            t.push_back({names[m],
-                         {kFirstQuantile + 4 * m, kFirstQuantile + 4 * m + 1, kFirstQuantile + 4 * m + 2,
-                          kFirstQuantile + 4 * m + 3}});
-        return t;
-    }();
+    static const std::vector<EngineTexture> textures = {{"np0", {kChannelN, kChannelP0, SPK_CH_SHAPE, -1}},
+                                                        {"mean", {2, 3, 4, -1}},
+                                                        {"sparkle", {5, 6, 7, -1}},
+                                                        {"var", {8, 9, 10, -1}}};
     return textures;
 }
 
@@ -60,7 +52,11 @@ std::vector<HalfError> half_errors(const Lut& lut, const EngineTexture& texture)
         HalfError e;
         e.channel = channel_names()[channel];
         const bool quantile = channel >= kFirstQuantile && channel < kFirstQuantile + kQuantileCount;
-        e.measure = quantile ? "of the spread" : channel == kChannelP0 ? "absolute" : "relative";
+        const bool coordinate = channel == SPK_CH_SHAPE;
+        e.measure = quantile     ? "of the spread"
+                    : coordinate ? "of the law's column step"
+                    : channel == kChannelP0 ? "absolute"
+                                            : "relative";
         const float* x = lut.data.data() + size_t(channel) * texels;
         for (size_t t = 0; t < texels; ++t) {
             const float h = as_half(x[t]);
@@ -69,6 +65,8 @@ std::vector<HalfError> half_errors(const Lut& lut, const EngineTexture& texture)
                 error = std::numeric_limits<double>::infinity();
             } else if (diff == 0) {
                 error = 0;
+            } else if (coordinate) {
+                error = diff / double(lut.shape.coordinate_step);
             } else if (quantile) {
                 double spread = double(lut.value(kQuantile90, t)) - double(lut.value(kQuantile10, t));
                 error = spread > 0 ? diff / spread : diff / std::fabs(double(x[t]));
@@ -149,6 +147,39 @@ std::string stage_texture(const Lut& lut, const EngineTexture& texture, bool hal
                   Imf::StringAttribute("texture-array layer L = level * phiDRes + k holds image rows "
                                        "(L - sparkleFirstLayer) * thetaDRes + j, top row first; row j is theta_d "
                                        "index j, column i theta_h index i (docs/lut-format.md sec. 3 and 7)"));
+    return detail::stage_exr(path, header, frame, height, cancel);
+}
+
+// The shape law as a texture array of 5 layers of rows × columns texels, stored as one float image
+// of rows × (5 · columns) pixels: layer m holds quantiles 4m … 4m + 3 in RGBA, its row c the shape
+// coordinate's column c, its column r the ln N row r.
+std::string stage_law(const Lut& lut, const std::string& path, const std::atomic<bool>* cancel) {
+    const ShapeLaw& law = lut.shape;
+    const int width = law.rows, height = kLawLayers * law.columns;
+    Imf::Header header(width, height);
+    header.compression() = Imf::ZIP_COMPRESSION;
+    detail::insert_sparkle_attributes(header, lut);
+    std::vector<float> planes(size_t(4) * width * height);
+    const size_t pixels = size_t(width) * height;
+    Imf::FrameBuffer frame;
+    for (int k = 0; k < 4; ++k) {
+        header.channels().insert(kRgba[k], Imf::Channel(Imf::FLOAT));
+        for (int m = 0; m < kLawLayers; ++m)
+            for (int c = 0; c < law.columns; ++c)
+                for (int r = 0; r < law.rows; ++r)
+                    planes[k * pixels + (size_t(m) * law.columns + c) * width + r] =
+                        law.values[(size_t(c) * law.rows + r) * kQuantileCount + 4 * m + k];
+        frame.insert(kRgba[k], Imf::Slice(Imf::FLOAT, (char*)(planes.data() + k * pixels), sizeof(float),
+                                          sizeof(float) * width));
+    }
+    header.insert("sparkleTexture", Imf::StringAttribute("law"));
+    header.insert("sparkleTextureChannels",
+                  Imf::StringAttribute("layer m: R, G, B, A = quantiles 4m .. 4m+3 of X given K >= 1 over their "
+                                       "conditional mean N / (1 - e^-N)"));
+    header.insert("sparkleLayerLayout",
+                  Imf::StringAttribute("texture-array layer m (0..4) holds image rows m * sparkleShapeColumns + c, top "
+                                       "row first; row c is the shape coordinate's column c, column r the ln N row r "
+                                       "(docs/lut-format.md sec. 5 and 7)"));
     return detail::stage_exr(path, header, frame, height, cancel);
 }
 
@@ -233,14 +264,36 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
     j["footprints"] = footprints;
     j["distances"] = distances;
     j["quantileLevels"] = levels;
+    j["resinIndex"] = float(c.resin_index);
+    j["sourceRadius"] = float(c.source_diameter * M_PI / 360);
+    j["thetaHWarp"] = float(theta_h_warp(c));
     j["layout"] = {
         {"texture", "a 2D texture array of `layers` layers of thetaHRes x thetaDRes texels, stored as one image of "
                     "thetaHRes x (layers * thetaDRes) pixels, layer 0 on top"},
-        {"layer", "level * phiDRes + k, phi_d = pi (k + 0.5) / phiDRes"},
-        {"row", "j within the layer, top row first: theta_d = (pi/2) (j + 0.5) / thetaDRes"},
-        {"column", "i: theta_h = (pi/2) ((i + 0.5) / thetaHRes)^2"},
-        {"uv", "(sqrt(theta_h / (pi/2)), theta_d / (pi/2)) with v = 0 at the top row of a layer"},
+        {"angles", "half/difference angles of the refracted directions (docs/lut-format.md sec. 4), "
+                   "theta_c = asin(1 / resinIndex)"},
+        {"layer", "level * phiDRes + k, phi_d' = pi k / (phiDRes - 1)"},
+        {"row", "j within the layer, top row first: theta_d' = asin(sin((pi/2) j / (thetaDRes - 1)) / resinIndex)"},
+        {"column", "i: theta_h' = theta_c (i / (thetaHRes - 1))^thetaHWarp"},
+        {"uv", "((c_h + 0.5) / thetaHRes, (c_d + 0.5) / thetaDRes) with c_h = (theta_h' / theta_c)^(1 / thetaHWarp) "
+               "(thetaHRes - 1), c_d = asin(resinIndex sin theta_d') / (pi/2) (thetaDRes - 1), v = 0 at the top row "
+               "of a layer"},
         {"sampler", "linear min and mag filter, no mipmaps, clamp to edge; lerp the two phi_d layers in the shader"}};
+    const ShapeLaw& law = lut.shape;
+    j["law"] = {{"file", std::string(kLawFile)},
+                {"rows", law.rows},
+                {"columns", law.columns},
+                {"layers", kLawLayers},
+                {"logNMin", law.log_n_min},
+                {"logNStep", law.log_n_step},
+                {"coordinateMin", law.coordinate_min},
+                {"coordinateStep", law.coordinate_step},
+                {"layout", "a 2D texture array of 5 layers of rows x columns texels, stored as one float image of rows x "
+                           "(5 * columns) pixels, layer 0 on top; layer m holds quantiles 4m .. 4m+3 (RGBA) over "
+                           "their conditional mean; texel (r, c): ln N = logNMin + r logNStep, shape coordinate "
+                           "coordinateMin + c coordinateStep; uv = ((x + 0.5) / rows, (y + 0.5) / columns), x, y "
+                           "those coordinates in texels, clamped to [0, rows - 1] and [0, columns - 1]"},
+                {"probe", std::vector<float>(law.values.begin(), law.values.begin() + kQuantileCount)}};
     j["tolerance"] = report.tolerance;
     nlohmann::ordered_json textures = nlohmann::ordered_json::array();
     for (size_t i = 0; i < report.textures.size(); ++i) {
@@ -307,6 +360,8 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
                     stage_texture(lut, engine_textures()[i], t.half, layer, 1, layer_path, options.cancel), layer_path);
             }
         }
+        const std::string law_path = folder + "/" + kLawFile;
+        staged.emplace_back(stage_law(lut, law_path, options.cancel), law_path);
         report.json_file = folder + "/" + kExportJsonName;
         staged.emplace_back(detail::stage_bytes(report.json_file, j.dump(2) + "\n"), report.json_file);
         if (options.cancel && *options.cancel) throw LutWriteCancelled();

@@ -40,17 +40,22 @@ using detail::commit_staged;
 using detail::stage_exr;
 namespace {
 
-const char* kUnits = "N: mean count of visible sparkles in the texel footprint (1); P0: probability of no sparkle (1); "
-                     "mean: <L>/E, mean flake luminance per unit irradiance (sr^-1); sparkle: <L_1>/E, mean "
+const char* kUnits = "N, mean, sparkle and var are reduced: divided by the air factors c_l (the source's visible "
+                     "cosine), T_l T_v (Fresnel transmittances), docs/lut-format.md sec. 5; the physical values are "
+                     "N = N c_l, mean T_l T_v, sparkle T_l T_v / c_l, var (T_l T_v)^2 / c_l. "
+                     "N: mean count of visible sparkles in the texel footprint (1); P0: probability of no sparkle at "
+                     "the texel centre, 1 beyond the critical cone (1); mean: <L>/E, mean flake luminance per unit "
+                     "irradiance (sr^-1); sparkle: <L_1>/E, mean "
                      "luminance of one visible sparkle spread over the footprint (sr^-1); var: variance of the texel's "
                      "sparkle sum / E^2 (sr^-2); quantile: quantiles of the sum given at least one sparkle, in "
                      "units of one mean sparkle (1); method: the law of the sum that served the texel (code: 0 "
                      "exact table, 1 Cornish-Fisher, 2 Gaussian); source: how the source entered (code: 0 "
                      "small-source formula, 1 disk integrated); footprints: mm^2; distances: m; angles: radians";
-
-const char* kAxes = "x: i in [0, thetaHRes), theta_h = (pi/2) ((i + 0.5) / thetaHRes)^2; "
-                    "y: ((level * phiDRes + k) * thetaDRes + j), theta_d = (pi/2) (j + 0.5) / thetaDRes, "
-                    "phi_d = pi (k + 0.5) / phiDRes; level: footprint baseFootprint * 4^level, distance ×2 per level";
+const char* kAxes = "half/difference angles of the refracted directions l', v' (resin index sparkleResinIndex), "
+                    "theta_c = asin(1 / sparkleResinIndex); x: i in [0, thetaHRes), theta_h' = theta_c (i / (thetaHRes - 1))^p, "
+                    "p = sparkleThetaHWarp; y: ((level * phiDRes + k) * thetaDRes + j), theta_d' = asin(sin(pi/2 j / "
+                    "(thetaDRes - 1)) / sparkleResinIndex), phi_d' = pi k / (phiDRes - 1) (pi/2 if phiDRes = 1); level: "
+                    "footprint baseFootprint * 4^level, distance x2 per level";
 
 std::string join(const std::vector<float>& v) {
     std::ostringstream out;
@@ -339,9 +344,15 @@ constexpr size_t kMaxTexels = size_t(1) << 26;
 void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdIStream& in, uint64_t table_start) {
     int version = attribute<Imf::IntAttribute>(h, "sparkleFormatVersion", path).value();
     if (version != kLutFormatVersion)
-        throw std::runtime_error(path + ": LUT format version " + std::to_string(version) +
-                                 " is not supported (this build reads version " + std::to_string(kLutFormatVersion) +
-                                 ")");
+        throw std::runtime_error(
+            path + ": LUT format version " + std::to_string(version) + " is not supported (this build reads version " +
+            std::to_string(kLutFormatVersion) +
+            (version < kLutFormatVersion
+                 ? ", whose axes are the refracted directions' and whose channels are reduced by the air factors: "
+                   "docs/lut-format.md). Re-bake it with this build: its configuration is the file's sparkleConfig "
+                   "attribute (`exrheader " +
+                       path + "` prints it); save that text as a .toml file and run `sparkle bake --config FILE.toml`"
+                 : ")"));
     // The paint and the rest of the bake, from the embedded configuration (for inspect --config
     // and a re-bake): it must be one a bake makes; its every problem is listed.
     const std::string& toml = attribute<Imf::StringAttribute>(h, "sparkleConfig", path).value();
@@ -373,10 +384,40 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
     if (float(lut.config.base_texel) != base_texel)
         throw std::runtime_error(path + ": attribute sparkleBaseTexel = " + format_number(base_texel) +
                                  " contradicts its configuration (" + format_number(lut.config.base_texel) + ")");
+    const std::pair<const char*, double> air[] = {{"sparkleResinIndex", lut.config.resin_index},
+                                                  {"sparkleThetaHWarp", theta_h_warp(lut.config)},
+                                                  {"sparkleSourceRadius", lut.config.source_diameter * M_PI / 360}};
+    for (const auto& [name, want] : air) {
+        const float stated = attribute<Imf::FloatAttribute>(h, name, path).value();
+        if (stated != float(want))
+            throw std::runtime_error(path + ": attribute " + name + " = " + format_number(stated) +
+                                     " contradicts its configuration (" + format_number(want) + ")");
+    }
     lut.software = attribute<Imf::StringAttribute>(h, "sparkleSoftware", path).value();
     lut.devices = attribute<Imf::StringAttribute>(h, "sparkleDevices", path).value();
     lut.sum_method = attribute<Imf::StringAttribute>(h, "sparkleSumMethod", path).value();
     lut.source_method = attribute<Imf::StringAttribute>(h, "sparkleSourceMethod", path).value();
+    ShapeLaw& law = lut.shape;
+    law.rows = attribute<Imf::IntAttribute>(h, "sparkleShapeRows", path).value();
+    law.columns = attribute<Imf::IntAttribute>(h, "sparkleShapeColumns", path).value();
+    law.log_n_min = attribute<Imf::FloatAttribute>(h, "sparkleShapeLogNMin", path).value();
+    law.log_n_step = attribute<Imf::FloatAttribute>(h, "sparkleShapeLogNStep", path).value();
+    law.coordinate_min = attribute<Imf::FloatAttribute>(h, "sparkleShapeCoordinateMin", path).value();
+    law.coordinate_step = attribute<Imf::FloatAttribute>(h, "sparkleShapeCoordinateStep", path).value();
+    law.values = attribute<Imf::FloatVectorAttribute>(h, "sparkleShapeTable", path).value();
+    if (law.rows < 1 || law.rows > 65536 || law.columns < 1 || law.columns > 4096 ||
+        law.values.size() != size_t(law.rows) * size_t(law.columns) * kQuantileCount)
+        throw std::runtime_error(path + ": its shape law (sparkleShapeRows " + std::to_string(law.rows) +
+                                 ", sparkleShapeColumns " + std::to_string(law.columns) + ", " +
+                                 std::to_string(law.values.size()) +
+                                 " values in sparkleShapeTable) is not rows × columns × 20 values with 1 to 65536 "
+                                 "rows and 1 to 4096 columns");
+    if (!(std::isfinite(law.log_n_min) && law.log_n_step > 0 && std::isfinite(law.log_n_step) &&
+          std::isfinite(law.coordinate_min) && law.coordinate_step > 0 && std::isfinite(law.coordinate_step)))
+        throw std::runtime_error(path + ": its shape law's axes (sparkleShapeLogNMin, LogNStep, CoordinateMin, "
+                                 "CoordinateStep) must be finite with positive steps");
+    if (count_non_finite(law.values.data(), law.values.size()) != 0)
+        throw std::runtime_error(path + ": its shape law (sparkleShapeTable) holds a value that is not finite");
     const BakeConfig& c = lut.config;
     // Sizes in size_t: validate() bounds them, and so does kMaxTexels, whatever validate allows.
     const std::string too_big = path + ": its grid exceeds the largest LUT (" + std::to_string(kMaxTexels) + " texels)";
@@ -449,6 +490,18 @@ double level_distance(const BakeConfig& c, int level) {
     return side_m / (c.pixel_angle / 60.0 * M_PI / 180.0);
 }
 
+// The smallest exponent of {1, 1.25, …, 2} whose cell at θ_h' = σ is at most σ/8 wide: the
+// cell there is p θ_c (σ/θ_c)^{(p−1)/p} / (res − 1) (θ_h' = θ_c u^p). Linear for the default 12°
+// tilt spread, squared for narrow laws, which the linear axis would not resolve.
+double theta_h_warp(const BakeConfig& c) {
+    const double range = std::asin(1 / c.resin_index), sigma = std::min(c.tilt_spread * M_PI / 180, range);
+    for (double p = 1; p < 2; p += 0.25) {
+        double width = p * range * std::pow(sigma / range, (p - 1) / p) / (c.theta_h_res - 1);
+        if (width <= sigma / 8) return p;
+    }
+    return 2;
+}
+
 const std::vector<std::string>& channel_names() {
     static const std::vector<std::string> names = [] {
         std::vector<std::string> n = {"N", "P0"};
@@ -461,6 +514,7 @@ const std::vector<std::string>& channel_names() {
         }
         n.emplace_back("method");
         n.emplace_back("source");
+        n.emplace_back("shape");
         return n;
     }();
     return names;
@@ -602,6 +656,9 @@ void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
     header.insert("sparkleUnits", Imf::StringAttribute(kUnits));
     header.insert("sparkleBaseFootprint", Imf::FloatAttribute(footprints[0]));
     header.insert("sparkleBaseTexel", Imf::FloatAttribute(float(c.base_texel)));
+    header.insert("sparkleResinIndex", Imf::FloatAttribute(float(c.resin_index)));
+    header.insert("sparkleThetaHWarp", Imf::FloatAttribute(float(theta_h_warp(c))));
+    header.insert("sparkleSourceRadius", Imf::FloatAttribute(float(c.source_diameter * M_PI / 360)));
     header.insert("sparklePixelAngleArcmin", Imf::FloatAttribute(float(c.pixel_angle)));
     header.insert("sparkleFootprints", Imf::FloatVectorAttribute(footprints));
     header.insert("sparkleDistances", Imf::FloatVectorAttribute(distances));
@@ -610,6 +667,16 @@ void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
     header.insert("sparkleQuantileLevelsText", Imf::StringAttribute(join(levels)));
     header.insert("sparkleConfig", Imf::StringAttribute(to_toml(c)));
     header.insert("sparkleSourceMethod", Imf::StringAttribute(lut.source_method));
+    const ShapeLaw& law = lut.shape;
+    if (law.rows < 1 || law.columns < 1 || law.values.size() != size_t(law.rows) * law.columns * kQuantileCount)
+        throw std::logic_error("write_lut: the LUT has no shape law");
+    header.insert("sparkleShapeRows", Imf::IntAttribute(law.rows));
+    header.insert("sparkleShapeColumns", Imf::IntAttribute(law.columns));
+    header.insert("sparkleShapeLogNMin", Imf::FloatAttribute(law.log_n_min));
+    header.insert("sparkleShapeLogNStep", Imf::FloatAttribute(law.log_n_step));
+    header.insert("sparkleShapeCoordinateMin", Imf::FloatAttribute(law.coordinate_min));
+    header.insert("sparkleShapeCoordinateStep", Imf::FloatAttribute(law.coordinate_step));
+    header.insert("sparkleShapeTable", Imf::FloatVectorAttribute(law.values));
 }
 
 // The target must not exist or be a regular file: rename() would replace a FIFO, a device node

@@ -20,6 +20,7 @@ struct BakeSetup {
     ref_float::SparkleParams params_float;
     size_t texel_count = 0;
     size_t texels_per_level = 0;
+    double count_max = 0;  // a bound on any texel's N (every level), ×2 for rounding
 };
 
 // How the source is treated, per texel (the LUT's `source` channel): §3's small-source formula
@@ -45,6 +46,12 @@ Params make_params(const BakeConfig& config, const ShapeTable& shape);
 
 // Validate-free: callers validate first (sparkle::validate). Builds the shape table.
 BakeSetup prepare_bake(const BakeConfig& config);
+
+// The LUT's shape law (docs/lut-format.md §5): the law of the sum the bake's kernels use
+// (spk_sum_quantiles: exact table, Cornish–Fisher or Gaussian by N) on the shape table's rows of
+// ln N, continued with its step up to setup.count_max, and its columns; in double, divided by the
+// conditional mean.
+ShapeLaw engine_shape_law(const BakeSetup& setup);
 
 // The model's exact law of a texel's sum X | K >= 1 (quantiles at quantile_levels(), units of the
 // mean sparkle) at shape coordinate `coordinate` — the optical depth Hκ, or for opaque flakes

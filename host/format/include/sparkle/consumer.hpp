@@ -12,7 +12,8 @@ namespace sparkle {
 struct TexelStats {
     double count = 0, p0 = 1;
     double mean[3] = {0, 0, 0}, sparkle[3] = {0, 0, 0}, var[3] = {0, 0, 0};
-    double quantile[kQuantileCount] = {};
+    double quantile[kQuantileCount] = {};  // of X given K ≥ 1, in mean sparkles
+    double shape_coordinate = 0;           // Hκ, or Δ for shared occluders
 };
 
 // The half/difference angles of a (light, view) pair, unit vectors with the normal along +z;
@@ -46,19 +47,45 @@ DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
 // `radius` (radians) whose centre is at cos θ = `cos_theta` from the normal: ∫ cos θ_s dω_s over
 // its directions above the horizon — the E the LUT's mean, sparkle and var are per (docs/lut-format.md
 // §8 step 7). π sin²ρ cos θ where the disk is wholly above the horizon, 0 wholly below, and where
-// the horizon cuts it the closed form for a clipped cap (Lagarde and de Rousiers 2014, "Moving
-// Frostbite to PBR", sphere-light illuminance with the horizon).
+// the horizon cuts it the closed form for a clipped cap (spk_source_cosine, kernels/sparkle_model.h).
 double source_irradiance(double radius, double cos_theta);
+
+// The air-side factors by which the LUT's reduced N, mean, sparkle and var become the physical
+// statistics at a pair with air cosines cos θ_l, cos θ_v (docs/lut-format.md §5): the source's
+// visible cosine c_l (cos θ_l where the source disk is wholly above the horizon) and the Fresnel
+// transmittances T_l = T(c_l), T_v = T(cos θ_v).
+struct AirFactors {
+    double light = 0, t_l = 0, t_v = 0;
+};
+AirFactors air_factors(const BakeConfig& c, double cos_l, double cos_v);
+// N ×c_l, mean ×T_l T_v, sparkle ×T_l T_v / c_l, var ×(T_l T_v)² / c_l; p0 = e^{−N}.
+void apply_air_factors(const AirFactors& f, TexelStats& s);
+
+// The law of the sum (quantiles of X given K ≥ 1, in mean sparkles) at mean count N = `count` and
+// shape coordinate `coordinate`: the LUT's shape law read bilinearly, times N/(1 − e^{−N}).
+void shape_quantiles(const ShapeLaw& law, double count, double coordinate, double q[kQuantileCount]);
+
+// The air directions l, v whose refracted directions are texel (i, j, k)'s cell centre; false
+// (and l_z or v_z 0) for a texel beyond the critical cone, which stands for no real pair.
+bool texel_air_directions(const BakeConfig& c, int i, int j, int k, double l[3], double v[3]);
 
 class LutSampler {
 public:
     explicit LutSampler(Lut lut);
     const Lut& lut() const { return lut_; }
 
-    // Trilinear interpolation of every channel at integer level `level`, with texel centres at
-    // the cell centres of the warped axes and clamping at the edges; p0 = e^{−N} of the
-    // interpolated N (what the draw uses), not the interpolated P0 channel.
+    // The physical statistics at air directions l, v (normal +z) and integer level `level`:
+    // trilinear interpolation of the reduced channels in the refracted directions' half/difference
+    // angles, with texel centres at the cell centres of the warped axes and clamping at the edges,
+    // times the pair's exact air factors; p0 = e^{−N} of the result (what the draw uses), not the
+    // interpolated P0 channel; the quantiles from the shape law at that N and the interpolated
+    // shape coordinate (shape_quantiles), not the quantile channels.
     TexelStats lookup(const double l[3], const double v[3], int level) const;
+
+    // Texel (level, k, j, i)'s physical statistics at its cell centre and that centre's air
+    // directions l, v, its quantile channels as they are; zero statistics (l_z or v_z 0) for a
+    // texel beyond the critical cone.
+    TexelStats texel(int level, int k, int j, int i, double l[3], double v[3]) const;
 
     // Continuous level of a pixel footprint of `footprint` mm² on the paint: ½ log₂(Σ/Σ₀), clamped
     // to [0, levels − 1].
@@ -88,6 +115,7 @@ public:
 
 private:
     Lut lut_;
+    double warp_;  // theta_h_warp of its configuration
 };
 
 }  // namespace sparkle

@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
 // Engine-ready textures from a LUT (docs/lut-format.md §7, "Uploading the atlas", and §13,
-// "Importing into an engine"): the nine four-channel texture arrays that shaders/sparkle_lut.glsl
-// and shaders/sparkle_lut.hlsl sample, one OpenEXR file per texture, in float or in half where
-// the error half adds stays within a tolerance, and a JSON file of what the shader needs.
+// "Importing into an engine"): the four four-channel texture arrays of texels and the shape law's
+// texture array that shaders/sparkle_lut.glsl and shaders/sparkle_lut.hlsl sample, one OpenEXR
+// file per texture, the texels' in float or in half where the error half adds stays within a
+// tolerance, and a JSON file of what the shader needs.
 #pragma once
 #include <array>
 #include <atomic>
@@ -15,16 +16,21 @@ namespace sparkle {
 
 // One engine texture: four LUT channels (indices into channel_names(); -1 = a constant 0).
 struct EngineTexture {
-    const char* name;  // file stem: "np0", "mean", …, "quantiles4"
+    const char* name;  // file stem: "np0", "mean", "sparkle", "var"
     std::array<int, 4> channels;
 };
-// The §7 packing: 0 (N, P0, 0, 0), 1 mean.RGB, 2 sparkle.RGB, 3 var.RGB, 4 + m quantile.4m … 4m+3.
+// The §7 packing: 0 (N, P0, shape, 0), 1 mean.RGB, 2 sparkle.RGB, 3 var.RGB.
 const std::vector<EngineTexture>& engine_textures();
+// The shape law's texture (always float: 5 layers, quantiles 4m … 4m + 3 in layer m).
+constexpr const char* kLawFile = "law.exr";
+constexpr int kLawLayers = 5;
 
 // How much storing a LUT channel as a half float would change it, over every texel:
 //   "relative"      |half(x) − x| / |x| (N, mean, sparkle, var: the drawn sparkle's count,
 //                   brightness and spread scale with them; 0 stays 0), infinite where half overflows;
 //   "absolute"      |half(x) − x| (P0, a probability);
+//   "of the law's column step"  |half(x) − x| / coordinate_step (the shape coordinate: where it
+//                   falls between the shape law's columns);
 //   "of the spread" |half(x) − x| / (q(0.9) − q(0.1)) of the texel (the quantiles: the unit of
 //                   --tolerance, docs/accuracy.md); relative where the spread is 0.
 struct HalfError {

@@ -15,7 +15,9 @@
 
 namespace sparkle {
 
-constexpr int kLutFormatVersion = 3;  // 2: the per-texel `method` and `source` channels; 3: `occlusion`
+// 2: the per-texel `method` and `source` channels; 3: `occlusion`; 4: the refracted directions' axes,
+// the channels reduced by the air factors, sparkleResinIndex and sparkleSourceRadius
+constexpr int kLutFormatVersion = 4;
 
 // An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
 // gigabytes on one thread first would serialise what the devices then do in parallel.
@@ -47,10 +49,27 @@ const std::array<double, kQuantileCount>& quantile_levels();
 double level_footprint(const BakeConfig& config, int level);
 double level_distance(const BakeConfig& config, int level);
 
+// The exponent p of the θ_h' axis, θ_h' = θ_c (i/(res − 1))^p (docs/lut-format.md §3): from 1
+// (linear) for broad flake laws to 2 for narrow ones, chosen from the tilt spread and thetaHRes.
+double theta_h_warp(const BakeConfig& config);
+
 // The LUT's channel names in kernel channel order: N, P0, mean.{R,G,B}, sparkle.{R,G,B},
 // var.{R,G,B}, quantile.00 … quantile.19, method (SPK_SUM_* of the law that served the texel),
-// source (0 small-source formula, 1 the disk integrated).
+// source (0 small-source formula, 1 the disk integrated), shape (the coordinate of the sum's
+// shape: Hκ, or Δ for shared occluders).
 const std::vector<std::string>& channel_names();
+
+// The law of the sum per pixel (docs/lut-format.md §5): quantiles of X given K ≥ 1 divided by
+// their conditional mean N/(1 − e^{−N}), on rows ln N = log_n_min + r·log_n_step (r < rows) and
+// columns coordinate_min + c·coordinate_step (c < columns) of the shape coordinate, laid out
+// values[(c·rows + r)·20 + m]. The consumer and the shaders read it bilinearly at the pixel's own
+// N and coordinate (spk_shape_table_quantiles), so the quantiles follow N exactly where N changes
+// fast across a texel (near the horizon); the quantile channels are the same law at texel centres.
+struct ShapeLaw {
+    int rows = 0, columns = 0;
+    float log_n_min = 0, log_n_step = 1, coordinate_min = 0, coordinate_step = 1;
+    std::vector<float> values;
+};
 
 struct Lut {
     BakeConfig config;          // the effective configuration it was baked with
@@ -59,6 +78,7 @@ struct Lut {
     std::string devices;        // the devices that computed texels (the data do not depend on them)
     std::string sum_method;     // which law of the sum served which N (the bake fills it)
     std::string source_method;  // how the source was treated per texel (the bake fills it)
+    ShapeLaw shape;             // the law of the sum at any N and shape coordinate
 
     size_t texels_per_level() const { return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res; }
     size_t texel_count() const { return texels_per_level() * config.levels; }

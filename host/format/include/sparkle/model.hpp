@@ -8,6 +8,8 @@ namespace sparkle {
 
 // clang-format off: one `using` list, as the kernels see their maths functions.
 #define SPARKLE_MODEL_NAMESPACE_BODY \
+    using std::acos;                 \
+    using std::asin;                 \
     using std::atan2;                \
     using std::cos;                  \
     using std::erfc;                 \
@@ -18,6 +20,7 @@ namespace sparkle {
     using std::fmin;                 \
     using std::log;                  \
     using std::log1p;                \
+    using std::pow;                  \
     using std::sin;                  \
     using std::sqrt;
 // clang-format on
@@ -42,6 +45,7 @@ using real = float;
 
 #undef SPARKLE_MODEL_NAMESPACE_BODY
 #undef RL
+#undef SPK_EPSILON
 
 constexpr int kQuantileCount = SPK_QUANTILES;
 constexpr int kChannelCount = SPK_CHANNELS;
