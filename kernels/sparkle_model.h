@@ -290,19 +290,14 @@ SPK_FN real spk_sin2_rho(const SparkleParams* P) { return P->source_versine * (R
 /* The air-side factors of a (light, view) pair (docs/lut-format.md §5): the LUT stores N, mean,
  * sparkle and var divided by them, which leaves functions of the refracted directions alone,
  * smooth through the horizon; the consumer multiplies them back exactly per pixel:
- *   N = N̂ c_l,  mean = mean̂ T_l T_v,  sparkle = sparklê T_l T_v / c_l,  var = var̂ (T_l T_v)² / c_l
- * with c_l the source's visible cosine, T_l = T(c_l) and T_v = T(cos θ_v). For the sun's texels (the
- * small-source formula) these are exactly the air factors of §3, §5 and §6. */
+ *   N = N̂ c_l,  mean = mean̂ τ₁ T_v,  sparkle = sparkle̅ τ₁ T_v / c_l,  var = var̂ τ₂ T_v² / c_l
+ * with c_l the source's visible cosine, τ₁ and τ₂ the light's transmittances T and T² averaged over
+ * the source's disk above the horizon with weights cos θ_s (spk_disk_moments; the LUT's light
+ * table) and T_v = T(cos θ_v). The small-source formula takes τ₁ = T(cos θ_l) and τ₂ = τ₁², its
+ * own approximation: its texels are the resin-side functions alone. `t_l` is τ₁ (τ₂ = t_l²). */
 typedef struct {
     real light, t_l, t_v;
 } SparkleAirFactors;
-SPK_FN SparkleAirFactors spk_air_factors(real n, real sin2_rho, real cos_l, real cos_v) {
-    SparkleAirFactors a;
-    a.light = spk_source_cosine(sin2_rho, cos_l);
-    a.t_l = spk_transmittance(n, a.light);
-    a.t_v = spk_transmittance(n, cos_v);
-    return a;
-}
 SPK_FN SparkleAirFactors spk_no_air_factors(void) {
     SparkleAirFactors a;
     a.light = a.t_l = a.t_v = RL(1.0);
@@ -490,7 +485,7 @@ SPK_FN void spk_texel_resin_directions(real n, real warp, int i, int j, int k, i
  *   Var       = N <L_1>² E[s²] E[g²],  g = V(z)/<V>,  E[g²] = <V²>/<V>²                   (§7)
  * with V(z) the visibility of §4 (spk_visibility: e^{−zκ} in the independent reading, so that
  * <V> = (1 − e^{−Hκ})/(Hκ)). The air-side factors cos θ_l, T_l and T_v are `air`'s: the air
- * directions' own for the physical values, 1 for the LUT's reduced ones (spk_air_factors).
+ * directions' own for the physical values, 1 for the LUT's reduced ones (SparkleAirFactors).
  * `depth_out` receives per channel the optical depth that shapes the sum (Hκ, or its equivalent
  * for shared occluders). Everything is 0 (and P0 = 1) where the geometry is not valid. */
 SPK_FN void spk_texel_moments_factored(const SparkleParams* P, SparkleGeometry g, SparkleAirFactors air,
@@ -561,9 +556,11 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
  * and the optical depth that shapes the sum is w-weighted. Parts of the disk below the horizon
  * do not light the paint. Quadrature: `source_rings` rings of equal solid angle (midpoints in
  * 1 − cos r) times `source_azimuths` azimuths around l. l is the disk's centre in air, v the view
- * direction in the resin (refracted), T_v its transmittance `t_v` (1 for the LUT's reduced values). */
+ * direction in the resin (refracted), T_v its transmittance `t_v` (1 for the LUT's reduced values).
+ * `transmittance` receives the disk's light transmittances τ₁ = ∫T_s cos θ_s dω / ∫cos θ_s dω and
+ * τ₂ (T_s² alike) over its part above the horizon: the light factors of docs/lut-format.md §5. */
 SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* v, real t_v, real footprint,
-                             real* out, real* depth_out) {
+                             real* out, real* depth_out, real* transmittance) {
     int c, ring, az;
     for (c = 0; c < SPK_CH_QUANTILE; ++c) out[c] = RL(0.0);
     out[SPK_CH_P0] = RL(1.0);
@@ -573,7 +570,8 @@ SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* 
     real t1[3], t2[3];
     spk_orthonormal_frame(l, t1, t2);
     real d_omega = RL(6.283185307179586) * P->source_versine / (real)(P->source_rings * P->source_azimuths);
-    real irradiance = RL(0.0), prob = RL(0.0), mean[3], second[3], depth_w[3];
+    real irradiance = RL(0.0), prob = RL(0.0), mean[3], second[3], depth_w[3], tau1 = RL(0.0), tau2 = RL(0.0);
+    transmittance[0] = transmittance[1] = RL(0.0);
     for (c = 0; c < 3; ++c) mean[c] = second[c] = depth_w[c] = RL(0.0);
     for (ring = 0; ring < P->source_rings; ++ring) {
         real versine = P->source_versine * ((real)ring + RL(0.5)) / (real)P->source_rings;
@@ -594,6 +592,8 @@ SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* 
             real hidden = RL(0.0), law[3] = {RL(1.0), RL(1.0), RL(1.0)};
             if (P->visible_fraction) spk_visible_law(P, g.separation, &hidden, law);
             irradiance += sz * d_omega;
+            tau1 += t_s * sz * d_omega;
+            tau2 += t_s * t_s * sz * d_omega;
             prob += w * (RL(1.0) - hidden); /* visible sparkles */
             real attenuation = RL(1.0), visible2 = RL(1.0), depth = RL(0.0);
             for (c = 0; c < 3; ++c) {
@@ -619,6 +619,8 @@ SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* 
         }
     }
     if (irradiance <= RL(0.0)) return;
+    transmittance[0] = tau1 / irradiance;
+    transmittance[1] = tau2 / irradiance;
     real count = P->flakes_per_area * footprint * prob;
     out[SPK_CH_N] = count;
     out[SPK_CH_P0] = exp(-count);
@@ -635,8 +637,9 @@ SPK_FN void spk_texel_moments_extended(const SparkleParams* P, const real* l, co
                                        real* depth_out) {
     real vi[3];
     spk_refract_in(P->resin_index, v, vi);
+    real transmittance[2];
     spk_disk_moments(P, l, vi, v[2] > RL(0.0) ? spk_transmittance(P->resin_index, v[2]) : RL(0.0), footprint, out,
-                     depth_out);
+                     depth_out, transmittance);
 }
 
 /* E[Y^k] of one sparkle in units of the mean sparkle, k = 2 … 4, at the shape coordinate `depth`:
@@ -826,20 +829,22 @@ SPK_FN int spk_direction_moments(const SparkleParams* P, const real* l, const re
     real n = P->resin_index, vi[3];
     spk_refract_in(n, v, vi);
     if (spk_needs_disk(P, l, vi)) {
-        spk_disk_moments(P, l, vi, spk_transmittance(n, v[2]), P->base_footprint, base, depth);
+        real transmittance[2];
+        spk_disk_moments(P, l, vi, spk_transmittance(n, v[2]), P->base_footprint, base, depth, transmittance);
         return 1;
     }
     spk_texel_moments(P, spk_geometry(n, l[0], l[1], l[2], v[0], v[1], v[2]), P->base_footprint, base, depth);
     return 0;
 }
 
-/* The same, reduced (divided by spk_air_factors), at the cell centre of angular texel
+/* The same, reduced (divided by the air factors of docs/lut-format.md §5), at the cell centre of angular texel
  * a = (k·res_d + j)·res_h + i: what the LUT stores. `light` receives c_l, by which N̂ is multiplied
  * to give the texel's N for its law (0 beyond the critical cone). Small-source texels are the
  * resin-side functions themselves, there and beyond the cone. Disk-integrated ones (the disk's
  * parts in air) are divided by the factors at the disk's centre; beyond the cone, where l' has no
- * air direction, they take the value at the horizon (l of the same azimuth at θ_l = 90°), and they
- * serve there only where the disk would be needed 2ρ above the horizon. */
+ * air direction, they take the value at elevation ρ (l of the same azimuth) carried along the
+ * small-source function (below), and they serve there only where the disk would be needed 2ρ
+ * above the horizon. */
 SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* depth, real* light) {
     int i = a % P->res_theta_h;
     int rest = a / P->res_theta_h;
@@ -866,23 +871,40 @@ SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* 
         real ex = axy > RL(0.0) ? li[0] / axy : RL(1.0), ey = axy > RL(0.0) ? li[1] / axy : RL(0.0);
         real up[3] = {ex * up_cos, ey * up_cos, up_sin};
         disk = P->source_rings > 0 && (P->source_error_max < RL(0.0) || spk_needs_disk(P, up, vi));
-        l[0] = ex;
-        l[1] = ey;
-        l[2] = RL(0.0);
+        l[0] = ex * rho_cos; /* the disk evaluated at elevation ρ: wholly above, touching the horizon */
+        l[1] = ey * rho_cos;
+        l[2] = rho_sin;
         *light = RL(0.0);
     }
     if (disk) {
-        spk_disk_moments(P, l, vi, RL(1.0), P->base_footprint, base, depth);
-        SparkleAirFactors air = spk_air_factors(n, spk_sin2_rho(P), l[2], RL(1.0));
-        real tl = air.t_l, c = air.light;
+        real transmittance[2];
+        spk_disk_moments(P, l, vi, RL(1.0), P->base_footprint, base, depth, transmittance);
+        /* reduced by c_l and the disk's own transmittances τ₁, τ₂ (its quadrature's) */
+        real c = spk_source_cosine(spk_sin2_rho(P), l[2]), t1 = transmittance[0], t2 = transmittance[1];
         int ch;
-        if (c > RL(0.0) && tl > RL(0.0)) {
+        if (c > RL(0.0) && t1 > RL(0.0) && t2 > RL(0.0)) {
             base[SPK_CH_N] /= c;
             for (ch = 0; ch < 3; ++ch) {
-                base[SPK_CH_MEAN + ch] /= tl;
-                base[SPK_CH_SPARKLE + ch] *= c / tl;
-                base[SPK_CH_VAR + ch] *= c / (tl * tl);
+                base[SPK_CH_MEAN + ch] /= t1;
+                base[SPK_CH_SPARKLE + ch] *= c / t1;
+                base[SPK_CH_VAR + ch] *= c / t2;
             }
+        }
+        if (cos_l <= RL(0.0)) {
+            /* Beyond the cone the disk's value at elevation ρ (same azimuth; not at the horizon,
+             * where the float and double quadratures keep different slivers of the cut disk) is
+             * carried along the small-source formula's resin-side function: times the ratio of that
+             * function at l' to it at the refracted anchor (the additive difference for the depths),
+             * so that the continuation follows the flake law's variation instead of staying flat. */
+            real edge[3];
+            spk_refract_in(n, l, edge);
+            real at[SPK_CH_QUANTILE], at_depth[3], rim[SPK_CH_QUANTILE], rim_depth[3];
+            spk_texel_moments_factored(P, g, spk_no_air_factors(), P->base_footprint, at, at_depth);
+            spk_texel_moments_factored(P, spk_geometry_resin(n, edge, vi), spk_no_air_factors(), P->base_footprint,
+                                       rim, rim_depth);
+            for (ch = 0; ch < SPK_CH_QUANTILE; ++ch)
+                if (ch != SPK_CH_P0 && rim[ch] > RL(0.0)) base[ch] *= at[ch] / rim[ch];
+            for (ch = 0; ch < 3; ++ch) depth[ch] = fmax(depth[ch] + at_depth[ch] - rim_depth[ch], RL(0.0));
         }
         return 1;
     }

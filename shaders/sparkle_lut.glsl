@@ -17,10 +17,12 @@
 //     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
 //     spk_lut[3] = (var.R, var.G, var.B, 0)
 //     spk_law layer m = quantiles 4m .. 4m+3 over their conditional mean, m = 0..4
+//     spk_light = (tau1, tau2, 0, 0): a GL_TEXTURE_2D of lightNodes x 1 texels, RGBA32F, the light's
+//                 transmittances over T(c_l) and T(c_l)^2 at theta_l = 90 deg * (1 - (1 - j / (lightNodes - 1))^2)
 // `sparkle export LUT -o DIR` writes these textures, one OpenEXR file each (docs/lut-format.md sec.
 // 13): RGBA32F, or RGBA16F where its sparkle_textures.json says "storage": "half".
 // Define SPK_LUT_FLIP_V where an importer puts each layer's top image row at t = 1 (the JSON's
-// probes tell). Define SPK_LUT_BINDING before including to move the five texture units (default 0..4). Define
+// probes tell). Define SPK_LUT_BINDING before including to move the six texture units (default 0..5). Define
 // SPK_LUT_EXACT_FILTER to replace the hardware bilinear filter (whose weights most GPUs round to
 // 8 bits) by four texelFetch taps with float weights, as the reference consumer does.
 
@@ -39,6 +41,7 @@
 #endif
 layout(binding = SPK_LUT_BINDING) uniform sampler2DArray spk_lut[SPK_TEX_COUNT];
 layout(binding = SPK_LUT_BINDING + SPK_TEX_COUNT) uniform sampler2DArray spk_law;
+layout(binding = SPK_LUT_BINDING + SPK_TEX_COUNT + 1) uniform sampler2D spk_light;
 
 // The header attributes the recipe needs (docs/lut-format.md, sec. 6 "Header attributes").
 struct SpkLutInfo {
@@ -57,6 +60,7 @@ struct SpkLutInfo {
     float lawLogNStep;    // sparkleShapeLogNStep
     float lawCoordinateMin;   // sparkleShapeCoordinateMin
     float lawCoordinateStep;  // sparkleShapeCoordinateStep
+    int lightNodes;           // sparkleLightNodes
 };
 
 // One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
@@ -155,6 +159,19 @@ float spk_transmittance(float n, float cos_i) {
     return 1.0 - 0.5 * (rs * rs + rp * rp);
 }
 
+// docs/lut-format.md, sec. 5: the light table at cos_l, (tau1 / T(c_l), tau2 / T(c_l)^2), linear
+// in x = 1 - sqrt(1 - theta_l / 90 deg) between its nodes. As light_transmittances() in consumer.cpp.
+vec2 spk_light_transmittances(SpkLutInfo info, float cos_l) {
+    float x = (1.0 - sqrt(1.0 - clamp(acos(clamp(cos_l, 0.0, 1.0)) / (0.5 * SPK_PI), 0.0, 1.0))) * float(info.lightNodes - 1);
+#ifdef SPK_LUT_EXACT_FILTER
+    int j0 = min(int(x), info.lightNodes - 2);
+    float f = x - float(j0);
+    return mix(texelFetch(spk_light, ivec2(j0, 0), 0).xy, texelFetch(spk_light, ivec2(j0 + 1, 0), 0).xy, f);
+#else
+    return texture(spk_light, vec2((x + 0.5) / float(info.lightNodes), 0.5)).xy;
+#endif
+}
+
 // docs/lut-format.md, sec. 8 "Recipe", step 5: the law of the sum at the pixel's own N and shape
 // coordinate: the shape law bilinear in (ln N, coordinate), clamped to its rows and columns, times
 // the conditional mean N / (1 - e^-N). As shape_quantiles() in consumer.cpp.
@@ -212,13 +229,16 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     // The air factors (docs sec. 5), exact at this pixel.
     float sin_rho = sin(info.sourceRadius);
     float light = spk_source_cosine(sin_rho * sin_rho, l.z);
-    float t_lv = spk_transmittance(n, light) * spk_transmittance(n, v.z);
+    float t_l = spk_transmittance(n, light);
+    vec2 tau = spk_light_transmittances(info, l.z) * vec2(t_l, t_l * t_l);
+    float t_v = spk_transmittance(n, v.z);
+    float t_lv = tau.x * t_v, t2_lv = tau.y * t_v * t_v;
     if (!(light > 0.0)) return s;
     s.count = tex[SPK_TEX_NP0].x * light;
     s.p0 = exp(-s.count);  // e^-N of the interpolated N, as spk_draw uses (not the P0 channel interpolated)
     s.mean = tex[SPK_TEX_MEAN].xyz * t_lv;
     s.sparkle = tex[SPK_TEX_SPARKLE].xyz * (t_lv / light);
-    s.var = tex[SPK_TEX_VAR].xyz * (t_lv * t_lv / light);
+    s.var = tex[SPK_TEX_VAR].xyz * (t2_lv / light);
     spk_law_quantiles(info, s.count, tex[SPK_TEX_NP0].z, s.q);
     return s;
 }
@@ -384,7 +404,7 @@ void main() {
 
     spk_test_hash_mismatch = mask;
 
-    SpkLutInfo info = SpkLutInfo(64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22);
+    SpkLutInfo info = SpkLutInfo(64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22, 181);
     vec3 n = normalize(spk_test_normal);
     vec3 l = spk_to_local(n, normalize(spk_test_to_sun));
     vec3 v = spk_to_local(n, normalize(spk_test_to_eye));

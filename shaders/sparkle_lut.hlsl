@@ -25,6 +25,8 @@
 //     spk_lut[2] = (sparkle.R, sparkle.G, sparkle.B, 0)
 //     spk_lut[3] = (var.R, var.G, var.B, 0)
 //     spk_law slice m = quantiles 4m .. 4m+3 over their conditional mean, m = 0..4
+//     spk_light = (tau1, tau2, 0, 0): a Texture2D of lightNodes x 1 texels, float, the light's
+//                 transmittances over T(c_l) and T(c_l)^2 at theta_l = 90 deg * (1 - (1 - j / (lightNodes - 1))^2)
 // Sampler spk_lut_sampler: linear min and mag filter, no mipmaps (the shader samples with
 // SampleLevel(..., 0), so the mip filter does not matter: e.g.
 // D3D12_FILTER_MIN_MAG_LINEAR_MIP_POINT), clamp addressing on U and V
@@ -33,7 +35,8 @@
 //
 // Define SPK_LUT_FLIP_V where an importer puts each layer's top image row at v = 1 (Unity's
 // texture convention; the JSON's probes tell, docs/lut-format.md sec. 13).
-// Define SPK_LUT_REGISTER (default t0: four consecutive slots t0..t3), SPK_LAW_REGISTER (default t4)
+// Define SPK_LUT_REGISTER (default t0: four consecutive slots t0..t3), SPK_LAW_REGISTER (default t4),
+// SPK_LIGHT_REGISTER (default t5)
 // and SPK_LUT_SAMPLER_REGISTER (default s0) before including to move them, e.g. `#define SPK_LUT_REGISTER t4, space1`; the
 // counterpart of SPK_LUT_BINDING in the GLSL. (Compiled to SPIR-V, register tN / sN become
 // Binding N of DescriptorSet `space`, so t0 and s0 collide unless moved here or shifted with
@@ -78,7 +81,11 @@
 #define SPK_LAW_REGISTER t4
 #endif
 Texture2DArray<float4> spk_lut[SPK_TEX_COUNT] : register(SPK_LUT_REGISTER);
+#ifndef SPK_LIGHT_REGISTER
+#define SPK_LIGHT_REGISTER t5
+#endif
 Texture2DArray<float4> spk_law : register(SPK_LAW_REGISTER);
+Texture2D<float4> spk_light : register(SPK_LIGHT_REGISTER);
 SamplerState spk_lut_sampler : register(SPK_LUT_SAMPLER_REGISTER);
 
 // The header attributes the recipe needs (docs/lut-format.md, sec. 6 "Header attributes").
@@ -98,6 +105,7 @@ struct SpkLutInfo {
     float lawLogNStep;    // sparkleShapeLogNStep
     float lawCoordinateMin;   // sparkleShapeCoordinateMin
     float lawCoordinateStep;  // sparkleShapeCoordinateStep
+    int lightNodes;           // sparkleLightNodes
 };
 
 // One texel's statistics, interpolated (docs/lut-format.md, sec. 5 "Channels").
@@ -208,6 +216,19 @@ float spk_transmittance(float n, float cos_i) {
     return 1.0 - 0.5 * (rs * rs + rp * rp);
 }
 
+// docs/lut-format.md, sec. 5: the light table at cos_l, (tau1 / T(c_l), tau2 / T(c_l)^2), linear
+// in x = 1 - sqrt(1 - theta_l / 90 deg) between its nodes. As light_transmittances() in consumer.cpp.
+float2 spk_light_transmittances(SpkLutInfo info, float cos_l) {
+    float x = (1.0 - sqrt(1.0 - clamp(acos(clamp(cos_l, 0.0, 1.0)) / (0.5 * SPK_PI), 0.0, 1.0))) * (float)(info.lightNodes - 1);
+#ifdef SPK_LUT_EXACT_FILTER
+    int j0 = min((int)x, info.lightNodes - 2);
+    float f = x - (float)j0;
+    return lerp(spk_light.Load(int3(j0, 0, 0)).xy, spk_light.Load(int3(j0 + 1, 0, 0)).xy, f);
+#else
+    return spk_light.SampleLevel(spk_lut_sampler, float2((x + 0.5) / (float)info.lightNodes, 0.5), 0.0).xy;
+#endif
+}
+
 // docs/lut-format.md, sec. 8 "Recipe", step 5: the law of the sum at the pixel's own N and shape
 // coordinate: the shape law bilinear in (ln N, coordinate), clamped to its rows and columns, times
 // the conditional mean N / (1 - e^-N). As shape_quantiles() in consumer.cpp.
@@ -266,13 +287,16 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     // The air factors (docs sec. 5), exact at this pixel.
     float sin_rho = sin(info.sourceRadius);
     float light = spk_source_cosine(sin_rho * sin_rho, l.z);
-    float t_lv = spk_transmittance(n, light) * spk_transmittance(n, v.z);
+    float t_l = spk_transmittance(n, light);
+    float2 tau = spk_light_transmittances(info, l.z) * float2(t_l, t_l * t_l);
+    float t_v = spk_transmittance(n, v.z);
+    float t_lv = tau.x * t_v, t2_lv = tau.y * t_v * t_v;
     if (!(light > 0.0)) return s;
     s.count = tex[SPK_TEX_NP0].x * light;
     s.p0 = exp(-s.count);  // e^-N of the interpolated N, as spk_draw uses (not the P0 channel interpolated)
     s.mean = tex[SPK_TEX_MEAN].xyz * t_lv;
     s.sparkle = tex[SPK_TEX_SPARKLE].xyz * (t_lv / light);
-    s.var = tex[SPK_TEX_VAR].xyz * (t_lv * t_lv / light);
+    s.var = tex[SPK_TEX_VAR].xyz * (t2_lv / light);
     spk_law_quantiles(info, s.count, tex[SPK_TEX_NP0].z, s.q);
     return s;
 }
@@ -445,7 +469,7 @@ void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space pos
 
     spk_test_hash_mismatch = mask;
 
-    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22};
+    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22, 181};
     float3 n = normalize(spk_test_normal);
     float3 l = spk_to_local(n, normalize(spk_test_to_sun));
     float3 v = spk_to_local(n, normalize(spk_test_to_eye));

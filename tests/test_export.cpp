@@ -122,7 +122,7 @@ TEST(Export, TexturesAreTheLutChannelsInTheTextureArrayLayout) {
     ExportReport report = export_engine_textures(lut, dir, options);
     const int layers = c.levels * c.phi_d_res;
     EXPECT_EQ(report.layers, layers);
-    EXPECT_EQ(report.files, engine_textures().size() * (1 + layers) + 2);  // + the law and the JSON
+    EXPECT_EQ(report.files, engine_textures().size() * (1 + layers) + 3);  // + the law, the light, the JSON
     ASSERT_EQ(report.textures.size(), 4u);
     for (size_t t = 0; t < engine_textures().size(); ++t) {
         const EngineTexture& tex = engine_textures()[t];
@@ -172,6 +172,15 @@ TEST(Export, TexturesAreTheLutChannelsInTheTextureArrayLayout) {
                     wrong += im.at(ch, r, m * law.columns + col) !=
                              law.values[(size_t(col) * law.rows + r) * kQuantileCount + 4 * m + ch];
     EXPECT_EQ(wrong, 0u) << "law";
+    // The light table: nodes × 1, R, G = τ₁, τ₂.
+    Image light = read_image(dir + "/" + kLightFile);
+    ASSERT_EQ(light.width, lut.light.nodes);
+    ASSERT_EQ(light.height, 1);
+    for (int x = 0; x < lut.light.nodes; ++x) {
+        EXPECT_EQ(light.at(0, x, 0), lut.light.values[2 * size_t(x)]);
+        EXPECT_EQ(light.at(1, x, 0), lut.light.values[2 * size_t(x) + 1]);
+        EXPECT_EQ(light.at(2, x, 0), 0.0f);
+    }
     fs::remove_all(fs::path(dir).parent_path());
 }
 
@@ -315,6 +324,9 @@ TEST(Export, JsonStatesTheLayoutAndItsProbesAreTheFilesTexels) {
     EXPECT_EQ(float(j["law"]["logNStep"]), law.log_n_step);
     EXPECT_EQ(float(j["law"]["coordinateMin"]), law.coordinate_min);
     EXPECT_EQ(float(j["law"]["coordinateStep"]), law.coordinate_step);
+    EXPECT_EQ(j["light"]["file"], kLightFile);
+    EXPECT_EQ(j["light"]["nodes"], lut.light.nodes);
+    EXPECT_EQ(float(j["light"]["probe"][0]), lut.light.values[0]);
     Image law_image = read_image(dir + "/" + kLawFile);
     for (int q = 0; q < kQuantileCount; ++q)
         EXPECT_EQ(float(j["law"]["probe"][q]), law_image.at(q % 4, 0, (q / 4) * law.columns)) << "law probe " << q;
@@ -343,6 +355,7 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
     std::vector<Image> images;
     for (const ExportedTexture& t : report.textures) images.push_back(read_image(dir + "/" + t.file));
     const Image law = read_image(dir + "/" + kLawFile);
+    const Image light_image = read_image(dir + "/" + kLightFile);
     nlohmann::json j = nlohmann::json::parse(read_text(dir + "/" + kExportJsonName));
     const double n = j["resinIndex"], rho = j["sourceRadius"], warp = j["thetaHWarp"];
     const int rows = j["law"]["rows"], columns = j["law"]["columns"];
@@ -358,6 +371,7 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
         return (im.at(ch, x0, base + y0) * (1 - fx) + im.at(ch, x1, base + y0) * fx) * (1 - fy) +
                (im.at(ch, x0, base + y1) * (1 - fx) + im.at(ch, x1, base + y1) * fx) * fy;
     };
+    const int light_nodes = j["light"]["nodes"];
     auto transmittance = [n](double cos_i) {
         double cos_t = std::sqrt(1 - (1 - cos_i * cos_i) / (n * n));
         double rs = (cos_i - n * cos_t) / (cos_i + n * cos_t), rp = (n * cos_i - cos_t) / (n * cos_i + cos_t);
@@ -399,16 +413,22 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
                             (level * c.phi_d_res + k1) * c.theta_d_res) *
                        f;
         };
-        // The air factors: the sun's disk is wholly above the horizon here unless within ρ of it.
+        // The air factors: the sun's disk is wholly above the horizon here unless within ρ of it;
+        // τ₁, τ₂ from the light texture, linear between its texels.
         double light = l[2];
-        if (l[2] * l[2] <= std::sin(rho) * std::sin(rho)) light = source_irradiance(rho, l[2]) / (M_PI * std::sin(rho) * std::sin(rho));
-        const double t_lv = transmittance(light) * transmittance(v[2]);
+        if (l[2] * l[2] <= std::sin(rho) * std::sin(rho))
+            light = source_irradiance(rho, l[2]) / (M_PI * std::sin(rho) * std::sin(rho));
+        const double lx = (1 - std::sqrt(1 - std::acos(l[2]) / (M_PI / 2))) * (light_nodes - 1);
+        const double t_l = transmittance(light);
+        const double tau1 = bilinear(light_image, 0, lx, 0, light_nodes, 1, 0) * t_l;
+        const double tau2 = bilinear(light_image, 1, lx, 0, light_nodes, 1, 0) * t_l * t_l;
+        const double t_v = transmittance(v[2]), t_lv = tau1 * t_v, t2_lv = tau2 * t_v * t_v;
         double got[4][3];
         got[0][0] = sample(0, 0) * light;
         for (int ch = 0; ch < 3; ++ch) {
             got[1][ch] = sample(1, ch) * t_lv;
             got[2][ch] = sample(2, ch) * t_lv / light;
-            got[3][ch] = sample(3, ch) * t_lv * t_lv / light;
+            got[3][ch] = sample(3, ch) * t2_lv / light;
         }
         const double* ref[4] = {&want.count, want.mean, want.sparkle, want.var};
         for (size_t t = 0; t < 4; ++t)
@@ -419,11 +439,11 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
             }
         // The law at this pixel's N and its interpolated shape coordinate.
         const double count = got[0][0], coordinate = sample(0, 2);
-        double lx = (std::log(std::max(count, 1e-30)) - log_n_min) / log_n_step;
-        double ly = columns > 1 ? (coordinate - coordinate_min) / coordinate_step : 0.0;
+        double nx = (std::log(std::max(count, 1e-30)) - log_n_min) / log_n_step;
+        double ny = columns > 1 ? (coordinate - coordinate_min) / coordinate_step : 0.0;
         const double conditional = count > 0 ? count / -std::expm1(-count) : 1.0;
         for (int q = 0; q < kQuantileCount; ++q) {
-            double value = bilinear(law, q % 4, lx, ly, rows, columns, (q / 4) * columns) * conditional;
+            double value = bilinear(law, q % 4, nx, ny, rows, columns, (q / 4) * columns) * conditional;
             worst_quantile = std::max(worst_quantile, std::fabs(value - want.quantile[q]) /
                                                           std::max(want.quantile[14] - want.quantile[5], 1e-30));
         }
@@ -461,7 +481,7 @@ TEST(Export, CliReportsAndJsonSummary) {
     ASSERT_EQ(r.exit_code, 0) << describe(r);
     nlohmann::json j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["folder"], dir);
-    EXPECT_EQ(j["files"], 6);  // four textures, the law and the JSON
+    EXPECT_EQ(j["files"], 7);  // four textures, the law, the light and the JSON
     ASSERT_EQ(j["textures"].size(), 4u);
     for (const auto& t : j["textures"]) EXPECT_TRUE(fs::is_regular_file(std::string(t["file"]))) << t["file"];
     test::CommandResult text = test::run_command(test::cli_path() + " export " + quote(small_lut_file()) + " -o " +
@@ -520,8 +540,7 @@ TEST(Export, FailedExportChangesNoFileAndAReExportKeepsOtherFiles) {
         export_engine_textures(lut, dir);
         ADD_FAILURE() << "an export over a symbolic link must fail";
     } catch (const std::runtime_error& e) {
-        EXPECT_NE(std::string(e.what()).find("var.exr exists and is a symbolic link"), std::string::npos)
-            << e.what();
+        EXPECT_NE(std::string(e.what()).find("var.exr exists and is a symbolic link"), std::string::npos) << e.what();
     }
     EXPECT_EQ(folder_contents(dir), with_link);
     fs::remove(dir + "/var.exr");

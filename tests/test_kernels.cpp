@@ -61,10 +61,13 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
             if (lut.value(ch, t) != float(all[t * kChannelCount + ch])) tie[t] = true;
     m.ties = size_t(std::count(tie.begin(), tie.end(), true));
     std::vector<double> counts(n);
+    std::vector<bool> continued_disk(n, false);
     for (size_t t = 0; t < n; ++t) {
         double base[SPK_CH_QUANTILE], depth[3], light;
-        ref_double::spk_angular_moments(&setup.params_double, int(t % lut.texels_per_level()), base, depth, &light);
+        int source =
+            ref_double::spk_angular_moments(&setup.params_double, int(t % lut.texels_per_level()), base, depth, &light);
         counts[t] = all[t * kChannelCount + SPK_CH_N] * light;
+        continued_disk[t] = source == 1 && light == 0;
     }
     for (int ch = 0; ch < kChannelCount; ++ch) {
         std::vector<double> reference(n);
@@ -79,7 +82,7 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
             // N the texel's own (the stored one times c_l). The shape coordinate is read against the
             // law's columns: its scale is their step (near Δ = 0 its relative error is large).
             double count = counts[t];
-            double local = ch == SPK_CH_SHAPE         ? setup.shape.depth_step
+            double local = ch == SPK_CH_SHAPE                            ? setup.shape.depth_step
                            : ch >= SPK_CH_QUANTILE && ch < SPK_CH_METHOD ? 1 / ref_double::spk_depth_mean(count)
                                                                          : scale;
             // The shape coordinate of interference flakes under shared occluders is the optical
@@ -89,6 +92,11 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
             const double epsilon = absolute > 1e-9 ? double(FLT_EPSILON) : DBL_EPSILON;
             double tol = ch == SPK_CH_SHAPE ? relative * (std::fabs(reference[t]) + local) + std::sqrt(48 * epsilon)
                                             : relative * std::fabs(reference[t]) + absolute * local;
+            // A disk-integrated texel whose l' is beyond the critical cone stands for no real pair:
+            // it continues the disk's value at elevation ρ along the small-source function, a ratio
+            // of values near the cone's edge whose float rounding reaches 2 % (docs/lut-format.md
+            // §3); it is held to 5 % in float, and to the strict bound in double.
+            if (continued_disk[t] && absolute > 1e-9) tol = std::max(tol, 0.05 * std::fabs(reference[t]));
             double err = std::fabs(lut.value(ch, t) - reference[t]);
             if (!(err <= tol) && m.worst < 1e300) {  // NaN counts as a failure
                 m.worst = std::isfinite(err) ? std::max(m.worst, err / tol) : 1e300;

@@ -53,7 +53,7 @@ TEST(LookupCheck, DirectEvaluationAtTexelCentresIsTheBakedTexel) {
                     disk += out[SPK_CH_SOURCE] > 0.5;
                     const double physical[SPK_CH_QUANTILE] = {
                         got.count,      lut.value(SPK_CH_P0, t), got.mean[0], got.mean[1], got.mean[2], got.sparkle[0],
-                        got.sparkle[1], got.sparkle[2],         got.var[0],  got.var[1],  got.var[2]};
+                        got.sparkle[1], got.sparkle[2],          got.var[0],  got.var[1],  got.var[2]};
                     for (int ch = 0; ch < SPK_CH_QUANTILE; ++ch) {
                         // P0, a probability, absolutely (docs/lut-format.md §5): where N is large its
                         // relative error is N times N's, and the float kernel's c_l carries the
@@ -91,20 +91,20 @@ TEST(LookupCheck, SeesAnErrorThatIsThere) {
     EXPECT_LT(central.percentiles[kCheckN][2], 0.05) << "N is untouched";
 }
 
-// The default bake, 30000 points: within max(θ_l, θ_v) < 65° the 99th percentile of the error is
-// at most 2 % for N, mean and var and 0.04 of the spread for the quantiles (measured 0.015,
-// 0.012, 0.013 and 0.028: docs/accuracy.md "Where an engine looks"). Beyond, the horizon cuts
-// cells (issue 11's point 2); the bound there is what the table shows, not held here.
-TEST(LookupCheck, DefaultBakeWithinItsStatedBoundBelow65Degrees) {
+// The default bake, 30000 points: within max(θ_l, θ_v) < 85° the 99th percentile of the error is
+// at most 1 % for N and mean (issue 11's bound), 1.5 % for var and 0.025 of the spread for the
+// quantiles (measured at most 0.0062, 0.0053, 0.010 and 0.016: docs/accuracy.md "Where an engine
+// looks"); beyond, the docs state the error.
+TEST(LookupCheck, DefaultBakeWithinItsStatedBoundBelow85Degrees) {
     LookupCheck check = check_lookup(default_lut(), 30000, 1);
     ASSERT_EQ(check.points.size(), 30000u);
-    for (const char* band : {"0-45 deg", "45-65 deg"}) {
+    for (const char* band : {"0-45 deg", "45-65 deg", "65-75 deg", "75-80 deg", "80-85 deg"}) {
         const CheckRegion& r = region(check, band);
         EXPECT_GT(r.points, 3000u) << band;
-        EXPECT_LE(r.percentiles[kCheckN][2], 0.02) << band;
-        EXPECT_LE(r.percentiles[kCheckMean][2], 0.02) << band;
-        EXPECT_LE(r.percentiles[kCheckVar][2], 0.02) << band;
-        EXPECT_LE(r.percentiles[kCheckQuantiles][2], 0.04) << band;
+        EXPECT_LE(r.percentiles[kCheckN][2], 0.01) << band;
+        EXPECT_LE(r.percentiles[kCheckMean][2], 0.01) << band;
+        EXPECT_LE(r.percentiles[kCheckVar][2], 0.015) << band;
+        EXPECT_LE(r.percentiles[kCheckQuantiles][2], 0.025) << band;
         EXPECT_LE(r.percentiles[kCheckN][0], 0.005) << band;
         EXPECT_LE(r.percentiles[kCheckMean][0], 0.005) << band;
     }

@@ -63,6 +63,7 @@ Lut synthetic_lut() {
     lut.data.resize(lut.texel_count() * kChannelCount);
     for (size_t i = 0; i < lut.data.size(); ++i) lut.data[i] = float(std::sin(double(i)) * 1e-7 * (i % 97));
     lut.shape = test::minimal_shape_law();
+    lut.light = test::minimal_light_table();
     return lut;
 }
 
@@ -122,6 +123,44 @@ TEST(LutIo, RoundTripOfBakedLutKeepsEveryChannelAndTheConfiguration) {
     EXPECT_EQ(back.software, lut.software);
     EXPECT_EQ(back.devices, lut.devices);
     EXPECT_EQ(folder_entries(dir), std::vector<std::string>{"a.exr"});  // no temporary left
+    fs::remove_all(dir);
+}
+
+// A header attribute changed in a copy of a written LUT (its pixels copied raw).
+void copy_with_attribute(const std::string& from, const std::string& to, const std::string& name,
+                         const Imf::Attribute& value) {
+    Imf::InputFile in(from.c_str());
+    Imf::Header h = in.header();
+    h.insert(name, value);
+    Imf::OutputFile out(to.c_str(), h);
+    out.copyPixels(in);
+}
+
+// Format 4 changed the axes and the meaning of N, mean, sparkle and var (docs/lut-format.md §1):
+// an older file is refused with how to re-bake it, not misread; a shape law that is not
+// rows × columns × 20 values is refused too.
+TEST(LutIo, OlderFormatIsRefusedWithHowToRebakeAndABrokenShapeLawToo) {
+    std::string dir = test::make_temp_dir("io-version");
+    write_lut(dir + "/a.exr", synthetic_lut());
+    copy_with_attribute(dir + "/a.exr", dir + "/old.exr", "sparkleFormatVersion", Imf::IntAttribute(3));
+    try {
+        read_lut(dir + "/old.exr");
+        ADD_FAILURE() << "a version 3 file was read";
+    } catch (const std::runtime_error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("LUT format version 3 is not supported (this build reads version 4"), std::string::npos)
+            << what;
+        EXPECT_NE(what.find("Re-bake it"), std::string::npos) << what;
+        EXPECT_NE(what.find("sparkle bake --config"), std::string::npos) << what;
+    }
+    copy_with_attribute(dir + "/a.exr", dir + "/law.exr", "sparkleShapeRows", Imf::IntAttribute(3));
+    try {
+        read_lut(dir + "/law.exr");
+        ADD_FAILURE() << "a shape law of the wrong size was read";
+    } catch (const std::runtime_error& e) {
+        EXPECT_NE(std::string(e.what()).find("shape law (sparkleShapeRows 3"), std::string::npos) << e.what();
+    }
+    EXPECT_NO_THROW(read_lut(dir + "/a.exr"));
     fs::remove_all(dir);
 }
 

@@ -258,6 +258,7 @@ TEST(BakeSelfCheck, WriteLutRefusesWhatCannotBeReadBack) {
     lut.config = tiny_grid();
     lut.data.assign(lut.texel_count() * kChannelCount, 0.5f);
     lut.shape = test::minimal_shape_law();
+    lut.light = test::minimal_light_table();
     lut.data[3 * lut.texel_count() + 2] = std::numeric_limits<float>::quiet_NaN();
     try {
         write_lut(path, lut);

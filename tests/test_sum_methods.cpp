@@ -197,12 +197,14 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
             const int by_double = ref_float::spk_sum_method(&setup.params_float, float(count));
             const int lower = ref_float::spk_sum_method(&setup.params_float, float(count * (1 - 1e-5)));
             const int upper = ref_float::spk_sum_method(&setup.params_float, float(count * (1 + 1e-5)));
-            ASSERT_TRUE(int(m) == by_double || int(m) == lower || int(m) == upper) << "texel " << t << ", N = " << count;
+            ASSERT_TRUE(int(m) == by_double || int(m) == lower || int(m) == upper)
+                << "texel " << t << ", N = " << count;
             if (count > 0) served[int(m)].push_back(t);
         }
         for (int m = 0; m < 3; ++m) {
             ASSERT_FALSE(served[m].empty()) << sum_method_name(m) << " served no texel";
-            std::sort(served[m].begin(), served[m].end(), [&](size_t a, size_t b) { return physical[a] < physical[b]; });
+            std::sort(served[m].begin(), served[m].end(),
+                      [&](size_t a, size_t b) { return physical[a] < physical[b]; });
             size_t picks = std::min<size_t>(12, served[m].size());
             double worst = 0, bound = c.tolerance + 1e-4;
             for (size_t k = 0; k < picks; ++k) {
@@ -220,8 +222,8 @@ TEST(SumMethods, EveryTexelMeetsTheToleranceWithTheLawItRecords) {
                 worst = std::max(worst, e);
             }
             std::cout << occlusion << " occluders, " << sum_method_name(m) << ": " << served[m].size() << " texels, N "
-                      << physical[served[m].front()] << " .. " << physical[served[m].back()]
-                      << ", worst error of " << picks << " checked " << worst << " of the spread\n";
+                      << physical[served[m].front()] << " .. " << physical[served[m].back()] << ", worst error of "
+                      << picks << " checked " << worst << " of the spread\n";
         }
     }
 }

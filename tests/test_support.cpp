@@ -142,6 +142,13 @@ ShapeLaw minimal_shape_law() {
     return law;
 }
 
+LightTable minimal_light_table() {
+    LightTable table;
+    table.nodes = 2;
+    table.values.assign(4, 1.0f);
+    return table;
+}
+
 // The texels' physical N (the stored one times the air factors: docs/lut-format.md §5); texels beyond
 // the critical cone, which stand for no real pair of directions, are never chosen.
 Texel find_texel(const Lut& lut, int level, double target) {
@@ -206,6 +213,7 @@ void write_crafted_lut(const std::string& path, const std::string& config_text, 
     lut.devices = "none";
     lut.data.assign(lut.texel_count() * kChannelCount, 0.0f);
     lut.shape = minimal_shape_law();
+    lut.light = minimal_light_table();
     write_lut(dir + "/base.exr", lut);
     Imf::Header header = Imf::InputFile((dir + "/base.exr").c_str()).header();
     std::filesystem::remove_all(dir);

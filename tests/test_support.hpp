@@ -70,6 +70,8 @@ namespace sparkle::test {
 // A minimal shape law (2 rows, 1 column, every quantile at the conditional mean) for LUTs a test
 // builds by hand: write_lut requires one.
 ShapeLaw minimal_shape_law();
+// The same for the light table: τ₁ = τ₂ = 1 at two nodes.
+LightTable minimal_light_table();
 // A texel of a LUT's grid and its mean sparkle count (physical: the stored N times c_l).
 struct Texel {
     int level = 0, k = 0, j = 0, i = 0;

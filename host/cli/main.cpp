@@ -272,11 +272,19 @@ int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
         return 0;
     }
     if (quiet) return 0;
-    float n_max = 0, f_max = 0;
-    size_t plane = lut.texel_count();
-    for (size_t t = 0; t < plane; ++t) {
-        n_max = std::max(n_max, lut.value(SPK_CH_N, t));
-        f_max = std::max(f_max, lut.value(SPK_CH_MEAN + 1, t));
+    // The physical peaks (the stored N and mean are reduced by the air factors, docs/lut-format.md §5).
+    double n_max = 0, f_max = 0;
+    {
+        const LutSampler sampler(lut);
+        double l[3], v[3];
+        for (int level = 0; level < config.levels; ++level)
+            for (int k = 0; k < config.phi_d_res; ++k)
+                for (int j = 0; j < config.theta_d_res; ++j)
+                    for (int i = 0; i < config.theta_h_res; ++i) {
+                        const TexelStats s = sampler.texel(level, k, j, i, l, v);
+                        n_max = std::max(n_max, s.count);
+                        f_max = std::max(f_max, s.mean[1]);
+                    }
     }
     std::printf("wrote %s: %d x %d x %d (theta_h, theta_d, phi_d) x %d levels, %zu texels, %zu channels\n",
                 output.c_str(), config.theta_h_res, config.theta_d_res, config.phi_d_res, config.levels,
@@ -296,7 +304,7 @@ int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
                 seconds, report.setup_seconds, report.build_seconds, report.compute_seconds);
     for (const auto& d : report.devices)
         std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index, d.name.c_str(),
-                    100.0 * d.texels / plane, d.chunks, d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0,
+                    100.0 * double(d.texels) / double(lut.texel_count()), d.chunks, d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0,
                     d.error.empty() ? "" : " (failed)");
     return 0;
 }
@@ -424,7 +432,8 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
                       "(docs/model.md section 4); N counts visible sparkles");
     std::printf("sum: %s\n", lut.sum_method.c_str());
     if (int rc = print_methods(lut, map_given ? map_level : -1, map_phi)) return rc;
-    std::printf("channels (FLOAT):          min            max\n");
+    std::printf("channels (FLOAT, as stored: N, mean, sparkle, var reduced by the air factors, docs/lut-format.md "
+                "sec. 5):\n                           min            max\n");
     size_t plane = lut.texel_count();
     for (size_t ch = 0; ch < channel_names().size(); ++ch) {
         float lo = std::numeric_limits<float>::infinity(), hi = -lo;
@@ -460,7 +469,7 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
                 path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
     const char* units[kCheckQuantityCount] = {"relative; values below 1e-3 of the level's largest against that floor",
                                               "relative, worst of R, G, B", "relative, worst of R, G, B",
-                                              "worst of the 20, as a fraction of the exact 0.1-0.9 spread"};
+                                              "worst of the 20 over their sampled mean, as a fraction of the exact 0.1-0.9 spread"};
     for (int q = 0; q < kCheckQuantityCount; ++q) {
         std::printf("\nerror of %s (%s)\n  %-18s %7s %9s %9s %9s %9s\n", check_quantity_name(q), units[q], "region",
                     "points", "median", "p90", "p99", "max");

@@ -256,7 +256,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     // the disk's solid angle. ×2 for rounding.
     double n2 = c.resin_index * c.resin_index;
     const double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
-                       probe.tilt_density_norm / (4 * (n2 - 1));
+                             probe.tilt_density_norm / (4 * (n2 - 1));
     if (simulated) {
         // The same inputs as make_params's, so that the cached laws are found.
         double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
@@ -280,6 +280,49 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     return s;
 }
 
+LightTable light_table(const BakeConfig& c) {
+    LightTable table;
+    table.nodes = 181;
+    table.values.resize(2 * size_t(table.nodes));
+    const double n = c.resin_index, rho = c.source_diameter * M_PI / 360, versine = 1 - std::cos(rho);
+    const double s2 = std::sin(rho) * std::sin(rho);
+    for (int j = 0; j < table.nodes; ++j) {
+        const double u = 1 - double(j) / (table.nodes - 1), theta = M_PI / 2 * (1 - u * u), cos_l = std::cos(theta);
+        const bool cut = cos_l * cos_l <= s2;
+        double tau1, tau2;
+        if (!cut && c.source_diameter < 1) {
+            tau1 = ref_double::spk_transmittance(n, cos_l);
+            tau2 = tau1 * tau1;
+        } else {
+            const int rings = cut ? 64 : 32, azimuths = cut ? 128 : 64;
+            const double l[3] = {std::sin(theta), 0, cos_l};
+            double t1[3], t2[3];
+            ref_double::spk_orthonormal_frame(l, t1, t2);
+            double weight = 0, sum1 = 0, sum2 = 0;
+            for (int ring = 0; ring < rings; ++ring) {
+                const double ver = versine * (ring + 0.5) / rings, cr = 1 - ver, sr = std::sqrt(ver * (2 - ver));
+                for (int az = 0; az < azimuths; ++az) {
+                    const double psi = 2 * M_PI * (az + 0.5) / azimuths, cp = std::cos(psi), sp = std::sin(psi);
+                    const double sz = cr * l[2] + sr * (cp * t1[2] + sp * t2[2]);
+                    if (sz <= 0) continue;
+                    const double t = ref_double::spk_transmittance(n, sz);
+                    weight += sz;
+                    sum1 += t * sz;
+                    sum2 += t * t * sz;
+                }
+            }
+            tau1 = weight > 0 ? sum1 / weight : 0;
+            tau2 = weight > 0 ? sum2 / weight : 0;
+        }
+        // Stored over T(c_l) and its square, c_l the visible cosine: 1 wherever the disk is small
+        // and wholly above the horizon, and smooth where T itself goes to 0 at the horizon.
+        const double t = ref_double::spk_transmittance(n, ref_double::spk_source_cosine(s2, cos_l));
+        table.values[2 * size_t(j)] = t > 0 ? float(tau1 / t) : 1.0f;
+        table.values[2 * size_t(j) + 1] = t > 0 ? float(tau2 / (t * t)) : 1.0f;
+    }
+    return table;
+}
+
 ShapeLaw engine_shape_law(const BakeSetup& setup) {
     const ShapeTable& t = setup.shape;
     ShapeLaw law;
@@ -288,8 +331,8 @@ ShapeLaw engine_shape_law(const BakeSetup& setup) {
     law.coordinate_min = float(t.depth_min);
     law.coordinate_step = float(t.depth_step);
     law.columns = std::max(1, t.depth_count);
-    law.rows = std::max(2, int(std::ceil((std::log(std::max(setup.count_max, 1e-3)) - law.log_n_min) /
-                                         law.log_n_step)) + 1);
+    law.rows =
+        std::max(2, int(std::ceil((std::log(std::max(setup.count_max, 1e-3)) - law.log_n_min) / law.log_n_step)) + 1);
     law.values.resize(size_t(law.rows) * law.columns * kQuantileCount);
     for (int c = 0; c < law.columns; ++c)
         for (int r = 0; r < law.rows; ++r) {

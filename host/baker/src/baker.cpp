@@ -627,6 +627,7 @@ void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, B
     lut.sum_method = method;
     lut.source_method = source_method_text(source_quadrature(config));
     lut.shape = engine_shape_law(setup);
+    lut.light = light_table(config);
     if (setup.shape.lattice_error > config.tolerance) {
         char text[480];
         if (std::isfinite(setup.shape.lattice_error))

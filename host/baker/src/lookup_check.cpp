@@ -123,10 +123,17 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
                 p.error[kCheckVar] = std::max(p.error[kCheckVar],
                                               relative(got.var[k], ref[SPK_CH_VAR + k], SPK_CH_VAR + k));
             }
-            const double spread = ref[SPK_CH_QUANTILE + 14] - ref[SPK_CH_QUANTILE + 5];  // u = 0.9, 0.1
+            // The quantiles as the draw uses them: over their sampled mean (it draws mean·X/E[X]), so
+            // that an N off by 0.3 % at N = 10⁶ (a whole spread of X there) is not counted twice.
+            const double* levels = quantile_levels().data();
+            const double m_got = ref_double::spk_sampled_mean(levels, got.quantile);
+            const double m_exact = ref_double::spk_sampled_mean(levels, ref + SPK_CH_QUANTILE);
+            const double unit_got = m_got > 0 ? 1 / m_got : 0, unit_exact = m_exact > 0 ? 1 / m_exact : 0;
+            const double spread = (ref[SPK_CH_QUANTILE + 14] - ref[SPK_CH_QUANTILE + 5]) * unit_exact;  // u = 0.9, 0.1
             p.error[kCheckQuantiles] = 0;
             for (int q = 0; q < kQuantileCount; ++q) {
-                double exact = ref[SPK_CH_QUANTILE + q], diff = std::fabs(got.quantile[q] - exact);
+                double exact = ref[SPK_CH_QUANTILE + q] * unit_exact;
+                double diff = std::fabs(got.quantile[q] * unit_got - exact);
                 p.error[kCheckQuantiles] = std::max(
                     p.error[kCheckQuantiles], spread > 0 ? diff / spread : diff / std::max(std::fabs(exact), 1e-30));
             }

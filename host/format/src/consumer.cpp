@@ -63,20 +63,35 @@ double source_irradiance(double radius, double cos_theta) {
     return M_PI * s2 * ref_double::spk_source_cosine(s2, cos_theta);
 }
 
-AirFactors air_factors(const BakeConfig& c, double cos_l, double cos_v) {
+void light_transmittances(const LightTable& table, double cos_l, double t, double* tau1, double* tau2) {
+    // x = 1 − √(1 − θ_l/90°), the nodes' coordinate (docs/lut-format.md §5)
+    const double theta = std::clamp(std::acos(std::clamp(cos_l, 0.0, 1.0)) / (M_PI / 2), 0.0, 1.0);
+    const double x = (1 - std::sqrt(1 - theta)) * (table.nodes - 1);
+    const int j0 = std::min(int(x), table.nodes - 2);
+    const double f = x - j0;
+    const float* v = table.values.data() + 2 * j0;
+    *tau1 = (v[0] + f * (v[2] - v[0])) * t;
+    *tau2 = (v[1] + f * (v[3] - v[1])) * t * t;
+}
+
+AirFactors air_factors(const Lut& lut, double cos_l, double cos_v) {
+    const BakeConfig& c = lut.config;
     const double rho = c.source_diameter * M_PI / 360, s2 = std::sin(rho) * std::sin(rho);
-    const auto f = ref_double::spk_air_factors(c.resin_index, s2, cos_l, cos_v);
-    return {f.light, f.t_l, f.t_v};
+    AirFactors f;
+    f.light = ref_double::spk_source_cosine(s2, cos_l);
+    light_transmittances(lut.light, cos_l, ref_double::spk_transmittance(c.resin_index, f.light), &f.tau1, &f.tau2);
+    f.t_v = ref_double::spk_transmittance(c.resin_index, cos_v);
+    return f;
 }
 
 void apply_air_factors(const AirFactors& f, TexelStats& s) {
-    const double t = f.t_l * f.t_v;
+    const double t = f.tau1 * f.t_v, t2 = f.tau2 * f.t_v * f.t_v;
     s.count *= f.light;
     s.p0 = std::exp(-s.count);
     for (int ch = 0; ch < 3; ++ch) {
         s.mean[ch] *= t;
         s.sparkle[ch] = f.light > 0 ? s.sparkle[ch] * t / f.light : 0;
-        s.var[ch] = f.light > 0 ? s.var[ch] * t * t / f.light : 0;
+        s.var[ch] = f.light > 0 ? s.var[ch] * t2 / f.light : 0;
     }
 }
 
@@ -138,7 +153,7 @@ TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) c
     }
     // The air factors, exact at this pixel; p0 = e^{−N} of the interpolated N, as the draw uses
     // (the P0 channel interpolated differs from it off texel centres, by up to 0.78 near the peak).
-    apply_air_factors(air_factors(c, l[2], v[2]), s);
+    apply_air_factors(air_factors(lut_, l[2], v[2]), s);
     // The law of the sum at this pixel's own N and shape coordinate, not the quantile channels
     // interpolated: N changes by orders of magnitude across a cell near the horizon.
     s.shape_coordinate = values[SPK_CH_SHAPE];
@@ -158,7 +173,7 @@ TexelStats LutSampler::texel(int level, int k, int j, int i, double l[3], double
     }
     for (int q = 0; q < kQuantileCount; ++q) s.quantile[q] = lut_.value(SPK_CH_QUANTILE + q, t);
     s.shape_coordinate = lut_.value(SPK_CH_SHAPE, t);
-    apply_air_factors(air_factors(lut_.config, l[2], v[2]), s);
+    apply_air_factors(air_factors(lut_, l[2], v[2]), s);
     return s;
 }
 

@@ -53,8 +53,8 @@ std::vector<HalfError> half_errors(const Lut& lut, const EngineTexture& texture)
         e.channel = channel_names()[channel];
         const bool quantile = channel >= kFirstQuantile && channel < kFirstQuantile + kQuantileCount;
         const bool coordinate = channel == SPK_CH_SHAPE;
-        e.measure = quantile     ? "of the spread"
-                    : coordinate ? "of the law's column step"
+        e.measure = quantile                ? "of the spread"
+                    : coordinate            ? "of the law's column step"
                     : channel == kChannelP0 ? "absolute"
                                             : "relative";
         const float* x = lut.data.data() + size_t(channel) * texels;
@@ -159,7 +159,7 @@ std::string stage_law(const Lut& lut, const std::string& path, const std::atomic
     Imf::Header header(width, height);
     header.compression() = Imf::ZIP_COMPRESSION;
     detail::insert_sparkle_attributes(header, lut);
-    std::vector<float> planes(size_t(4) * width * height);
+    std::vector<float> planes(size_t(4) * size_t(width) * size_t(height));
     const size_t pixels = size_t(width) * height;
     Imf::FrameBuffer frame;
     for (int k = 0; k < 4; ++k) {
@@ -168,9 +168,9 @@ std::string stage_law(const Lut& lut, const std::string& path, const std::atomic
             for (int c = 0; c < law.columns; ++c)
                 for (int r = 0; r < law.rows; ++r)
                     planes[k * pixels + (size_t(m) * law.columns + c) * width + r] =
-                        law.values[(size_t(c) * law.rows + r) * kQuantileCount + 4 * m + k];
-        frame.insert(kRgba[k], Imf::Slice(Imf::FLOAT, (char*)(planes.data() + k * pixels), sizeof(float),
-                                          sizeof(float) * width));
+                        law.values[(size_t(c) * law.rows + r) * kQuantileCount + 4 * size_t(m) + size_t(k)];
+        frame.insert(kRgba[k],
+                     Imf::Slice(Imf::FLOAT, (char*)(planes.data() + k * pixels), sizeof(float), sizeof(float) * width));
     }
     header.insert("sparkleTexture", Imf::StringAttribute("law"));
     header.insert("sparkleTextureChannels",
@@ -181,6 +181,32 @@ std::string stage_law(const Lut& lut, const std::string& path, const std::atomic
                                        "row first; row c is the shape coordinate's column c, column r the ln N row r "
                                        "(docs/lut-format.md sec. 5 and 7)"));
     return detail::stage_exr(path, header, frame, height, cancel);
+}
+
+// The light table as a float image of nodes × 1 pixels: R, G = τ₁, τ₂ at θ_l = 90°·x/(nodes − 1).
+std::string stage_light(const Lut& lut, const std::string& path, const std::atomic<bool>* cancel) {
+    const LightTable& table = lut.light;
+    const int width = table.nodes;
+    Imf::Header header(width, 1);
+    header.compression() = Imf::ZIP_COMPRESSION;
+    detail::insert_sparkle_attributes(header, lut);
+    std::vector<float> planes(size_t(4) * size_t(width), 0.0f);
+    for (int j = 0; j < width; ++j) {
+        planes[size_t(j)] = table.values[2 * size_t(j)];
+        planes[size_t(width) + size_t(j)] = table.values[2 * size_t(j) + 1];
+    }
+    Imf::FrameBuffer frame;
+    for (int k = 0; k < 4; ++k) {
+        header.channels().insert(kRgba[k], Imf::Channel(Imf::FLOAT));
+        frame.insert(kRgba[k], Imf::Slice(Imf::FLOAT, (char*)(planes.data() + size_t(k) * size_t(width)),
+                                          sizeof(float), sizeof(float) * size_t(width)));
+    }
+    header.insert("sparkleTexture", Imf::StringAttribute("light"));
+    header.insert("sparkleTextureChannels",
+                  Imf::StringAttribute("R, G = the light's transmittances over T(c_l), tau1 / T(c_l) and tau2 / "
+                                       "T(c_l)^2 (docs/lut-format.md sec. 5), at theta_l = 90 deg * (1 - (1 - x / "
+                                       "(sparkleLightNodes - 1))^2); B, A = 0"));
+    return detail::stage_exr(path, header, frame, 1, cancel);
 }
 
 nlohmann::ordered_json error_json(const HalfError& e) {
@@ -288,12 +314,19 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
                 {"logNStep", law.log_n_step},
                 {"coordinateMin", law.coordinate_min},
                 {"coordinateStep", law.coordinate_step},
-                {"layout", "a 2D texture array of 5 layers of rows x columns texels, stored as one float image of rows x "
-                           "(5 * columns) pixels, layer 0 on top; layer m holds quantiles 4m .. 4m+3 (RGBA) over "
-                           "their conditional mean; texel (r, c): ln N = logNMin + r logNStep, shape coordinate "
-                           "coordinateMin + c coordinateStep; uv = ((x + 0.5) / rows, (y + 0.5) / columns), x, y "
-                           "those coordinates in texels, clamped to [0, rows - 1] and [0, columns - 1]"},
+                {"layout",
+                 "a 2D texture array of 5 layers of rows x columns texels, stored as one float image of rows x "
+                 "(5 * columns) pixels, layer 0 on top; layer m holds quantiles 4m .. 4m+3 (RGBA) over "
+                 "their conditional mean; texel (r, c): ln N = logNMin + r logNStep, shape coordinate "
+                 "coordinateMin + c coordinateStep; uv = ((x + 0.5) / rows, (y + 0.5) / columns), x, y "
+                 "those coordinates in texels, clamped to [0, rows - 1] and [0, columns - 1]"},
                 {"probe", std::vector<float>(law.values.begin(), law.values.begin() + kQuantileCount)}};
+    j["light"] = {{"file", std::string(kLightFile)},
+                  {"nodes", lut.light.nodes},
+                  {"layout", "a 2D texture of nodes x 1 texels, float: R, G = the light's transmittances tau1 / T(c_l), "
+                             "tau2 / T(c_l)^2 at theta_l = 90 deg * (1 - (1 - x / (nodes - 1))^2); u = (x + 0.5) / nodes, "
+                             "x = (1 - sqrt(1 - theta_l / 90 deg)) (nodes - 1), v = 0.5"},
+                  {"probe", std::vector<float>(lut.light.values.begin(), lut.light.values.begin() + 2)}};
     j["tolerance"] = report.tolerance;
     nlohmann::ordered_json textures = nlohmann::ordered_json::array();
     for (size_t i = 0; i < report.textures.size(); ++i) {
@@ -362,6 +395,8 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
         }
         const std::string law_path = folder + "/" + kLawFile;
         staged.emplace_back(stage_law(lut, law_path, options.cancel), law_path);
+        const std::string light_path = folder + "/" + kLightFile;
+        staged.emplace_back(stage_light(lut, light_path, options.cancel), light_path);
         report.json_file = folder + "/" + kExportJsonName;
         staged.emplace_back(detail::stage_bytes(report.json_file, j.dump(2) + "\n"), report.json_file);
         if (options.cancel && *options.cancel) throw LutWriteCancelled();

@@ -51,11 +51,12 @@ const char* kUnits = "N, mean, sparkle and var are reduced: divided by the air f
                      "units of one mean sparkle (1); method: the law of the sum that served the texel (code: 0 "
                      "exact table, 1 Cornish-Fisher, 2 Gaussian); source: how the source entered (code: 0 "
                      "small-source formula, 1 disk integrated); footprints: mm^2; distances: m; angles: radians";
-const char* kAxes = "half/difference angles of the refracted directions l', v' (resin index sparkleResinIndex), "
-                    "theta_c = asin(1 / sparkleResinIndex); x: i in [0, thetaHRes), theta_h' = theta_c (i / (thetaHRes - 1))^p, "
-                    "p = sparkleThetaHWarp; y: ((level * phiDRes + k) * thetaDRes + j), theta_d' = asin(sin(pi/2 j / "
-                    "(thetaDRes - 1)) / sparkleResinIndex), phi_d' = pi k / (phiDRes - 1) (pi/2 if phiDRes = 1); level: "
-                    "footprint baseFootprint * 4^level, distance x2 per level";
+const char* kAxes =
+    "half/difference angles of the refracted directions l', v' (resin index sparkleResinIndex), "
+    "theta_c = asin(1 / sparkleResinIndex); x: i in [0, thetaHRes), theta_h' = theta_c (i / (thetaHRes - 1))^p, "
+    "p = sparkleThetaHWarp; y: ((level * phiDRes + k) * thetaDRes + j), theta_d' = asin(sin(pi/2 j / "
+    "(thetaDRes - 1)) / sparkleResinIndex), phi_d' = pi k / (phiDRes - 1) (pi/2 if phiDRes = 1); level: "
+    "footprint baseFootprint * 4^level, distance x2 per level";
 
 std::string join(const std::vector<float>& v) {
     std::ostringstream out;
@@ -415,9 +416,19 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
     if (!(std::isfinite(law.log_n_min) && law.log_n_step > 0 && std::isfinite(law.log_n_step) &&
           std::isfinite(law.coordinate_min) && law.coordinate_step > 0 && std::isfinite(law.coordinate_step)))
         throw std::runtime_error(path + ": its shape law's axes (sparkleShapeLogNMin, LogNStep, CoordinateMin, "
-                                 "CoordinateStep) must be finite with positive steps");
+                                        "CoordinateStep) must be finite with positive steps");
     if (count_non_finite(law.values.data(), law.values.size()) != 0)
         throw std::runtime_error(path + ": its shape law (sparkleShapeTable) holds a value that is not finite");
+    lut.light.nodes = attribute<Imf::IntAttribute>(h, "sparkleLightNodes", path).value();
+    lut.light.values = attribute<Imf::FloatVectorAttribute>(h, "sparkleLightTable", path).value();
+    if (lut.light.nodes < 2 || lut.light.nodes > 65536 || lut.light.values.size() != 2 * size_t(lut.light.nodes))
+        throw std::runtime_error(path + ": its light table (sparkleLightNodes " + std::to_string(lut.light.nodes) +
+                                 ", " + std::to_string(lut.light.values.size()) +
+                                 " values in sparkleLightTable) is not 2 × nodes values with 2 to 65536 nodes");
+    for (float x : lut.light.values)
+        if (!(x >= 0 && std::isfinite(x)))
+            throw std::runtime_error(path + ": its light table (sparkleLightTable) holds " + format_number(x) +
+                                     ": ratios of transmittances are finite and not negative");
     const BakeConfig& c = lut.config;
     // Sizes in size_t: validate() bounds them, and so does kMaxTexels, whatever validate allows.
     const std::string too_big = path + ": its grid exceeds the largest LUT (" + std::to_string(kMaxTexels) + " texels)";
@@ -495,7 +506,8 @@ double level_distance(const BakeConfig& c, int level) {
 // tilt spread, squared for narrow laws, which the linear axis would not resolve.
 double theta_h_warp(const BakeConfig& c) {
     const double range = std::asin(1 / c.resin_index), sigma = std::min(c.tilt_spread * M_PI / 180, range);
-    for (double p = 1; p < 2; p += 0.25) {
+    for (int quarter = 4; quarter < 8; ++quarter) {
+        const double p = quarter / 4.0;
         double width = p * range * std::pow(sigma / range, (p - 1) / p) / (c.theta_h_res - 1);
         if (width <= sigma / 8) return p;
     }
@@ -677,6 +689,10 @@ void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
     header.insert("sparkleShapeCoordinateMin", Imf::FloatAttribute(law.coordinate_min));
     header.insert("sparkleShapeCoordinateStep", Imf::FloatAttribute(law.coordinate_step));
     header.insert("sparkleShapeTable", Imf::FloatVectorAttribute(law.values));
+    if (lut.light.nodes < 2 || lut.light.values.size() != 2 * size_t(lut.light.nodes))
+        throw std::logic_error("write_lut: the LUT has no light table");
+    header.insert("sparkleLightNodes", Imf::IntAttribute(lut.light.nodes));
+    header.insert("sparkleLightTable", Imf::FloatVectorAttribute(lut.light.values));
 }
 
 // The target must not exist or be a regular file: rename() would replace a FIFO, a device node

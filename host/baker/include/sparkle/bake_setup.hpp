@@ -53,6 +53,13 @@ BakeSetup prepare_bake(const BakeConfig& config);
 // conditional mean.
 ShapeLaw engine_shape_law(const BakeSetup& setup);
 
+// The LUT's light table (docs/lut-format.md §5): τ₁/T(c_l) and τ₂/T(c_l)² at 181 nodes of θ_l
+// (θ_l = 90°·(1 − (1 − j/180)²): 1° apart at the normal, 0.003° at the horizon), τ by a
+// quadrature of the disk above the horizon, 32 rings of equal solid angle × 64 azimuths, and 64 ×
+// 128 where the horizon cuts the disk; for a source under 1° across, T(cos θ_l) and its square
+// where the disk is wholly above the horizon (the difference is O(ρ²), below float's precision).
+LightTable light_table(const BakeConfig& config);
+
 // The model's exact law of a texel's sum X | K >= 1 (quantiles at quantile_levels(), units of the
 // mean sparkle) at shape coordinate `coordinate` — the optical depth Hκ, or for opaque flakes
 // under shared occluders the separation Δ — and mean count N: for the paint's sparkle law by

@@ -22,8 +22,9 @@ void direct_statistics(const BakeSetup& setup, const double l[3], const double v
 
 // The compared quantities: N, mean.RGB, var.RGB (relative errors, with values below 10⁻³ of the
 // channel's largest in the LUT's level counted against that floor, so that negligible values do
-// not dominate) and the 20 quantiles (the error as a fraction of the exact 0.1–0.9 spread, the unit
-// of --tolerance). For RGB and the quantiles a point's error is its worst channel.
+// not dominate) and the 20 quantiles (each over its set's sampled mean, the shape the draw uses, as
+// it draws mean·X/E[X]; the error as a fraction of the exact 0.1–0.9 spread, the unit of
+// --tolerance). For RGB and the quantiles a point's error is its worst channel.
 enum CheckQuantity { kCheckN, kCheckMean, kCheckVar, kCheckQuantiles, kCheckQuantityCount };
 const char* check_quantity_name(int quantity);
 

@@ -52,13 +52,15 @@ double source_irradiance(double radius, double cos_theta);
 
 // The air-side factors by which the LUT's reduced N, mean, sparkle and var become the physical
 // statistics at a pair with air cosines cos θ_l, cos θ_v (docs/lut-format.md §5): the source's
-// visible cosine c_l (cos θ_l where the source disk is wholly above the horizon) and the Fresnel
-// transmittances T_l = T(c_l), T_v = T(cos θ_v).
+// visible cosine c_l (cos θ_l where the source disk is wholly above the horizon), the light's
+// transmittances τ₁, τ₂ from the LUT's light table, and T_v = T(cos θ_v).
 struct AirFactors {
-    double light = 0, t_l = 0, t_v = 0;
+    double light = 0, tau1 = 0, tau2 = 0, t_v = 0;
 };
-AirFactors air_factors(const BakeConfig& c, double cos_l, double cos_v);
-// N ×c_l, mean ×T_l T_v, sparkle ×T_l T_v / c_l, var ×(T_l T_v)² / c_l; p0 = e^{−N}.
+// τ₁, τ₂ at cos θ_l: the light table linear in θ_l between its nodes, times t = T(c_l) and t².
+void light_transmittances(const LightTable& table, double cos_l, double t, double* tau1, double* tau2);
+AirFactors air_factors(const Lut& lut, double cos_l, double cos_v);
+// N ×c_l, mean ×τ₁T_v, sparkle ×τ₁T_v / c_l, var ×τ₂T_v² / c_l; p0 = e^{−N}.
 void apply_air_factors(const AirFactors& f, TexelStats& s);
 
 // The law of the sum (quantiles of X given K ≥ 1, in mean sparkles) at mean count N = `count` and

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // Engine-ready textures from a LUT (docs/lut-format.md §7, "Uploading the atlas", and §13,
 // "Importing into an engine"): the four four-channel texture arrays of texels and the shape law's
-// texture array that shaders/sparkle_lut.glsl and shaders/sparkle_lut.hlsl sample, one OpenEXR
+// texture array and the light table's texture that shaders/sparkle_lut.glsl and
+// shaders/sparkle_lut.hlsl sample, one OpenEXR
 // file per texture, the texels' in float or in half where the error half adds stays within a
 // tolerance, and a JSON file of what the shader needs.
 #pragma once
@@ -23,6 +24,8 @@ struct EngineTexture {
 const std::vector<EngineTexture>& engine_textures();
 // The shape law's texture (always float: 5 layers, quantiles 4m … 4m + 3 in layer m).
 constexpr const char* kLawFile = "law.exr";
+// The light table's texture (float, nodes × 1: τ₁, τ₂ in R, G).
+constexpr const char* kLightFile = "light.exr";
 constexpr int kLawLayers = 5;
 
 // How much storing a LUT channel as a half float would change it, over every texel:

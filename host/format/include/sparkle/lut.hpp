@@ -71,6 +71,17 @@ struct ShapeLaw {
     std::vector<float> values;
 };
 
+// The light's transmittances (docs/lut-format.md §5): τ₁ and τ₂, the Fresnel transmittance T into
+// the resin and its square averaged over the source's disk above the horizon with weights cos θ_s,
+// over T(c_l) and T(c_l)² (c_l the visible cosine), at the air angles θ_l = 90°·(1 − (1 − x)²),
+// x = j/(nodes − 1), of its centre (fine steps at the horizon): values[2j] = τ₁/T(c_l),
+// values[2j + 1] = τ₂/T(c_l)²; linear in x between the nodes (light_transmittances in
+// consumer.hpp). For the sun both are 1 but within ρ of the horizon.
+struct LightTable {
+    int nodes = 0;
+    std::vector<float> values;
+};
+
 struct Lut {
     BakeConfig config;          // the effective configuration it was baked with
     FloatBuffer data;           // planar: data[channel * texel_count() + texel]
@@ -79,6 +90,7 @@ struct Lut {
     std::string sum_method;     // which law of the sum served which N (the bake fills it)
     std::string source_method;  // how the source was treated per texel (the bake fills it)
     ShapeLaw shape;             // the law of the sum at any N and shape coordinate
+    LightTable light;           // the light's transmittances τ₁, τ₂ by θ_l
 
     size_t texels_per_level() const { return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res; }
     size_t texel_count() const { return texels_per_level() * config.levels; }
