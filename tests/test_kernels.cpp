@@ -64,8 +64,8 @@ Mismatch compare(const Lut& lut, const BakeSetup& setup, double relative, double
     std::vector<bool> continued_disk(n, false);
     for (size_t t = 0; t < n; ++t) {
         double base[SPK_CH_QUANTILE], depth[3], light;
-        int source =
-            ref_double::spk_angular_moments(&setup.params_double, int(t % lut.texels_per_level()), base, depth, &light);
+        int source = ref_double::spk_angular_moments(&setup.params_double, int(t % lut.texels_per_level()), base, depth,
+                                                     &light);
         counts[t] = all[t * kChannelCount + SPK_CH_N] * light;
         continued_disk[t] = source == 1 && light == 0;
     }

@@ -92,9 +92,9 @@ TEST(LookupCheck, SeesAnErrorThatIsThere) {
 }
 
 // The default bake, 30000 points: within max(θ_l, θ_v) < 85° the 99th percentile of the error is
-// at most 1 % for N and mean (issue 11's bound), 1.5 % for var and 0.025 of the spread for the
-// quantiles (measured at most 0.0062, 0.0053, 0.010 and 0.016: docs/accuracy.md "Where an engine
-// looks"); beyond, the docs state the error.
+// at most 1 % for N and mean (issue 11's bound), 1.5 % for var and 0.01 of the spread for the
+// quantiles over their sampled mean (measured at most 0.0062, 0.0053, 0.010 and 0.0056:
+// docs/accuracy.md "Where an engine looks"); beyond, the docs state the error.
 TEST(LookupCheck, DefaultBakeWithinItsStatedBoundBelow85Degrees) {
     LookupCheck check = check_lookup(default_lut(), 30000, 1);
     ASSERT_EQ(check.points.size(), 30000u);
@@ -104,7 +104,7 @@ TEST(LookupCheck, DefaultBakeWithinItsStatedBoundBelow85Degrees) {
         EXPECT_LE(r.percentiles[kCheckN][2], 0.01) << band;
         EXPECT_LE(r.percentiles[kCheckMean][2], 0.01) << band;
         EXPECT_LE(r.percentiles[kCheckVar][2], 0.015) << band;
-        EXPECT_LE(r.percentiles[kCheckQuantiles][2], 0.025) << band;
+        EXPECT_LE(r.percentiles[kCheckQuantiles][2], 0.01) << band;
         EXPECT_LE(r.percentiles[kCheckN][0], 0.005) << band;
         EXPECT_LE(r.percentiles[kCheckMean][0], 0.005) << band;
     }

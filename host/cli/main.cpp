@@ -304,8 +304,8 @@ int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
                 seconds, report.setup_seconds, report.build_seconds, report.compute_seconds);
     for (const auto& d : report.devices)
         std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index, d.name.c_str(),
-                    100.0 * double(d.texels) / double(lut.texel_count()), d.chunks, d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0,
-                    d.error.empty() ? "" : " (failed)");
+                    100.0 * double(d.texels) / double(lut.texel_count()), d.chunks,
+                    d.busy_seconds > 0 ? d.texels / d.busy_seconds : 0.0, d.error.empty() ? "" : " (failed)");
     return 0;
 }
 
@@ -467,9 +467,10 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
     std::printf("%s: the reference consumer's lookup at %zu random (light, view, level) points against the "
                 "model at those exact directions (%.2f s setup, %.2f s check)\n",
                 path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
-    const char* units[kCheckQuantityCount] = {"relative; values below 1e-3 of the level's largest against that floor",
-                                              "relative, worst of R, G, B", "relative, worst of R, G, B",
-                                              "worst of the 20 over their sampled mean, as a fraction of the exact 0.1-0.9 spread"};
+    const char* units[kCheckQuantityCount] = {
+        "relative; values below 1e-3 of the level's largest against that floor", "relative, worst of R, G, B",
+        "relative, worst of R, G, B",
+        "worst of the 20 over their sampled mean, as a fraction of the exact 0.1-0.9 spread"};
     for (int q = 0; q < kCheckQuantityCount; ++q) {
         std::printf("\nerror of %s (%s)\n  %-18s %7s %9s %9s %9s %9s\n", check_quantity_name(q), units[q], "region",
                     "points", "median", "p90", "p99", "max");

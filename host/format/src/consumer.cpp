@@ -69,7 +69,7 @@ void light_transmittances(const LightTable& table, double cos_l, double t, doubl
     const double x = (1 - std::sqrt(1 - theta)) * (table.nodes - 1);
     const int j0 = std::min(int(x), table.nodes - 2);
     const double f = x - j0;
-    const float* v = table.values.data() + 2 * j0;
+    const float* v = table.values.data() + 2 * size_t(j0);
     *tau1 = (v[0] + f * (v[2] - v[0])) * t;
     *tau2 = (v[1] + f * (v[3] - v[1])) * t * t;
 }

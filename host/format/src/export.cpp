@@ -198,8 +198,8 @@ std::string stage_light(const Lut& lut, const std::string& path, const std::atom
     Imf::FrameBuffer frame;
     for (int k = 0; k < 4; ++k) {
         header.channels().insert(kRgba[k], Imf::Channel(Imf::FLOAT));
-        frame.insert(kRgba[k], Imf::Slice(Imf::FLOAT, (char*)(planes.data() + size_t(k) * size_t(width)),
-                                          sizeof(float), sizeof(float) * size_t(width)));
+        frame.insert(kRgba[k], Imf::Slice(Imf::FLOAT, (char*)(planes.data() + size_t(k) * size_t(width)), sizeof(float),
+                                          sizeof(float) * size_t(width)));
     }
     header.insert("sparkleTexture", Imf::StringAttribute("light"));
     header.insert("sparkleTextureChannels",
@@ -323,9 +323,10 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
                 {"probe", std::vector<float>(law.values.begin(), law.values.begin() + kQuantileCount)}};
     j["light"] = {{"file", std::string(kLightFile)},
                   {"nodes", lut.light.nodes},
-                  {"layout", "a 2D texture of nodes x 1 texels, float: R, G = the light's transmittances tau1 / T(c_l), "
-                             "tau2 / T(c_l)^2 at theta_l = 90 deg * (1 - (1 - x / (nodes - 1))^2); u = (x + 0.5) / nodes, "
-                             "x = (1 - sqrt(1 - theta_l / 90 deg)) (nodes - 1), v = 0.5"},
+                  {"layout",
+                   "a 2D texture of nodes x 1 texels, float: R, G = the light's transmittances tau1 / T(c_l), "
+                   "tau2 / T(c_l)^2 at theta_l = 90 deg * (1 - (1 - x / (nodes - 1))^2); u = (x + 0.5) / nodes, "
+                   "x = (1 - sqrt(1 - theta_l / 90 deg)) (nodes - 1), v = 0.5"},
                   {"probe", std::vector<float>(lut.light.values.begin(), lut.light.values.begin() + 2)}};
     j["tolerance"] = report.tolerance;
     nlohmann::ordered_json textures = nlohmann::ordered_json::array();
