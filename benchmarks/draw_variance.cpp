@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "sparkle/baker.hpp"
 #include "sparkle/consumer.hpp"
@@ -32,22 +33,25 @@ int main(int argc, char** argv) {
         c = config_from_toml(text.str(), c);
     }
     Lut lut = bake(c);
+    const LutSampler sampler(lut);
     size_t n = lut.texel_count();
+    // The texels' physical statistics at their centres (the stored ones are reduced by the air
+    // factors, docs/lut-format.md §5); those beyond the critical cone stand for no real pair.
+    std::vector<TexelStats> stats(n);
+    for (size_t t = 0; t < n; ++t) {
+        const int i = int(t % c.theta_h_res), j = int(t / c.theta_h_res % c.theta_d_res);
+        const int k = int(t / c.theta_h_res / c.theta_d_res % c.phi_d_res), level = int(t / lut.texels_per_level());
+        double l[3], v[3];
+        stats[t] = sampler.texel(level, k, j, i, l, v);
+    }
     double peak = 0;
-    for (size_t t = 0; t < n; ++t) peak = std::max(peak, double(lut.value(SPK_CH_MEAN + 1, t)));
+    for (size_t t = 0; t < n; ++t) peak = std::max(peak, stats[t].mean[1]);
     double worst[3] = {0, 0, 0}, sum[3] = {0, 0, 0}, worst_count = 0;
     int texels = 0;
     const int kSteps = 100000;
     for (size_t t = 0; t < n; t += 31) {
-        if (lut.value(SPK_CH_MEAN + 1, t) < 1e-3 * peak) continue;
-        TexelStats s;
-        s.count = lut.value(SPK_CH_N, t);
-        for (int k = 0; k < 3; ++k) {
-            s.mean[k] = lut.value(SPK_CH_MEAN + k, t);
-            s.sparkle[k] = lut.value(SPK_CH_SPARKLE + k, t);
-            s.var[k] = lut.value(SPK_CH_VAR + k, t);
-        }
-        for (int q = 0; q < kQuantileCount; ++q) s.quantile[q] = lut.value(SPK_CH_QUANTILE + q, t);
+        if (stats[t].mean[1] < 1e-3 * peak) continue;
+        const TexelStats& s = stats[t];
         double p = -std::expm1(-s.count), m1[3] = {0, 0, 0}, m2[3] = {0, 0, 0};
         for (int i = 0; i < kSteps; ++i) {  // only u < p draws a sparkle
             double rgb[3];

@@ -171,7 +171,10 @@ run_bench() {  # OUT.csv FILTER [env assignments...]
 }
 log "bench_bake: BM_DefaultBake, BM_ShapeTable, BM_WriteLut (POCL_DEVICES=${POCL_DEVICES:-unset: PoCL default})"
 begin_section
-run_bench "$TMP/default.csv" '^BM_(DefaultBake|ShapeTable|WriteLut)' >&2
+run_bench "$TMP/default.csv" '^BM_(DefaultBake|ShapeTable)' >&2
+# A CSV file of its own: Google Benchmark's CSV reporter aborts when a later benchmark adds a
+# counter (BM_WriteLut's bytes) that the earlier rows of the file do not have.
+run_bench "$TMP/write.csv" '^BM_WriteLut' >&2
 end_section library
 # One and two devices alternate, one bake each per round, so that a slow spell of this shared
 # machine hits both alike: sequential blocks of five made the one-device median drift by up to 20 %
@@ -201,7 +204,7 @@ ST_MAX=$(num "$(field "$TMP/default.csv" BM_ShapeTable_max real_time)" %.1f)
 WRITE_LINES=""
 for k in 0 1 2 3; do
   name=$(echo "zip zips rle none" | cut -d' ' -f$((k + 1)))
-  WRITE_LINES+="| $name | $(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_median" real_time)" %.1f) ms | $(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_min" real_time)" %.1f)..$(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_max" real_time)" %.1f) ms | $(num "$(field "$TMP/default.csv" "BM_WriteLut/${k}_median" bytes)" %.0f) |
+  WRITE_LINES+="| $name | $(num "$(field "$TMP/write.csv" "BM_WriteLut/${k}_median" real_time)" %.1f) ms | $(num "$(field "$TMP/write.csv" "BM_WriteLut/${k}_min" real_time)" %.1f)..$(num "$(field "$TMP/write.csv" "BM_WriteLut/${k}_max" real_time)" %.1f) ms | $(num "$(field "$TMP/write.csv" "BM_WriteLut/${k}_median" bytes)" %.0f) |
 "
 done
 
