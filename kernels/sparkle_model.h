@@ -268,7 +268,7 @@ SPK_FN real spk_transmittance(real n, real cos_air) { return RL(1.0) - spk_fresn
 
 /* The source's visible cosine: the irradiance per unit radiance of a uniform disk of angular radius
  * ρ (sin²ρ = `sin2_rho`) centred at cos θ from the normal, counting its part above the horizon,
- * over the disk's π sin²ρ. It is cos θ where the disk is wholly above the horizon (cos²θ > sin²ρ),
+ * over the disk's π sin²ρ. It is cos θ where the disk is wholly above the horizon (cos²θ ≥ sin²ρ),
  * 0 wholly below, and where the horizon cuts it, with x = cot ρ and y = −x cot θ, the closed form
  * for a clipped cap (Lagarde and de Rousiers 2014, "Moving Frostbite to PBR"):
  *   E = (cos θ acos(y) − x sin θ √(1 − y²)) sin²ρ + atan(sin θ √(1 − y²) / x).
@@ -277,7 +277,7 @@ SPK_FN real spk_transmittance(real n, real cos_air) { return RL(1.0) - spk_fresn
 SPK_FN real spk_source_cosine(real sin2_rho, real cos_theta) {
     cos_theta = fmin(fmax(cos_theta, RL(-1.0)), RL(1.0));
     if (!(sin2_rho > RL(0.0))) return fmax(cos_theta, RL(0.0));
-    if (cos_theta * cos_theta > sin2_rho) return cos_theta > RL(0.0) ? cos_theta : RL(0.0);
+    if (cos_theta * cos_theta >= sin2_rho) return cos_theta > RL(0.0) ? cos_theta : RL(0.0);
     real sin_theta = sqrt(RL(1.0) - cos_theta * cos_theta);
     real x = sqrt(fmax(RL(1.0) / sin2_rho - RL(1.0), RL(0.0)));
     real y = fmin(fmax(-x * cos_theta / fmax(sin_theta, RL(1e-30)), RL(-1.0)), RL(1.0));
@@ -545,6 +545,57 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
     spk_texel_moments_factored(P, g, air, footprint, out, depth_out);
 }
 
+/* The source disk's quadrature over its part above the horizon (spk_disk_moments, the LUT's light
+ * table): rings of equal solid angle around the disk's centre l (midpoints in the versine 1 − cos r)
+ * times `azimuths` points on each. Where the horizon cuts the disk (the centre's elevation e below
+ * ρ, i.e. 1 − cos e below the disk's versine) the rings are split at r = e: `rings` whole rings
+ * inside, 2·`rings` arcs outside (below), each arc's azimuths spread over its part above the horizon,
+ * |ψ − ψ_up| < γ with cos γ = −cos r sin e / (sin r cos e) (where the ring meets the horizon; ψ_up
+ * the azimuth of the zenith in the frame t1, t2). No node falls below the horizon and the cut is
+ * exact in azimuth, so what is left is a (r − e)^{3/2} kink at the split (the nodes that fell
+ * below had put 1–2.8 % into clipped texels, issue 11). Ring `ring` < spk_disk_rings(), azimuth
+ * `az` < `azimuths`: writes the direction s and returns its solid angle. */
+SPK_FN real spk_disk_cut(real lz, real cos_e) { return lz * lz / (RL(1.0) + cos_e); } /* 1 − cos e */
+SPK_FN int spk_disk_rings(real lz, real versine, int rings) {
+    return spk_disk_cut(lz, sqrt(fmax(RL(1.0) - lz * lz, RL(0.0)))) < versine ? 3 * rings : rings;
+}
+SPK_FN real spk_disk_node(const real* l, const real* t1, const real* t2, real versine, int rings, int azimuths,
+                          int ring, int az, real* s) {
+    real cos_e = sqrt(fmax(RL(1.0) - l[2] * l[2], RL(0.0)));
+    real cut = spk_disk_cut(l[2], cos_e), hi = cut < versine ? cut : versine;
+    real psi = RL(6.283185307179586) * ((real)az + RL(0.5)) / (real)azimuths, cr, sr, d_omega;
+    if (ring < rings) {
+        real ver = hi * ((real)ring + RL(0.5)) / (real)rings;
+        cr = RL(1.0) - ver;
+        sr = sqrt(ver * (RL(2.0) - ver));
+        d_omega = RL(6.283185307179586) * hi / (real)(rings * azimuths);
+    } else {
+        /* the arcs, by two-point Gauss–Legendre in r on each of `rings` intervals: near a centre on
+         * the horizon the arcs' integral grows as sin²r (cos θ_s ∝ sin r), which midpoints in r
+         * put 1/(4·rings²) off (0.35 % at 8) and midpoints in the versine, where it is not
+         * smooth, worse */
+        real e = atan2(l[2], cos_e), rho = RL(2.0) * asin(sqrt(RL(0.5) * versine));
+        int node = ring - rings;
+        real r = e + (rho - e) * ((real)(node / 2) + RL(0.5) + (node % 2 ? RL(0.5) : RL(-0.5)) * RL(0.5773502691896258)) /
+                         (real)rings;
+        cr = cos(r);
+        sr = sin(r);
+        real arc = acos(fmin(fmax(-cr * l[2] / fmax(sr * cos_e, RL(1e-30)), RL(-1.0)), RL(1.0)));
+        /* on the arc two-point Gauss–Legendre too (pairs of azimuths; midpoints if they are odd):
+         * the integrand goes to 0 as cos²θ_s at its ends, it is not periodic on the arc */
+        real t = azimuths % 2 ? ((real)az + RL(0.5)) / (real)azimuths
+                              : ((real)(az / 2) + RL(0.5) + (az % 2 ? RL(0.5) : RL(-0.5)) * RL(0.5773502691896258)) /
+                                    (real)(azimuths / 2);
+        psi = atan2(t2[2], t1[2]) + arc * (RL(2.0) * t - RL(1.0));
+        d_omega = arc * sr * (rho - e) / (real)(rings * azimuths);
+    }
+    real cp = cos(psi), sp = sin(psi);
+    s[0] = cr * l[0] + sr * (cp * t1[0] + sp * t2[0]);
+    s[1] = cr * l[1] + sr * (cp * t1[1] + sp * t2[1]);
+    s[2] = cr * l[2] + sr * (cp * t1[2] + sp * t2[2]);
+    return d_omega;
+}
+
 /* A source too large for §3's small-source formula (an overcast sky; chosen in make_params):
  * a uniform disk of angular radius ρ around l, each of its directions s a small source of its own.
  * With E = L_src ∫ cos θ_s dω_s the irradiance of the whole disk, §3, §5 and §6 integrate to
@@ -569,21 +620,16 @@ SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* 
     real n = P->resin_index, n2 = n * n;
     real t1[3], t2[3];
     spk_orthonormal_frame(l, t1, t2);
-    real d_omega = RL(6.283185307179586) * P->source_versine / (real)(P->source_rings * P->source_azimuths);
     real irradiance = RL(0.0), prob = RL(0.0), mean[3], second[3], depth_w[3], tau1 = RL(0.0), tau2 = RL(0.0);
     transmittance[0] = transmittance[1] = RL(0.0);
     for (c = 0; c < 3; ++c) mean[c] = second[c] = depth_w[c] = RL(0.0);
-    for (ring = 0; ring < P->source_rings; ++ring) {
-        real versine = P->source_versine * ((real)ring + RL(0.5)) / (real)P->source_rings;
-        real cr = RL(1.0) - versine, sr = sqrt(versine * (RL(2.0) - versine));
+    int rings = spk_disk_rings(l[2], P->source_versine, P->source_rings);
+    for (ring = 0; ring < rings; ++ring) {
         for (az = 0; az < P->source_azimuths; ++az) {
-            real psi = RL(6.283185307179586) * ((real)az + RL(0.5)) / (real)P->source_azimuths;
-            real cp = cos(psi), sp = sin(psi);
-            real sx = cr * l[0] + sr * (cp * t1[0] + sp * t2[0]);
-            real sy = cr * l[1] + sr * (cp * t1[1] + sp * t2[1]);
-            real sz = cr * l[2] + sr * (cp * t1[2] + sp * t2[2]);
+            real s[3], si[3];
+            real d_omega = spk_disk_node(l, t1, t2, P->source_versine, P->source_rings, P->source_azimuths, ring, az, s);
+            real sz = s[2];
             if (sz <= RL(0.0)) continue;
-            real s[3] = {sx, sy, sz}, si[3];
             spk_refract_in(n, s, si);
             SparkleGeometry g = spk_geometry_resin(n, si, v);
             real t_s = spk_transmittance(n, sz);

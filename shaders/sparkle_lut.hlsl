@@ -197,7 +197,7 @@ float4 spk_fetch_law(float2 uv, int layer, int2 res) {
 float spk_source_cosine(float sin2_rho, float cos_theta) {
     cos_theta = clamp(cos_theta, -1.0, 1.0);
     if (!(sin2_rho > 0.0)) return max(cos_theta, 0.0);
-    if (cos_theta * cos_theta > sin2_rho) return max(cos_theta, 0.0);
+    if (cos_theta * cos_theta >= sin2_rho) return max(cos_theta, 0.0);
     float sin_theta = sqrt(1.0 - cos_theta * cos_theta);
     float x = sqrt(max(1.0 / sin2_rho - 1.0, 0.0));
     float y = clamp(-x * cos_theta / max(sin_theta, 1e-30), -1.0, 1.0);

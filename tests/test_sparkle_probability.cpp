@@ -333,3 +333,87 @@ TEST(SourceIrradiance, ClosedFormIsTheIntegralOverTheDisksPartAboveTheHorizon) {
         }
     }
 }
+
+// A disk the horizon cuts (docs/model.md §10, docs/lut-format.md §5): the bake's quadrature of the
+// disk's part above the horizon against the same integrand over 12× the rings and azimuths, for
+// sources of 20° (the overcast example), 30° and 5° (σ = 5°, where every texel integrates the disk),
+// centres from where the horizon first touches the disk to on it, views at the mirror direction,
+// across it and beside it. N, mean.G and var.G within 3·10⁻⁴, as for an uncut disk (measured:
+// at most 1.1·10⁻⁵, 5.5·10⁻⁵ and 9.6·10⁻⁵; nodes that fell below the horizon had put 1–2.8 %
+// into such texels, issue 11, and midpoints on the cut disk's arcs 0.35 %).
+TEST(SourceQuadrature, TheDiskCutByTheHorizonIsIntegratedAccurately) {
+    using namespace sparkle;
+    for (auto [diameter, sigma] : {std::pair{20.0, 12.0}, std::pair{30.0, 12.0}, std::pair{5.0, 5.0}}) {
+        BakeConfig c = test::small_config();
+        c.source_diameter = diameter;
+        c.tilt_spread = sigma;
+        BakeSetup setup = prepare_bake(c);
+        const auto coarse = setup.params_double;
+        auto fine = coarse;
+        fine.source_rings *= 12;
+        fine.source_azimuths *= 12;
+        const double rho = diameter * M_PI / 360;
+        double worst[3] = {0, 0, 0};
+        int points = 0;
+        for (double above : {1.0, 0.8, 0.5, 0.2, 0.05, 0.0}) {  // the centre's elevation over ρ
+            const double tl = M_PI / 2 - above * rho;
+            const double l[3] = {std::sin(tl), 0, std::cos(tl)};
+            for (auto [tv_deg, pv_deg] : {std::pair{75.0, 180.0}, std::pair{45.0, 180.0}, std::pair{80.0, 150.0},
+                                          std::pair{30.0, 90.0}, std::pair{60.0, 0.0}}) {
+                const double tv = tv_deg * M_PI / 180, pv = pv_deg * M_PI / 180;
+                const double v[3] = {std::sin(tv) * std::cos(pv), std::sin(tv) * std::sin(pv), std::cos(tv)};
+                double a[SPK_CH_QUANTILE], b[SPK_CH_QUANTILE], depth[3];
+                ref_double::spk_texel_moments_extended(&coarse, l, v, coarse.base_footprint, a, depth);
+                ref_double::spk_texel_moments_extended(&fine, l, v, fine.base_footprint, b, depth);
+                if (!(b[SPK_CH_N] > 0)) continue;
+                ++points;
+                const int channels[3] = {SPK_CH_N, SPK_CH_MEAN + 1, SPK_CH_VAR + 1};
+                for (int q = 0; q < 3; ++q) {
+                    const double rel = std::fabs(a[channels[q]] / b[channels[q]] - 1);
+                    worst[q] = std::max(worst[q], rel);
+                    EXPECT_LE(rel, 3e-4) << diameter << "° source, centre " << above << "ρ above the horizon, view ("
+                                         << tv_deg << "°, " << pv_deg << "°), channel " << channels[q];
+                }
+            }
+        }
+        std::cout << diameter << "° source, σ = " << sigma << "°, " << coarse.source_rings << " rings × "
+                  << coarse.source_azimuths << " azimuths, " << points << " pairs: worst N " << worst[0] << ", mean.G "
+                  << worst[1] << ", var.G " << worst[2] << " off the fine quadrature\n";
+        EXPECT_GE(points, 25);
+    }
+}
+
+// The quadrature's nodes (spk_disk_node) lie on the disk and above the horizon, and its irradiance
+// Σ cos θ_s dω_s is the closed form of the visible cosine (itself checked against a brute-force
+// integral above): disks of 0.27° to 90° radius, centres from the normal to the horizon, at the
+// overcast example's 9 rings × 26 azimuths (within 10⁻³) and at 8× those (within 2·10⁻⁵).
+TEST(SourceQuadrature, ItsNodesCoverTheDisksPartAboveTheHorizon) {
+    using namespace sparkle;
+    for (double radius_deg : {0.2665, 5.0, 10.0, 15.0, 30.0, 60.0, 90.0}) {
+        const double rho = radius_deg * M_PI / 180, versine = 1 - std::cos(rho), s2 = std::sin(rho) * std::sin(rho);
+        for (double theta_deg : {0.0, 30.0, 60.0, 74.0, 76.0, 80.0, 85.0, 89.0, 89.9, 90.0}) {
+            const double th = theta_deg * M_PI / 180, l[3] = {std::sin(th) * 0.6, std::sin(th) * 0.8, std::cos(th)};
+            double t1[3], t2[3];
+            ref_double::spk_orthonormal_frame(l, t1, t2);
+            for (int scale : {1, 8}) {
+                const int rings = 9 * scale, azimuths = 26 * scale;
+                double e = 0;
+                int below = 0, outside = 0;
+                for (int r = 0; r < ref_double::spk_disk_rings(l[2], versine, rings); ++r)
+                    for (int a = 0; a < azimuths; ++a) {
+                        double s[3];
+                        const double w = ref_double::spk_disk_node(l, t1, t2, versine, rings, azimuths, r, a, s);
+                        below += s[2] <= 0 && w > 0;  // a centre on the horizon: no inner rings
+                        outside += s[0] * l[0] + s[1] * l[1] + s[2] * l[2] < std::cos(rho) - 1e-12 ||
+                                   std::fabs(s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - 1) > 1e-12;
+                        if (s[2] > 0) e += s[2] * w;
+                    }
+                const double closed = M_PI * s2 * ref_double::spk_source_cosine(s2, std::cos(th));
+                EXPECT_EQ(below, 0) << radius_deg << "°, centre " << theta_deg << "°";
+                EXPECT_EQ(outside, 0) << radius_deg << "°, centre " << theta_deg << "°";
+                EXPECT_NEAR(e / closed, 1.0, scale == 1 ? 1e-3 : 2e-5)
+                    << "radius " << radius_deg << "°, centre " << theta_deg << "°, " << rings << " rings";
+            }
+        }
+    }
+}

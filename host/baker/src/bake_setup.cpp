@@ -299,18 +299,16 @@ LightTable light_table(const BakeConfig& c) {
             double t1[3], t2[3];
             ref_double::spk_orthonormal_frame(l, t1, t2);
             double weight = 0, sum1 = 0, sum2 = 0;
-            for (int ring = 0; ring < rings; ++ring) {
-                const double ver = versine * (ring + 0.5) / rings, cr = 1 - ver, sr = std::sqrt(ver * (2 - ver));
+            for (int ring = 0; ring < ref_double::spk_disk_rings(l[2], versine, rings); ++ring)
                 for (int az = 0; az < azimuths; ++az) {
-                    const double psi = 2 * M_PI * (az + 0.5) / azimuths, cp = std::cos(psi), sp = std::sin(psi);
-                    const double sz = cr * l[2] + sr * (cp * t1[2] + sp * t2[2]);
-                    if (sz <= 0) continue;
-                    const double t = ref_double::spk_transmittance(n, sz);
-                    weight += sz;
-                    sum1 += t * sz;
-                    sum2 += t * t * sz;
+                    double s[3];
+                    const double d_omega = ref_double::spk_disk_node(l, t1, t2, versine, rings, azimuths, ring, az, s);
+                    if (s[2] <= 0) continue;
+                    const double t = ref_double::spk_transmittance(n, s[2]);
+                    weight += s[2] * d_omega;
+                    sum1 += t * s[2] * d_omega;
+                    sum2 += t * t * s[2] * d_omega;
                 }
-            }
             tau1 = weight > 0 ? sum1 / weight : 0;
             tau2 = weight > 0 ? sum2 / weight : 0;
         }
