@@ -616,14 +616,16 @@ void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, B
                       ", one sparkle's law that of the visible fraction simulated with %d flakes per node "
                       "(estimated sampling error %.2g of the spread, one standard error)",
                       setup.shape.simulated_flakes, setup.shape.sampling_error);
-    char method[720];
+    char method[1024];
     std::snprintf(method, sizeof method,
                   "per texel, channel `method`: 0 exact compound-Poisson law (lattice FFT, interpolated "
                   "in ln N and %s%s) for N <= %.4g; 1 Cornish-Fisher above (worst quantile error "
                   "there %.2g of the 0.1-0.9 spread); %s; tolerance %.2g; the exact law's own lattice "
-                  "error %.2g",
+                  "error %.2g; every law's quantiles scaled so that their piecewise-linear mean is the exact "
+                  "N/(1 - e^-N), the errors above measured after that scaling (the exact rows' scale "
+                  "differs from 1 by at most %.2g, at N = %.3g)",
                   axis, simulated_text, setup.shape.switch_count, setup.shape.switch_error, gaussian, config.tolerance,
-                  setup.shape.lattice_error);
+                  setup.shape.lattice_error, setup.shape.mean_rescale, setup.shape.mean_rescale_count);
     lut.sum_method = method;
     lut.source_method = source_method_text(source_quadrature(config));
     lut.shape = engine_shape_law(setup);

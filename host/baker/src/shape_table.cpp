@@ -408,6 +408,8 @@ ShapeTable build_table(const std::vector<ColumnLaw>& columns, double depth_min, 
             gauss = std::max(gauss, columns[d].approximation_error(SPK_SUM_GAUSSIAN, count, q));
             if (!row) continue;
             double normaliser = 1 / ref_double::spk_sampled_mean(levels.data(), q.data());
+            double rescale = std::fabs(normaliser / ref_double::spk_depth_mean(count) - 1);
+            if (rescale > t.mean_rescale) t.mean_rescale = rescale, t.mean_rescale_count = count;
             for (int k = 0; k < kQuantileCount; ++k) (*row)[size_t(d) * kQuantileCount + k] = float(q[k] * normaliser);
         }
         return std::array<double, 3>{count, cf, gauss};

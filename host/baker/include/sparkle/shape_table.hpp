@@ -59,6 +59,10 @@ struct ShapeTable {
     double gaussian_switch_error = 0;         // the Gaussian's worst quantile error there
     double lattice_error = 0;                 // the exact law's own discretisation error (check_lattice), worst
     double lattice_error_depth = 0;           // column; infinite where no finer lattice could verify it
+    // The exact rows are scaled so that the piecewise-linear quantile function's mean is the exact
+    // E[X | K ≥ 1] (docs/lut-format.md §5): every quantile moves by the factor. The largest
+    // |factor − 1| over the rows and columns, and the N of its row.
+    double mean_rescale = 0, mean_rescale_count = 0;
     double depth_min = 0, depth_step = 1;
     int depth_count = 0;
     int simulated_flakes = 0;   // columns from simulated laws (shared occlusion): flakes per node
