@@ -105,6 +105,7 @@ sparkle_layer(baker
     host/baker/src/statistics.cpp
     host/baker/src/multi_bounce.cpp
     host/baker/src/lookup_check.cpp
+    host/baker/src/resolution_search.cpp
     ${EMBEDDED_KERNELS}
   INCLUDE ${PROJECT_SOURCE_DIR}/host/baker/include
   PUBLIC sparkle_format OpenCL::OpenCL PkgConfig::FFTW3 Threads::Threads)

@@ -51,6 +51,8 @@ sparkle_test(test_multi_bounce)
 sparkle_test(test_ranges)
 sparkle_test(test_visible_fraction)
 sparkle_test(test_lookup_check)
+sparkle_test(test_resolution_search)
+sparkle_test(test_scene)
 target_link_libraries(test_lookup_check PRIVATE nlohmann_json::nlohmann_json)  # reads check --json
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set

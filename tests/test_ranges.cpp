@@ -133,8 +133,14 @@ TEST_P(RangeEnds, AllowedEndsBakeAndReadBackOutsideIsRefused) {
 
 std::vector<std::string> numeric_keys() {
     std::vector<std::string> keys;
-    for (const ParamSpec& s : param_specs())
-        if (s.type != ParamType::Choice) keys.push_back(s.key);
+    // --interp-tolerance chooses the grid and the scene's distances come in pairs (their ends:
+    // test_resolution_search.cpp, test_scene.cpp).
+    for (const ParamSpec& s : param_specs()) {
+        const std::string key = s.key;
+        if (s.type != ParamType::Choice && key != "interp-tolerance" && key != "scene-distance-min" &&
+            key != "scene-distance-max")
+            keys.push_back(key);
+    }
     return keys;
 }
 

@@ -116,6 +116,7 @@ json bake_json(const std::string& output, const Lut& lut, const BakeReport& repo
             {"devices", devices},
             {"warnings", report.warnings},
             {"sum_method", lut.sum_method},
+            {"resolution_search", lut.resolution_search.empty() ? json(nullptr) : json(lut.resolution_search)},
             {"configuration", config_json(c)}};
 }
 

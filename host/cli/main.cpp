@@ -272,6 +272,7 @@ int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
         return 0;
     }
     if (quiet) return 0;
+    config = lut.config;  // with --interp-tolerance, the grid the bake chose
     // The physical peaks (the stored N and mean are reduced by the air factors, docs/lut-format.md §5).
     double n_max = 0, f_max = 0;
     {
@@ -295,13 +296,22 @@ int run_bake(BakeConfig config,  // NOLINT(performance-unnecessary-value-param)
                 format_number(config.diameter_mean).c_str(), format_number(config.diameter_spread).c_str(),
                 format_number(config.tilt_spread).c_str(), format_number(config.layer_thickness).c_str(),
                 format_number(config.resin_index).c_str(), format_number(config.source_diameter).c_str());
+    if (config.scene_distance_min > 0)
+        std::printf("scene: %s .. %s m, view up to %s deg (levels cover the footprint stretch to %s deg), light up "
+                    "to %s deg\n",
+                    format_number(config.scene_distance_min).c_str(), format_number(config.scene_distance_max).c_str(),
+                    format_number(config.scene_view_angle_max).c_str(),
+                    format_number(std::min(config.scene_view_angle_max, kSceneStretchAngleMax)).c_str(),
+                    format_number(config.scene_light_angle_max).c_str());
     std::printf("levels: footprint %.4g .. %.4g mm^2 (distance %.4g .. %.4g m at %s arcmin per pixel)\n",
                 level_footprint(config, 0), level_footprint(config, config.levels - 1), level_distance(config, 0),
                 level_distance(config, config.levels - 1), format_number(config.pixel_angle).c_str());
     std::printf("peak: flake BRDF <L>/E = %.4g /sr (green); max sparkle count N = %.4g\n", f_max, n_max);
-    std::printf("time: %.3f s (shape table %.3f s while the programs build, all ready after %.3f s; "
+    if (!lut.resolution_search.empty()) std::printf("grid: %s\n", lut.resolution_search.c_str());
+    std::printf("time: %.3f s (%sshape table %.3f s while the programs build, all ready after %.3f s; "
                 "kernels %.3f s)\n",
-                seconds, report.setup_seconds, report.build_seconds, report.compute_seconds);
+                seconds, lut.resolution_search.empty() ? "" : "the chosen grid's bake: ", report.setup_seconds,
+                report.build_seconds, report.compute_seconds);
     for (const auto& d : report.devices)
         std::printf("device %d %s: %.1f%% of texels, %zu chunks, %.3g texels/s%s\n", d.index, d.name.c_str(),
                     100.0 * double(d.texels) / double(lut.texel_count()), d.chunks,
@@ -431,6 +441,7 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
                     : "shared: the way in and the way out to a flake cross the same occluding flakes "
                       "(docs/model.md section 4); N counts visible sparkles");
     std::printf("sum: %s\n", lut.sum_method.c_str());
+    if (!lut.resolution_search.empty()) std::printf("grid: %s\n", lut.resolution_search.c_str());
     if (int rc = print_methods(lut, map_given ? map_level : -1, map_phi)) return rc;
     std::printf("channels (FLOAT, as stored: N, mean, sparkle, var reduced by the air factors, docs/lut-format.md "
                 "sec. 5):\n                           min            max\n");
@@ -467,6 +478,10 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
     std::printf("%s: the reference consumer's lookup at %zu random (light, view, level) points against the "
                 "model at those exact directions (%.2f s setup, %.2f s check)\n",
                 path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
+    if (lut.config.scene_light_angle_max < 90 || lut.config.scene_view_angle_max < 90)
+        std::printf("domain: the LUT's scene, light up to %s deg and view up to %s deg from the normal\n",
+                    format_number(lut.config.scene_light_angle_max).c_str(),
+                    format_number(lut.config.scene_view_angle_max).c_str());
     const char* units[kCheckQuantityCount] = {
         "relative; values below 1e-3 of the level's largest against that floor", "relative, worst of R, G, B",
         "relative, worst of R, G, B",

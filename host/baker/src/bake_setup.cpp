@@ -206,7 +206,73 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
 template ref_double::SparkleParams make_params<ref_double::SparkleParams>(const BakeConfig&, const ShapeTable&);
 template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const BakeConfig&, const ShapeTable&);
 
+namespace {
+// The largest N any texel can have, which bounds where the Gaussian is worth looking for: both
+// refracted directions lie within the critical cone, so cos α and cos θ_l' are at least
+// √(1 − 1/n²) and §3's Pr ≤ p(0)·A / (4(n² − 1)); the disk integral obeys the same bound with A
+// the disk's solid angle. ×2 for rounding.
+double shape_count_max(const BakeConfig& c) {
+    ShapeTable flat;
+    flat.n_count = 1;
+    flat.depth_count = 1;
+    flat.values.assign(kQuantileCount, 1.0f);
+    auto probe = make_params<ref_double::SparkleParams>(c, flat);
+    double n2 = c.resin_index * c.resin_index;
+    return 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
+           probe.tilt_density_norm / (4 * (n2 - 1));
+}
+
+// Recent shape tables of this process, keyed by what they depend on: the configuration without the
+// parts that cannot change them (the grid's angular resolution for metal flakes, whose one optical
+// depth or simulated columns do not depend on it; the precision; --interp-tolerance). A bake that
+// chooses its grid bakes and checks many grids of one paint (resolution_search.cpp), and `sparkle
+// check` prepares the bake it checks again.
+std::string shape_table_key(const BakeConfig& c) {
+    BakeConfig k = c;
+    if (k.flake_kind == "metal") k.theta_h_res = k.theta_d_res = k.phi_d_res = 2;
+    k.precision = "float";
+    k.interp_tolerance = 0;
+    return to_toml(k);
+}
+struct ShapeTableMemo {
+    std::mutex mutex;
+    std::vector<std::pair<std::string, std::shared_ptr<const ShapeTable>>> recent;  // newest last
+};
+ShapeTableMemo& shape_table_memo() {
+    static ShapeTableMemo memo;
+    return memo;
+}
+BakeSetup prepare_bake_uncached(const BakeConfig& c);
+}  // namespace
+
 BakeSetup prepare_bake(const BakeConfig& c) {
+    const std::string key = shape_table_key(c);
+    {
+        ShapeTableMemo& memo = shape_table_memo();
+        std::lock_guard<std::mutex> lock(memo.mutex);
+        for (auto it = memo.recent.begin(); it != memo.recent.end(); ++it)
+            if (it->first == key) {
+                BakeSetup s;
+                s.config = c;
+                s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
+                s.texel_count = s.texels_per_level * c.levels;
+                s.shape = *it->second;
+                s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
+                s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
+                s.count_max = shape_count_max(c);
+                return s;
+            }
+    }
+    BakeSetup s = prepare_bake_uncached(c);
+    ShapeTableMemo& memo = shape_table_memo();
+    std::lock_guard<std::mutex> lock(memo.mutex);
+    memo.recent.emplace_back(key, std::make_shared<const ShapeTable>(s.shape));
+    if (memo.recent.size() > 4) memo.recent.erase(memo.recent.begin());
+    return s;
+}
+
+namespace {
+BakeSetup prepare_bake_uncached(const BakeConfig& c) {
     BakeSetup s;
     s.config = c;
     s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
@@ -250,13 +316,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
         if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
         depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? shape_depth_columns(c.tolerance) : 1;
     }
-    // The largest N any texel can have, which bounds where the Gaussian is worth looking for: both
-    // refracted directions lie within the critical cone, so cos α and cos θ_l' are at least
-    // √(1 − 1/n²) and §3's Pr ≤ p(0)·A / (4(n² − 1)); the disk integral obeys the same bound with A
-    // the disk's solid angle. ×2 for rounding.
-    double n2 = c.resin_index * c.resin_index;
-    const double count_max = 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
-                             probe.tilt_density_norm / (4 * (n2 - 1));
+    const double count_max = shape_count_max(c);
     if (simulated) {
         // The same inputs as make_params's, so that the cached laws are found.
         double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
@@ -279,6 +339,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     s.count_max = count_max;
     return s;
 }
+}  // namespace
 
 LightTable light_table(const BakeConfig& c) {
     LightTable table;

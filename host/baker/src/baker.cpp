@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "sparkle/baker.hpp"
+#include "sparkle/resolution_search.hpp"
 #include "sparkle/visible_fraction.hpp"
 
 #include <pthread.h>
@@ -728,6 +729,15 @@ void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool co
 
 // The phases in turn; each says above what it does and what it hands on.
 Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
+    // A scene's distances give the levels and the base texel (scene_bake_config): validated as
+    // given, then baked as derived (which validates again, and derives the same).
+    const BakeConfig scene = scene_bake_config(config);
+    if (scene.levels != config.levels || scene.base_texel != config.base_texel) {
+        const std::vector<std::string> problems = validate(config);
+        if (!problems.empty()) throw InvalidConfigError(problems);
+        return bake(scene, options, report_out);
+    }
+    if (config.interp_tolerance > 0) return bake_to_interp_tolerance(config, options, report_out);
     BakeReport report;
     const Request request = validate_request(config, options);
     std::vector<Worker> workers = plan_workers(config, options, request);

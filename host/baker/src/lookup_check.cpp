@@ -29,25 +29,41 @@ void direction(double theta, double phi, double* w) {
 
 double degrees(double z) { return std::acos(std::clamp(z, -1.0, 1.0)) * 180 / M_PI; }
 
-// Point `index` of the check: strategy index mod 3 (uniform, specular lobe, grazing); draws
-// again (a new draw index) until both directions are above the horizon.
+// θ of a direction uniform in cos θ up to `max_deg` from the normal.
+double uniform_theta(double u, double max_deg) {
+    return std::acos(1 - (1 - u) * (1 - std::cos(max_deg * M_PI / 180)));
+}
+// θ toward grazing: 65°–89.5° for the whole hemisphere, else the last 24.5° below the maximum.
+double grazing_theta(double u, double max_deg) {
+    const double hi = std::min(89.5, max_deg), lo = hi == 89.5 ? 65 : std::max(0.0, hi - 24.5);
+    return (lo + (hi - lo) * u) * M_PI / 180;
+}
+
+// Point `index` of the check: strategy index mod 3 (uniform, specular lobe, grazing), within the
+// scene's largest light and view angles (scene-light-angle-max, scene-view-angle-max; the whole
+// hemisphere by default); draws again (a new draw index) until both directions are above the
+// horizon and within them (the lobe's draws, after 1000 misses, as the uniform ones).
 void draw_point(const BakeConfig& c, uint64_t seed, uint64_t index, LookupPoint& p) {
     const int strategy = int(index % 3);
     const double lobe = std::min(0.49 * M_PI, 2 * c.tilt_spread * M_PI / 180 * c.resin_index);
+    const double light_max = c.scene_light_angle_max, view_max = c.scene_view_angle_max;
+    const double cos_light = std::cos(light_max * M_PI / 180), cos_view = std::cos(view_max * M_PI / 180);
     for (uint64_t attempt = 0;; ++attempt) {
         auto u = [&](int k) { return uniform(seed, index, attempt * 8 + k); };
-        if (strategy == 0) {
-            direction(std::acos(u(0)), 2 * M_PI * u(1), p.l);
-            direction(std::acos(u(2)), 2 * M_PI * u(3), p.v);
+        if (strategy == 0 || (strategy == 1 && attempt >= 1000)) {
+            direction(uniform_theta(u(0), light_max), 2 * M_PI * u(1), p.l);
+            direction(uniform_theta(u(2), view_max), 2 * M_PI * u(3), p.v);
         } else if (strategy == 1) {
             ref_double::spk_texel_directions(lobe * u(0), 0.5 * M_PI * u(1), M_PI * u(2), p.l, p.v);
+        } else if (u(4) < 0.5) {
+            direction(grazing_theta(u(0), light_max), 2 * M_PI * u(1), p.l);
+            direction(uniform_theta(u(2), view_max), 2 * M_PI * u(3), p.v);
         } else {
-            direction((65 + 24.5 * u(0)) * M_PI / 180, 2 * M_PI * u(1), p.v);
-            direction(std::acos(u(2)), 2 * M_PI * u(3), p.l);
-            if (u(4) < 0.5) std::swap(p.l, p.v);
+            direction(grazing_theta(u(0), view_max), 2 * M_PI * u(1), p.v);
+            direction(uniform_theta(u(2), light_max), 2 * M_PI * u(3), p.l);
         }
         p.level = std::min(c.levels - 1, int(u(5) * c.levels));
-        if (p.l[2] > 1e-6 && p.v[2] > 1e-6) break;
+        if (p.l[2] > 1e-6 && p.v[2] > 1e-6 && p.l[2] >= cos_light - 1e-12 && p.v[2] >= cos_view - 1e-12) break;
     }
     p.max_angle_deg = std::max(degrees(p.l[2]), degrees(p.v[2]));
 }

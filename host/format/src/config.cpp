@@ -106,8 +106,43 @@ const std::vector<ParamSpec>& param_specs() {
              "table per texel, and for the table's own interpolation (docs/accuracy.md); from 0.001, "
              "about the exact lattice's own resolution",
              0.001, 1, true, false, &C::tolerance),
+        zero_or_from(real("scene-distance-min", "Scene", "m",
+                          "nearest camera distance of the scene: with scene-distance-max, the bake derives "
+                          "base-texel and levels from them and pixel-angle (0: off)",
+                          0, 1e4, true, true, &C::scene_distance_min),
+                     0.001),
+        zero_or_from(real("scene-distance-max", "Scene", "m", "farthest camera distance of the scene (0: off)", 0,
+                          1e4, true, true, &C::scene_distance_max),
+                     0.001),
+        real("scene-light-angle-max", "Scene", "degrees",
+             "largest angle of the light from the paint normal the scene shows: bounds where "
+             "--interp-tolerance and sparkle check measure lookups",
+             1, 90, true, true, &C::scene_light_angle_max),
+        real("scene-view-angle-max", "Scene", "degrees",
+             "largest angle of the view from the paint normal the scene shows: bounds where "
+             "--interp-tolerance and sparkle check measure lookups, and the footprint stretch the levels cover",
+             1, 90, true, true, &C::scene_view_angle_max),
+        zero_or_from(real("interp-tolerance", "Numerics", "",
+                          "0: the grid as given; else the bake chooses --theta-h-res, --theta-d-res and --phi-d-res "
+                          "(from 16, 6, 4 up) so that lookups between texels (sparkle check) meet it: the 99th "
+                          "percentiles of N, mean and var (relative) and of the quantiles (fraction of the spread) "
+                          "up to 85 degrees from the normal",
+                          0, 0.5, true, true, &C::interp_tolerance),
+                     0.002),
     };
     return specs;
+}
+
+BakeConfig scene_bake_config(const BakeConfig& config) {
+    if (!(config.scene_distance_min > 0 && config.scene_distance_max >= config.scene_distance_min)) return config;
+    BakeConfig c = config;
+    const double pixel = c.pixel_angle / 60 * M_PI / 180;  // rad
+    c.base_texel = c.scene_distance_min * 1e3 * pixel;       // mm
+    // The farthest footprint's side over the nearest's: distance ratio × √(1/cos θ_v) of the stretch.
+    const double stretch = 1 / std::cos(std::min(c.scene_view_angle_max, kSceneStretchAngleMax) * M_PI / 180);
+    const double ratio = c.scene_distance_max / c.scene_distance_min * std::sqrt(stretch);
+    c.levels = 1 + std::max(0, int(std::ceil(std::log2(ratio) - 1e-9)));
+    return c;
 }
 
 std::string format_number(double value) {
@@ -166,6 +201,48 @@ std::vector<std::string> validate(const BakeConfig& c) {
         }
         }
     }
+    const BakeConfig defaults;
+    if ((c.scene_distance_min > 0) != (c.scene_distance_max > 0))
+        errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) + " and --scene-distance-max = " +
+                         format_number(c.scene_distance_max) +
+                         " are not allowed: give both (the scene's nearest and farthest distance) or neither");
+    else if (c.scene_distance_min > c.scene_distance_max)
+        errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
+                         " is not allowed: must be <= --scene-distance-max = " + format_number(c.scene_distance_max));
+    else if (c.scene_distance_min > 0 && errors.empty()) {
+        const BakeConfig scene = scene_bake_config(c);
+        if (scene.levels > 24)
+            errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
+                             " and --scene-distance-max = " + format_number(c.scene_distance_max) +
+                             " are not allowed: they need " + std::to_string(scene.levels) +
+                             " levels, must be <= 24 (distance x2 per level)");
+        else if (!(scene.base_texel >= 1e-4 && scene.base_texel <= 1e4))
+            errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
+                             " is not allowed with --pixel-angle = " + format_number(c.pixel_angle) +
+                             ": the level-0 texel would be " + format_number(scene.base_texel) +
+                             " mm, must be 0.0001 <= base-texel <= 10000 (mm)");
+        // Levels or base-texel of their own beside a scene: refused unless they are what the scene
+        // derives (a LUT's header records both, and re-bakes).
+        auto conflict = [&](const char* key, const std::string& given, const std::string& derived) {
+            errors.push_back("--" + std::string(key) + " = " + given + " is not allowed with --scene-distance-min = " +
+                             format_number(c.scene_distance_min) + " and --scene-distance-max = " +
+                             format_number(c.scene_distance_max) + ": the scene derives " + key + " = " + derived +
+                             "; give one or the other");
+        };
+        if (c.levels != defaults.levels && c.levels != scene.levels)
+            conflict("levels", std::to_string(c.levels), std::to_string(scene.levels));
+        if (c.base_texel != defaults.base_texel && c.base_texel != scene.base_texel)
+            conflict("base-texel", format_number(c.base_texel), format_number(scene.base_texel));
+    }
+    if (c.interp_tolerance > 0 && (c.theta_h_res != defaults.theta_h_res || c.theta_d_res != defaults.theta_d_res ||
+                                   c.phi_d_res != defaults.phi_d_res))
+        errors.push_back("--interp-tolerance = " + format_number(c.interp_tolerance) +
+                         " is not allowed with --theta-h-res = " + std::to_string(c.theta_h_res) +
+                         ", --theta-d-res = " + std::to_string(c.theta_d_res) + ", --phi-d-res = " +
+                         std::to_string(c.phi_d_res) +
+                         ": the tolerance chooses the grid; give one or the other (the grid's defaults are " +
+                         std::to_string(defaults.theta_h_res) + ", " + std::to_string(defaults.theta_d_res) + ", " +
+                         std::to_string(defaults.phi_d_res) + ")");
     if (c.flake_kind == "interference" && !(c.film_index > c.resin_index))
         errors.push_back("--film-index = " + format_number(c.film_index) +
                          " is not allowed: an interference film must be denser than the resin, "

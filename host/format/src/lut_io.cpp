@@ -398,6 +398,9 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
     lut.devices = attribute<Imf::StringAttribute>(h, "sparkleDevices", path).value();
     lut.sum_method = attribute<Imf::StringAttribute>(h, "sparkleSumMethod", path).value();
     lut.source_method = attribute<Imf::StringAttribute>(h, "sparkleSourceMethod", path).value();
+    // Only a bake that chose its grid (--interp-tolerance) says how.
+    if (const auto* search = h.findTypedAttribute<Imf::StringAttribute>("sparkleResolutionSearch"))
+        lut.resolution_search = search->value();
     ShapeLaw& law = lut.shape;
     law.rows = attribute<Imf::IntAttribute>(h, "sparkleShapeRows", path).value();
     law.columns = attribute<Imf::IntAttribute>(h, "sparkleShapeColumns", path).value();
@@ -679,6 +682,8 @@ void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
     header.insert("sparkleQuantileLevelsText", Imf::StringAttribute(join(levels)));
     header.insert("sparkleConfig", Imf::StringAttribute(to_toml(c)));
     header.insert("sparkleSourceMethod", Imf::StringAttribute(lut.source_method));
+    if (!lut.resolution_search.empty())
+        header.insert("sparkleResolutionSearch", Imf::StringAttribute(lut.resolution_search));
     const ShapeLaw& law = lut.shape;
     if (law.rows < 1 || law.columns < 1 || law.values.size() != size_t(law.rows) * law.columns * kQuantileCount)
         throw std::logic_error("write_lut: the LUT has no shape law");

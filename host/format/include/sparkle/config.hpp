@@ -34,6 +34,16 @@ struct BakeConfig {
     double pixel_angle = 1.0;         // arcmin, camera pixel angle used to state level distances
     std::string precision = "float";  // float | double
     double tolerance = 0.01;          // worst stored-quantile error allowed of an approximate sum law
+    // Scene: what the LUT will be seen at (scene_bake_config). Distances in m: both 0 (off), or the
+    // camera's nearest and farthest distance, from which (with pixel_angle) the bake derives
+    // base_texel and levels. The largest angles of the light and of the view from the paint normal
+    // that the scene shows bound the domain over which --interp-tolerance and `sparkle check`
+    // measure the lookups (the LUT still covers every direction).
+    double scene_distance_min = 0, scene_distance_max = 0;
+    double scene_light_angle_max = 90, scene_view_angle_max = 90;
+    // > 0: the bake chooses theta-h-res, theta-d-res and phi-d-res so that the lookup check's 99th
+    // percentiles below 85° (N, mean, var, quantiles) meet it (resolution_search.hpp); 0: the grid as given.
+    double interp_tolerance = 0;
 };
 
 enum class ParamType { Real, Integer, Choice, Triplet };
@@ -55,6 +65,13 @@ struct ParamSpec {
     std::string BakeConfig::*text_field = nullptr;
     std::array<double, 3> BakeConfig::*triplet_field = nullptr;
 };
+
+// The configuration a bake uses: with scene distances set, base_texel = d_min·(pixel angle), so
+// that level 0 is a pixel's footprint at d_min seen along the normal, and the fewest levels whose
+// last footprint holds a pixel's at d_max seen at min(scene_view_angle_max, 85°) (the 1/cos θ_v
+// stretch); otherwise `config` itself. validate() refuses a scene beside other levels or base-texel.
+BakeConfig scene_bake_config(const BakeConfig& config);
+constexpr double kSceneStretchAngleMax = 85;
 
 // Every parameter, in the order of the documentation.
 const std::vector<ParamSpec>& param_specs();

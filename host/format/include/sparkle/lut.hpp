@@ -89,6 +89,8 @@ struct Lut {
     std::string devices;        // the devices that computed texels (the data do not depend on them)
     std::string sum_method;     // which law of the sum served which N (the bake fills it)
     std::string source_method;  // how the source was treated per texel (the bake fills it)
+    // How an --interp-tolerance bake chose its grid (sparkleResolutionSearch); empty otherwise.
+    std::string resolution_search;
     ShapeLaw shape;             // the law of the sum at any N and shape coordinate
     LightTable light;           // the light's transmittances τ₁, τ₂ by θ_l
 

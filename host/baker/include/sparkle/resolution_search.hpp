@@ -1,0 +1,52 @@
+// SPDX-License-Identifier: Apache-2.0
+// A bake that chooses its grid (`--interp-tolerance`): the angular resolutions that make lookups
+// between texels (the lookup check, lookup_check.hpp) meet a tolerance, found by baking and
+// checking a sequence of grids.
+#pragma once
+#include <array>
+#include <string>
+#include <vector>
+
+#include "sparkle/baker.hpp"
+#include "sparkle/lookup_check.hpp"
+
+namespace sparkle {
+
+// The figure a grid must meet: the largest of the 99th percentiles of the check's N, mean and var
+// (relative) and quantile (fraction of the spread) errors over its points up to kPeakFlankMaxAngle
+// from the normal (the domain where docs/accuracy.md states the lookups' bound).
+struct GridFigure {
+    std::array<double, kCheckQuantityCount> p99{};
+    double worst = 0;  // the largest of p99
+    size_t points = 0;
+};
+GridFigure grid_figure(const LookupCheck& check);
+
+struct GridTrial {
+    int theta_h_res = 0, theta_d_res = 0, phi_d_res = 0;
+    GridFigure figure;
+    bool chosen = false;  // the search went on from it (or, for the last, took it)
+};
+
+struct ResolutionSearch {
+    double tolerance = 0;
+    double light_angle_max = 90, view_angle_max = 90;  // the domain (the scene's, docs/accuracy.md)
+    std::vector<GridTrial> trials;  // in the order baked
+    GridTrial result;               // the grid taken, checked again with kFinalSamples points
+    double seconds = 0;
+    std::string text() const;       // the header's sparkleResolutionSearch
+};
+
+// The search: from 16 × 6 × 4, each step bakes the grid with each axis 1.5 times finer (the
+// configuration's levels and everything else as given) and goes on from the one with the smallest
+// figure, until a grid's figure over kSearchSamples check points is at most 0.9 × the tolerance
+// (room for the sampling of the 99th percentile); then that grid's LUT is checked with
+// kFinalSamples points and returned, its configuration the chosen grid with interp-tolerance 0
+// (re-baking it gives the same LUT) and `resolution_search` saying what was done. Throws BakeError
+// if grids up to `max_res` (θ_h, θ_d, φ_d; kSearchMaxRes) do not meet the tolerance.
+constexpr int kSearchSamples = 9000, kFinalSamples = 30000;
+constexpr std::array<int, 3> kSearchStartRes{16, 6, 4}, kSearchMaxRes{384, 96, 48};
+Lut bake_to_interp_tolerance(const BakeConfig& config, const BakeOptions& options = {}, BakeReport* report = nullptr,
+                             ResolutionSearch* search = nullptr, const std::array<int, 3>& max_res = kSearchMaxRes);
+
+}  // namespace sparkle

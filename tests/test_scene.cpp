@@ -1,0 +1,142 @@
+// SPDX-License-Identifier: Apache-2.0
+// A bake driven by its scene (issue 11 point 4): the camera's distances give the levels and the
+// base texel, and the scene's largest light and view angles bound where the lookups are measured
+// (sparkle check, --interp-tolerance).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include "sparkle/baker.hpp"
+#include "sparkle/lookup_check.hpp"
+#include "sparkle/lut.hpp"
+#include "sparkle/resolution_search.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+namespace fs = std::filesystem;
+
+namespace {
+
+BakeConfig showroom() {
+    BakeConfig c;
+    c.theta_h_res = 16;
+    c.theta_d_res = 8;
+    c.phi_d_res = 4;
+    c.scene_distance_min = 0.5;
+    c.scene_distance_max = 3;
+    c.scene_view_angle_max = 80;
+    return c;
+}
+
+// Level 0 is a pixel's footprint at the nearest distance along the normal; the last level holds a
+// pixel's at the farthest distance seen at the largest view angle, and one level fewer would not.
+TEST(Scene, DistancesGiveTheLevelsAndTheBaseTexel) {
+    for (auto [near, far, view] : {std::array<double, 3>{0.5, 3, 80}, std::array<double, 3>{5, 50, 85},
+                                   std::array<double, 3>{5, 50, 90}, std::array<double, 3>{2, 2, 30}}) {
+        BakeConfig c = showroom();
+        c.scene_distance_min = near;
+        c.scene_distance_max = far;
+        c.scene_view_angle_max = view;
+        ASSERT_TRUE(validate(c).empty()) << validate(c).front();
+        const BakeConfig s = scene_bake_config(c);
+        const double pixel = c.pixel_angle / 60 * M_PI / 180;
+        EXPECT_NEAR(level_distance(s, 0), near, 1e-12 * near);
+        EXPECT_NEAR(s.base_texel, near * 1e3 * pixel, 1e-12 * s.base_texel);
+        // The farthest pixel's footprint, mm², with the 1/cos θ_v stretch up to 85°.
+        const double far_footprint =
+            std::pow(far * 1e3 * pixel, 2) / std::cos(std::min(view, kSceneStretchAngleMax) * M_PI / 180);
+        EXPECT_GE(level_footprint(s, s.levels - 1), far_footprint * (1 - 1e-9)) << near << "-" << far << " m";
+        if (s.levels > 1) EXPECT_LT(level_footprint(s, s.levels - 2), far_footprint) << near << "-" << far << " m";
+        std::cout << near << "-" << far << " m, view up to " << view << "°: " << s.levels << " levels, base texel "
+                  << s.base_texel << " mm\n";
+    }
+    // The bake takes them, and its header re-bakes: the levels it records are the scene's own.
+    const Lut lut = bake(showroom());
+    EXPECT_EQ(lut.config.levels, scene_bake_config(showroom()).levels);
+    EXPECT_EQ(lut.config.base_texel, scene_bake_config(showroom()).base_texel);
+    EXPECT_TRUE(validate(lut.config).empty());
+    EXPECT_EQ(bake(lut.config).data, lut.data);
+}
+
+// Bad scenes are refused with the options, their values and what is allowed.
+TEST(Scene, BadScenesAreRefused) {
+    auto first_error = [](const BakeConfig& c) {
+        const auto errors = validate(c);
+        return errors.empty() ? std::string() : errors.front();
+    };
+    BakeConfig c = showroom();
+    c.scene_distance_max = 0;
+    EXPECT_NE(first_error(c).find("--scene-distance-min = 0.5 and --scene-distance-max = 0 are not allowed: give both"),
+              std::string::npos)
+        << first_error(c);
+    c = showroom();
+    c.scene_distance_min = 4;
+    EXPECT_NE(first_error(c).find("--scene-distance-min = 4 is not allowed: must be <= --scene-distance-max = 3"),
+              std::string::npos)
+        << first_error(c);
+    c = showroom();
+    c.levels = 3;
+    EXPECT_NE(first_error(c).find("--levels = 3 is not allowed with --scene-distance-min = 0.5 and "
+                                  "--scene-distance-max = 3: the scene derives levels = "),
+              std::string::npos)
+        << first_error(c);
+    EXPECT_THROW(bake(c), InvalidConfigError);
+    c = showroom();
+    c.scene_distance_min = 0.001;
+    c.scene_distance_max = 1e4;
+    EXPECT_NE(first_error(c).find("levels, must be <= 24"), std::string::npos) << first_error(c);
+    // The distances' ends: 1 mm and 10 km bake; just outside is refused with the range.
+    for (double end : {0.001, 1e4}) {
+        c = showroom();
+        c.scene_distance_min = c.scene_distance_max = end;
+        ASSERT_TRUE(validate(c).empty()) << end << ": " << first_error(c);
+        const Lut lut = bake(c);
+        for (float x : lut.data) ASSERT_TRUE(std::isfinite(x)) << end;
+        c.scene_distance_min = c.scene_distance_max = end == 0.001 ? std::nextafter(0.001, 0.0) : std::nextafter(1e4, 1e5);
+        EXPECT_NE(first_error(c).find("0 or 0.001 <= scene-distance-"), std::string::npos) << first_error(c);
+    }
+    c = showroom();
+    c.scene_view_angle_max = 0.5;
+    EXPECT_NE(first_error(c).find("--scene-view-angle-max = 0.5 is not allowed: must be 1 <= scene-view-angle-max <= 90"),
+              std::string::npos)
+        << first_error(c);
+}
+
+// The check draws its points in the scene's domain only, and a search over a smaller domain (a
+// hood under a high sun, seen from up to 60°) needs no more texels than over the whole hemisphere.
+TEST(Scene, TheLookupsAreMeasuredInTheScenesDomain) {
+    BakeConfig c = showroom();
+    c.scene_light_angle_max = 40;
+    c.scene_view_angle_max = 60;
+    const Lut lut = bake(c);
+    const LookupCheck check = check_lookup(lut, 3000, 1);
+    for (const LookupPoint& p : check.points) {
+        ASSERT_LE(std::acos(p.l[2]) * 180 / M_PI, 40 + 1e-9);
+        ASSERT_LE(std::acos(p.v[2]) * 180 / M_PI, 60 + 1e-9);
+    }
+    // And reaches the domain's edges: toward grazing means toward them.
+    double light_seen = 0, view_seen = 0;
+    for (const LookupPoint& p : check.points) {
+        light_seen = std::max(light_seen, std::acos(p.l[2]) * 180 / M_PI);
+        view_seen = std::max(view_seen, std::acos(p.v[2]) * 180 / M_PI);
+    }
+    EXPECT_GT(light_seen, 39.5);
+    EXPECT_GT(view_seen, 59.5);
+
+    BakeConfig whole = showroom(), hood = c;
+    whole.theta_h_res = hood.theta_h_res = 64;
+    whole.theta_d_res = hood.theta_d_res = 16;
+    whole.phi_d_res = hood.phi_d_res = 8;
+    whole.interp_tolerance = hood.interp_tolerance = 0.02;
+    const Lut a = bake(whole), b = bake(hood);
+    std::cout << "whole hemisphere: " << a.resolution_search << "\nhood: " << b.resolution_search << "\n";
+    EXPECT_LE(b.texels_per_level(), a.texels_per_level());
+    EXPECT_NE(b.resolution_search.find("in the scene's domain (light up to 40, view up to 60 degrees)"),
+              std::string::npos);
+    const GridFigure figure = grid_figure(check_lookup(b, 30000, 7));
+    EXPECT_LE(figure.worst, 0.02);
+}
+
+}  // namespace
