@@ -43,8 +43,7 @@ TEST(ResolutionSearch, TheChosenGridMeetsTheToleranceOnPointsItWasNotChosenOn) {
     EXPECT_EQ(lut.config.interp_tolerance, 0.0);
     EXPECT_LE(search.result.figure.worst, tolerance);
     const GridFigure other = grid_figure(check_lookup(lut, 30000, 7));
-    for (int q = 0; q < kCheckQuantityCount; ++q)
-        EXPECT_LE(other.p99[q], tolerance) << check_quantity_name(q);
+    for (int q = 0; q < kCheckQuantityCount; ++q) EXPECT_LE(other.p99[q], tolerance) << check_quantity_name(q);
     EXPECT_GT(other.points, 20000u);
 
     const Lut again = bake(lut.config);
@@ -57,9 +56,8 @@ TEST(ResolutionSearch, TheChosenGridMeetsTheToleranceOnPointsItWasNotChosenOn) {
     const Lut back = read_lut(dir + "/lut.exr");
     fs::remove_all(dir);
     EXPECT_EQ(back.resolution_search, lut.resolution_search);
-    EXPECT_NE(back.resolution_search.find("--interp-tolerance 0.02: chose " +
-                                          std::to_string(lut.config.theta_h_res) + " x " +
-                                          std::to_string(lut.config.theta_d_res) + " x " +
+    EXPECT_NE(back.resolution_search.find("--interp-tolerance 0.02: chose " + std::to_string(lut.config.theta_h_res) +
+                                          " x " + std::to_string(lut.config.theta_d_res) + " x " +
                                           std::to_string(lut.config.phi_d_res)),
               std::string::npos)
         << back.resolution_search;
@@ -115,10 +113,23 @@ TEST(ResolutionSearch, BadValuesAndAnExplicitGridAreRefused) {
     }
 }
 
+// The search gives up where the figure has stopped falling: three steps in a row each taking less
+// than 5 % off (the overcast example crawled 0.0112 → 0.0104 → 0.0101 → 0.0095 → 0.0095 …).
+TEST(ResolutionSearch, StallsWhereResolutionNoLongerHelps) {
+    EXPECT_FALSE(search_stalled({0.2}));
+    EXPECT_FALSE(search_stalled({0.2, 0.1, 0.05, 0.03}));
+    EXPECT_FALSE(search_stalled({0.0112, 0.0104, 0.0101, 0.0095}));                     // 7 %, 3 %, 6 %
+    EXPECT_FALSE(search_stalled({0.0112, 0.0104, 0.0101, 0.00954, 0.00951, 0.00923}));  // 5.5 %, 0.3 %, 3 %
+    EXPECT_TRUE(search_stalled({0.0104, 0.0101, 0.0099, 0.0098}));
+    EXPECT_TRUE(search_stalled({0.05, 0.0101, 0.0102, 0.0100, 0.0099}));  // worse, then 2 %, 1 %
+    EXPECT_FALSE(search_stalled({0.0101, 0.0102, 0.0100, 0.0080}));       // the last step 20 %
+}
+
 // The CLI: the chosen grid is what `bake` reports and writes; a bad value exits 2 naming it.
 TEST(ResolutionSearch, CliReportsTheChosenGrid) {
     const std::string dir = test::make_temp_dir("search-cli");
-    const auto ok = test::run_command(test::cli_path() + " bake --interp-tolerance 0.04 --levels 2 -o " + dir + "/lut.exr");
+    const auto ok = test::run_command(test::cli_path() + " bake --interp-tolerance 0.04 --levels 2 -o " + dir +
+                                      "/lut.exr");
     ASSERT_EQ(ok.exit_code, 0) << ok.err;
     const Lut lut = read_lut(dir + "/lut.exr");
     const std::string grid = std::to_string(lut.config.theta_h_res) + " x " + std::to_string(lut.config.theta_d_res) +

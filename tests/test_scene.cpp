@@ -45,8 +45,8 @@ TEST(Scene, DistancesGiveTheLevelsAndTheBaseTexel) {
         EXPECT_NEAR(level_distance(s, 0), near, 1e-12 * near);
         EXPECT_NEAR(s.base_texel, near * 1e3 * pixel, 1e-12 * s.base_texel);
         // The farthest pixel's footprint, mm², with the 1/cos θ_v stretch up to 85°.
-        const double far_footprint =
-            std::pow(far * 1e3 * pixel, 2) / std::cos(std::min(view, kSceneStretchAngleMax) * M_PI / 180);
+        const double far_footprint = std::pow(far * 1e3 * pixel, 2) /
+                                     std::cos(std::min(view, kSceneStretchAngleMax) * M_PI / 180);
         EXPECT_GE(level_footprint(s, s.levels - 1), far_footprint * (1 - 1e-9)) << near << "-" << far << " m";
         if (s.levels > 1) EXPECT_LT(level_footprint(s, s.levels - 2), far_footprint) << near << "-" << far << " m";
         std::cout << near << "-" << far << " m, view up to " << view << "°: " << s.levels << " levels, base texel "
@@ -94,12 +94,14 @@ TEST(Scene, BadScenesAreRefused) {
         ASSERT_TRUE(validate(c).empty()) << end << ": " << first_error(c);
         const Lut lut = bake(c);
         for (float x : lut.data) ASSERT_TRUE(std::isfinite(x)) << end;
-        c.scene_distance_min = c.scene_distance_max = end == 0.001 ? std::nextafter(0.001, 0.0) : std::nextafter(1e4, 1e5);
+        c.scene_distance_min = c.scene_distance_max = end == 0.001 ? std::nextafter(0.001, 0.0)
+                                                                   : std::nextafter(1e4, 1e5);
         EXPECT_NE(first_error(c).find("0 or 0.001 <= scene-distance-"), std::string::npos) << first_error(c);
     }
     c = showroom();
     c.scene_view_angle_max = 0.5;
-    EXPECT_NE(first_error(c).find("--scene-view-angle-max = 0.5 is not allowed: must be 1 <= scene-view-angle-max <= 90"),
+    EXPECT_NE(first_error(c).find(
+                  "--scene-view-angle-max = 0.5 is not allowed: must be 1 <= scene-view-angle-max <= 90"),
               std::string::npos)
         << first_error(c);
 }
@@ -124,6 +126,19 @@ TEST(Scene, TheLookupsAreMeasuredInTheScenesDomain) {
     }
     EXPECT_GT(light_seen, 39.5);
     EXPECT_GT(view_seen, 59.5);
+
+    // The CLI check takes the LUT's domain, states it, and takes another one on request.
+    const std::string dir = test::make_temp_dir("scene");
+    write_lut(dir + "/lut.exr", lut);
+    const auto own = test::run_command(test::cli_path() + " check " + dir + "/lut.exr --samples 300");
+    EXPECT_EQ(own.exit_code, 0) << own.err;
+    EXPECT_NE(own.out.find("domain: light up to 40 deg and view up to 60 deg"), std::string::npos) << own.out;
+    const auto bad = test::run_command(test::cli_path() + " check " + dir + "/lut.exr --light-angle-max 95");
+    EXPECT_EQ(bad.exit_code, 2);
+    EXPECT_NE(bad.err.find("--light-angle-max = 95 is not allowed: must be 1 <= light-angle-max <= 90"),
+              std::string::npos)
+        << bad.err;
+    fs::remove_all(dir);
 
     BakeConfig whole = showroom(), hood = c;
     whole.theta_h_res = hood.theta_h_res = 64;

@@ -7,6 +7,7 @@
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/model.hpp"
+#include "sparkle/resolution_search.hpp"
 
 namespace sparkle::cli {
 namespace {
@@ -180,8 +181,13 @@ json check_json(const std::string& path, const LookupCheck& check) {
                                                   {"max", r.percentiles[q][3]}};
         regions.push_back({{"region", r.name}, {"points", r.points}, {"error", quantities}});
     }
+    const GridFigure figure = grid_figure(check);
+    json p99 = json::object();
+    for (int q = 0; q < kCheckQuantityCount; ++q) p99[check_quantity_name(q)] = figure.p99[q];
     return {{"lut", path},
             {"points", check.points.size()},
+            {"domain", {{"light_angle_max", check.light_angle_max}, {"view_angle_max", check.view_angle_max}}},
+            {"p99_below_85_deg", {{"points", figure.points}, {"worst", figure.worst}, {"error", p99}}},
             {"time_s", {{"setup", check.setup_seconds}, {"check", check.check_seconds}}},
             {"regions", regions}};
 }

@@ -26,6 +26,7 @@
 #include "sparkle/export.hpp"
 #include "sparkle/lookup_check.hpp"
 #include "sparkle/opencl_runtime.hpp"
+#include "sparkle/resolution_search.hpp"
 #include "sparkle/version.hpp"
 
 namespace {
@@ -459,11 +460,18 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
 }
 
 // `sparkle check LUT`: the lookup error at random (light, view, level) points (issue 11).
-int run_check(const std::string& path, size_t samples, uint64_t seed, bool json) {
+int run_check(const std::string& path, size_t samples, uint64_t seed, double light_max, double view_max, bool json) {
     if (samples < 3 || samples > 100000000)
         return fail("check", "--samples = " + std::to_string(samples) + " is not allowed: 3 .. 100000000");
+    for (auto [name, value] : {std::pair{"--light-angle-max", light_max}, std::pair{"--view-angle-max", view_max}})
+        if (value != -1 && !(value >= 1 && value <= 90))
+            return fail("check", std::string(name) + " = " + format_number(value) +
+                                     " is not allowed: must be 1 <= " + (name + 2) + " <= 90 (degrees)");
     Lut lut;
     if (!read_lut_for("check", path, "interrupted", lut)) return 2;
+    // Another domain than the LUT's scene: the points' only (docs/accuracy.md).
+    if (light_max != -1) lut.config.scene_light_angle_max = light_max;
+    if (view_max != -1) lut.config.scene_view_angle_max = view_max;
     LookupCheck check;
     try {
         check = check_lookup(lut, samples, seed);
@@ -478,8 +486,13 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, bool json)
     std::printf("%s: the reference consumer's lookup at %zu random (light, view, level) points against the "
                 "model at those exact directions (%.2f s setup, %.2f s check)\n",
                 path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
+    const GridFigure figure = grid_figure(check);
+    std::printf("largest 99th percentile up to %g deg (%zu points): %.3g (N %.3g, mean %.3g, var %.3g, quantiles "
+                "%.3g; the figure --interp-tolerance meets)\n",
+                kPeakFlankMaxAngle, figure.points, figure.worst, figure.p99[kCheckN], figure.p99[kCheckMean],
+                figure.p99[kCheckVar], figure.p99[kCheckQuantiles]);
     if (lut.config.scene_light_angle_max < 90 || lut.config.scene_view_angle_max < 90)
-        std::printf("domain: the LUT's scene, light up to %s deg and view up to %s deg from the normal\n",
+        std::printf("domain: light up to %s deg and view up to %s deg from the normal\n",
                     format_number(lut.config.scene_light_angle_max).c_str(),
                     format_number(lut.config.scene_view_angle_max).c_str());
     const char* units[kCheckQuantityCount] = {
@@ -722,6 +735,13 @@ int run_main(int argc, char** argv) {
     check_cmd->add_option("LUT", check_path, "a LUT written by `sparkle bake`")->required();
     check_cmd->add_option("--samples", check_samples, "random (light, view, level) points")->capture_default_str();
     check_cmd->add_option("--seed", check_seed, "the points' seed")->capture_default_str();
+    double check_light_max = -1, check_view_max = -1;
+    check_cmd->add_option("--light-angle-max", check_light_max,
+                          "largest light angle from the normal of the points, degrees (default: the LUT's "
+                          "scene-light-angle-max)");
+    check_cmd->add_option("--view-angle-max", check_view_max,
+                          "largest view angle from the normal of the points, degrees (default: the LUT's "
+                          "scene-view-angle-max)");
     check_cmd->add_flag("--json", json, "the percentiles as JSON");
 
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
@@ -782,7 +802,8 @@ int run_main(int argc, char** argv) {
     }
     if (export_cmd->parsed())
         return run_export(export_path, export_folder, export_storage, export_tolerance, split_layers, quiet, json);
-    if (check_cmd->parsed()) return run_check(check_path, check_samples, check_seed, json);
+    if (check_cmd->parsed())
+        return run_check(check_path, check_samples, check_seed, check_light_max, check_view_max, json);
     if (devices_cmd->parsed()) return run_devices(json);
     return 0;
 }

@@ -250,13 +250,13 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     {
         ShapeTableMemo& memo = shape_table_memo();
         std::lock_guard<std::mutex> lock(memo.mutex);
-        for (auto it = memo.recent.begin(); it != memo.recent.end(); ++it)
-            if (it->first == key) {
+        for (const auto& [cached_key, table] : memo.recent)
+            if (cached_key == key) {
                 BakeSetup s;
                 s.config = c;
                 s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
                 s.texel_count = s.texels_per_level * c.levels;
-                s.shape = *it->second;
+                s.shape = *table;
                 s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
                 s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
                 s.count_max = shape_count_max(c);

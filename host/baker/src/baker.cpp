@@ -728,16 +728,7 @@ void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool co
 }  // namespace
 
 // The phases in turn; each says above what it does and what it hands on.
-Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
-    // A scene's distances give the levels and the base texel (scene_bake_config): validated as
-    // given, then baked as derived (which validates again, and derives the same).
-    const BakeConfig scene = scene_bake_config(config);
-    if (scene.levels != config.levels || scene.base_texel != config.base_texel) {
-        const std::vector<std::string> problems = validate(config);
-        if (!problems.empty()) throw InvalidConfigError(problems);
-        return bake(scene, options, report_out);
-    }
-    if (config.interp_tolerance > 0) return bake_to_interp_tolerance(config, options, report_out);
+Lut bake_given_grid(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
     BakeReport report;
     const Request request = validate_request(config, options);
     std::vector<Worker> workers = plan_workers(config, options, request);
@@ -748,6 +739,18 @@ Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* repor
     const bool complete = compute(lut.data, workers, ready, setup, options, request, report);
     collect(lut, workers, ready, complete, options, report, report_out);
     return lut;
+}
+
+Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
+    // A scene's distances give the levels and the base texel (scene_bake_config): validated as
+    // given, then baked as derived (which validates again).
+    const BakeConfig scene = scene_bake_config(config);
+    if (scene.levels != config.levels || scene.base_texel != config.base_texel) {
+        const std::vector<std::string> problems = validate(config);
+        if (!problems.empty()) throw InvalidConfigError(problems);
+    }
+    if (scene.interp_tolerance > 0) return bake_to_interp_tolerance(scene, options, report_out);
+    return bake_given_grid(scene, options, report_out);
 }
 
 }  // namespace sparkle

@@ -30,9 +30,7 @@ void direction(double theta, double phi, double* w) {
 double degrees(double z) { return std::acos(std::clamp(z, -1.0, 1.0)) * 180 / M_PI; }
 
 // θ of a direction uniform in cos θ up to `max_deg` from the normal.
-double uniform_theta(double u, double max_deg) {
-    return std::acos(1 - (1 - u) * (1 - std::cos(max_deg * M_PI / 180)));
-}
+double uniform_theta(double u, double max_deg) { return std::acos(1 - (1 - u) * (1 - std::cos(max_deg * M_PI / 180))); }
 // θ toward grazing: 65°–89.5° for the whole hemisphere, else the last 24.5° below the maximum.
 double grazing_theta(double u, double max_deg) {
     const double hi = std::min(89.5, max_deg), lo = hi == 89.5 ? 65 : std::max(0.0, hi - 24.5);
@@ -103,6 +101,8 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     auto t0 = Clock::now();
     const BakeSetup setup = prepare_bake(c);
     const LutSampler sampler(lut);
+    check.light_angle_max = c.scene_light_angle_max;
+    check.view_angle_max = c.scene_view_angle_max;
     check.setup_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
 
     // Per level: the floors of the relative errors and the largest N.

@@ -42,18 +42,24 @@ std::string ResolutionSearch::text() const {
                   "%g degrees%s over %zu of %d check points (seed 1): N %.3g, mean %.3g, var %.3g, quantiles %.3g; "
                   "%zu grids baked and checked with %d points in %.1f s:",
                   tolerance, result.theta_h_res, result.theta_d_res, result.phi_d_res, kPeakFlankMaxAngle, domain,
-                  f.points,
-                  kFinalSamples, f.p99[kCheckN], f.p99[kCheckMean], f.p99[kCheckVar], f.p99[kCheckQuantiles],
+                  f.points, kFinalSamples, f.p99[kCheckN], f.p99[kCheckMean], f.p99[kCheckVar], f.p99[kCheckQuantiles],
                   trials.size(), kSearchSamples, seconds);
     std::string out = head;
     for (const GridTrial& t : trials) {
         char line[128];
-        std::snprintf(line, sizeof line, " %dx%dx%d %.3g%s;", t.theta_h_res, t.theta_d_res, t.phi_d_res,
-                      t.figure.worst, t.chosen ? " (on)" : "");
+        std::snprintf(line, sizeof line, " %dx%dx%d %.3g%s;", t.theta_h_res, t.theta_d_res, t.phi_d_res, t.figure.worst,
+                      t.chosen ? " (on)" : "");
         out += line;
     }
     out.back() = '.';
     return out;
+}
+
+bool search_stalled(const std::vector<double>& figures) {
+    if (figures.size() < size_t(kSearchStallSteps) + 1) return false;
+    for (size_t i = figures.size() - kSearchStallSteps; i < figures.size(); ++i)
+        if (!(figures[i] > (1 - kSearchStallGain) * figures[i - 1])) return false;
+    return true;
 }
 
 namespace {
@@ -71,7 +77,7 @@ Baked bake_grid(const BakeConfig& base, const std::array<int, 3>& res, const Bak
     c.theta_h_res = res[0];
     c.theta_d_res = res[1];
     c.phi_d_res = res[2];
-    b.lut = bake(c, options, &b.report);
+    b.lut = bake_given_grid(c, options, &b.report);
     b.trial.theta_h_res = res[0];
     b.trial.theta_d_res = res[1];
     b.trial.phi_d_res = res[2];
@@ -81,11 +87,12 @@ Baked bake_grid(const BakeConfig& base, const std::array<int, 3>& res, const Bak
 
 }  // namespace
 
-Lut bake_to_interp_tolerance(const BakeConfig& config, const BakeOptions& options, BakeReport* report,
+Lut bake_to_interp_tolerance(const BakeConfig& given, const BakeOptions& options, BakeReport* report,
                              ResolutionSearch* search_out, const std::array<int, 3>& max_res) {
-    const std::vector<std::string> problems = validate(config);
+    const std::vector<std::string> problems = validate(given);
     if (!problems.empty()) throw InvalidConfigError(problems);
-    if (!(config.interp_tolerance > 0)) throw std::invalid_argument("bake_to_interp_tolerance: no tolerance");
+    if (!(given.interp_tolerance > 0)) throw std::invalid_argument("bake_to_interp_tolerance: no tolerance");
+    const BakeConfig config = scene_bake_config(given);
     const auto t0 = std::chrono::steady_clock::now();
     ResolutionSearch search;
     search.tolerance = config.interp_tolerance;
@@ -95,7 +102,18 @@ Lut bake_to_interp_tolerance(const BakeConfig& config, const BakeOptions& option
     std::array<int, 3> res = kSearchStartRes;
     Baked current = bake_grid(config, res, options, kSearchSamples);
     search.trials.push_back(current.trial);
+    std::vector<double> path{current.trial.figure.worst};
     while (current.trial.figure.worst > goal) {
+        if (search_stalled(path)) {
+            char text[480];
+            std::snprintf(text, sizeof text,
+                          "--interp-tolerance = %g is not met: the lookups' 99th percentile stopped falling with "
+                          "resolution at %.3g (%d x %d x %d; each of the last %d steps took less than %g %% off): "
+                          "allow a larger tolerance",
+                          config.interp_tolerance, current.trial.figure.worst, res[0], res[1], res[2],
+                          kSearchStallSteps, 100 * kSearchStallGain);
+            throw BakeError(text);
+        }
         // Each axis 1.5 times finer (at least one texel more), within the search's largest grid.
         Baked best;
         bool any = false;
@@ -112,14 +130,14 @@ Lut bake_to_interp_tolerance(const BakeConfig& config, const BakeOptions& option
             std::snprintf(text, sizeof text,
                           "--interp-tolerance = %g is not met by grids up to %d x %d x %d (their lookups' 99th "
                           "percentile reached %.3g): allow a larger tolerance",
-                          config.interp_tolerance, max_res[0], max_res[1], max_res[2],
-                          current.trial.figure.worst);
+                          config.interp_tolerance, max_res[0], max_res[1], max_res[2], current.trial.figure.worst);
             throw BakeError(text);
         }
         for (GridTrial& t : search.trials)
             if (t.theta_h_res == res[0] && t.theta_d_res == res[1] && t.phi_d_res == res[2]) t.chosen = true;
         res = {best.trial.theta_h_res, best.trial.theta_d_res, best.trial.phi_d_res};
         current = std::move(best);
+        path.push_back(current.trial.figure.worst);
     }
     for (GridTrial& t : search.trials)
         if (t.theta_h_res == res[0] && t.theta_d_res == res[1] && t.phi_d_res == res[2]) t.chosen = true;

@@ -111,8 +111,8 @@ const std::vector<ParamSpec>& param_specs() {
                           "base-texel and levels from them and pixel-angle (0: off)",
                           0, 1e4, true, true, &C::scene_distance_min),
                      0.001),
-        zero_or_from(real("scene-distance-max", "Scene", "m", "farthest camera distance of the scene (0: off)", 0,
-                          1e4, true, true, &C::scene_distance_max),
+        zero_or_from(real("scene-distance-max", "Scene", "m", "farthest camera distance of the scene (0: off)", 0, 1e4,
+                          true, true, &C::scene_distance_max),
                      0.001),
         real("scene-light-angle-max", "Scene", "degrees",
              "largest angle of the light from the paint normal the scene shows: bounds where "
@@ -137,7 +137,7 @@ BakeConfig scene_bake_config(const BakeConfig& config) {
     if (!(config.scene_distance_min > 0 && config.scene_distance_max >= config.scene_distance_min)) return config;
     BakeConfig c = config;
     const double pixel = c.pixel_angle / 60 * M_PI / 180;  // rad
-    c.base_texel = c.scene_distance_min * 1e3 * pixel;       // mm
+    c.base_texel = c.scene_distance_min * 1e3 * pixel;     // mm
     // The farthest footprint's side over the nearest's: distance ratio × √(1/cos θ_v) of the stretch.
     const double stretch = 1 / std::cos(std::min(c.scene_view_angle_max, kSceneStretchAngleMax) * M_PI / 180);
     const double ratio = c.scene_distance_max / c.scene_distance_min * std::sqrt(stretch);
@@ -203,8 +203,8 @@ std::vector<std::string> validate(const BakeConfig& c) {
     }
     const BakeConfig defaults;
     if ((c.scene_distance_min > 0) != (c.scene_distance_max > 0))
-        errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) + " and --scene-distance-max = " +
-                         format_number(c.scene_distance_max) +
+        errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
+                         " and --scene-distance-max = " + format_number(c.scene_distance_max) +
                          " are not allowed: give both (the scene's nearest and farthest distance) or neither");
     else if (c.scene_distance_min > c.scene_distance_max)
         errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
@@ -224,10 +224,10 @@ std::vector<std::string> validate(const BakeConfig& c) {
         // Levels or base-texel of their own beside a scene: refused unless they are what the scene
         // derives (a LUT's header records both, and re-bakes).
         auto conflict = [&](const char* key, const std::string& given, const std::string& derived) {
-            errors.push_back("--" + std::string(key) + " = " + given + " is not allowed with --scene-distance-min = " +
-                             format_number(c.scene_distance_min) + " and --scene-distance-max = " +
-                             format_number(c.scene_distance_max) + ": the scene derives " + key + " = " + derived +
-                             "; give one or the other");
+            errors.push_back("--" + std::string(key) + " = " + given +
+                             " is not allowed with --scene-distance-min = " + format_number(c.scene_distance_min) +
+                             " and --scene-distance-max = " + format_number(c.scene_distance_max) +
+                             ": the scene derives " + key + " = " + derived + "; give one or the other");
         };
         if (c.levels != defaults.levels && c.levels != scene.levels)
             conflict("levels", std::to_string(c.levels), std::to_string(scene.levels));
@@ -238,8 +238,8 @@ std::vector<std::string> validate(const BakeConfig& c) {
                                    c.phi_d_res != defaults.phi_d_res))
         errors.push_back("--interp-tolerance = " + format_number(c.interp_tolerance) +
                          " is not allowed with --theta-h-res = " + std::to_string(c.theta_h_res) +
-                         ", --theta-d-res = " + std::to_string(c.theta_d_res) + ", --phi-d-res = " +
-                         std::to_string(c.phi_d_res) +
+                         ", --theta-d-res = " + std::to_string(c.theta_d_res) +
+                         ", --phi-d-res = " + std::to_string(c.phi_d_res) +
                          ": the tolerance chooses the grid; give one or the other (the grid's defaults are " +
                          std::to_string(defaults.theta_h_res) + ", " + std::to_string(defaults.theta_d_res) + ", " +
                          std::to_string(defaults.phi_d_res) + ")");

@@ -73,4 +73,8 @@ private:
 // data do not depend on which devices ran which chunks; Lut::devices names those that did work.
 Lut bake(const BakeConfig& config, const BakeOptions& options = {}, BakeReport* report = nullptr);
 
+// The grid exactly as `config` gives it: what bake() does once it has applied the scene keys
+// (scene_bake_config) and, with --interp-tolerance, chosen the grid (bake_to_interp_tolerance).
+Lut bake_given_grid(const BakeConfig& config, const BakeOptions& options = {}, BakeReport* report = nullptr);
+
 }  // namespace sparkle

@@ -49,6 +49,7 @@ struct CheckRegion {
 };
 
 struct LookupCheck {
+    double light_angle_max = 90, view_angle_max = 90;  // the points' domain (the LUT's scene keys)
     std::vector<LookupPoint> points;
     std::vector<CheckRegion> regions;
     double setup_seconds = 0, check_seconds = 0;

@@ -31,10 +31,10 @@ struct GridTrial {
 struct ResolutionSearch {
     double tolerance = 0;
     double light_angle_max = 90, view_angle_max = 90;  // the domain (the scene's, docs/accuracy.md)
-    std::vector<GridTrial> trials;  // in the order baked
-    GridTrial result;               // the grid taken, checked again with kFinalSamples points
+    std::vector<GridTrial> trials;                     // in the order baked
+    GridTrial result;                                  // the grid taken, checked again with kFinalSamples points
     double seconds = 0;
-    std::string text() const;       // the header's sparkleResolutionSearch
+    std::string text() const;  // the header's sparkleResolutionSearch
 };
 
 // The search: from 16 × 6 × 4, each step bakes the grid with each axis 1.5 times finer (the
@@ -44,9 +44,18 @@ struct ResolutionSearch {
 // kFinalSamples points and returned, its configuration the chosen grid with interp-tolerance 0
 // (re-baking it gives the same LUT) and `resolution_search` saying what was done. Throws BakeError
 // if grids up to `max_res` (θ_h, θ_d, φ_d; kSearchMaxRes) do not meet the tolerance.
+// It also stops, with a BakeError naming the figure it reached, where the figure has stopped
+// falling with resolution (search_stalled): a floor the grid does not set, which finer grids would
+// only approach at great cost (the overcast example's var crawled from 0.0112 to 0.0084 over 20
+// grids and 5 minutes).
 constexpr int kSearchSamples = 9000, kFinalSamples = 30000;
+// The figures of the grids the search went on from, in order: stalled when each of the last
+// kSearchStallSteps steps took less than kSearchStallGain off the figure before it.
+constexpr int kSearchStallSteps = 3;
+constexpr double kSearchStallGain = 0.05;
+bool search_stalled(const std::vector<double>& figures);
 constexpr std::array<int, 3> kSearchStartRes{16, 6, 4}, kSearchMaxRes{384, 96, 48};
-Lut bake_to_interp_tolerance(const BakeConfig& config, const BakeOptions& options = {}, BakeReport* report = nullptr,
+Lut bake_to_interp_tolerance(const BakeConfig& given, const BakeOptions& options = {}, BakeReport* report = nullptr,
                              ResolutionSearch* search = nullptr, const std::array<int, 3>& max_res = kSearchMaxRes);
 
 }  // namespace sparkle

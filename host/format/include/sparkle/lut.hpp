@@ -91,8 +91,8 @@ struct Lut {
     std::string source_method;  // how the source was treated per texel (the bake fills it)
     // How an --interp-tolerance bake chose its grid (sparkleResolutionSearch); empty otherwise.
     std::string resolution_search;
-    ShapeLaw shape;             // the law of the sum at any N and shape coordinate
-    LightTable light;           // the light's transmittances τ₁, τ₂ by θ_l
+    ShapeLaw shape;    // the law of the sum at any N and shape coordinate
+    LightTable light;  // the light's transmittances τ₁, τ₂ by θ_l
 
     size_t texels_per_level() const { return size_t(config.theta_h_res) * config.theta_d_res * config.phi_d_res; }
     size_t texel_count() const { return texels_per_level() * config.levels; }
