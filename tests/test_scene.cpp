@@ -98,6 +98,15 @@ TEST(Scene, BadScenesAreRefused) {
                                                                    : std::nextafter(1e4, 1e5);
         EXPECT_NE(first_error(c).find("0 or 0.001 <= scene-distance-"), std::string::npos) << first_error(c);
     }
+    // Values the ranges refuse reach bake() before its validation: derived without overflow, then refused.
+    for (auto [near, far, view] : {std::array<double, 3>{0.5, INFINITY, 80}, std::array<double, 3>{0.5, 3, NAN},
+                                   std::array<double, 3>{1e-300, 1e300, 80}}) {
+        c = showroom();
+        c.scene_distance_min = near;
+        c.scene_distance_max = far;
+        c.scene_view_angle_max = view;
+        EXPECT_THROW(bake(c), InvalidConfigError) << near << " " << far << " " << view;
+    }
     c = showroom();
     c.scene_view_angle_max = 0.5;
     EXPECT_NE(first_error(c).find(

@@ -134,14 +134,18 @@ const std::vector<ParamSpec>& param_specs() {
 }
 
 BakeConfig scene_bake_config(const BakeConfig& config) {
-    if (!(config.scene_distance_min > 0 && config.scene_distance_max >= config.scene_distance_min)) return config;
+    if (!(config.scene_distance_min > 0 && std::isfinite(config.scene_distance_max) &&
+          config.scene_distance_max >= config.scene_distance_min))
+        return config;
     BakeConfig c = config;
     const double pixel = c.pixel_angle / 60 * M_PI / 180;  // rad
     c.base_texel = c.scene_distance_min * 1e3 * pixel;     // mm
     // The farthest footprint's side over the nearest's: distance ratio × √(1/cos θ_v) of the stretch.
     const double stretch = 1 / std::cos(std::min(c.scene_view_angle_max, kSceneStretchAngleMax) * M_PI / 180);
     const double ratio = c.scene_distance_max / c.scene_distance_min * std::sqrt(stretch);
-    c.levels = 1 + std::max(0, int(std::ceil(std::log2(ratio) - 1e-9)));
+    // (Finite and bounded before the conversion: bake() derives before it validates.)
+    const double steps = std::ceil(std::log2(ratio) - 1e-9);
+    c.levels = 1 + (std::isfinite(steps) ? int(std::clamp(steps, 0.0, 1000.0)) : 0);
     return c;
 }
 
