@@ -553,7 +553,7 @@ SPK_FN void spk_texel_moments(const SparkleParams* P, SparkleGeometry g, real fo
  * |ψ − ψ_up| < γ with cos γ = −cos r sin e / (sin r cos e) (where the ring meets the horizon; ψ_up
  * the azimuth of the zenith in the frame t1, t2). No node falls below the horizon and the cut is
  * exact in azimuth, so what is left is a (r − e)^{3/2} kink at the split (the nodes that fell
- * below had put 1–2.8 % into clipped texels, issue 11). Ring `ring` < spk_disk_rings(), azimuth
+ * below had put up to 0.9 % into N and 2.2 % into var of clipped texels). Ring `ring` < spk_disk_rings(), azimuth
  * `az` < `azimuths`: writes the direction s and returns its solid angle. */
 SPK_FN real spk_disk_cut(real lz, real cos_e) { return lz * lz / (RL(1.0) + cos_e); } /* 1 − cos e */
 SPK_FN int spk_disk_rings(real lz, real versine, int rings) {

@@ -339,8 +339,8 @@ TEST(SourceIrradiance, ClosedFormIsTheIntegralOverTheDisksPartAboveTheHorizon) {
 // sources of 20° (the overcast example), 30° and 5° (σ = 5°, where every texel integrates the disk),
 // centres from where the horizon first touches the disk to on it, views at the mirror direction,
 // across it and beside it. N, mean.G and var.G within 3·10⁻⁴, as for an uncut disk (measured:
-// at most 1.1·10⁻⁵, 5.5·10⁻⁵ and 9.6·10⁻⁵; nodes that fell below the horizon had put 1–2.8 %
-// into such texels, issue 11, and midpoints on the cut disk's arcs 0.35 %).
+// at most 1.1·10⁻⁵, 5.5·10⁻⁵ and 9.6·10⁻⁵; nodes that fell below the horizon had put up to
+// 0.9 % (N, mean) and 2.2 % (var) into such texels, this test on the code before the change, and midpoints on the cut disk's arcs 0.35 %).
 TEST(SourceQuadrature, TheDiskCutByTheHorizonIsIntegratedAccurately) {
     using namespace sparkle;
     for (auto [diameter, sigma] : {std::pair{20.0, 12.0}, std::pair{30.0, 12.0}, std::pair{5.0, 5.0}}) {

@@ -7,7 +7,6 @@
 
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/model.hpp"
-#include "sparkle/resolution_search.hpp"
 
 namespace sparkle::cli {
 namespace {

@@ -26,7 +26,6 @@
 #include "sparkle/export.hpp"
 #include "sparkle/lookup_check.hpp"
 #include "sparkle/opencl_runtime.hpp"
-#include "sparkle/resolution_search.hpp"
 #include "sparkle/version.hpp"
 
 namespace {

@@ -242,41 +242,41 @@ ShapeTableMemo& shape_table_memo() {
     static ShapeTableMemo memo;
     return memo;
 }
-BakeSetup prepare_bake_uncached(const BakeConfig& c);
+ShapeTable bake_shape_table(const BakeConfig& c);
+
+// The shape table of `c`, from the memo or built (and then kept).
+std::shared_ptr<const ShapeTable> memoised_shape_table(const BakeConfig& c) {
+    const std::string key = shape_table_key(c);
+    ShapeTableMemo& memo = shape_table_memo();
+    {
+        std::lock_guard<std::mutex> lock(memo.mutex);
+        for (const auto& [cached_key, table] : memo.recent)
+            if (cached_key == key) return table;
+    }
+    auto table = std::make_shared<const ShapeTable>(bake_shape_table(c));  // outside the lock: seconds
+    std::lock_guard<std::mutex> lock(memo.mutex);
+    memo.recent.emplace_back(key, table);
+    if (memo.recent.size() > 4) memo.recent.erase(memo.recent.begin());
+    return table;
+}
 }  // namespace
 
 BakeSetup prepare_bake(const BakeConfig& c) {
-    const std::string key = shape_table_key(c);
-    {
-        ShapeTableMemo& memo = shape_table_memo();
-        std::lock_guard<std::mutex> lock(memo.mutex);
-        for (const auto& [cached_key, table] : memo.recent)
-            if (cached_key == key) {
-                BakeSetup s;
-                s.config = c;
-                s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
-                s.texel_count = s.texels_per_level * c.levels;
-                s.shape = *table;
-                s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
-                s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
-                s.count_max = shape_count_max(c);
-                return s;
-            }
-    }
-    BakeSetup s = prepare_bake_uncached(c);
-    ShapeTableMemo& memo = shape_table_memo();
-    std::lock_guard<std::mutex> lock(memo.mutex);
-    memo.recent.emplace_back(key, std::make_shared<const ShapeTable>(s.shape));
-    if (memo.recent.size() > 4) memo.recent.erase(memo.recent.begin());
-    return s;
-}
-
-namespace {
-BakeSetup prepare_bake_uncached(const BakeConfig& c) {
     BakeSetup s;
     s.config = c;
     s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
     s.texel_count = s.texels_per_level * c.levels;
+    s.shape = *memoised_shape_table(c);
+    s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
+    s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
+    s.count_max = shape_count_max(c);
+    return s;
+}
+
+namespace {
+ShapeTable bake_shape_table(const BakeConfig& c) {
+    const size_t texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
+    ShapeTable shape;
     DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
     double coverage = c.flake_density * diameters.mean_area();
     ShapeTable flat;
@@ -296,7 +296,7 @@ BakeSetup prepare_bake_uncached(const BakeConfig& c) {
     } else if (c.flake_kind != "metal") {
         depth_min = INFINITY;
         depth_max = 0;
-        for (size_t t = 0; t < s.texels_per_level; ++t) {
+        for (size_t t = 0; t < texels_per_level; ++t) {
             int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
             int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
             double l[3], v[3], depths[3], moments[kChannelCount];
@@ -327,17 +327,14 @@ BakeSetup prepare_bake_uncached(const BakeConfig& c) {
             return step == visible.laws[column].step ? visible.laws[column]
                                                      : visible_sparkle_law(diameters, visible.table, column, step);
         };
-        s.shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, visible_law_step(c.tolerance),
-                                    c.tolerance, count_max);
-        s.shape.simulated_flakes = visible.table.flakes;
-        s.shape.sampling_error = visible.table.sampling_error;
+        shape = build_shape_table(law_at, SPK_HIDDEN_NODES, probe.hidden_step, visible_law_step(c.tolerance),
+                                  c.tolerance, count_max);
+        shape.simulated_flakes = visible.table.flakes;
+        shape.sampling_error = visible.table.sampling_error;
     } else {
-        s.shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
+        shape = build_shape_table(diameters, depth_min, depth_max, depth_count, c.tolerance, count_max);
     }
-    s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
-    s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
-    s.count_max = count_max;
-    return s;
+    return shape;
 }
 }  // namespace
 

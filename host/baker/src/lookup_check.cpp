@@ -188,4 +188,19 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     return check;
 }
 
+GridFigure grid_figure(const LookupCheck& check) {
+    GridFigure f;
+    std::array<std::vector<double>, kCheckQuantityCount> errors;
+    for (const LookupPoint& p : check.points) {
+        if (!(p.max_angle_deg < kPeakFlankMaxAngle)) continue;
+        ++f.points;
+        for (int q = 0; q < kCheckQuantityCount; ++q) errors[q].push_back(p.error[q]);
+    }
+    for (int q = 0; q < kCheckQuantityCount; ++q) {
+        f.p99[q] = percentile(errors[q], 0.99);  // as the summary's regions take it
+        f.worst = std::max(f.worst, f.p99[q]);
+    }
+    return f;
+}
+
 }  // namespace sparkle

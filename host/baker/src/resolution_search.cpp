@@ -10,26 +10,6 @@
 
 namespace sparkle {
 
-GridFigure grid_figure(const LookupCheck& check) {
-    GridFigure f;
-    std::array<std::vector<double>, kCheckQuantityCount> errors;
-    for (const LookupPoint& p : check.points) {
-        if (!(p.max_angle_deg < kPeakFlankMaxAngle)) continue;
-        ++f.points;
-        for (int q = 0; q < kCheckQuantityCount; ++q) errors[q].push_back(p.error[q]);
-    }
-    for (int q = 0; q < kCheckQuantityCount; ++q) {
-        std::vector<double>& e = errors[q];
-        if (e.empty()) continue;
-        // The 99th percentile as the check's summary takes it: the value at rank ⌊0.99·(n − 1)⌋.
-        const size_t rank = size_t(0.99 * double(e.size() - 1));
-        std::nth_element(e.begin(), e.begin() + long(rank), e.end());
-        f.p99[q] = e[rank];
-        f.worst = std::max(f.worst, f.p99[q]);
-    }
-    return f;
-}
-
 std::string ResolutionSearch::text() const {
     char head[768];
     const GridFigure& f = result.figure;

@@ -58,6 +58,16 @@ struct LookupCheck {
 // `samples` points (a multiple of 3 is used), reproducible from `seed`; `threads` 0: every core.
 LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed = 1, int threads = 0);
 
+// The figure a grid must meet: the largest of the 99th percentiles of the check's N, mean and var
+// (relative) and quantile (fraction of the spread) errors over its points up to kPeakFlankMaxAngle
+// from the normal (the domain where docs/accuracy.md states the lookups' bound).
+struct GridFigure {
+    std::array<double, kCheckQuantityCount> p99{};
+    double worst = 0;  // the largest of p99
+    size_t points = 0;
+};
+GridFigure grid_figure(const LookupCheck& check);
+
 // The bands of max(θ_l, θ_v) the summary uses, degrees.
 const std::vector<std::pair<double, double>>& check_bands();
 constexpr double kPeakFlankMaxAngle = 85;

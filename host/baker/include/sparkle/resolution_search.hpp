@@ -12,16 +12,7 @@
 
 namespace sparkle {
 
-// The figure a grid must meet: the largest of the 99th percentiles of the check's N, mean and var
-// (relative) and quantile (fraction of the spread) errors over its points up to kPeakFlankMaxAngle
-// from the normal (the domain where docs/accuracy.md states the lookups' bound).
-struct GridFigure {
-    std::array<double, kCheckQuantityCount> p99{};
-    double worst = 0;  // the largest of p99
-    size_t points = 0;
-};
-GridFigure grid_figure(const LookupCheck& check);
-
+// A grid tried, with its figure (grid_figure, lookup_check.hpp).
 struct GridTrial {
     int theta_h_res = 0, theta_d_res = 0, phi_d_res = 0;
     GridFigure figure;
@@ -46,8 +37,8 @@ struct ResolutionSearch {
 // if grids up to `max_res` (θ_h, θ_d, φ_d; kSearchMaxRes) do not meet the tolerance.
 // It also stops, with a BakeError naming the figure it reached, where the figure has stopped
 // falling with resolution (search_stalled): a floor the grid does not set, which finer grids would
-// only approach at great cost (the overcast example's var crawled from 0.0112 to 0.0084 over 20
-// grids and 5 minutes).
+// only approach at great cost (the overcast example's figure crawled from 0.0112 to 0.0084 over 24
+// more grids and 5.5 minutes).
 constexpr int kSearchSamples = 9000, kFinalSamples = 30000;
 // The figures of the grids the search went on from, in order: stalled when each of the last
 // kSearchStallSteps steps took less than kSearchStallGain off the figure before it.
