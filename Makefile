@@ -7,7 +7,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 export POCL_CACHE_DIR ?= $(CURDIR)/$(BUILD)/pocl-cache
 
-.PHONY: all deps build bake test test-sanitize fuzz fuzz-deps lint lint-deps bench clean
+.PHONY: all deps build bake test test-sanitize fuzz fuzz-deps lint lint-deps bench bench-deps clean
 all: build
 
 deps:
@@ -90,7 +90,11 @@ lint-deps:
 lint: lint-deps build
 	scripts/lint.sh all $(BUILD)
 
-bench: build
+# python3-matplotlib draws benchmarks/results/speed_accuracy.png.
+bench-deps:
+	@scripts/install-deps.sh bench
+
+bench: bench-deps build
 	BUILD=$(BUILD) benchmarks/run.sh
 
 clean:

@@ -11,12 +11,15 @@
 #      "basic basic", POCL_MAX_PTHREAD_COUNT=1), alternating one bake each for HEAVY_ROUNDS rounds
 #      (default 5): speed-up T1/T2 and parallel efficiency T1/(2·T2) per round, median and spread;
 #   4. a CLI heavy bake (HEAVY_CLI) on "basic basic" for its per-device share lines;
+#   5. speed against accuracy (benchmarks/speed_accuracy.py): whole CLI bakes at many settings, each
+#      timed and checked, into benchmarks/results/speed_accuracy.{csv,md,png};
 # then prints a summary and writes it to benchmarks/results/latest.md.
 #
 # Environment: BUILD (build folder, default build, relative to the source tree unless absolute),
 # N (runs per CLI timing, default 7), HEAVY (TH,TD,PD,LEVELS of BM_HeavyBake, default
 # 768,64,32,10: about 5 s on one basic device, a 2.08 GB LUT in memory), HEAVY_CLI (the same for
 # step 4, default 256,64,16,10: a 0.35 GB LUT written to the temp folder), SKIP_CLI_HEAVY=1,
+# SKIP_SPEED_ACCURACY=1 (step 5; RUNS, REF, SAMPLES, ONLY: see benchmarks/speed_accuracy.py),
 # QUIET_WAIT (seconds, default 0: before each timed section wait at most this long for the CPUs to
 # be 95 % idle, for shared machines).
 #
@@ -260,6 +263,18 @@ if [[ ${SKIP_CLI_HEAVY:-0} != 1 ]]; then
   CLI_HEAVY="wall $t s (other processes used ${OTHERS[cliheavy]} % of the CPUs meanwhile)"$'\n'$(grep -E '^(time:|device )' "$TMP/last.out" || true)
   rm -f "$TMP/heavy.exr"
 fi
+
+# ---- 5. Speed against accuracy ---------------------------------------------------------------
+SPEED_ACCURACY="(skipped: SKIP_SPEED_ACCURACY=1)"
+OTHERS[accuracy]=n/a
+if [[ ${SKIP_SPEED_ACCURACY:-0} != 1 ]]; then
+  log "speed against accuracy: whole CLI bakes at many settings, each timed ${RUNS:-5} times and checked"
+  begin_section
+  POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle /usr/bin/python3 "$ROOT/benchmarks/speed_accuracy.py" \
+    "$SPARKLE" "$RESULTS" >&2
+  end_section accuracy
+  SPEED_ACCURACY="[speed_accuracy.md](speed_accuracy.md): $(($(wc -l <"$RESULTS/speed_accuracy.csv") - 1)) settings (other processes used ${OTHERS[accuracy]} % of the CPUs meanwhile)"
+fi
 LOAD_AFTER=$(cut -d' ' -f1-3 /proc/loadavg)
 
 # ---- Summary ---------------------------------------------------------------------------------
@@ -343,6 +358,10 @@ Target: parallel efficiency >= 90 % with 2 equal basic devices: **$(verdict "$EF
 \`\`\`
 $CLI_HEAVY
 \`\`\`
+
+## Speed against accuracy
+
+$SPEED_ACCURACY
 EOF
 )
 echo

@@ -114,6 +114,32 @@ TEST(LookupCheck, DefaultBakeWithinItsStatedBoundBelow85Degrees) {
         for (int q = 0; q < kCheckQuantityCount; ++q) ASSERT_EQ(again.points[i].error[q], check.points[i].error[q]);
 }
 
+// A reference prepared at a tighter --tolerance (the chart of `make bench`) sees what a loose
+// tolerance let the LUT's law of the sum be: the default grid baked at --tolerance 0.05, 3000 points.
+// Against its own model the quantiles' 99th percentile below 85° is the lookup's alone (measured
+// 0.0061 at 30000 points); against the model at 0.01 it is the law's too (measured 0.026), and still
+// within the LUT's 0.05. A reference at the LUT's own tolerance is the LUT's own model.
+TEST(LookupCheck, AReferenceAtATighterToleranceCountsTheLawOfTheSum) {
+    BakeConfig loose;
+    loose.tolerance = 0.05;
+    const Lut lut = bake(loose);
+    const LookupCheck own = check_lookup(lut, 3000, 3);
+    const LookupCheck tight = check_lookup(lut, 3000, 3, 0, 0.01);
+    const LookupCheck same = check_lookup(lut, 3000, 3, 0, 0.05);
+    EXPECT_EQ(own.reference_tolerance, 0.05);
+    EXPECT_EQ(tight.reference_tolerance, 0.01);
+    const GridFigure f_own = grid_figure(own), f_tight = grid_figure(tight), f_same = grid_figure(same);
+    EXPECT_LT(f_own.p99[kCheckQuantiles], 0.012);
+    EXPECT_GT(f_tight.p99[kCheckQuantiles], 0.015);
+    EXPECT_GT(f_tight.p99[kCheckQuantiles], 2 * f_own.p99[kCheckQuantiles]);
+    EXPECT_LE(f_tight.p99[kCheckQuantiles], 0.05) << "the LUT meets its own --tolerance against a tighter model";
+    for (int q = 0; q < kCheckQuantityCount; ++q) {
+        EXPECT_EQ(f_same.p99[q], f_own.p99[q]) << check_quantity_name(q);
+        EXPECT_GE(f_own.max[q], f_own.p99[q]) << check_quantity_name(q);
+    }
+    EXPECT_THROW(check_lookup(lut, 30, 3, 0, 1e-4), std::invalid_argument);
+}
+
 TEST(LookupCheck, CliPrintsJsonAndRefusesBadSamples) {
     std::string dir = test::make_temp_dir("check");
     std::string path = dir + "/small.exr";
@@ -125,8 +151,19 @@ TEST(LookupCheck, CliPrintsJsonAndRefusesBadSamples) {
     ASSERT_EQ(j["regions"].size(), check_bands().size() + 3);
     EXPECT_EQ(j["regions"].back()["region"], "all");
     EXPECT_EQ(j["regions"].back()["points"], 900);
-    for (const char* q : {"N", "mean.RGB", "var.RGB", "quantiles"})
+    for (const char* q : {"N", "mean.RGB", "var.RGB", "quantiles"}) {
         EXPECT_TRUE(j["regions"][0]["error"].contains(q)) << q;
+        EXPECT_GE(j["max_below_85_deg"]["error"][q].get<double>(), j["p99_below_85_deg"]["error"][q].get<double>())
+            << q;
+    }
+    EXPECT_EQ(j["reference_tolerance"], 0.01) << "the LUT's own by default";
+    test::CommandResult ref = test::run_command(test::cli_path() + " check '" + path +
+                                                "' --samples 30 --reference-tolerance 0.0001");
+    EXPECT_EQ(ref.exit_code, 2);
+    EXPECT_NE(ref.err.find("sparkle check: error: --reference-tolerance = 0.0001 is not allowed: must be 0 (the "
+                           "LUT's own) or 0.001 <= T < 1"),
+              std::string::npos)
+        << ref.err;
     test::CommandResult bad = test::run_command(test::cli_path() + " check '" + path + "' --samples 2");
     EXPECT_EQ(bad.exit_code, 2);
     EXPECT_NE(bad.err.find("sparkle check: error: --samples = 2 is not allowed"), std::string::npos) << bad.err;

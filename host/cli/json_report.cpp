@@ -181,12 +181,17 @@ json check_json(const std::string& path, const LookupCheck& check) {
         regions.push_back({{"region", r.name}, {"points", r.points}, {"error", quantities}});
     }
     const GridFigure figure = grid_figure(check);
-    json p99 = json::object();
-    for (int q = 0; q < kCheckQuantityCount; ++q) p99[check_quantity_name(q)] = figure.p99[q];
+    json p99 = json::object(), max = json::object();
+    for (int q = 0; q < kCheckQuantityCount; ++q) {
+        p99[check_quantity_name(q)] = figure.p99[q];
+        max[check_quantity_name(q)] = figure.max[q];
+    }
     return {{"lut", path},
             {"points", check.points.size()},
             {"domain", {{"light_angle_max", check.light_angle_max}, {"view_angle_max", check.view_angle_max}}},
+            {"reference_tolerance", check.reference_tolerance},
             {"p99_below_85_deg", {{"points", figure.points}, {"worst", figure.worst}, {"error", p99}}},
+            {"max_below_85_deg", {{"points", figure.points}, {"worst", figure.worst_max}, {"error", max}}},
             {"time_s", {{"setup", check.setup_seconds}, {"check", check.check_seconds}}},
             {"regions", regions}};
 }

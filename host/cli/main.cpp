@@ -459,13 +459,17 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
 }
 
 // `sparkle check LUT`: the lookup error at random (light, view, level) points (issue 11).
-int run_check(const std::string& path, size_t samples, uint64_t seed, double light_max, double view_max, bool json) {
+int run_check(const std::string& path, size_t samples, uint64_t seed, double light_max, double view_max,
+              double reference_tolerance, bool json) {
     if (samples < 3 || samples > 100000000)
         return fail("check", "--samples = " + std::to_string(samples) + " is not allowed: 3 .. 100000000");
     for (auto [name, value] : {std::pair{"--light-angle-max", light_max}, std::pair{"--view-angle-max", view_max}})
         if (value != -1 && !(value >= 1 && value <= 90))
             return fail("check", std::string(name) + " = " + format_number(value) +
                                      " is not allowed: must be 1 <= " + (name + 2) + " <= 90 (degrees)");
+    if (reference_tolerance != 0 && !(reference_tolerance >= 0.001 && reference_tolerance < 1))
+        return fail("check", "--reference-tolerance = " + format_number(reference_tolerance) +
+                                 " is not allowed: must be 0 (the LUT's own) or 0.001 <= T < 1, as --tolerance");
     Lut lut;
     if (!read_lut_for("check", path, "interrupted", lut)) return 2;
     // Another domain than the LUT's scene: the points' only (docs/accuracy.md).
@@ -473,7 +477,7 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, double lig
     if (view_max != -1) lut.config.scene_view_angle_max = view_max;
     LookupCheck check;
     try {
-        check = check_lookup(lut, samples, seed);
+        check = check_lookup(lut, samples, seed, 0, reference_tolerance);
     } catch (const std::exception& e) {
         return fail("check", e.what());
     }
@@ -486,10 +490,14 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, double lig
                 "model at those exact directions (%.2f s setup, %.2f s check)\n",
                 path.c_str(), check.points.size(), check.setup_seconds, check.check_seconds);
     const GridFigure figure = grid_figure(check);
+    if (check.reference_tolerance != lut.config.tolerance)
+        std::printf("reference: the model prepared with --tolerance %s (the LUT's: %s), so that the error also "
+                    "counts the LUT's law of the sum\n",
+                    format_number(check.reference_tolerance).c_str(), format_number(lut.config.tolerance).c_str());
     std::printf("largest 99th percentile up to %g deg (%zu points): %.3g (N %.3g, mean %.3g, var %.3g, quantiles "
-                "%.3g; the figure --interp-tolerance meets)\n",
+                "%.3g; the figure --interp-tolerance meets); largest error there %.3g\n",
                 kPeakFlankMaxAngle, figure.points, figure.worst, figure.p99[kCheckN], figure.p99[kCheckMean],
-                figure.p99[kCheckVar], figure.p99[kCheckQuantiles]);
+                figure.p99[kCheckVar], figure.p99[kCheckQuantiles], figure.worst_max);
     if (lut.config.scene_light_angle_max < 90 || lut.config.scene_view_angle_max < 90)
         std::printf("domain: light up to %s deg and view up to %s deg from the normal\n",
                     format_number(lut.config.scene_light_angle_max).c_str(),
@@ -741,6 +749,10 @@ int run_main(int argc, char** argv) {
     check_cmd->add_option("--view-angle-max", check_view_max,
                           "largest view angle from the normal of the points, degrees (default: the LUT's "
                           "scene-view-angle-max)");
+    double check_reference_tolerance = 0;
+    check_cmd->add_option("--reference-tolerance", check_reference_tolerance,
+                          "prepare the reference with this --tolerance (0.001 <= T < 1) instead of the LUT's, so "
+                          "that the error also counts the LUT's law of the sum (default 0: the LUT's own)");
     check_cmd->add_flag("--json", json, "the percentiles as JSON");
 
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
@@ -802,7 +814,8 @@ int run_main(int argc, char** argv) {
     if (export_cmd->parsed())
         return run_export(export_path, export_folder, export_storage, export_tolerance, split_layers, quiet, json);
     if (check_cmd->parsed())
-        return run_check(check_path, check_samples, check_seed, check_light_max, check_view_max, json);
+        return run_check(check_path, check_samples, check_seed, check_light_max, check_view_max,
+                         check_reference_tolerance, json);
     if (devices_cmd->parsed()) return run_devices(json);
     return 0;
 }

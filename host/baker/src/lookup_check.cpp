@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 #include <thread>
 
 namespace sparkle {
@@ -94,12 +95,19 @@ const std::vector<std::pair<double, double>>& check_bands() {
     return bands;
 }
 
-LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int threads) {
+LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int threads, double reference_tolerance) {
     using Clock = std::chrono::steady_clock;
     LookupCheck check;
     const BakeConfig& c = lut.config;
     auto t0 = Clock::now();
-    const BakeSetup setup = prepare_bake(c);
+    BakeConfig reference = c;
+    if (reference_tolerance != 0) {
+        reference.tolerance = reference_tolerance;
+        const std::vector<std::string> errors = validate(reference);
+        if (!errors.empty()) throw std::invalid_argument("the reference: " + errors.front());
+    }
+    check.reference_tolerance = reference.tolerance;
+    const BakeSetup setup = prepare_bake(reference);
     const LutSampler sampler(lut);
     check.light_angle_max = c.scene_light_angle_max;
     check.view_angle_max = c.scene_view_angle_max;
@@ -199,6 +207,8 @@ GridFigure grid_figure(const LookupCheck& check) {
     for (int q = 0; q < kCheckQuantityCount; ++q) {
         f.p99[q] = percentile(errors[q], 0.99);  // as the summary's regions take it
         f.worst = std::max(f.worst, f.p99[q]);
+        f.max[q] = errors[q].empty() ? 0 : *std::max_element(errors[q].begin(), errors[q].end());
+        f.worst_max = std::max(f.worst_max, f.max[q]);
     }
     return f;
 }

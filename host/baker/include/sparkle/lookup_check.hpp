@@ -50,13 +50,20 @@ struct CheckRegion {
 
 struct LookupCheck {
     double light_angle_max = 90, view_angle_max = 90;  // the points' domain (the LUT's scene keys)
+    double reference_tolerance = 0;                    // the --tolerance the reference was prepared with
     std::vector<LookupPoint> points;
     std::vector<CheckRegion> regions;
     double setup_seconds = 0, check_seconds = 0;
 };
 
 // `samples` points (a multiple of 3 is used), reproducible from `seed`; `threads` 0: every core.
-LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed = 1, int threads = 0);
+// The reference is the model as the LUT's configuration prepares it (its shape table, source rule):
+// the error is then the lookup's alone (interpolation, float storage). `reference_tolerance` > 0
+// prepares the reference with that --tolerance instead (the shape table of the law of the sum
+// finer), so that the error also counts what the LUT's own --tolerance let the sum law be off
+// (the speed-against-accuracy chart of `make bench`, docs/accuracy.md).
+LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed = 1, int threads = 0,
+                         double reference_tolerance = 0);
 
 // The figure a grid must meet: the largest of the 99th percentiles of the check's N, mean and var
 // (relative) and quantile (fraction of the spread) errors over its points up to kPeakFlankMaxAngle
@@ -64,6 +71,8 @@ LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed =
 struct GridFigure {
     std::array<double, kCheckQuantityCount> p99{};
     double worst = 0;  // the largest of p99
+    std::array<double, kCheckQuantityCount> max{};  // the largest error over the same points
+    double worst_max = 0;                           // the largest of max
     size_t points = 0;
 };
 GridFigure grid_figure(const LookupCheck& check);
