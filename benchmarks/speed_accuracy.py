@@ -18,11 +18,13 @@ OUT/speed_accuracy.png: error against bake time, the Pareto front (no other sett
 and more accurate) drawn, the default marked.
 
 Usage: benchmarks/speed_accuracy.py SPARKLE OUT_DIR
+       benchmarks/speed_accuracy.py --replot OUT_DIR   (the chart and table again from the CSV)
 Environment: RUNS (timed runs per setting, default 5), REF (default 0.003), SAMPLES (default
 30000), ONLY (a regular expression: only the settings whose name matches, for trying it out).
 """
 import csv
 import json
+import math
 import os
 import re
 import statistics
@@ -124,9 +126,11 @@ def plot(rows, path, ref, samples, machine):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.6), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.2))
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.17, top=0.9, wspace=0.2)
     for ax, key, title in ((axes[0], "p99", "99th percentile of the lookup error up to 85°"),
                            (axes[1], "max", "largest lookup error up to 85°")):
+        placed = []
         for group in COLOURS:
             g = [r for r in rows if r["group"] == group]
             if not g:
@@ -137,8 +141,12 @@ def plot(rows, path, ref, samples, machine):
             ax.errorbar(x, y, xerr=err, fmt=MARKERS[group], color=COLOURS[group], ms=13 if group == "default" else 7,
                         capsize=3, lw=1, label=group if group != "scene" else "scene (its own domain)")
             for r in g:
+                # A label close to one already placed (in log axes) goes below its point instead.
+                here = (math.log10(r["time_median"]), math.log10(max(r[key], 1e-12)))
+                near = any(abs(here[0] - x) < 0.12 and abs(here[1] - y) < 0.04 for x, y in placed)
+                placed.append(here)
                 ax.annotate(r["name"].replace("interp-tolerance", "interp"), (r["time_median"], r[key]),
-                            textcoords="offset points", xytext=(5, 4), fontsize=7)
+                            textcoords="offset points", xytext=(5, -11 if near else 4), fontsize=7)
         if key == "p99":
             front = sorted((r for r in rows if r["pareto"]), key=lambda r: r["time_median"])
             xs, ys = [], []
@@ -151,22 +159,25 @@ def plot(rows, path, ref, samples, machine):
             ax.plot(xs, ys, "-", color="#999999", lw=1.5, zorder=0, label="Pareto front (hemisphere)")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        times = [r["time_median"] for r in rows]
+        ax.set_xlim(min(times) / 1.3, max(times) * 2.2)  # room for the labels right of the slowest
         ax.set_xlabel("bake time, s (whole CLI run, warm caches; median, bars min..max)")
         ax.set_ylabel(title)
         ax.grid(True, which="both", alpha=0.3)
         ax.set_title(title, fontsize=10)
-    axes[0].legend(fontsize=8, loc="upper right")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels))
     fig.suptitle(f"sparkle bake: speed against accuracy ({samples} check points, reference --tolerance {ref}; "
                  f"{machine})", fontsize=10)
     fig.savefig(path, dpi=110)
     return True
 
 
-def markdown(rows, path, runs, ref, samples, machine, commit, drew):
+def markdown(rows, path, runs, ref, samples, machine, commit, drew, date):
     lines = [
         "# Speed against accuracy",
         "",
-        f"- date: {time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}",
+        f"- date: {date}",
         f"- commit: {commit}",
         f"- machine: {machine}",
         f"- bake time: wall time of `sparkle bake -q -o FILE` (the whole CLI run: process start, OpenCL set-up, "
@@ -210,7 +221,38 @@ def machine_name():
     return f"{model}, {os.cpu_count()} CPUs, PoCL"
 
 
+NUMERIC = {"levels": int, "tolerance": float, "file_bytes": int, "runs": int}
+
+
+def replot(out):
+    """The chart and the table again from OUT/speed_accuracy.csv (the context lines from its .md)."""
+    with open(os.path.join(out, "speed_accuracy.csv")) as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        for k, v in r.items():
+            if k in NUMERIC:
+                r[k] = NUMERIC[k](v)
+            elif k.startswith(("time_", "p99", "max")):
+                r[k] = float(v)
+        r["pareto"] = r["pareto"] == "True"
+    context = {}
+    with open(os.path.join(out, "speed_accuracy.md")) as f:
+        for line in f:
+            m = re.match(r"- (date|commit|machine): (.*)", line)
+            if m:
+                context[m.group(1)] = m.group(2)
+            m = re.search(r"--reference-tolerance ([0-9.]+)`, ([0-9]+) points", line)
+            if m:
+                context["ref"], context["samples"] = float(m.group(1)), int(m.group(2))
+    drew = plot(rows, os.path.join(out, "speed_accuracy.png"), context["ref"], context["samples"], context["machine"])
+    markdown(rows, os.path.join(out, "speed_accuracy.md"), rows[0]["runs"], context["ref"], context["samples"],
+             context["machine"], context["commit"], drew, context["date"])
+
+
 def main():
+    if len(sys.argv) == 3 and sys.argv[1] == "--replot":
+        replot(sys.argv[2])
+        return
     if len(sys.argv) != 3:
         sys.exit(__doc__)
     sparkle, out = sys.argv[1], sys.argv[2]
@@ -247,7 +289,8 @@ def main():
     except OSError:
         commit = "unknown"
     drew = plot(rows, os.path.join(out, "speed_accuracy.png"), ref, samples, machine)
-    markdown(rows, os.path.join(out, "speed_accuracy.md"), runs, ref, samples, machine, commit, drew)
+    markdown(rows, os.path.join(out, "speed_accuracy.md"), runs, ref, samples, machine, commit, drew,
+             time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()))
     print(f"speed_accuracy.py: {len(rows)} settings written to {out}/speed_accuracy.{{csv,md" +
           (",png}" if drew else "}"), file=sys.stderr)
 
