@@ -17,6 +17,7 @@ find_package(tomlplusplus 3 CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_package(Threads REQUIRED)
+find_package(PNG REQUIRED)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -86,10 +87,16 @@ endfunction()
 
 sparkle_layer(format
   SOURCES host/format/src/config.cpp host/format/src/lut_io.cpp host/format/src/consumer.cpp
-          host/format/src/export.cpp
+          host/format/src/export.cpp host/format/src/image_io.cpp
   INCLUDE ${PROJECT_SOURCE_DIR}/host/format/include
   PUBLIC OpenEXR::OpenEXR
-  PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json)
+  PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PNG::PNG)
+# The scene renderer of `sparkle render` (the reference consumer, per pixel, on the CPU).
+sparkle_layer(render
+  SOURCES host/render/src/render.cpp
+  INCLUDE ${PROJECT_SOURCE_DIR}/host/render/include
+  PUBLIC sparkle_format Threads::Threads
+  PRIVATE tomlplusplus::tomlplusplus)
 
 sparkle_layer(baker
   SOURCES
@@ -115,19 +122,20 @@ foreach(target IN ITEMS sparkle_baker_objects sparkle_baker sparkle_baker_shared
 endforeach()
 
 add_executable(sparkle host/cli/main.cpp host/cli/json_report.cpp)
-target_link_libraries(sparkle PRIVATE sparkle_baker CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(sparkle PRIVATE sparkle_baker sparkle_render CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(sparkle PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 # cmake --install: the libraries (static and shared), the headers (the kernels' shared maths
 # under sparkle/kernels), the CLI, the shader includes, the docs, a CMake package (sparkle::format,
 # sparkle::baker, and their _static variants) and pkg-config files.
-install(TARGETS sparkle_format sparkle_format_shared sparkle_baker sparkle_baker_shared
+install(TARGETS sparkle_format sparkle_format_shared sparkle_baker sparkle_baker_shared sparkle_render
+                sparkle_render_shared
         EXPORT sparkleTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
         RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(TARGETS sparkle RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(DIRECTORY host/format/include/sparkle host/baker/include/sparkle
+install(DIRECTORY host/format/include/sparkle host/baker/include/sparkle host/render/include/sparkle
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
 install(FILES ${SPARKLE_GENERATED_INCLUDE}/sparkle/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sparkle)
 install(FILES ${KERNEL_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/sparkle/kernels)
@@ -140,7 +148,7 @@ configure_package_config_file(cmake/sparkleConfig.cmake.in ${PROJECT_BINARY_DIR}
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/sparkleConfigVersion.cmake COMPATIBILITY SameMajorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/sparkleConfig.cmake ${PROJECT_BINARY_DIR}/sparkleConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/sparkle)
-foreach(pc IN ITEMS sparkle-format sparkle-baker)
+foreach(pc IN ITEMS sparkle-format sparkle-baker sparkle-render)
   configure_file(cmake/${pc}.pc.in ${PROJECT_BINARY_DIR}/${pc}.pc @ONLY)
   install(FILES ${PROJECT_BINARY_DIR}/${pc}.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 endforeach()

@@ -8,7 +8,7 @@ packages=(
   cmake make g++ pkg-config
   pocl-opencl-icd ocl-icd-opencl-dev opencl-headers opencl-clhpp-headers clinfo
   libopenexr-dev libimath-dev openexr openimageio-tools libcli11-dev nlohmann-json3-dev libtomlplusplus-dev libfftw3-dev
-  libgtest-dev libbenchmark-dev librandom123-dev
+  libpng-dev libgtest-dev libbenchmark-dev librandom123-dev
   glslang-tools
 )
 [ "${1:-}" = fuzz ] && packages+=(clang-14 libclang-rt-14-dev)

@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle — the command-line tool: a thin layer over the library (bake, inspect, export, check, devices).
+// sparkle — the command-line tool: a thin layer over the library (bake, inspect, export, check, render,
+// devices).
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -26,6 +27,7 @@
 #include "sparkle/export.hpp"
 #include "sparkle/lookup_check.hpp"
 #include "sparkle/opencl_runtime.hpp"
+#include "sparkle/render.hpp"
 #include "sparkle/version.hpp"
 
 namespace {
@@ -115,18 +117,21 @@ std::string check_output(const std::string& path) {
 // every 2 s.
 class ProgressBar {
 public:
-    ProgressBar(bool enabled, bool terminal) : enabled_(enabled), terminal_(terminal), start_(Clock::now()) {}
+    // `command` and `unit` name the work in the lines: "bake" and "texels", "render" and "rows".
+    ProgressBar(bool enabled, bool terminal, std::string command = "bake", std::string unit = "texels")
+        : enabled_(enabled), terminal_(terminal), command_(std::move(command)), unit_(std::move(unit)),
+          start_(Clock::now()) {}
     void update(size_t done, size_t total) {
         if (!enabled_) return;
         double t = seconds(start_);
         double frac = double(done) / total, rate = done / std::max(t, 1e-9);
         double eta = (total - done) / std::max(rate, 1e-9);
         if (terminal_) {
-            std::fprintf(stderr, "\r%s %5.1f%% computed  %.3g texels/s  ETA %.1f s ", bar(frac).c_str(), 100 * frac,
-                         rate, eta);
+            std::fprintf(stderr, "\r%s %5.1f%% computed  %.3g %s/s  ETA %.1f s ", bar(frac).c_str(), 100 * frac, rate,
+                         unit_.c_str(), eta);
         } else if (seconds(last_line_) >= 2.0 && done < total) {
-            std::fprintf(stderr, "sparkle bake: %.1f%% of %zu texels, %.3g texels/s, ETA %.1f s\n", 100 * frac, total,
-                         rate, eta);
+            std::fprintf(stderr, "sparkle %s: %.1f%% of %zu %s, %.3g %s/s, ETA %.1f s\n", command_.c_str(), 100 * frac,
+                         total, unit_.c_str(), rate, unit_.c_str(), eta);
             last_line_ = Clock::now();
         }
     }
@@ -139,7 +144,8 @@ public:
                          path.c_str(), eta);
             if (frac >= 1) std::fputc('\n', stderr);
         } else if (seconds(last_line_) >= 2.0 && frac < 1) {
-            std::fprintf(stderr, "sparkle bake: writing %s: %.1f%%, ETA %.1f s\n", path.c_str(), 100 * frac, eta);
+            std::fprintf(stderr, "sparkle %s: writing %s: %.1f%%, ETA %.1f s\n", command_.c_str(), path.c_str(),
+                         100 * frac, eta);
             last_line_ = Clock::now();
         }
     }
@@ -154,6 +160,7 @@ private:
         return "[" + std::string(size_t(frac * width), '#') + std::string(width - size_t(frac * width), ' ') + "]";
     }
     bool enabled_, terminal_;
+    std::string command_, unit_;
     Clock::time_point start_, last_line_ = Clock::now(), write_start_ = Clock::now();
 };
 
@@ -516,6 +523,147 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, double lig
     return 0;
 }
 
+// `sparkle render LUT`: a painted object lit by the LUT's source, to a linear EXR and a display PNG
+// (issue 12). The scene's keys: RenderScene (render.hpp), options and --scene TOML alike.
+struct RenderRequest {
+    std::string lut, output = "out/render.exr", png;
+    std::vector<std::string> scene_paths;
+    RenderScene scene;
+    std::map<std::string, std::vector<double>> triplets;
+    bool quiet = false;
+};
+
+void add_scene_options(CLI::App& cmd, RenderRequest& request) {
+    for (const SceneParamSpec& s : scene_param_specs()) {
+        const std::string name = std::string("--") + s.key;
+        const std::string help = std::string(s.help) + (*s.unit ? std::string(" (") + s.unit + ")" : "");
+        CLI::Option* opt = nullptr;
+        RenderScene& scene = request.scene;
+        switch (s.type) {
+        case SceneParamType::Real: opt = cmd.add_option(name, scene.*s.real_field, help); break;
+        case SceneParamType::Integer: opt = cmd.add_option(name, scene.*s.int_field, help); break;
+        case SceneParamType::Choice: opt = cmd.add_option(name, scene.*s.text_field, help); break;
+        case SceneParamType::Triplet: {
+            auto& v = request.triplets[s.key];
+            const auto& d = scene.*s.triplet_field;
+            v.assign(d.begin(), d.end());
+            opt = cmd.add_option(name, v, help)->expected(3)->type_name("X Y Z");
+            break;
+        }
+        }
+        opt->capture_default_str()->group("Scene");
+    }
+}
+
+// The --scene files' keys under the options given on the command line.
+std::string merge_scene_file(const CLI::App& cmd, const std::string& path, RenderRequest& request) {
+    std::string dash = dash_value_problem("--scene", path, "TOML file", "a scene is not read from standard input");
+    if (!dash.empty()) return dash;
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec)) return "--scene = " + path + ": not a readable file";
+    std::ifstream in(path);
+    std::ostringstream text;
+    if (!(in && text << in.rdbuf()) && fs::file_size(path, ec) != 0) return "--scene = " + path + ": cannot read the file";
+    RenderScene from_file;
+    std::vector<std::string> keys;
+    try {
+        from_file = scene_from_toml(text.str(), RenderScene{}, &keys);
+    } catch (const std::exception& e) {
+        return "--scene = " + path + ": " + e.what();
+    }
+    for (const SceneParamSpec& s : scene_param_specs()) {
+        if (std::find(keys.begin(), keys.end(), s.key) == keys.end()) continue;
+        if (cmd.get_option(std::string("--") + s.key)->count() > 0) continue;
+        switch (s.type) {
+        case SceneParamType::Real: request.scene.*s.real_field = from_file.*s.real_field; break;
+        case SceneParamType::Integer: request.scene.*s.int_field = from_file.*s.int_field; break;
+        case SceneParamType::Choice: request.scene.*s.text_field = from_file.*s.text_field; break;
+        case SceneParamType::Triplet: {
+            const auto& v = from_file.*s.triplet_field;
+            request.triplets[s.key].assign(v.begin(), v.end());
+            break;
+        }
+        }
+    }
+    return "";
+}
+
+// check_output's message for another option than --output.
+std::string check_output_as(const std::string& option, const std::string& path) {
+    std::string problem = check_output(path);
+    if (problem.rfind("--output", 0) == 0) problem.replace(0, 8, option);
+    return problem;
+}
+
+int run_render(RenderRequest& request, bool json) {
+    if (interrupted) return fail("render", "interrupted; nothing was written");
+    for (const SceneParamSpec& s : scene_param_specs())
+        if (s.type == SceneParamType::Triplet) {
+            const auto& v = request.triplets.at(s.key);
+            if (v.size() != 3) return fail("render", std::string("--") + s.key + " takes exactly 3 values");
+            std::copy(v.begin(), v.end(), (request.scene.*s.triplet_field).begin());
+        }
+    const std::vector<std::string> errors = validate(request.scene);
+    for (const std::string& e : errors) std::cerr << "sparkle render: error: " << e << "\n";
+    if (!errors.empty()) return 2;
+    std::string png = request.png;
+    if (png.empty()) png = fs::path(request.output).replace_extension(".png").string();
+    if (png == "none") png.clear();
+    std::string problem = check_output(request.output);
+    if (problem.empty() && !png.empty()) problem = check_output_as("--png", png);
+    if (!problem.empty()) return fail("render", problem);
+    std::error_code ec;
+    if (!png.empty() && (png == request.output || fs::equivalent(png, request.output, ec)))
+        return fail("render", "--png = " + png + " is --output too: the EXR and the PNG need two files");
+    Lut lut;
+    if (!read_lut_for("render", request.lut, "interrupted; nothing was written", lut)) return 2;
+    const LutSampler sampler(std::move(lut));
+    const RenderScene& scene = request.scene;
+    ProgressBar bar(!request.quiet, isatty(STDERR_FILENO), "render", "rows");
+    RenderOptions options;
+    options.cancel = &interrupted;
+    options.progress = [&](double frac) { bar.update(size_t(frac * scene.height + 0.5), size_t(scene.height)); };
+    const auto start = std::chrono::steady_clock::now();
+    RgbImage image;
+    std::vector<uint8_t> mask;
+    try {
+        image = SceneRenderer(sampler, scene).render(options, &mask);
+    } catch (const RenderCancelled&) {
+        if (!request.quiet) std::fputc('\n', stderr);
+        return fail("render", "interrupted; nothing was written");
+    }
+    if (!request.quiet && isatty(STDERR_FILENO)) std::fputc('\n', stderr);
+    const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const DisplayImage display = tone_map(image, mask, scene.exposure);
+    try {
+        write_images(request.output, image, png, display.rgb);
+    } catch (const std::exception& e) {
+        return fail("render", std::string(e.what()) + "; nothing was written");
+    }
+    size_t object = 0;
+    for (uint8_t m : mask) object += m;
+    if (json) {
+        nlohmann::json j = {{"lut", request.lut},
+                            {"exr", request.output},
+                            {"png", png},
+                            {"width", scene.width},
+                            {"height", scene.height},
+                            {"object_pixels", object},
+                            {"display_scale", display.scale},
+                            {"render_s", render_seconds},
+                            {"scene", to_toml(scene)}};
+        std::cout << j.dump(2) << "\n";
+    } else if (!request.quiet) {
+        std::printf("%s: %d x %d, linear radiance per unit E-perp and steradian (%zu pixels see the %s), %.2f s\n",
+                    request.output.c_str(), scene.width, scene.height, object, scene.object.c_str(), render_seconds);
+        if (!png.empty())
+            std::printf("%s: display, radiance x %.4g (0.18 / the object's median luminance, x 2^%s EV), ACES filmic "
+                        "(Narkowicz 2015), sRGB\n",
+                        png.c_str(), display.scale, format_number(scene.exposure).c_str());
+    }
+    return 0;
+}
+
 // `sparkle export LUT -o DIR`: the engine textures of docs/lut-format.md §7 and §13.
 int run_export(const std::string& path, const std::string& folder, const std::string& storage_name, double tolerance,
                bool split_layers, bool quiet, bool json) {
@@ -570,7 +718,8 @@ int run_export(const std::string& path, const std::string& folder, const std::st
 std::string subcommand_of(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
-        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices")
+        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "render" ||
+            word == "devices")
             return word;
     }
     return "";
@@ -580,9 +729,11 @@ std::string unknown_subcommand(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         std::string word = argv[i];
         if (!word.empty() && word[0] == '-') continue;
-        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "devices") return "";
+        if (word == "bake" || word == "inspect" || word == "export" || word == "check" || word == "render" ||
+            word == "devices")
+            return "";
         return "unknown subcommand \"" + word +
-               "\": allowed are bake, inspect, export, check and devices (see sparkle --help)";
+               "\": allowed are bake, inspect, export, check, render and devices (see sparkle --help)";
     }
     return "";
 }
@@ -755,6 +906,27 @@ int run_main(int argc, char** argv) {
                           "that the error also counts the LUT's law of the sum (default 0: the LUT's own)");
     check_cmd->add_flag("--json", json, "the percentiles as JSON");
 
+    RenderRequest render_request;
+    CLI::App* render_cmd = app.add_subcommand(
+        "render", "render a painted object lit by the LUT's source to a linear EXR and a display PNG");
+    render_cmd->add_option("LUT", render_request.lut, "a LUT written by `sparkle bake`")->required();
+    render_cmd->add_option("-o,--output", render_request.output, "the linear EXR to write (atomically)")
+        ->capture_default_str()
+        ->group("Output");
+    render_cmd
+        ->add_option("--png", render_request.png,
+                     "the display PNG to write (default: --output with the extension .png; none: no PNG)")
+        ->group("Output");
+    render_cmd
+        ->add_option("--scene", render_request.scene_paths,
+                     "read the scene from a TOML file, keys spelled as the options; may be given several times, "
+                     "later files and the command line override")
+        ->take_all()
+        ->allow_extra_args(false);
+    add_scene_options(*render_cmd, render_request);
+    render_cmd->add_flag("-q,--quiet", render_request.quiet, "no progress bar and no summary");
+    render_cmd->add_flag("--json", json, "the summary as JSON on stdout");
+
     CLI::App* devices_cmd = app.add_subcommand("devices", "list every OpenCL platform and device");
     devices_cmd->add_flag("--json", json, "the list as JSON");
 
@@ -762,7 +934,7 @@ int run_main(int argc, char** argv) {
     // stderr — CLI11's own parse errors included, whose own codes (104–114) are not passed on.
     if (argc == 1) {
         std::cerr << app.help()
-                  << "\nsparkle: error: a subcommand is required: bake, inspect, export, check or devices\n";
+                  << "\nsparkle: error: a subcommand is required: bake, inspect, export, check, render or devices\n";
         return 2;
     }
     try {
@@ -773,7 +945,7 @@ int run_main(int argc, char** argv) {
         if (!missing.empty()) return fail("bake", missing);
         std::string sub = subcommand_of(argc, argv);
         if (sub.empty()) {  // CLI11 says only "A subcommand is required", whatever else is wrong
-            std::string message = "a subcommand is required: bake, inspect, export, check or devices";
+            std::string message = "a subcommand is required: bake, inspect, export, check, render or devices";
             for (int i = 1; i < argc; ++i)
                 if (argv[i][0] == '-')
                     message += std::string("; ") + argv[i] + " is not an option of sparkle itself (--help, --version)";
@@ -816,6 +988,13 @@ int run_main(int argc, char** argv) {
     if (check_cmd->parsed())
         return run_check(check_path, check_samples, check_seed, check_light_max, check_view_max,
                          check_reference_tolerance, json);
+    if (render_cmd->parsed()) {
+        for (const std::string& path : render_request.scene_paths) {
+            std::string error = merge_scene_file(*render_cmd, path, render_request);
+            if (!error.empty()) return fail("render", error);
+        }
+        return run_render(render_request, json);
+    }
     if (devices_cmd->parsed()) return run_devices(json);
     return 0;
 }
