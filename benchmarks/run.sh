@@ -13,6 +13,8 @@
 #   4. a CLI heavy bake (HEAVY_CLI) on "basic basic" for its per-device share lines;
 #   5. speed against accuracy (benchmarks/speed_accuracy.py): whole CLI bakes at many settings, each
 #      timed and checked, into benchmarks/results/speed_accuracy.{csv,md,png};
+#   6. `sparkle render` of the default scene at 1920 x 1080 from the default LUT, N runs: the render
+#      alone (the CLI's render_s) and the whole command (with the EXR and PNG written);
 # then prints a summary and writes it to benchmarks/results/latest.md.
 #
 # Environment: BUILD (build folder, default build, relative to the source tree unless absolute),
@@ -275,6 +277,20 @@ if [[ ${SKIP_SPEED_ACCURACY:-0} != 1 ]]; then
   end_section accuracy
   SPEED_ACCURACY="[speed_accuracy.md](speed_accuracy.md): $(($(wc -l <"$RESULTS/speed_accuracy.csv") - 1)) settings (other processes used ${OTHERS[accuracy]} % of the CPUs meanwhile)"
 fi
+
+# ---- 6. A 1920 x 1080 frame through the reference consumer ------------------------------------
+log "sparkle render, default scene at 1920 x 1080, $N runs"
+POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle "$SPARKLE" bake -q -o "$TMP/render-lut.exr"
+begin_section
+: >"$TMP/render.txt"
+: >"$TMP/render-cli.txt"
+for ((i = 0; i < N; ++i)); do
+  wall "$SPARKLE" render "$TMP/render-lut.exr" --json --width 1920 --height 1080 -o "$TMP/frame.exr" >>"$TMP/render-cli.txt"
+  sed -n 's/.*"render_s": *\([0-9.eE+-]*\).*/\1/p' "$TMP/last.out" >>"$TMP/render.txt"
+done
+end_section render
+read -r RENDER_MED RENDER_MIN RENDER_MAX < <(stats <"$TMP/render.txt")
+read -r RCLI_MED RCLI_MIN RCLI_MAX < <(stats <"$TMP/render-cli.txt")
 LOAD_AFTER=$(cut -d' ' -f1-3 /proc/loadavg)
 
 # ---- Summary ---------------------------------------------------------------------------------
@@ -362,6 +378,15 @@ $CLI_HEAVY
 ## Speed against accuracy
 
 $SPEED_ACCURACY
+
+## A 1920 x 1080 frame (\`sparkle render\`, the default scene, the reference consumer on $(nproc) CPUs), $N runs
+
+| what | median | min | max |
+|---|---|---|---|
+| the render (every pixel: intersection, footprint, lookup and draw) | $RENDER_MED s | $RENDER_MIN s | $RENDER_MAX s |
+| the whole command (reading the LUT, the render, the EXR and the PNG written) | $RCLI_MED s | $RCLI_MIN s | $RCLI_MAX s |
+
+Other processes used ${OTHERS[render]} % of the CPUs meanwhile.
 EOF
 )
 echo

@@ -91,8 +91,7 @@ TEST(Render, TheSparkleTermAveragesToZeroOverThePanel) {
         for (int x = 0; x < scene.width; ++x) {
             const PixelSample s = renderer.sample(x, y);
             if (!s.hit) continue;
-            for (int k = 0; k < 3; ++k)
-                ASSERT_DOUBLE_EQ(s.radiance[k], s.regular[k] + s.flake_mean[k] + s.sparkle[k]);
+            for (int k = 0; k < 3; ++k) ASSERT_DOUBLE_EQ(s.radiance[k], s.regular[k] + s.flake_mean[k] + s.sparkle[k]);
             ++n;
             sum += s.sparkle[1];
             sum2 += s.sparkle[1] * s.sparkle[1];
@@ -120,6 +119,7 @@ TEST(Render, ToneMapIsTheStatedCurve) {
     EXPECT_EQ(d.rgb[0], uint8_t(std::lround((1.055 * std::pow(film, 1 / 2.4) - 0.055) * 255)));
     EXPECT_EQ(d.rgb[6], 255);
     EXPECT_NEAR(tone_map(image, mask, 1).scale, 2 * d.scale, 1e-12);
+    EXPECT_EQ(tone_map(image, mask, 1, 3).scale, 6) << "a given scale, then the exposure";
 }
 
 TEST(Render, CliWritesBothImagesAsTheLibraryRendersThem) {
@@ -131,8 +131,8 @@ TEST(Render, CliWritesBothImagesAsTheLibraryRendersThem) {
         scene << "object = \"sphere\"\nwidth = 80\nheight = 60\nfov = 50\n";
     }
     const std::string cli = test::cli_path() + " render '" + lut + "' ";
-    test::CommandResult r =
-        test::run_command(cli + "-q --scene '" + dir + "/scene.toml' --fov 35 -o '" + dir + "/a.exr'");
+    test::CommandResult r = test::run_command(cli + "-q --scene '" + dir + "/scene.toml' --fov 35 -o '" + dir +
+                                              "/a.exr'");
     ASSERT_EQ(r.exit_code, 0) << r.err;
     ASSERT_TRUE(fs::exists(dir + "/a.png"));
     std::ifstream png(dir + "/a.png", std::ios::binary);

@@ -563,7 +563,8 @@ std::string merge_scene_file(const CLI::App& cmd, const std::string& path, Rende
     if (!fs::is_regular_file(path, ec)) return "--scene = " + path + ": not a readable file";
     std::ifstream in(path);
     std::ostringstream text;
-    if (!(in && text << in.rdbuf()) && fs::file_size(path, ec) != 0) return "--scene = " + path + ": cannot read the file";
+    if (!(in && text << in.rdbuf()) && fs::file_size(path, ec) != 0)
+        return "--scene = " + path + ": cannot read the file";
     RenderScene from_file;
     std::vector<std::string> keys;
     try {
@@ -634,7 +635,7 @@ int run_render(RenderRequest& request, bool json) {
     }
     if (!request.quiet && isatty(STDERR_FILENO)) std::fputc('\n', stderr);
     const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    const DisplayImage display = tone_map(image, mask, scene.exposure);
+    const DisplayImage display = tone_map(image, mask, scene.exposure, scene.display_scale);
     try {
         write_images(request.output, image, png, display.rgb);
     } catch (const std::exception& e) {
@@ -657,9 +658,10 @@ int run_render(RenderRequest& request, bool json) {
         std::printf("%s: %d x %d, linear radiance per unit E-perp and steradian (%zu pixels see the %s), %.2f s\n",
                     request.output.c_str(), scene.width, scene.height, object, scene.object.c_str(), render_seconds);
         if (!png.empty())
-            std::printf("%s: display, radiance x %.4g (0.18 / the object's median luminance, x 2^%s EV), ACES filmic "
-                        "(Narkowicz 2015), sRGB\n",
-                        png.c_str(), display.scale, format_number(scene.exposure).c_str());
+            std::printf("%s: display, radiance x %.4g (%s, x 2^%s EV), ACES filmic (Narkowicz 2015), sRGB\n",
+                        png.c_str(), display.scale,
+                        scene.display_scale > 0 ? "--display-scale" : "0.18 / the object's median luminance",
+                        format_number(scene.exposure).c_str());
     }
     return 0;
 }

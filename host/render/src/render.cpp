@@ -79,10 +79,12 @@ bool in_range(const SceneParamSpec& s, double x) { return std::isfinite(x) && x 
 const std::vector<SceneParamSpec>& scene_param_specs() {
     using S = RenderScene;
     static const std::vector<SceneParamSpec> specs = {
-        choice("object", "the painted object: a flat square panel on the ground (z = 0, facing up), a sphere or a "
+        choice("object",
+               "the painted object: a flat square panel on the ground (z = 0, facing up), a sphere or a "
                "cylinder lying along x, each resting on the ground",
                {"panel", "sphere", "cylinder"}, &S::object),
-        real("object-size", "m", "the panel's side, the sphere's or the cylinder's radius", 0.001, 100, &S::object_size),
+        real("object-size", "m", "the panel's side, the sphere's or the cylinder's radius", 0.001, 100,
+             &S::object_size),
         real("object-length", "m", "the cylinder's length along x", 0.001, 1000, &S::object_length),
         triplet("camera-position", "m", "the camera's position (x y z)", -1e4, 1e4, &S::camera_position),
         triplet("camera-target", "m", "the point the camera looks at (x y z)", -1e4, 1e4, &S::camera_target),
@@ -92,15 +94,21 @@ const std::vector<SceneParamSpec>& scene_param_specs() {
         real("sun-elevation", "degrees", "the source's (the LUT's light) elevation above the horizon", 0, 90,
              &S::sun_elevation),
         real("sun-azimuth", "degrees", "the source's azimuth, from +x toward +y", -360, 360, &S::sun_azimuth),
-        real("sun-irradiance", "", "E⊥, the source's irradiance at normal incidence (the image's unit of radiance "
-             "is E⊥ per steradian)", 0, 1e9, &S::sun_irradiance),
+        real("sun-irradiance", "",
+             "E⊥, the source's irradiance at normal incidence (the image's unit of radiance "
+             "is E⊥ per steradian)",
+             0, 1e9, &S::sun_irradiance),
         triplet("sky-radiance", "per unit E⊥", "the uniform sky's radiance above the horizon (R G B)", 0, 1e6,
                 &S::sky_radiance),
         triplet("ground-albedo", "", "the ground's diffuse albedo (R G B), seen below the horizon", 0, 1,
                 &S::ground_albedo),
         triplet("base-colour", "", "the paint's diffuse albedo under the flakes (R G B)", 0, 1, &S::base_colour),
         choice("coat", "the resin surface's mirror reflection of the sun, sky and ground", {"on", "off"}, &S::coat),
-        real("exposure", "EV", "added to the automatic exposure of the display PNG", -30, 30, &S::exposure),
+        real("exposure", "EV", "added to the display PNG's exposure", -30, 30, &S::exposure),
+        real("display-scale", "",
+             "the display PNG's scale of linear radiance before --exposure (0: 0.18 / the "
+             "object's median luminance; give one value to compare pictures)",
+             0, 1e12, &S::display_scale),
         integer("seed", "the paint's seed of the sparkle hash", 0, 2147483647, &S::seed),
     };
     return specs;
@@ -128,14 +136,14 @@ std::vector<std::string> validate(const RenderScene& scene) {
             break;
         }
         }
-        if (!bad.empty()) errors.push_back("--" + std::string(s.key) + " = " + bad + " is not allowed: " + range_text(s));
+        if (!bad.empty())
+            errors.push_back("--" + std::string(s.key) + " = " + bad + " is not allowed: " + range_text(s));
     }
     if (!errors.empty()) return errors;
     const auto &eye = scene.camera_position, &at = scene.camera_target;
     double d[3] = {at[0] - eye[0], at[1] - eye[1], at[2] - eye[2]};
     double length = std::sqrt(dot(d, d)), horizontal = std::hypot(d[0], d[1]);
-    if (!(length > 1e-9))
-        errors.push_back("--camera-target = --camera-position: the camera must look somewhere");
+    if (!(length > 1e-9)) errors.push_back("--camera-target = --camera-position: the camera must look somewhere");
     else if (horizontal < 1e-6 * length)
         errors.push_back("--camera-target is straight above or below --camera-position: the image's up (+z) is "
                          "then undefined; move the target sideways");
@@ -144,9 +152,10 @@ std::vector<std::string> validate(const RenderScene& scene) {
     if (scene.object == "sphere" && std::hypot(eye[0], eye[1], eye[2] - r) <= r)
         errors.push_back("--camera-position is inside the sphere (radius " + format_number(r) + " m about (0, 0, " +
                          format_number(r) + "))");
-    if (scene.object == "cylinder" && std::abs(eye[0]) <= scene.object_length / 2 && std::hypot(eye[1], eye[2] - r) <= r)
-        errors.push_back("--camera-position is inside the cylinder (radius " + format_number(r) + " m about y = 0, z = " +
-                         format_number(r) + ")");
+    if (scene.object == "cylinder" && std::abs(eye[0]) <= scene.object_length / 2 &&
+        std::hypot(eye[1], eye[2] - r) <= r)
+        errors.push_back("--camera-position is inside the cylinder (radius " + format_number(r) +
+                         " m about y = 0, z = " + format_number(r) + ")");
     return errors;
 }
 
@@ -165,7 +174,8 @@ RenderScene scene_from_toml(const std::string& text, const RenderScene& base, st
         const auto spec = std::find_if(scene_param_specs().begin(), scene_param_specs().end(),
                                        [&](const SceneParamSpec& s) { return key == s.key; });
         if (spec == scene_param_specs().end())
-            throw std::invalid_argument("unknown key \"" + key + "\" (the keys are the options of `sparkle render --help`)");
+            throw std::invalid_argument("unknown key \"" + key +
+                                        "\" (the keys are the options of `sparkle render --help`)");
         auto number = [&](const toml::node& n) {
             if (auto v = n.value<double>()) return *v;
             throw std::invalid_argument("key \"" + key + "\" needs a number");
@@ -217,7 +227,8 @@ std::string to_toml(const RenderScene& scene) {
     return out.str();
 }
 
-SceneRenderer::SceneRenderer(const LutSampler& sampler, RenderScene scene) : sampler_(sampler), scene_(std::move(scene)) {
+SceneRenderer::SceneRenderer(const LutSampler& sampler, RenderScene scene)
+    : sampler_(sampler), scene_(std::move(scene)) {
     std::vector<std::string> errors = validate(scene_);
     if (!errors.empty()) throw std::invalid_argument(errors.front());
     for (int k = 0; k < 3; ++k) {
@@ -287,7 +298,8 @@ PixelSample SceneRenderer::sample(int x, int y) const {
     auto environment = [&](const double w[3], double out[3], bool with_sun) {
         const bool sun = with_sun && dot(w, sun_) >= std::cos(source_radius_);
         for (int k = 0; k < 3; ++k)
-            out[k] = w[2] > 0 ? (sun ? source_radiance_ : 0) + scene_.sky_radiance[k] * scene_.sun_irradiance : ground[k];
+            out[k] = w[2] > 0 ? (sun ? source_radiance_ : 0) + scene_.sky_radiance[k] * scene_.sun_irradiance
+                              : ground[k];
     };
     double n[3];
     if (!intersect(eye_, d, s.t, n)) {
@@ -396,7 +408,8 @@ PixelSample SceneRenderer::sample(int x, int y) const {
             if (det > 0) {
                 const double alpha = (bb * dot(off, a) - abd * dot(off, b)) / det;
                 const double beta = (aa * dot(off, b) - abd * dot(off, a)) / det;
-                if (std::abs(alpha) <= 0.5 && std::abs(beta) <= 0.5) sun_seen = source_radiance_ * omega_sun / omega_pixel;
+                if (std::abs(alpha) <= 0.5 && std::abs(beta) <= 0.5)
+                    sun_seen = source_radiance_ * omega_sun / omega_pixel;
             }
         }
         for (int k = 0; k < 3; ++k) seen[k] += sun_seen;
@@ -458,7 +471,7 @@ RgbImage SceneRenderer::render(const RenderOptions& options, std::vector<uint8_t
     return image;
 }
 
-DisplayImage tone_map(const RgbImage& linear, const std::vector<uint8_t>& object_mask, double exposure) {
+DisplayImage tone_map(const RgbImage& linear, const std::vector<uint8_t>& object_mask, double exposure, double scale) {
     const size_t pixels = size_t(linear.width) * linear.height;
     std::vector<double> y_object, y_all;
     for (size_t i = 0; i < pixels; ++i) {
@@ -472,7 +485,7 @@ DisplayImage tone_map(const RgbImage& linear, const std::vector<uint8_t>& object
         median = pool[pool.size() / 2];
     }
     DisplayImage out;
-    out.scale = (median > 0 ? 0.18 / median : 1) * std::exp2(exposure);
+    out.scale = (scale > 0 ? scale : median > 0 ? 0.18 / median : 1) * std::exp2(exposure);
     out.rgb.resize(linear.rgb.size());
     for (size_t i = 0; i < linear.rgb.size(); ++i) {
         const double x = std::max(0.0, double(linear.rgb[i]) * out.scale);

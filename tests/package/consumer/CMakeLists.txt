@@ -15,3 +15,6 @@ target_link_libraries(read_lut PRIVATE sparkle::format)
 # The baker's setup (the paint's laws and the sum's shape table), statically linked.
 add_executable(prepare prepare.cpp)
 target_link_libraries(prepare PRIVATE sparkle::baker_static)
+# The scene renderer (sparkle::render over sparkle::format): no OpenCL, no FFTW either.
+add_executable(render_panel render_panel.cpp)
+target_link_libraries(render_panel PRIVATE sparkle::render)

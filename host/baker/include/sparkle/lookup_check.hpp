@@ -70,7 +70,7 @@ LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed =
 // from the normal (the domain where docs/accuracy.md states the lookups' bound).
 struct GridFigure {
     std::array<double, kCheckQuantityCount> p99{};
-    double worst = 0;  // the largest of p99
+    double worst = 0;                               // the largest of p99
     std::array<double, kCheckQuantityCount> max{};  // the largest error over the same points
     double worst_max = 0;                           // the largest of max
     size_t points = 0;

@@ -28,14 +28,15 @@ struct RenderScene {
     std::array<double, 3> camera_target{0.0, 0.0, 0.3};
     double fov = 40;  // vertical field of view
     int width = 960, height = 540;
-    double sun_elevation = 30, sun_azimuth = -70;  // the LUT's source: above the horizon, from +x toward +y
-    double sun_irradiance = 1;                     // E⊥: the source's irradiance at normal incidence
+    double sun_elevation = 30, sun_azimuth = -70;            // the LUT's source: above the horizon, from +x toward +y
+    double sun_irradiance = 1;                               // E⊥: the source's irradiance at normal incidence
     std::array<double, 3> sky_radiance{0.02, 0.025, 0.035};  // uniform above the horizon, per unit E⊥
     std::array<double, 3> ground_albedo{0.15, 0.15, 0.15};   // lit by the sun and the sky, seen below the horizon
     std::array<double, 3> base_colour{0.02, 0.02, 0.022};    // the paint's diffuse albedo under the flakes
-    std::string coat = "on";                                  // on | off: the resin surface's mirror reflection
-    double exposure = 0;  // EV added to the automatic exposure (display PNG only)
-    int seed = 1;         // the paint's seed of the sparkle hash (docs/lut-format.md §8)
+    std::string coat = "on";                                 // on | off: the resin surface's mirror reflection
+    double exposure = 0;                                     // EV added to the display scale (display PNG only)
+    double display_scale = 0;  // the display's scale k of linear radiance; 0: automatic (tone_map)
+    int seed = 1;              // the paint's seed of the sparkle hash (docs/lut-format.md §8)
 };
 
 enum class SceneParamType { Real, Integer, Choice, Triplet };
@@ -66,9 +67,9 @@ std::string to_toml(const RenderScene& scene);
 // and position, the footprint from ray differentials, and the radiance's parts.
 struct PixelSample {
     bool hit = false;
-    double t = 0;              // distance along the ray, m
-    double position[3]{};      // world, m
-    double normal[3]{};        // world
+    double t = 0;          // distance along the ray, m
+    double position[3]{};  // world, m
+    double normal[3]{};    // world
     double tangent[3]{}, bitangent[3]{};
     double surface_mm[2]{};    // the object's parameterisation (docs/lut-format.md §8 step 4)
     double footprint_mm2 = 0;  // |∂p/∂x × ∂p/∂y| of the pixel, mm²
@@ -81,9 +82,9 @@ struct PixelSample {
 };
 
 struct RenderOptions {
-    int threads = 0;                                // 0: every core
-    const std::atomic<bool>* cancel = nullptr;      // checked per row: RenderCancelled
-    std::function<void(double)> progress;           // the share of rows done, from one thread at a time
+    int threads = 0;                            // 0: every core
+    const std::atomic<bool>* cancel = nullptr;  // checked per row: RenderCancelled
+    std::function<void(double)> progress;       // the share of rows done, from one thread at a time
 };
 struct RenderCancelled : std::runtime_error {
     RenderCancelled() : std::runtime_error("the render was cancelled") {}
@@ -108,8 +109,9 @@ private:
     double sun_[3], source_radius_, source_radiance_;
 };
 
-// The display image: every pixel's linear radiance × 2^exposure × k, k = 0.18 / the median
-// luminance (Rec. 709 Y) of the pixels that see the object (of every pixel where none does), then
+// The display image: every pixel's linear radiance × 2^exposure × k, k = `scale` if > 0, else
+// 0.18 / the median luminance (Rec. 709 Y) of the pixels that see the object (of every pixel where
+// none does), then
 // the ACES filmic curve fitted by Narkowicz (2015), x(2.51x + 0.03) / (x(2.43x + 0.59) + 0.14),
 // per channel, then the sRGB transfer function, 8 bits. Sparkles far above the paint saturate to
 // white points instead of being clipped away with the paint around them.
@@ -117,6 +119,7 @@ struct DisplayImage {
     std::vector<uint8_t> rgb;
     double scale = 0;  // k·2^exposure
 };
-DisplayImage tone_map(const RgbImage& linear, const std::vector<uint8_t>& object_mask, double exposure);
+DisplayImage tone_map(const RgbImage& linear, const std::vector<uint8_t>& object_mask, double exposure,
+                      double scale = 0);
 
 }  // namespace sparkle
