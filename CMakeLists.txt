@@ -18,6 +18,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
+find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -92,11 +93,12 @@ sparkle_layer(format
   PUBLIC OpenEXR::OpenEXR
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PNG::PNG)
 # The scene renderer of `sparkle render` (the reference consumer, per pixel, on the CPU).
+# glsl_shader.cpp: shaders/sparkle_lut.glsl run in a headless EGL OpenGL 4.5 context.
 sparkle_layer(render
-  SOURCES host/render/src/render.cpp
+  SOURCES host/render/src/render.cpp host/render/src/glsl_shader.cpp
   INCLUDE ${PROJECT_SOURCE_DIR}/host/render/include
   PUBLIC sparkle_format Threads::Threads
-  PRIVATE tomlplusplus::tomlplusplus)
+  PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json OpenGL::OpenGL OpenGL::EGL)
 
 sparkle_layer(baker
   SOURCES

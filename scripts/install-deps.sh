@@ -10,6 +10,7 @@ packages=(
   libopenexr-dev libimath-dev openexr openimageio-tools libcli11-dev nlohmann-json3-dev libtomlplusplus-dev libfftw3-dev
   libpng-dev libgtest-dev libbenchmark-dev librandom123-dev
   glslang-tools
+  libegl-dev libgl-dev libopengl-dev libegl-mesa0 libgl1-mesa-dri
 )
 [ "${1:-}" = fuzz ] && packages+=(clang-14 libclang-rt-14-dev)
 [ "${1:-}" = lint ] && packages+=(clang-format-14 clang-tidy-14)

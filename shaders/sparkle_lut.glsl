@@ -102,15 +102,21 @@ vec3 spk_refract_in(float n, vec3 w) {
 // refracted directions) in the local frame (normal +z); phi_d folded to [0, pi]. Same as
 // half_diff_angles() in consumer.cpp; theta_d by atan instead of acos(d.z), the same angle without
 // float loss near theta_d = 0.
-vec3 spk_half_diff_angles(vec3 l, vec3 v) {
+// The cosines and sines of phi_h and theta_h are taken from h itself, and sin(theta_d) from d,
+// not through atan and back (GLSL lets sin and cos be off by 2^-11 absolute; fewer calls, too).
+// .w = sin(theta_d).
+vec4 spk_half_diff(vec3 l, vec3 v) {
     vec3 h = normalize(l + v);
-    float theta_h = atan(length(h.xy), h.z);
-    float phi_h = atan(h.y, h.x);
-    float c = cos(phi_h), s = sin(phi_h);
+    float r = length(h.xy);
+    float c = r > 0.0 ? h.x / r : 1.0, s = r > 0.0 ? h.y / r : 0.0;  // phi_h = atan(h.y, h.x)
     float x = c * l.x + s * l.y, y = -s * l.x + c * l.y, z = l.z;
-    float ct = cos(theta_h), st = sin(theta_h);
+    float ct = h.z, st = r;  // theta_h = atan(r, h.z)
     float dx = ct * x - st * z, dz = st * x + ct * z;
-    return vec3(theta_h, atan(length(vec2(dx, y)), dz), abs(atan(y, dx)));
+    float sd = length(vec2(dx, y));
+    return vec4(atan(r, h.z), atan(sd, dz), abs(atan(y, dx)), sd);
+}
+vec3 spk_half_diff_angles(vec3 l, vec3 v) {
+    return spk_half_diff(l, v).xyz;
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear inside one layer of a texture
@@ -162,7 +168,9 @@ float spk_transmittance(float n, float cos_i) {
 // docs/lut-format.md, sec. 5: the light table at cos_l, (tau1 / T(c_l), tau2 / T(c_l)^2), linear
 // in x = 1 - sqrt(1 - theta_l / 90 deg) between its nodes. As light_transmittances() in consumer.cpp.
 vec2 spk_light_transmittances(SpkLutInfo info, float cos_l) {
-    float x = (1.0 - sqrt(1.0 - clamp(acos(clamp(cos_l, 0.0, 1.0)) / (0.5 * SPK_PI), 0.0, 1.0))) * float(info.lightNodes - 1);
+    float c = clamp(cos_l, 0.0, 1.0);
+    float theta = atan(sqrt(max(1.0 - c * c, 0.0)), c);  // acos(c)
+    float x = (1.0 - sqrt(1.0 - clamp(theta / (0.5 * SPK_PI), 0.0, 1.0))) * float(info.lightNodes - 1);
 #ifdef SPK_LUT_EXACT_FILTER
     int j0 = min(int(x), info.lightNodes - 2);
     float f = x - float(j0);
@@ -206,11 +214,15 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
     if (l.z <= 0.0 || v.z <= 0.0) return s;
     float n = info.resinIndex;
-    vec3 a = spk_half_diff_angles(spk_refract_in(n, l), spk_refract_in(n, v));
+    vec4 a = spk_half_diff(spk_refract_in(n, l), spk_refract_in(n, v));
     // Continuous texel coordinates (docs sec. 3 "Axes"), then normalised: (c + 1/2)/res.
     ivec2 res = ivec2(info.thetaHRes, info.thetaDRes);
-    float range = asin(1.0 / n);
-    vec2 c = vec2(pow(a.x / range, 1.0 / info.thetaHWarp), asin(min(1.0, n * sin(a.y))) / (0.5 * SPK_PI)) *
+    // asin and acos by atan: Mesa's llvmpipe's asin(1/n) was 1.9e-4 relative off, which moved
+    // theta_h' by 0.011 texel near the critical cone and put 7.6 % of a scene's pixels 0.2-0.5 %
+    // off the reference consumer (tests/test_glsl_render.cpp; 3 in 17944 with atan).
+    float range = atan(1.0, sqrt(n * n - 1.0));  // asin(1/n)
+    float sd = min(1.0, n * a.w);                 // sin(theta_d')
+    vec2 c = vec2(pow(a.x / range, 1.0 / info.thetaHWarp), atan(sd, sqrt(max(1.0 - sd * sd, 0.0))) / (0.5 * SPK_PI)) *
              vec2(res - 1);
     vec2 uv = (c + 0.5) / vec2(res);
 #ifdef SPK_LUT_FLIP_V

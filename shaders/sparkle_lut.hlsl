@@ -147,15 +147,20 @@ float3 spk_refract_in(float n, float3 w) {
 // refracted directions) in the local frame (normal +z); phi_d folded to [0, pi]. Same as half_diff_angles() in consumer.cpp;
 // theta_d by atan2 instead of acos(d.z), the same angle without float loss near theta_d = 0.
 // HLSL atan2(y, x) = GLSL atan(y, x).
-float3 spk_half_diff_angles(float3 l, float3 v) {
+// The cosines and sines of phi_h and theta_h from h itself, sin(theta_d) from d (.w), not
+// through atan2 and back (as the GLSL).
+float4 spk_half_diff(float3 l, float3 v) {
     float3 h = normalize(l + v);
-    float theta_h = atan2(length(h.xy), h.z);
-    float phi_h = atan2(h.y, h.x);
-    float c = cos(phi_h), s = sin(phi_h);
+    float r = length(h.xy);
+    float c = r > 0.0 ? h.x / r : 1.0, s = r > 0.0 ? h.y / r : 0.0;  // phi_h = atan2(h.y, h.x)
     float x = c * l.x + s * l.y, y = -s * l.x + c * l.y, z = l.z;
-    float ct = cos(theta_h), st = sin(theta_h);
+    float ct = h.z, st = r;  // theta_h = atan2(r, h.z)
     float dx = ct * x - st * z, dz = st * x + ct * z;
-    return float3(theta_h, atan2(length(float2(dx, y)), dz), abs(atan2(y, dx)));
+    float sd = length(float2(dx, y));
+    return float4(atan2(r, h.z), atan2(sd, dz), abs(atan2(y, dx)), sd);
+}
+float3 spk_half_diff_angles(float3 l, float3 v) {
+    return spk_half_diff(l, v).xyz;
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", step 5 (and sec. 7): bilinear inside one slice of texture t
@@ -219,7 +224,9 @@ float spk_transmittance(float n, float cos_i) {
 // docs/lut-format.md, sec. 5: the light table at cos_l, (tau1 / T(c_l), tau2 / T(c_l)^2), linear
 // in x = 1 - sqrt(1 - theta_l / 90 deg) between its nodes. As light_transmittances() in consumer.cpp.
 float2 spk_light_transmittances(SpkLutInfo info, float cos_l) {
-    float x = (1.0 - sqrt(1.0 - clamp(acos(clamp(cos_l, 0.0, 1.0)) / (0.5 * SPK_PI), 0.0, 1.0))) * (float)(info.lightNodes - 1);
+    float c = clamp(cos_l, 0.0, 1.0);
+    float theta = atan2(sqrt(max(1.0 - c * c, 0.0)), c);  // acos(c)
+    float x = (1.0 - sqrt(1.0 - clamp(theta / (0.5 * SPK_PI), 0.0, 1.0))) * (float)(info.lightNodes - 1);
 #ifdef SPK_LUT_EXACT_FILTER
     int j0 = min((int)x, info.lightNodes - 2);
     float f = x - (float)j0;
@@ -264,11 +271,13 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     [unroll] for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
     if (l.z <= 0.0 || v.z <= 0.0) return s;
     float n = info.resinIndex;
-    float3 a = spk_half_diff_angles(spk_refract_in(n, l), spk_refract_in(n, v));
-    // Continuous texel coordinates (docs sec. 3 "Axes"), then normalised: (c + 1/2)/res.
+    float4 a = spk_half_diff(spk_refract_in(n, l), spk_refract_in(n, v));
+    // Continuous texel coordinates (docs sec. 3 "Axes"), then normalised: (c + 1/2)/res. asin by
+    // atan2, as the GLSL (an approximate asin(1/n) moves theta_h' near the critical cone).
     int2 res = int2(info.thetaHRes, info.thetaDRes);
-    float range = asin(1.0 / n);
-    float2 c = float2(pow(a.x / range, 1.0 / info.thetaHWarp), asin(min(1.0, n * sin(a.y))) / (0.5 * SPK_PI)) *
+    float range = atan2(1.0, sqrt(n * n - 1.0));  // asin(1/n)
+    float sd = min(1.0, n * a.w);                  // sin(theta_d')
+    float2 c = float2(pow(a.x / range, 1.0 / info.thetaHWarp), atan2(sd, sqrt(max(1.0 - sd * sd, 0.0))) / (0.5 * SPK_PI)) *
                (float2)(res - 1);
     float2 uv = (c + 0.5) / (float2)res;
 #ifdef SPK_LUT_FLIP_V

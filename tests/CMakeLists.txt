@@ -55,6 +55,8 @@ sparkle_test(test_resolution_search)
 sparkle_test(test_scene)
 sparkle_test(test_render)
 target_link_libraries(test_render PRIVATE sparkle_render)
+sparkle_test(test_glsl_render)
+target_link_libraries(test_glsl_render PRIVATE sparkle_render)
 target_link_libraries(test_lookup_check PRIVATE nlohmann_json::nlohmann_json)  # reads check --json
 
 # The same bake under several PoCL device sets must give bit-identical LUTs: one process per set

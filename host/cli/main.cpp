@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
@@ -623,7 +624,7 @@ int run_render(RenderRequest& request, bool json) {
     ProgressBar bar(!request.quiet, isatty(STDERR_FILENO), "render", "rows");
     RenderOptions options;
     options.cancel = &interrupted;
-    options.progress = [&](double frac) { bar.update(size_t(frac * scene.height + 0.5), size_t(scene.height)); };
+    options.progress = [&](double frac) { bar.update(size_t(std::lround(frac * scene.height)), size_t(scene.height)); };
     const auto start = std::chrono::steady_clock::now();
     RgbImage image;
     std::vector<uint8_t> mask;

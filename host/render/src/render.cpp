@@ -143,9 +143,9 @@ std::vector<std::string> validate(const RenderScene& scene) {
     const auto &eye = scene.camera_position, &at = scene.camera_target;
     double d[3] = {at[0] - eye[0], at[1] - eye[1], at[2] - eye[2]};
     double length = std::sqrt(dot(d, d)), horizontal = std::hypot(d[0], d[1]);
-    if (!(length > 1e-9)) errors.push_back("--camera-target = --camera-position: the camera must look somewhere");
+    if (!(length > 1e-9)) errors.emplace_back("--camera-target = --camera-position: the camera must look somewhere");
     else if (horizontal < 1e-6 * length)
-        errors.push_back("--camera-target is straight above or below --camera-position: the image's up (+z) is "
+        errors.emplace_back("--camera-target is straight above or below --camera-position: the image's up (+z) is "
                          "then undefined; move the target sideways");
     // A camera inside the object sees its inside.
     const double r = scene.object_size;
@@ -412,7 +412,7 @@ PixelSample SceneRenderer::sample(int x, int y) const {
                     sun_seen = source_radiance_ * omega_sun / omega_pixel;
             }
         }
-        for (int k = 0; k < 3; ++k) seen[k] += sun_seen;
+        for (double& k : seen) k += sun_seen;
     }
     for (int k = 0; k < 3; ++k) {
         const double sky = M_PI * scene_.sky_radiance[k] * scene_.sun_irradiance * (1 + n[2]) / 2;

@@ -1,0 +1,147 @@
+// SPDX-License-Identifier: Apache-2.0
+// shaders/sparkle_lut.glsl run for real (issue 12, point 2): the default scene of `sparkle render`
+// shaded by spk_shade in an OpenGL 4.5 fragment shader through headless EGL (Mesa's llvmpipe here),
+// the textures uploaded from a `sparkle export` folder as docs/lut-format.md tells an engine,
+// against the reference consumer (LutSampler::shade) at the same pixels with the same inputs.
+// A context that cannot be made fails the test with the reason: it is not skipped.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "sparkle/baker.hpp"
+#include "sparkle/export.hpp"
+#include "sparkle/glsl_shader.hpp"
+#include "sparkle/render.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+std::string shader_source() {
+    std::ifstream in(test::source_dir() + "/shaders/sparkle_lut.glsl");
+    std::ostringstream text;
+    text << in.rdbuf();
+    return text.str();
+}
+
+struct Pixels {
+    std::vector<ShadeInput> inputs;
+    std::vector<double> cpu_delta, cpu_mean;  // RGB each
+};
+
+// The default scene's lit object pixels at 320 × 180; the consumer's delta from the same float
+// inputs the shader gets.
+Pixels scene_pixels(const LutSampler& sampler) {
+    RenderScene scene;
+    scene.width = 320;
+    scene.height = 180;
+    const SceneRenderer renderer(sampler, scene);
+    Pixels px;
+    for (int y = 0; y < scene.height; ++y)
+        for (int x = 0; x < scene.width; ++x) {
+            const PixelSample s = renderer.sample(x, y);
+            if (!s.hit || !(s.irradiance > 0)) continue;
+            ShadeInput in;
+            for (int k = 0; k < 3; ++k) {
+                in.l[k] = float(s.l[k]);
+                in.v[k] = float(s.v[k]);
+            }
+            in.footprint = float(s.footprint_mm2);
+            in.surface_mm[0] = float(s.surface_mm[0]);
+            in.surface_mm[1] = float(s.surface_mm[1]);
+            const double l[3] = {in.l[0], in.l[1], in.l[2]}, v[3] = {in.v[0], in.v[1], in.v[2]};
+            double delta[3];
+            sampler.shade(l, v, in.footprint, in.surface_mm[0], in.surface_mm[1], uint32_t(scene.seed), delta);
+            const TexelStats stats = sampler.lookup(l, v, 0);
+            px.inputs.push_back(in);
+            for (int k = 0; k < 3; ++k) {
+                px.cpu_delta.push_back(delta[k]);
+                px.cpu_mean.push_back(stats.mean[k]);
+            }
+        }
+    return px;
+}
+
+struct Comparison {
+    size_t pixels = 0, sparkles = 0, differing = 0;
+    double worst = 0;  // the largest |Δ_glsl − Δ_cpu| / (|Δ_cpu| + mean) over the agreeing pixels
+};
+
+// A pixel differs where any channel is off by more than `tolerance` of |Δ_cpu| + mean (a sparkle
+// drawn in one and not the other, or another level picked: the float ties of §11). Measured on
+// llvmpipe: float textures and the exact filter, 3 of 17944 pixels beyond 10⁻³, the others within
+// 6.2·10⁻⁴; the export's default storage and the hardware filter, none beyond 2 %, the others within
+// 0.26 % (before the shader took asin and acos through atan: 1358 beyond 10⁻³, docs/lut-format.md §4).
+Comparison compare(const Pixels& px, const std::vector<float>& glsl, double tolerance) {
+    Comparison c;
+    c.pixels = px.inputs.size();
+    for (size_t i = 0; i < c.pixels; ++i) {
+        double off = 0;
+        bool sparkle = false;
+        for (int k = 0; k < 3; ++k) {
+            const double cpu = px.cpu_delta[3 * i + k], mean = px.cpu_mean[3 * i + k];
+            off = std::max(off, std::abs(glsl[3 * i + k] - cpu) / (std::abs(cpu) + mean + 1e-30));
+            sparkle = sparkle || cpu + mean > 0;
+        }
+        c.sparkles += sparkle;
+        if (off > tolerance)
+            ++c.differing;
+        else
+            c.worst = std::max(c.worst, off);
+    }
+    return c;
+}
+
+}  // namespace
+
+TEST(GlslRender, TheShaderShadesTheSceneAsTheReferenceConsumer) {
+    const LutSampler sampler(bake(BakeConfig{}));
+    const Pixels px = scene_pixels(sampler);
+    ASSERT_GT(px.inputs.size(), 15000u);
+    const int width = 256, height = int((px.inputs.size() + width - 1) / width);
+    const std::string dir = test::make_temp_dir("glsl-render");
+    const std::string source = shader_source();
+    ASSERT_FALSE(source.empty());
+
+    // 1. Float textures and the exact filter (float bilinear weights, as the consumer): the same
+    //    recipe in float against double.
+    ExportOptions float_export;
+    float_export.storage = TextureStorage::Float;
+    export_engine_textures(sampler.lut(), dir + "/float", float_export);
+    std::vector<float> exact;
+    {
+        std::unique_ptr<GlslShader> shader;
+        try {
+            shader = std::make_unique<GlslShader>(source, dir + "/float", true);
+        } catch (const GlslError& e) {
+            FAIL() << "the GLSL could not be run: " << e.what();
+        }
+        std::cout << "GLSL context: " << shader->renderer() << "\n";
+        exact = shader->shade(px.inputs, width, height, 1);
+    }
+    const Comparison a = compare(px, exact, 1e-3);
+    std::cout << "exact filter, float textures: " << a.pixels << " pixels, " << a.sparkles << " with a sparkle, "
+              << a.differing << " differ by more than 1e-3 of |delta| + mean; the others within " << a.worst << "\n";
+    EXPECT_GT(a.sparkles, a.pixels / 20) << "the scene has sparkles to compare";
+    EXPECT_LE(a.worst, 1e-3);
+    EXPECT_LE(a.differing, a.pixels / 2000) << "at most 0.05 % of the pixels in another cell, level or draw";
+
+    // 2. As an engine uploads them: the export's default storage (half where it meets the LUT's
+    //    tolerance) and the hardware bilinear filter.
+    export_engine_textures(sampler.lut(), dir + "/engine");
+    std::vector<float> engine;
+    {
+        GlslShader shader(source, dir + "/engine", false);
+        engine = shader.shade(px.inputs, width, height, 1);
+    }
+    const Comparison b = compare(px, engine, 0.02);
+    std::cout << "hardware filter, default storage: " << b.differing << " of " << b.pixels
+              << " differ by more than 2 % of |delta| + mean; the others within " << b.worst << "\n";
+    EXPECT_LE(b.differing, b.pixels / 1000) << "at most 0.1 % of the pixels";
+    std::filesystem::remove_all(dir);
+}
