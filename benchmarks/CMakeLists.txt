@@ -25,3 +25,8 @@ target_compile_options(occlusion_accuracy PRIVATE -Wall -Wextra -Wno-ignored-att
 add_executable(multi_bounce multi_bounce.cpp)
 target_link_libraries(multi_bounce PRIVATE sparkle_baker)
 target_compile_options(multi_bounce PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# A 1920 x 1080 frame's sparkle shading through the GLSL (headless EGL) and the reference consumer.
+add_executable(glsl_frame glsl_frame.cpp)
+target_link_libraries(glsl_frame PRIVATE sparkle_baker sparkle_render)
+target_compile_options(glsl_frame PRIVATE -Wall -Wextra -Wno-ignored-attributes)

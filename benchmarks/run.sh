@@ -14,7 +14,8 @@
 #   5. speed against accuracy (benchmarks/speed_accuracy.py): whole CLI bakes at many settings, each
 #      timed and checked, into benchmarks/results/speed_accuracy.{csv,md,png};
 #   6. `sparkle render` of the default scene at 1920 x 1080 from the default LUT, N runs: the render
-#      alone (the CLI's render_s) and the whole command (with the EXR and PNG written);
+#      alone (the CLI's render_s) and the whole command (with the EXR and PNG written); then the
+#      frame's sparkle shading by the GLSL (headless EGL) and by the consumer (glsl_frame);
 # then prints a summary and writes it to benchmarks/results/latest.md.
 #
 # Environment: BUILD (build folder, default build, relative to the source tree unless absolute),
@@ -38,7 +39,7 @@ HEAVY=${HEAVY:-768,64,32,10}
 HEAVY_CLI=${HEAVY_CLI:-256,64,16,10}
 SPARKLE=$BUILD/sparkle
 BENCH=$BUILD/benchmarks/bench_bake
-for exe in "$SPARKLE" "$BENCH"; do
+for exe in "$SPARKLE" "$BENCH" "$BUILD/benchmarks/glsl_frame"; do
   if [[ ! -x $exe ]]; then
     echo "benchmarks/run.sh: $exe not found: build first (make bench, or cmake --build $BUILD)" >&2
     exit 1
@@ -291,6 +292,13 @@ done
 end_section render
 read -r RENDER_MED RENDER_MIN RENDER_MAX < <(stats <"$TMP/render.txt")
 read -r RCLI_MED RCLI_MIN RCLI_MAX < <(stats <"$TMP/render-cli.txt")
+# The frame's sparkle shading alone: the GLSL pass (headless EGL) and the consumer, alternating.
+log "glsl_frame: the 1920 x 1080 frame's sparkle shading, GLSL and consumer, $N runs each"
+begin_section
+POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle "$BUILD/benchmarks/glsl_frame" \
+  "$ROOT/shaders/sparkle_lut.glsl" "$N" >"$TMP/glsl.txt" 2>"$TMP/glsl.err" || { cat "$TMP/glsl.err" >&2; exit 1; }
+end_section glsl
+glsl_field() { awk -F'|' -v k="$1" -v c="$2" '$1 == k { print $c }' "$TMP/glsl.txt"; }
 LOAD_AFTER=$(cut -d' ' -f1-3 /proc/loadavg)
 
 # ---- Summary ---------------------------------------------------------------------------------
@@ -387,6 +395,13 @@ $SPEED_ACCURACY
 | the whole command (reading the LUT, the render, the EXR and the PNG written) | $RCLI_MED s | $RCLI_MIN s | $RCLI_MAX s |
 
 Other processes used ${OTHERS[render]} % of the CPUs meanwhile.
+
+The frame's sparkle shading alone ($(glsl_field pixels 2) lit object pixels, the inputs from the reference renderer; \`glsl_frame\`, $N alternating runs; other processes used ${OTHERS[glsl]} % of the CPUs meanwhile):
+
+| path | median | min | max |
+|---|---|---|---|
+| shaders/sparkle_lut.glsl, a fragment pass (draw to glFinish) on $(glsl_field renderer 2) | $(glsl_field glsl 2) s | $(glsl_field glsl 3) s | $(glsl_field glsl 4) s |
+| the reference consumer (LutSampler::shade, double) on $(nproc) threads | $(glsl_field consumer 2) s | $(glsl_field consumer 3) s | $(glsl_field consumer 4) s |
 EOF
 )
 echo

@@ -55,7 +55,12 @@ sparkle_test(test_resolution_search)
 sparkle_test(test_scene)
 sparkle_test(test_render)
 target_link_libraries(test_render PRIVATE sparkle_render)
-sparkle_test(test_glsl_render)
+# Under `make test-sanitize` (docs/robustness.md): ASan's slow unwinder deadlocks in libgcc's FDE
+# lock when llvmpipe's JIT registers its EH frames (a malloc inside _Unwind_Find_FDE unwinds
+# again), and Mesa's memory at exit (from modules unloaded by eglTerminate) cannot be told from a
+# leak: this test unwinds fast and without LeakSanitizer; ASan and UBSan still check it.
+sparkle_test(test_glsl_render PROPERTIES ENVIRONMENT_MODIFICATION
+             "ASAN_OPTIONS=string_append::fast_unwind_on_malloc=1:detect_leaks=0")
 target_link_libraries(test_glsl_render PRIVATE sparkle_render)
 target_link_libraries(test_lookup_check PRIVATE nlohmann_json::nlohmann_json)  # reads check --json
 

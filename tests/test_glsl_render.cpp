@@ -89,10 +89,8 @@ Comparison compare(const Pixels& px, const std::vector<float>& glsl, double tole
             sparkle = sparkle || cpu + mean > 0;
         }
         c.sparkles += sparkle;
-        if (off > tolerance)
-            ++c.differing;
-        else
-            c.worst = std::max(c.worst, off);
+        if (off > tolerance) ++c.differing;
+        else c.worst = std::max(c.worst, off);
     }
     return c;
 }

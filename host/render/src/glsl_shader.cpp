@@ -147,9 +147,9 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
     EGLint configs = 0;
     if (!eglChooseConfig(s.display, config_attributes, &config, 1, &configs) || configs < 1)
         config = nullptr;  // EGL_KHR_no_config_context: a context without a surface needs none
-    const EGLint context_attributes[] = {EGL_CONTEXT_MAJOR_VERSION, 4, EGL_CONTEXT_MINOR_VERSION, 5,
-                                         EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
-                                         EGL_NONE};
+    const EGLint context_attributes[] = {
+        EGL_CONTEXT_MAJOR_VERSION,           4,       EGL_CONTEXT_MINOR_VERSION, 5, EGL_CONTEXT_OPENGL_PROFILE_MASK,
+        EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT, EGL_NONE};
     s.context = eglCreateContext(s.display, config, EGL_NO_CONTEXT, context_attributes);
     if (s.context == EGL_NO_CONTEXT) throw GlslError(egl_error("eglCreateContext (OpenGL 4.5 core)"));
     if (!eglMakeCurrent(s.display, EGL_NO_SURFACE, EGL_NO_SURFACE, s.context))
@@ -158,7 +158,8 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
     // The export's JSON: the header values the shader's SpkLutInfo takes, and the texture files.
     const std::string json_path = export_folder + "/sparkle_textures.json";
     std::ifstream in(json_path);
-    if (!in) throw GlslError("cannot open " + json_path + " (write it with `sparkle export LUT -o " + export_folder + "`)");
+    if (!in)
+        throw GlslError("cannot open " + json_path + " (write it with `sparkle export LUT -o " + export_folder + "`)");
     try {
         s.info = nlohmann::json::parse(in);
     } catch (const std::exception& e) {
@@ -183,7 +184,8 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
         if (!entry) throw GlslError(json_path + " lists no texture " + names[t]);
         const Rgba image = read_rgba(export_folder + "/" + entry->at("file").get<std::string>());
         if (image.width != th || image.height != td * layers)
-            throw GlslError(std::string("the exported texture ") + names[t] + " is not thetaHRes x (layers * thetaDRes)");
+            throw GlslError(std::string("the exported texture ") + names[t] +
+                            " is not thetaHRes x (layers * thetaDRes)");
         // RGBA16F where the export stored half (its values are halves: the upload is exact).
         const bool half = entry->value("storage", "float") == "half";
         glActiveTexture(GL_TEXTURE0 + t);
@@ -241,9 +243,7 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
     glGenVertexArrays(1, &s.vao);
     glUseProgram(s.program);
     auto set_int = [&](const char* name, int v) { glUniform1i(glGetUniformLocation(s.program, name), v); };
-    auto set_float = [&](const char* name, double v) {
-        glUniform1f(glGetUniformLocation(s.program, name), float(v));
-    };
+    auto set_float = [&](const char* name, double v) { glUniform1f(glGetUniformLocation(s.program, name), float(v)); };
     set_int("spk_info.thetaHRes", th);
     set_int("spk_info.thetaDRes", td);
     set_int("spk_info.phiDRes", j.at("phiDRes"));

@@ -146,7 +146,7 @@ std::vector<std::string> validate(const RenderScene& scene) {
     if (!(length > 1e-9)) errors.emplace_back("--camera-target = --camera-position: the camera must look somewhere");
     else if (horizontal < 1e-6 * length)
         errors.emplace_back("--camera-target is straight above or below --camera-position: the image's up (+z) is "
-                         "then undefined; move the target sideways");
+                            "then undefined; move the target sideways");
     // A camera inside the object sees its inside.
     const double r = scene.object_size;
     if (scene.object == "sphere" && std::hypot(eye[0], eye[1], eye[2] - r) <= r)
