@@ -113,7 +113,11 @@ struct GlslShader::State {
     EGLContext context = EGL_NO_CONTEXT;
     GLuint program = 0, vao = 0;
     GLuint textures[6] = {};
-    nlohmann::json info;
+    State() = default;
+    State(const State&) = delete;
+    State& operator=(const State&) = delete;
+    State(State&&) = delete;
+    State& operator=(State&&) = delete;
     ~State() {
         if (display == EGL_NO_DISPLAY) return;
         if (context != EGL_NO_CONTEXT) {
@@ -160,12 +164,12 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
     std::ifstream in(json_path);
     if (!in)
         throw GlslError("cannot open " + json_path + " (write it with `sparkle export LUT -o " + export_folder + "`)");
+    nlohmann::json j;
     try {
-        s.info = nlohmann::json::parse(in);
+        j = nlohmann::json::parse(in);
     } catch (const std::exception& e) {
         throw GlslError(json_path + ": " + e.what());
     }
-    const nlohmann::json& j = s.info;
     // Texture units 0..3 the texel arrays (spk_lut[4]), 4 the law, 5 the light table (§7).
     glGenTextures(6, s.textures);
     auto sampler_state = [](GLenum target) {
@@ -266,6 +270,7 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
 GlslShader::~GlslShader() = default;
 
 std::string GlslShader::renderer() const {
+    eglMakeCurrent(state_->display, EGL_NO_SURFACE, EGL_NO_SURFACE, state_->context);
     const GLubyte* r = glGetString(GL_RENDERER);
     const GLubyte* v = glGetString(GL_VERSION);
     return std::string(r ? (const char*)r : "?") + ", OpenGL " + (v ? (const char*)v : "?");
