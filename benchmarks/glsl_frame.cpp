@@ -33,7 +33,8 @@ int main(int argc, char** argv) {
     std::ostringstream source;
     source << in.rdbuf();
     const LutSampler sampler(bake(BakeConfig{}));
-    const std::string folder = std::filesystem::temp_directory_path() / ("sparkle-glsl-frame-" + std::to_string(getpid()));
+    const std::string folder = std::filesystem::temp_directory_path() /
+                               ("sparkle-glsl-frame-" + std::to_string(getpid()));
     export_engine_textures(sampler.lut(), folder);
     RenderScene scene;
     scene.width = 1920;
