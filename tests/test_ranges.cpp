@@ -133,12 +133,12 @@ TEST_P(RangeEnds, AllowedEndsBakeAndReadBackOutsideIsRefused) {
 
 std::vector<std::string> numeric_keys() {
     std::vector<std::string> keys;
-    // --interp-tolerance chooses the grid and the scene's distances come in pairs (their ends:
-    // test_resolution_search.cpp, test_scene.cpp).
+    // --interp-tolerance chooses the grid and the scene's distances and camera come in pairs (their
+    // ends: test_resolution_search.cpp, test_scene.cpp).
     for (const ParamSpec& s : param_specs()) {
         const std::string key = s.key;
         if (s.type != ParamType::Choice && key != "interp-tolerance" && key != "scene-distance-min" &&
-            key != "scene-distance-max")
+            key != "scene-distance-max" && key != "scene-fov" && key != "scene-image-height")
             keys.push_back(key);
     }
     return keys;

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 // A bake driven by its scene (issue 11 point 4): the camera's distances give the levels and the
-// base texel, and the scene's largest light and view angles bound where the lookups are measured
+// base texel, its field of view and image height the pixel angle, and the scene's largest light and view angles bound where the lookups are measured
 // (sparkle check, --interp-tolerance).
 #include <gtest/gtest.h>
 
@@ -111,6 +111,54 @@ TEST(Scene, BadScenesAreRefused) {
     c.scene_view_angle_max = 0.5;
     EXPECT_NE(first_error(c).find(
                   "--scene-view-angle-max = 0.5 is not allowed: must be 1 <= scene-view-angle-max <= 90"),
+              std::string::npos)
+        << first_error(c);
+}
+
+// The camera as a field of view and an image height: the pixel angle is the centre pixel's, the
+// angle between the rays through its two edges (computed here from the rays, not the formula);
+// with distances the base texel follows it; the pair is both or neither, and a pixel angle of its
+// own beside it is refused unless it is the derived one; the LUT's header re-bakes to itself.
+TEST(Scene, TheCameraGivesThePixelAngle) {
+    for (auto [fov, height] :
+         {std::pair{40.0, 1080}, std::pair{90.0, 720}, std::pair{5.0, 4000}, std::pair{120.0, 20}}) {
+        BakeConfig c = showroom();
+        c.scene_fov = fov;
+        c.scene_image_height = height;
+        ASSERT_TRUE(validate(c).empty()) << fov << " " << height << ": " << validate(c).front();
+        // The rays through the centre pixel's edges, ±½ pixel on an image plane at distance 1.
+        const double half = std::tan(fov * M_PI / 360) / height;
+        // The angle between (−half, 0, 1) and (half, 0, 1): atan2(|a × b|, a · b).
+        const double edge_angle = std::atan2(2 * half, 1 - half * half) * 180 / M_PI * 60;  // arcmin
+        const BakeConfig derived = scene_bake_config(c);
+        EXPECT_NEAR(derived.pixel_angle, edge_angle, 1e-9 * edge_angle) << fov << " " << height;
+        EXPECT_NEAR(derived.base_texel, c.scene_distance_min * 1e3 * derived.pixel_angle / 60 * M_PI / 180, 1e-12);
+    }
+    BakeConfig c = showroom();
+    c.scene_fov = 40;
+    c.scene_image_height = 1080;
+    const Lut lut = bake(c);
+    EXPECT_EQ(lut.config.pixel_angle, camera_pixel_angle(40, 1080));
+    EXPECT_TRUE(validate(lut.config).empty()) << "the header's configuration re-bakes";
+    EXPECT_TRUE(config_differences(scene_bake_config(config_from_toml(to_toml(lut.config))), lut.config).empty());
+    auto first_error = [](const BakeConfig& b) {
+        const auto errors = validate(b);
+        return errors.empty() ? std::string() : errors.front();
+    };
+    c.scene_image_height = 0;
+    EXPECT_NE(first_error(c).find("--scene-fov = 40 and --scene-image-height = 0 are not allowed: give both"),
+              std::string::npos)
+        << first_error(c);
+    c.scene_image_height = 1080;
+    c.pixel_angle = 2;
+    EXPECT_NE(first_error(c).find("--pixel-angle = 2 is not allowed with --scene-fov = 40 and "
+                                  "--scene-image-height = 1080: the camera derives pixel-angle = 2.317"),
+              std::string::npos)
+        << first_error(c);
+    EXPECT_THROW(bake(c), InvalidConfigError);
+    c.pixel_angle = 1;
+    c.scene_fov = 0.005;
+    EXPECT_NE(first_error(c).find("--scene-fov = 0.005 is not allowed: must be 0 or 0.01 <= scene-fov"),
               std::string::npos)
         << first_error(c);
 }

@@ -122,6 +122,13 @@ const std::vector<ParamSpec>& param_specs() {
              "largest angle of the view from the paint normal the scene shows: bounds where "
              "--interp-tolerance and sparkle check measure lookups, and the footprint stretch the levels cover",
              1, 90, true, true, &C::scene_view_angle_max),
+        zero_or_from(real("scene-fov", "Scene", "degrees",
+                          "the camera's vertical field of view: with scene-image-height, the bake derives "
+                          "pixel-angle, the centre pixel's angle (0: off)",
+                          0, 179, true, true, &C::scene_fov),
+                     0.01),
+        integer("scene-image-height", "Scene", "the camera's image height in pixels, with scene-fov (0: off)", 0,
+                1000000, &C::scene_image_height),
         zero_or_from(real("interp-tolerance", "Numerics", "",
                           "0: the grid as given; else the bake chooses --theta-h-res, --theta-d-res and --phi-d-res "
                           "(from 16, 6, 4 up) so that lookups between texels (sparkle check) meet it: the 99th "
@@ -133,11 +140,17 @@ const std::vector<ParamSpec>& param_specs() {
     return specs;
 }
 
+double camera_pixel_angle(double fov_deg, int image_height) {
+    return 2 * std::atan(std::tan(fov_deg * M_PI / 360) / image_height) * 180 / M_PI * 60;
+}
+
 BakeConfig scene_bake_config(const BakeConfig& config) {
-    if (!(config.scene_distance_min > 0 && std::isfinite(config.scene_distance_max) &&
-          config.scene_distance_max >= config.scene_distance_min))
-        return config;
     BakeConfig c = config;
+    if (c.scene_fov > 0 && c.scene_fov < 180 && c.scene_image_height > 0)
+        c.pixel_angle = camera_pixel_angle(c.scene_fov, c.scene_image_height);
+    if (!(c.scene_distance_min > 0 && std::isfinite(c.scene_distance_max) &&
+          c.scene_distance_max >= c.scene_distance_min))
+        return c;
     const double pixel = c.pixel_angle / 60 * M_PI / 180;  // rad
     c.base_texel = c.scene_distance_min * 1e3 * pixel;     // mm
     // The farthest footprint's side over the nearest's: distance ratio × √(1/cos θ_v) of the stretch.
@@ -206,6 +219,24 @@ std::vector<std::string> validate(const BakeConfig& c) {
         }
     }
     const BakeConfig defaults;
+    if ((c.scene_fov > 0) != (c.scene_image_height > 0))
+        errors.push_back("--scene-fov = " + format_number(c.scene_fov) +
+                         " and --scene-image-height = " + std::to_string(c.scene_image_height) +
+                         " are not allowed: give both (the camera's vertical field of view and image height) or "
+                         "neither");
+    else if (c.scene_fov > 0) {
+        const double derived = camera_pixel_angle(c.scene_fov, c.scene_image_height);
+        if (c.pixel_angle != defaults.pixel_angle && c.pixel_angle != derived)
+            errors.push_back("--pixel-angle = " + format_number(c.pixel_angle) +
+                             " is not allowed with --scene-fov = " + format_number(c.scene_fov) +
+                             " and --scene-image-height = " + std::to_string(c.scene_image_height) +
+                             ": the camera derives pixel-angle = " + format_number(derived) +
+                             "; give one or the other");
+        else if (!(derived >= 0.001 && derived <= 600))
+            errors.push_back("--scene-fov = " + format_number(c.scene_fov) + " and --scene-image-height = " +
+                             std::to_string(c.scene_image_height) + " are not allowed: the pixel angle would be " +
+                             format_number(derived) + " arcmin, must be 0.001 <= pixel-angle <= 600 (arcmin)");
+    }
     if ((c.scene_distance_min > 0) != (c.scene_distance_max > 0))
         errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
                          " and --scene-distance-max = " + format_number(c.scene_distance_max) +

@@ -41,6 +41,11 @@ struct BakeConfig {
     // measure the lookups (the LUT still covers every direction).
     double scene_distance_min = 0, scene_distance_max = 0;
     double scene_light_angle_max = 90, scene_view_angle_max = 90;
+    // The camera as a field of view and an image height instead of pixel_angle: both 0 (off), or
+    // the vertical field of view (degrees) and the image's height (pixels), from which
+    // scene_bake_config derives pixel_angle, the centre pixel's angle 2·atan(tan(fov/2)/height).
+    double scene_fov = 0;
+    int scene_image_height = 0;
     // > 0: the bake chooses theta-h-res, theta-d-res and phi-d-res so that the lookup check's 99th
     // percentiles below 85° (N, mean, var, quantiles) meet it (resolution_search.hpp); 0: the grid as given.
     double interp_tolerance = 0;
@@ -66,11 +71,14 @@ struct ParamSpec {
     std::array<double, 3> BakeConfig::*triplet_field = nullptr;
 };
 
-// The configuration a bake uses: with scene distances set, base_texel = d_min·(pixel angle), so
-// that level 0 is a pixel's footprint at d_min seen along the normal, and the fewest levels whose
-// last footprint holds a pixel's at d_max seen at min(scene_view_angle_max, 85°) (the 1/cos θ_v
-// stretch); otherwise `config` itself. validate() refuses a scene beside other levels or base-texel.
+// The configuration a bake uses: with scene-fov and scene-image-height set, pixel_angle =
+// 2·atan(tan(fov/2)/height) (the centre pixel's, in arcmin); with scene distances set,
+// base_texel = d_min·(pixel angle), so that level 0 is a pixel's footprint at d_min seen along the
+// normal, and the fewest levels whose last footprint holds a pixel's at d_max seen at
+// min(scene_view_angle_max, 85°) (the 1/cos θ_v stretch); otherwise `config` itself. validate()
+// refuses a scene beside other levels, base-texel or pixel-angle.
 BakeConfig scene_bake_config(const BakeConfig& config);
+double camera_pixel_angle(double fov_deg, int image_height);  // arcmin
 constexpr double kSceneStretchAngleMax = 85;
 
 // Every parameter, in the order of the documentation.
