@@ -1197,6 +1197,24 @@ TEST(CliInterrupt, SigintDuringBakeWritesNothing) {
     EXPECT_TRUE(entries(dir.path()).empty()) << "left behind: " << join(entries(dir.path()));
 }
 
+// `sparkle render` stops at SIGINT too (checked per row): a 4000 x 3000 render (seconds on 2
+// cores) interrupted after half a second writes neither image and leaves no temporary.
+TEST(CliInterrupt, SigintDuringRenderWritesNothing) {
+    TempDir dir("interrupt-render");
+    const std::string lut = dir / "lut.exr";
+    ASSERT_EQ(run_command(cli() + " bake -q --theta-h-res 16 --theta-d-res 8 --phi-d-res 4 --levels 4 -o " + quote(lut))
+                  .exit_code,
+              0);
+    const std::string output = dir / "frame.exr";
+    CommandResult r = interrupt_after_start(
+        cli() + " render " + quote(lut) + " -q --width 4000 --height 3000 -o " + quote(output), 0.5);
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "sparkle render: error: interrupted; nothing was written")) << describe(r);
+    EXPECT_FALSE(fs::exists(output));
+    EXPECT_FALSE(fs::exists(dir / "frame.png"));
+    EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+}
+
 TEST(CliInterrupt, SigintLeavesExistingOutputUntouched) {
     TempDir dir("interrupt-sentinel");
     std::string output = dir / "lut.exr";
