@@ -426,7 +426,9 @@ void grazing_bake(const std::string& dir) {
     };
     std::vector<Bin> by_row(c.theta_d_res), by_grazing(grazing_edges.size());
     for (int j = 0; j < c.theta_d_res; ++j)
-        by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res, c.resin_index) * 180 / M_PI;
+        by_row[j].angle = ref_double::spk_theta_d_of_index(j, c.theta_d_res, c.resin_index,
+                                                           axis_domain(c).theta_d_air_max) *
+                          180 / M_PI;
     for (size_t b = 0; b < grazing_edges.size(); ++b) by_grazing[b].angle = grazing_edges[b];
     for (size_t t = 0; t < texels; ++t) {
         size_t a = t % per_level;

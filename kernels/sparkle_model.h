@@ -92,7 +92,9 @@ typedef struct {
     real projected_area_factor; /* c̄ = E[cos β]: an occluder's mean footprint is c̄·S (§4) */
     real overlap_step;        /* mm: spacing of the overlap table's nodes in x = zΔ */
     real hidden_step;         /* spacing in Δ of the visible-fraction table's nodes */
-    real theta_h_warp;        /* exponent p of the θ_h' axis: θ_h' = θ_c (i/(res − 1))^p */
+    real theta_h_warp;        /* exponent p of the θ_h' axis: θ_h' = θ_h,max (i/(res − 1))^p */
+    real theta_h_max;         /* θ_h' of the axis's last node (θ_c over the whole hemisphere) */
+    real theta_d_air_max;     /* air angle of the θ_d' axis's last node (π/2 over the whole hemisphere) */
     float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
     float visible_law[4 * SPK_HIDDEN_NODES];    /* h, E[Y²], E[Y³], E[Y⁴] of one visible sparkle at Δ_k (§4; visible_sparkle_law) */
     int flake_kind;
@@ -116,7 +118,7 @@ typedef struct {
     X(shape_log_n_min, 1) X(shape_log_n_step, 1) X(shape_depth_min, 1) X(shape_depth_step, 1) \
     X(gaussian_switch_count, 1) X(source_error_max, 1) X(quantile_level, SPK_QUANTILES) \
     X(quantile_z, SPK_QUANTILES) X(projected_area_factor, 1) X(overlap_step, 1) X(hidden_step, 1) \
-    X(theta_h_warp, 1)
+    X(theta_h_warp, 1) X(theta_h_max, 1) X(theta_d_air_max, 1)
 #define SPK_PARAMS_FLOATS(X) X(overlap_table, 2 * SPK_OVERLAP_NODES) X(visible_law, 4 * SPK_HIDDEN_NODES)
 #define SPK_PARAMS_INTS(X) X(flake_kind, 1) X(occlusion, 1) X(visibility_panels, 1) X(visible_fraction, 1) \
     X(res_theta_h, 1) X(res_theta_d, 1) X(res_phi_d, 1) X(levels, 1) X(shape_n_count, 1) \
@@ -435,15 +437,17 @@ SPK_FN void spk_visible_law(const SparkleParams* P, real separation, real* hidde
  * the specular peak lies along θ_h' = 0 at every angle of incidence, and the critical cone
  * θ' ≤ θ_c = asin(1/n), into which refraction maps the whole hemisphere above the paint, spans both
  * axes. The texels are the axes' nodes, ends included (no half cell clamped at an edge):
- * θ_h' = θ_c·u^p, u = i/(res − 1), texel 0 on the peak, p from 1 (linear) for broad flake laws
+ * θ_h' = θ_h,max·u^p, u = i/(res − 1), texel 0 on the peak, p from 1 (linear) for broad flake laws
  * to 2 (fine steps at the peak) for narrow ones (theta_h_warp, host/format/src/lut_io.cpp);
- * θ_d' = asin(sin(90°·j/(res − 1))/n), uniform in the air angle of a direction θ_d' from the
+ * θ_d' = asin(sin(D·j/(res − 1))/n), uniform in the air angle of a direction θ_d' from the
  * normal (at the peak l' and v' are both θ_d' from it), which puts fine steps where the air angles
- * near the horizon crowd into the cone's edge; φ_d' = π·k/(res − 1) (π/2 for one texel). l' is d
- * rotated from the half-vector frame by θ_h' about y; v' is l' mirrored about h'. Texels whose l'
- * or v' lies beyond the critical cone stand for no pair of air directions: they hold the
- * continuation of the same resin-side functions, so that interpolation inside the cone stays right
- * up to its edge (the horizon). */
+ * near the horizon crowd into the cone's edge; φ_d' = π·k/(res − 1) (π/2 for one texel). Over the
+ * whole hemisphere θ_h,max = θ_c and D = 90°; a scene whose light and view stay within θ_l,max and
+ * θ_v,max from the normal needs less (axis_domain, host/format/src/lut_io.cpp). l' is d rotated
+ * from the half-vector frame by θ_h' about y; v' is l' mirrored about h'. Texels whose l' or v'
+ * lies beyond the critical cone stand for no pair of air directions: they hold the continuation of
+ * the same resin-side functions, so that interpolation inside the cone stays right up to its edge
+ * (the horizon). */
 SPK_FN real spk_critical_angle(real n) { return asin(RL(1.0) / n); }
 SPK_FN void spk_texel_directions(real theta_h, real theta_d, real phi_d, real* l, real* v) {
     real sd = sin(theta_d), cd = cos(theta_d);
@@ -459,22 +463,37 @@ SPK_FN void spk_texel_directions(real theta_h, real theta_d, real phi_d, real* l
     v[2] = RL(2.0) * ldoth * hz - l[2];
 }
 
+/* The axes of one LUT: its resolutions, θ_h' warp and ranges (SparkleParams' members). */
+typedef struct {
+    real warp, theta_h_max, theta_d_air_max;
+    int res_theta_h, res_theta_d, res_phi_d;
+} SparkleAxes;
+
 SPK_FN real spk_theta_h_of_index(int i, int res, real range, real warp) {
     real u = (real)i / (real)(res - 1);
     return range * pow(u, warp);
 }
-SPK_FN real spk_theta_d_of_index(int j, int res, real n) {
-    return asin(sin(RL(1.57079632679489661923) * (real)j / (real)(res - 1)) / n);
+SPK_FN real spk_theta_d_of_index(int j, int res, real n, real air_range) {
+    return asin(sin(air_range * (real)j / (real)(res - 1)) / n);
 }
 SPK_FN real spk_phi_d_of_index(int k, int res) {
     return res > 1 ? RL(3.14159265358979323846) * (real)k / (real)(res - 1) : RL(1.57079632679489661923);
 }
 /* The refracted directions l', v' of texel (i, j, k)'s cell centre, for resin index n. */
-SPK_FN void spk_texel_resin_directions(real n, real warp, int i, int j, int k, int res_h, int res_d, int res_phi,
-                                       real* l, real* v) {
-    real range = spk_critical_angle(n);
-    spk_texel_directions(spk_theta_h_of_index(i, res_h, range, warp), spk_theta_d_of_index(j, res_d, n),
-                         spk_phi_d_of_index(k, res_phi), l, v);
+SPK_FN void spk_texel_resin_directions(real n, SparkleAxes axes, int i, int j, int k, real* l, real* v) {
+    spk_texel_directions(spk_theta_h_of_index(i, axes.res_theta_h, axes.theta_h_max, axes.warp),
+                         spk_theta_d_of_index(j, axes.res_theta_d, n, axes.theta_d_air_max),
+                         spk_phi_d_of_index(k, axes.res_phi_d), l, v);
+}
+SPK_FN SparkleAxes spk_params_axes(const SparkleParams* P) {
+    SparkleAxes axes;
+    axes.warp = P->theta_h_warp;
+    axes.theta_h_max = P->theta_h_max;
+    axes.theta_d_air_max = P->theta_d_air_max;
+    axes.res_theta_h = P->res_theta_h;
+    axes.res_theta_d = P->res_theta_d;
+    axes.res_phi_d = P->res_phi_d;
+    return axes;
 }
 
 /* The per-texel statistics that do not involve the shape of the distribution (§3–§7).
@@ -898,7 +917,7 @@ SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* 
     int k = rest / P->res_theta_d;
     real n = P->resin_index;
     real li[3], vi[3], l[3];
-    spk_texel_resin_directions(n, P->theta_h_warp, i, j, k, P->res_theta_h, P->res_theta_d, P->res_phi_d, li, vi);
+    spk_texel_resin_directions(n, spk_params_axes(P), i, j, k, li, vi);
     SparkleGeometry g = spk_geometry_resin(n, li, vi);
     real cos_l = g.cos_l;
     int disk;

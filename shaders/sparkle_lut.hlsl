@@ -99,6 +99,8 @@ struct SpkLutInfo {
     float resinIndex;     // sparkleResinIndex, n
     float sourceRadius;   // sparkleSourceRadius, the source disk's angular radius in radians
     float thetaHWarp;     // sparkleThetaHWarp, the exponent p of the theta_h' axis
+    float thetaHMax;      // sparkleThetaHMax, theta_h' of the axis's last texel (asin(1/n) over the hemisphere)
+    float thetaDAirMax;   // sparkleThetaDAirMax, the theta_d' axis's last air angle (pi/2 over the hemisphere)
     int lawRows;          // sparkleShapeRows
     int lawColumns;       // sparkleShapeColumns
     float lawLogNMin;     // sparkleShapeLogNMin
@@ -116,6 +118,7 @@ struct SpkStats {
     float3 sparkle;  // <L_1>/E, sr^-1
     float3 var;      // variance of the sum / E^2, sr^-2
     float q[SPK_QUANTILES];  // quantiles of the sum given K >= 1, in mean sparkles
+    bool outsideDomain;      // beyond a scene-cut LUT's angles: the statistics at its edge (docs sec. 3)
 };
 
 // docs/lut-format.md, sec. 5 "Channels", quantile probability levels (= sparkleQuantileLevels).
@@ -269,16 +272,19 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     s.p0 = 1.0;
     s.mean = s.sparkle = s.var = float3(0.0, 0.0, 0.0);
     [unroll] for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
+    s.outsideDomain = false;
     if (l.z <= 0.0 || v.z <= 0.0) return s;
     float n = info.resinIndex;
     float4 a = spk_half_diff(spk_refract_in(n, l), spk_refract_in(n, v));
     // Continuous texel coordinates (docs sec. 3 "Axes"), then normalised: (c + 1/2)/res. asin by
-    // atan2, as the GLSL (an approximate asin(1/n) moves theta_h' near the critical cone).
+    // atan2, as the GLSL (an approximate asin moved theta_h' near the critical cone).
     int2 res = int2(info.thetaHRes, info.thetaDRes);
-    float range = atan2(1.0, sqrt(n * n - 1.0));  // asin(1/n)
-    float sd = min(1.0, n * a.w);                  // sin(theta_d')
-    float2 c = float2(pow(a.x / range, 1.0 / info.thetaHWarp), atan2(sd, sqrt(max(1.0 - sd * sd, 0.0))) / (0.5 * SPK_PI)) *
+    float sd = min(1.0, n * a.w);  // sin(theta_d')
+    float2 c = float2(pow(a.x / info.thetaHMax, 1.0 / info.thetaHWarp),
+                      atan2(sd, sqrt(max(1.0 - sd * sd, 0.0))) / info.thetaDAirMax) *
                (float2)(res - 1);
+    // Beyond the last texel by more than float rounding: a pair outside a scene-cut LUT's domain.
+    s.outsideDomain = any(c > (float2)(res - 1) * 1.0001);
     float2 uv = (c + 0.5) / (float2)res;
 #ifdef SPK_LUT_FLIP_V
     uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)
@@ -478,7 +484,7 @@ void spk_test_main(float3 spk_test_position_mm : TEXCOORD0,  // object-space pos
 
     spk_test_hash_mismatch = mask;
 
-    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 200, 9, -9.21, 0.12, 0.0, 0.22, 181};
+    SpkLutInfo info = {64, 16, 8, 10, 0.01, 0.1, 1.5, 0.0046, 1.0, 0.7297, 1.5708, 200, 9, -9.21, 0.12, 0.0, 0.22, 181};
     float3 n = normalize(spk_test_normal);
     float3 l = spk_to_local(n, normalize(spk_test_to_sun));
     float3 v = spk_to_local(n, normalize(spk_test_to_eye));

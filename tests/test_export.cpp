@@ -305,6 +305,8 @@ TEST(Export, JsonStatesTheLayoutAndItsProbesAreTheFilesTexels) {
     EXPECT_EQ(float(j["resinIndex"]), float(c.resin_index));
     EXPECT_EQ(float(j["sourceRadius"]), float(c.source_diameter * M_PI / 360));
     EXPECT_EQ(float(j["thetaHWarp"]), float(theta_h_warp(c)));
+    EXPECT_EQ(float(j["thetaHMax"]), float(axis_domain(c).theta_h_max));
+    EXPECT_EQ(float(j["thetaDAirMax"]), float(axis_domain(c).theta_d_air_max));
     ASSERT_EQ(j["textures"].size(), 4u);
     std::map<std::string, Image> images;
     for (size_t t = 0; t < 4; ++t) {
@@ -358,6 +360,7 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
     const Image light_image = read_image(dir + "/" + kLightFile);
     nlohmann::json j = nlohmann::json::parse(read_text(dir + "/" + kExportJsonName));
     const double n = j["resinIndex"], rho = j["sourceRadius"], warp = j["thetaHWarp"];
+    const double theta_h_max = j["thetaHMax"], theta_d_air_max = j["thetaDAirMax"];
     const int rows = j["law"]["rows"], columns = j["law"]["columns"];
     const double log_n_min = j["law"]["logNMin"], log_n_step = j["law"]["logNStep"];
     const double coordinate_min = j["law"]["coordinateMin"], coordinate_step = j["law"]["coordinateStep"];
@@ -399,9 +402,8 @@ TEST(Export, TextureArraysSampledAsTheShadersDoGiveTheConsumersLookup) {
         int level = s % c.levels;
         TexelStats want = sampler.lookup(l, v, level);
         HalfDiffAngles a = half_diff_angles(li, vi);
-        const double range = std::asin(1 / n);
-        double x = std::pow(a.theta_h / range, 1 / warp) * (c.theta_h_res - 1);
-        double y = std::asin(std::min(1.0, n * std::sin(a.theta_d))) / (M_PI / 2) * (c.theta_d_res - 1);
+        double x = std::pow(a.theta_h / theta_h_max, 1 / warp) * (c.theta_h_res - 1);
+        double y = std::asin(std::min(1.0, n * std::sin(a.theta_d))) / theta_d_air_max * (c.theta_d_res - 1);
         double kx = std::clamp(a.phi_d / M_PI * (c.phi_d_res - 1), 0.0, double(c.phi_d_res - 1));
         int k0 = int(kx), k1 = std::min(k0 + 1, c.phi_d_res - 1);
         double f = kx - k0;

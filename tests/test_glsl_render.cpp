@@ -32,6 +32,7 @@ std::string shader_source() {
 struct Pixels {
     std::vector<ShadeInput> inputs;
     std::vector<double> cpu_delta, cpu_mean;  // RGB each
+    std::vector<char> cpu_outside;            // LutSampler::outside_domain
 };
 
 // The default scene's lit object pixels at 320 × 180; the consumer's delta from the same float
@@ -59,6 +60,7 @@ Pixels scene_pixels(const LutSampler& sampler) {
             sampler.shade(l, v, in.footprint, in.surface_mm[0], in.surface_mm[1], uint32_t(scene.seed), delta);
             const TexelStats stats = sampler.lookup(l, v, 0);
             px.inputs.push_back(in);
+            px.cpu_outside.push_back(sampler.outside_domain(l, v));
             for (int k = 0; k < 3; ++k) {
                 px.cpu_delta.push_back(delta[k]);
                 px.cpu_mean.push_back(stats.mean[k]);
@@ -74,9 +76,9 @@ struct Comparison {
 
 // A pixel differs where any channel is off by more than `tolerance` of |Δ_cpu| + mean (a sparkle
 // drawn in one and not the other, or another level picked: the float ties of §11). Measured on
-// llvmpipe: float textures and the exact filter, 3 of 17944 pixels beyond 10⁻³, the others within
-// 6.2·10⁻⁴; the export's default storage and the hardware filter, none beyond 2 %, the others within
-// 0.26 % (before the shader took asin and acos through atan: 1358 beyond 10⁻³, docs/lut-format.md §4).
+// llvmpipe: float textures and the exact filter, 4 of 17944 pixels beyond 10⁻³, the others within
+// 6.7·10⁻⁴; the export's default storage and the hardware filter, none beyond 2 %, the others within
+// 0.31 % (before the shader took asin and acos through atan: 1358 beyond 10⁻³, docs/lut-format.md §4).
 Comparison compare(const Pixels& px, const std::vector<float>& glsl, double tolerance) {
     Comparison c;
     c.pixels = px.inputs.size();
@@ -141,5 +143,45 @@ TEST(GlslRender, TheShaderShadesTheSceneAsTheReferenceConsumer) {
     std::cout << "hardware filter, default storage: " << b.differing << " of " << b.pixels
               << " differ by more than 2 % of |delta| + mean; the others within " << b.worst << "\n";
     EXPECT_LE(b.differing, b.pixels / 1000) << "at most 0.1 % of the pixels";
+    std::filesystem::remove_all(dir);
+}
+
+// A LUT whose axes the scene's angles cut (docs/lut-format.md §3): the shader reads the ranges from
+// the export's JSON and shades the scene as the consumer, and flags the pixels beyond the domain
+// (output 3) where the consumer does; a pixel whose pair lies on the domain's edge within float
+// rounding may be flagged by one and not the other.
+TEST(GlslRender, AScenesCutLutShadesAndFlagsAsTheConsumer) {
+    BakeConfig c;
+    c.scene_light_angle_max = 65;
+    c.scene_view_angle_max = 50;
+    const LutSampler sampler(bake(c));
+    const Pixels px = scene_pixels(sampler);
+    const int width = 256, height = int((px.inputs.size() + width - 1) / width);
+    const std::string dir = test::make_temp_dir("glsl-cut");
+    ExportOptions float_export;
+    float_export.storage = TextureStorage::Float;
+    export_engine_textures(sampler.lut(), dir + "/float", float_export);
+    std::vector<float> delta, flags;
+    try {
+        GlslShader shader(shader_source(), dir + "/float", true);
+        delta = shader.shade(px.inputs, width, height, 1);
+        flags = shader.shade(px.inputs, width, height, 1, nullptr, 3);
+    } catch (const GlslError& e) {
+        FAIL() << "the GLSL could not be run: " << e.what();
+    }
+    size_t outside = 0, disagree = 0;
+    for (size_t i = 0; i < px.inputs.size(); ++i) {
+        outside += px.cpu_outside[i];
+        disagree += (flags[4 * i] > 0.5f) != bool(px.cpu_outside[i]);
+    }
+    const Comparison a = compare(px, delta, 1e-3);
+    std::cout << "cut to light <= 65, view <= 50 deg: " << a.pixels << " pixels, " << outside
+              << " beyond the domain (consumer), the GLSL's flag disagrees on " << disagree << "; " << a.differing
+              << " differ by more than 1e-3 of |delta| + mean, the others within " << a.worst << "\n";
+    EXPECT_GT(outside, a.pixels / 50) << "the scene looks beyond the domain";
+    EXPECT_LT(outside, a.pixels / 2);
+    EXPECT_LE(disagree, a.pixels / 2000);
+    EXPECT_LE(a.worst, 1e-3);
+    EXPECT_LE(a.differing, a.pixels / 2000);
     std::filesystem::remove_all(dir);
 }

@@ -148,9 +148,24 @@ TEST(LutIo, OlderFormatIsRefusedWithHowToRebakeAndABrokenShapeLawToo) {
         ADD_FAILURE() << "a version 3 file was read";
     } catch (const std::runtime_error& e) {
         const std::string what = e.what();
-        EXPECT_NE(what.find("LUT format version 3 is not supported (this build reads version 4"), std::string::npos)
+        EXPECT_NE(what.find("LUT format version 3 is not supported (this build reads version 5, whose axes are the "
+                            "refracted directions'"),
+                  std::string::npos)
             << what;
         EXPECT_NE(what.find("Re-bake it"), std::string::npos) << what;
+        EXPECT_NE(what.find("sparkle bake --config"), std::string::npos) << what;
+    }
+    // Version 4: the scene's angles did not cut its axes; read as 5 it would be misread.
+    copy_with_attribute(dir + "/a.exr", dir + "/four.exr", "sparkleFormatVersion", Imf::IntAttribute(4));
+    try {
+        read_lut(dir + "/four.exr");
+        ADD_FAILURE() << "a version 4 file was read";
+    } catch (const std::runtime_error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("LUT format version 4 is not supported (this build reads version 5, whose axes' ranges "
+                            "follow the scene's light and view angles"),
+                  std::string::npos)
+            << what;
         EXPECT_NE(what.find("sparkle bake --config"), std::string::npos) << what;
     }
     copy_with_attribute(dir + "/a.exr", dir + "/law.exr", "sparkleShapeRows", Imf::IntAttribute(3));

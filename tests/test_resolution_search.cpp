@@ -97,8 +97,10 @@ TEST(ResolutionSearch, BadValuesAndAnExplicitGridAreRefused) {
 
     ResolutionSearch search;
     const Lut lut = bake_to_interp_tolerance(two_levels(0.5), {}, nullptr, &search);
-    EXPECT_EQ(search.trials.size(), 1u);
+    ASSERT_EQ(search.trials.size(), 2u) << "the start grid, then it with one texel along phi_d";
+    EXPECT_EQ(search.trials[1].phi_d_res, 1);
     EXPECT_EQ(lut.config.theta_h_res, kSearchStartRes[0]);
+    EXPECT_EQ(lut.config.phi_d_res, search.phi_d_dropped ? 1 : kSearchStartRes[2]);
     EXPECT_TRUE(validate(two_levels(0.002)).empty());
 
     // A tolerance the largest grid does not meet stops the search with an error naming that grid

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // A bake driven by its scene (issue 11 point 4): the camera's distances give the levels and the
-// base texel, its field of view and image height the pixel angle, and the scene's largest light and view angles bound where the lookups are measured
-// (sparkle check, --interp-tolerance).
+// base texel, its field of view and image height the pixel angle, and the scene's largest light and
+// view angles cut the LUT's angular axes and bound where the lookups are measured (sparkle check,
+// --interp-tolerance).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -9,6 +10,7 @@
 #include <string>
 
 #include "sparkle/baker.hpp"
+#include "sparkle/consumer.hpp"
 #include "sparkle/lookup_check.hpp"
 #include "sparkle/lut.hpp"
 #include "sparkle/resolution_search.hpp"
@@ -163,6 +165,44 @@ TEST(Scene, TheCameraGivesThePixelAngle) {
         << first_error(c);
 }
 
+// The source as a preset: each sets the source diameter (and through it the bake's disk
+// integration), the LUT's header records both and re-bakes to itself, and a diameter of its own
+// beside a preset is refused unless it is the preset's, by the library and the CLI.
+TEST(Scene, TheSourcePresetGivesTheSourceDiameter) {
+    for (auto [preset, diameter] :
+         {std::pair{"clear-sun", 0.533}, std::pair{"hazy", 5.0}, std::pair{"overcast", 20.0}}) {
+        BakeConfig c = showroom();
+        c.scene_source = preset;
+        ASSERT_TRUE(validate(c).empty()) << preset << ": " << validate(c).front();
+        EXPECT_EQ(scene_bake_config(c).source_diameter, diameter) << preset;
+    }
+    EXPECT_EQ(scene_bake_config(showroom()).source_diameter, BakeConfig{}.source_diameter) << "none: as given";
+    BakeConfig c = showroom();
+    c.scene_source = "hazy";
+    const Lut lut = bake(c);
+    EXPECT_EQ(lut.config.source_diameter, 5.0);
+    EXPECT_NE(lut.source_method.find("disk"), std::string::npos) << lut.source_method;
+    EXPECT_TRUE(validate(lut.config).empty()) << "the header's configuration re-bakes";
+    EXPECT_EQ(bake(lut.config).data, lut.data);
+    BakeConfig given = showroom();
+    given.source_diameter = 5;
+    EXPECT_EQ(bake(given).data, lut.data) << "the preset is the diameter, nothing else";
+    c.source_diameter = 3;
+    ASSERT_FALSE(validate(c).empty());
+    EXPECT_NE(validate(c).front().find("--source-diameter = 3 is not allowed with --scene-source = hazy: the preset "
+                                       "derives source-diameter = 5; give one or the other"),
+              std::string::npos)
+        << validate(c).front();
+    EXPECT_THROW(bake(c), InvalidConfigError);
+    const std::string dir = test::make_temp_dir("scene-source");
+    const auto bad = test::run_command(test::cli_path() + " bake -q --scene-source cloudy -o " + dir + "/a.exr");
+    EXPECT_EQ(bad.exit_code, 2);
+    EXPECT_NE(bad.err.find("cloudy"), std::string::npos) << bad.err;
+    EXPECT_NE(bad.err.find("none, clear-sun, hazy, overcast"), std::string::npos) << bad.err;
+    EXPECT_FALSE(fs::exists(dir + "/a.exr"));
+    fs::remove_all(dir);
+}
+
 // The check draws its points in the scene's domain only, and a search over a smaller domain (a
 // hood under a high sun, seen from up to 60°) needs no more texels than over the whole hemisphere.
 TEST(Scene, TheLookupsAreMeasuredInTheScenesDomain) {
@@ -209,6 +249,94 @@ TEST(Scene, TheLookupsAreMeasuredInTheScenesDomain) {
               std::string::npos);
     const GridFigure figure = grid_figure(check_lookup(b, 30000, 7));
     EXPECT_LE(figure.worst, 0.02);
+    EXPECT_GT(b.config.phi_d_res, 1) << "the hood needs phi_d at 2 %";
+}
+
+// A scene seen and lit near the normal (a roof from above in a high sun, light and view within 20°)
+// does not need φ_d at 2 %: the search drops it (one texel), says so, and the LUT meets the
+// tolerance over 30000 fresh points.
+TEST(Scene, TheSearchDropsPhiDWhereTheSceneDoesNotNeedIt) {
+    BakeConfig c = showroom();
+    c.theta_h_res = 64;
+    c.theta_d_res = 16;
+    c.phi_d_res = 8;
+    c.scene_light_angle_max = c.scene_view_angle_max = 20;
+    c.interp_tolerance = 0.02;
+    ResolutionSearch search;
+    const Lut lut = bake_to_interp_tolerance(c, {}, nullptr, &search);
+    std::cout << lut.resolution_search << "\n";
+    EXPECT_TRUE(search.phi_d_dropped);
+    EXPECT_EQ(lut.config.phi_d_res, 1);
+    EXPECT_NE(lut.resolution_search.find("phi_d dropped"), std::string::npos);
+    EXPECT_LE(grid_figure(check_lookup(lut, 30000, 7)).worst, 0.02);
+}
+
+// The scene's angles cut the axes to the pairs they allow and no more: every pair within them
+// lies inside (random pairs, and the extreme pairs on the bounds' edges, where the axes' last
+// nodes stand), a pair half a degree beyond in the extreme directions lies outside and is flagged,
+// the whole hemisphere is never flagged, and the cut LUT's lookups meet the default's figure in
+// its domain, against the model at exact directions (the check's reference covers the hemisphere).
+TEST(Scene, TheScenesAnglesCutTheAxesToThePairsTheyAllow) {
+    BakeConfig c = showroom();
+    c.scene_light_angle_max = 40;
+    c.scene_view_angle_max = 60;
+    const double n = c.resin_index;
+    const double half = (std::asin(std::sin(40 * M_PI / 180) / n) + std::asin(std::sin(60 * M_PI / 180) / n)) / 2;
+    const AxisDomain cut = axis_domain(c);
+    EXPECT_DOUBLE_EQ(cut.theta_h_max, half);
+    EXPECT_DOUBLE_EQ(cut.theta_d_air_max, std::asin(n * std::sin(half)));
+    const AxisDomain whole = axis_domain(BakeConfig{});
+    EXPECT_EQ(whole.theta_h_max, std::asin(1 / n));
+    EXPECT_EQ(whole.theta_d_air_max, M_PI / 2);
+    std::cout << "light <= 40, view <= 60 deg: theta_h' <= " << cut.theta_h_max * 180 / M_PI << " deg (of "
+              << whole.theta_h_max * 180 / M_PI << "), theta_d air <= " << cut.theta_d_air_max * 180 / M_PI
+              << " deg (of 90)\n";
+
+    BakeConfig every_angle = showroom();
+    every_angle.scene_view_angle_max = 90;
+    const Lut lut = bake(c), full = bake(every_angle);
+    const LutSampler sampler(lut), hemisphere(full);
+    auto direction = [](double theta_deg, double phi, double d[3]) {
+        const double t = theta_deg * M_PI / 180;
+        d[0] = std::sin(t) * std::cos(phi), d[1] = std::sin(t) * std::sin(phi), d[2] = std::cos(t);
+    };
+    const test::CounterRng rng(11);
+    int inside = 0, beyond = 0, flagged_beyond = 0;
+    for (uint32_t i = 0; i < 20000; ++i) {
+        double l[3], v[3];
+        const double tl = 89.9 * rng.uniform(1, i, 0), tv = 89.9 * rng.uniform(1, i, 1);
+        direction(tl, 2 * M_PI * rng.uniform(1, i, 2), l);
+        direction(tv, 2 * M_PI * rng.uniform(1, i, 3), v);
+        ASSERT_FALSE(hemisphere.outside_domain(l, v)) << tl << ", " << tv;
+        const bool flagged = sampler.outside_domain(l, v);
+        ASSERT_EQ(sampler.lookup(l, v, 0).outside_domain, flagged);
+        if (tl <= 40 && tv <= 60) {
+            ++inside;
+            ASSERT_FALSE(flagged) << "light " << tl << ", view " << tv << " deg";
+        } else {
+            ++beyond;
+            flagged_beyond += flagged;
+        }
+    }
+    std::cout << inside << " random pairs inside, none flagged; " << flagged_beyond << " of " << beyond
+              << " beyond flagged (the others beyond still fall within the axes' box)\n";
+    EXPECT_GT(flagged_beyond, beyond / 10);
+    // The extreme pairs: light and view at their bounds in one azimuth (the largest θ_h') and in
+    // opposite ones (the largest θ_d'), then each half a degree beyond.
+    for (double phi : {0.0, M_PI}) {
+        double l[3], v[3];
+        direction(40, 0, l);
+        direction(60, phi, v);
+        EXPECT_FALSE(sampler.outside_domain(l, v)) << phi;
+        direction(40.5, 0, l);
+        direction(60.5, phi, v);
+        EXPECT_TRUE(sampler.outside_domain(l, v)) << phi;
+    }
+    const GridFigure own = grid_figure(check_lookup(lut, 30000, 7));
+    const GridFigure reference = grid_figure(check_lookup(full, 30000, 7, 0, 0, 40, 60));
+    std::cout << "lookup figure in the domain: cut " << own.worst << ", whole hemisphere's LUT " << reference.worst
+              << " (the same grid)\n";
+    EXPECT_LE(own.worst, reference.worst);
 }
 
 }  // namespace

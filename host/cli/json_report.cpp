@@ -189,6 +189,7 @@ json check_json(const std::string& path, const LookupCheck& check) {
     return {{"lut", path},
             {"points", check.points.size()},
             {"domain", {{"light_angle_max", check.light_angle_max}, {"view_angle_max", check.view_angle_max}}},
+            {"outside_lut_domain", check.outside_domain},
             {"reference_tolerance", check.reference_tolerance},
             {"p99_below_85_deg", {{"points", figure.points}, {"worst", figure.worst}, {"error", p99}}},
             {"max_below_85_deg", {{"points", figure.points}, {"worst", figure.worst_max}, {"error", max}}},

@@ -481,11 +481,10 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, double lig
     Lut lut;
     if (!read_lut_for("check", path, "interrupted", lut)) return 2;
     // Another domain than the LUT's scene: the points' only (docs/accuracy.md).
-    if (light_max != -1) lut.config.scene_light_angle_max = light_max;
-    if (view_max != -1) lut.config.scene_view_angle_max = view_max;
     LookupCheck check;
     try {
-        check = check_lookup(lut, samples, seed, 0, reference_tolerance);
+        check = check_lookup(lut, samples, seed, 0, reference_tolerance, light_max == -1 ? 0 : light_max,
+                             view_max == -1 ? 0 : view_max);
     } catch (const std::exception& e) {
         return fail("check", e.what());
     }
@@ -506,10 +505,14 @@ int run_check(const std::string& path, size_t samples, uint64_t seed, double lig
                 "%.3g; the figure --interp-tolerance meets); largest error there %.3g\n",
                 kPeakFlankMaxAngle, figure.points, figure.worst, figure.p99[kCheckN], figure.p99[kCheckMean],
                 figure.p99[kCheckVar], figure.p99[kCheckQuantiles], figure.worst_max);
-    if (lut.config.scene_light_angle_max < 90 || lut.config.scene_view_angle_max < 90)
+    if (check.light_angle_max < 90 || check.view_angle_max < 90)
         std::printf("domain: light up to %s deg and view up to %s deg from the normal\n",
+                    format_number(check.light_angle_max).c_str(), format_number(check.view_angle_max).c_str());
+    if (lut.config.scene_light_angle_max < 90 || lut.config.scene_view_angle_max < 90)
+        std::printf("the LUT's axes cover light up to %s deg and view up to %s deg from the normal; %zu of the "
+                    "points lie beyond them (looked up clamped to the edge)\n",
                     format_number(lut.config.scene_light_angle_max).c_str(),
-                    format_number(lut.config.scene_view_angle_max).c_str());
+                    format_number(lut.config.scene_view_angle_max).c_str(), check.outside_domain);
     const char* units[kCheckQuantityCount] = {
         "relative; values below 1e-3 of the level's largest against that floor", "relative, worst of R, G, B",
         "relative, worst of R, G, B",
@@ -642,8 +645,19 @@ int run_render(RenderRequest& request, bool json) {
     } catch (const std::exception& e) {
         return fail("render", std::string(e.what()) + "; nothing was written");
     }
-    size_t object = 0;
-    for (uint8_t m : mask) object += m;
+    size_t object = 0, outside = 0;
+    for (uint8_t m : mask) {
+        object += m != 0;
+        outside += m == 2;
+    }
+    // A scene-cut LUT seen beyond its angles: the sparkles there are its edge's (docs/lut-format.md §3).
+    if (outside > 0 && !request.quiet)
+        std::fprintf(stderr,
+                     "sparkle render: warning: %zu of the %zu object pixels see the paint beyond the LUT's angular "
+                     "domain (scene-light-angle-max %s, scene-view-angle-max %s): their statistics are those at its "
+                     "edge; bake with the scene's largest angles to cover them\n",
+                     outside, object, format_number(sampler.lut().config.scene_light_angle_max).c_str(),
+                     format_number(sampler.lut().config.scene_view_angle_max).c_str());
     if (json) {
         nlohmann::json j = {{"lut", request.lut},
                             {"exr", request.output},
@@ -651,6 +665,7 @@ int run_render(RenderRequest& request, bool json) {
                             {"width", scene.width},
                             {"height", scene.height},
                             {"object_pixels", object},
+                            {"outside_lut_domain_pixels", outside},
                             {"display_scale", display.scale},
                             {"render_s", render_seconds},
                             {"scene", to_toml(scene)}};

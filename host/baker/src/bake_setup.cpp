@@ -194,7 +194,10 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     }
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
     p.res_theta_h = c.theta_h_res;
-    p.theta_h_warp = R(theta_h_warp(c));
+    const ref_double::SparkleAxes axes = lut_axes(c);
+    p.theta_h_warp = R(axes.warp);
+    p.theta_h_max = R(axes.theta_h_max);
+    p.theta_d_air_max = R(axes.theta_d_air_max);
     p.res_theta_d = c.theta_d_res;
     p.res_phi_d = c.phi_d_res;
     p.levels = c.levels;
@@ -296,12 +299,12 @@ ShapeTable bake_shape_table(const BakeConfig& c) {
     } else if (c.flake_kind != "metal") {
         depth_min = INFINITY;
         depth_max = 0;
+        const ref_double::SparkleAxes axes = lut_axes(c);
         for (size_t t = 0; t < texels_per_level; ++t) {
             int i = int(t % c.theta_h_res), rest = int(t / c.theta_h_res);
             int j = rest % c.theta_d_res, k = rest / c.theta_d_res;
             double l[3], v[3], depths[3], moments[kChannelCount];
-            ref_double::spk_texel_resin_directions(c.resin_index, theta_h_warp(c), i, j, k, c.theta_h_res,
-                                                   c.theta_d_res, c.phi_d_res, l, v);
+            ref_double::spk_texel_resin_directions(c.resin_index, axes, i, j, k, l, v);
             auto g = ref_double::spk_geometry_resin(c.resin_index, l, v);
             if (!g.valid) continue;
             // The depth is the refracted directions' alone; the texels beyond the critical cone

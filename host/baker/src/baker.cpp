@@ -742,11 +742,12 @@ Lut bake_given_grid(const BakeConfig& config, const BakeOptions& options, BakeRe
 }
 
 Lut bake(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
-    // A scene's distances give the levels and the base texel, its camera the pixel angle
-    // (scene_bake_config): validated as given, then baked as derived (which validates again).
+    // A scene's distances give the levels and the base texel, its camera the pixel angle, its
+    // source preset the source diameter (scene_bake_config): validated as given, then baked as
+    // derived (which validates again).
     const BakeConfig scene = scene_bake_config(config);
     if (scene.levels != config.levels || scene.base_texel != config.base_texel ||
-        scene.pixel_angle != config.pixel_angle) {
+        scene.pixel_angle != config.pixel_angle || scene.source_diameter != config.source_diameter) {
         const std::vector<std::string> problems = validate(config);
         if (!problems.empty()) throw InvalidConfigError(problems);
     }

@@ -42,10 +42,9 @@ double grazing_theta(double u, double max_deg) {
 // scene's largest light and view angles (scene-light-angle-max, scene-view-angle-max; the whole
 // hemisphere by default); draws again (a new draw index) until both directions are above the
 // horizon and within them (the lobe's draws, after 1000 misses, as the uniform ones).
-void draw_point(const BakeConfig& c, uint64_t seed, uint64_t index, LookupPoint& p) {
+void draw_point(const BakeConfig& c, double light_max, double view_max, uint64_t seed, uint64_t index, LookupPoint& p) {
     const int strategy = int(index % 3);
     const double lobe = std::min(0.49 * M_PI, 2 * c.tilt_spread * M_PI / 180 * c.resin_index);
-    const double light_max = c.scene_light_angle_max, view_max = c.scene_view_angle_max;
     const double cos_light = std::cos(light_max * M_PI / 180), cos_view = std::cos(view_max * M_PI / 180);
     for (uint64_t attempt = 0;; ++attempt) {
         auto u = [&](int k) { return uniform(seed, index, attempt * 8 + k); };
@@ -95,12 +94,16 @@ const std::vector<std::pair<double, double>>& check_bands() {
     return bands;
 }
 
-LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int threads, double reference_tolerance) {
+LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int threads, double reference_tolerance,
+                         double light_angle_max, double view_angle_max) {
     using Clock = std::chrono::steady_clock;
     LookupCheck check;
     const BakeConfig& c = lut.config;
     auto t0 = Clock::now();
+    // The reference: the model at exact directions, prepared over the whole hemisphere (its
+    // configuration's angular domain only sizes a grid it does not use).
     BakeConfig reference = c;
+    reference.scene_light_angle_max = reference.scene_view_angle_max = 90;
     if (reference_tolerance != 0) {
         reference.tolerance = reference_tolerance;
         const std::vector<std::string> errors = validate(reference);
@@ -109,8 +112,8 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     check.reference_tolerance = reference.tolerance;
     const BakeSetup setup = prepare_bake(reference);
     const LutSampler sampler(lut);
-    check.light_angle_max = c.scene_light_angle_max;
-    check.view_angle_max = c.scene_view_angle_max;
+    check.light_angle_max = light_angle_max > 0 ? light_angle_max : c.scene_light_angle_max;
+    check.view_angle_max = view_angle_max > 0 ? view_angle_max : c.scene_view_angle_max;
     check.setup_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
 
     // Per level: the floors of the relative errors and the largest N.
@@ -130,10 +133,11 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     auto work = [&] {
         for (size_t i; (i = next.fetch_add(1)) < samples;) {
             LookupPoint& p = check.points[i];
-            draw_point(c, seed, i, p);
+            draw_point(c, check.light_angle_max, check.view_angle_max, seed, i, p);
             double ref[kChannelCount];
             direct_statistics(setup, p.l, p.v, p.level, ref);
             const TexelStats got = sampler.lookup(p.l, p.v, p.level);
+            p.outside_domain = got.outside_domain;
             const auto& top = floors[p.level];
             auto relative = [&](double value, double exact, int channel) {
                 return std::fabs(value - exact) / std::max(std::fabs(exact), 1e-3 * top[channel]);
@@ -169,6 +173,7 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     work();
     for (auto& t : pool) t.join();
 
+    for (const LookupPoint& p : check.points) check.outside_domain += p.outside_domain;
     // The summary.
     auto summarise = [&](const std::string& name, auto&& member) {
         CheckRegion region;

@@ -25,6 +25,7 @@ std::string ResolutionSearch::text() const {
                   f.points, kFinalSamples, f.p99[kCheckN], f.p99[kCheckMean], f.p99[kCheckVar], f.p99[kCheckQuantiles],
                   trials.size(), kSearchSamples, seconds);
     std::string out = head;
+    if (phi_d_dropped) out.insert(out.find(";"), " (phi_d dropped: one texel along it meets the tolerance here)");
     for (const GridTrial& t : trials) {
         char line[128];
         std::snprintf(line, sizeof line, " %dx%dx%d %.3g%s;", t.theta_h_res, t.theta_d_res, t.phi_d_res, t.figure.worst,
@@ -118,6 +119,18 @@ Lut bake_to_interp_tolerance(const BakeConfig& given, const BakeOptions& options
         res = {best.trial.theta_h_res, best.trial.theta_d_res, best.trial.phi_d_res};
         current = std::move(best);
         path.push_back(current.trial.figure.worst);
+    }
+    // φ_d dropped where the scene does not need it (the grid it is tried from marked as gone on from).
+    if (res[2] > 1) {
+        for (GridTrial& t : search.trials)
+            if (t.theta_h_res == res[0] && t.theta_d_res == res[1] && t.phi_d_res == res[2]) t.chosen = true;
+        Baked flat = bake_grid(config, {res[0], res[1], 1}, options, kSearchSamples);
+        search.trials.push_back(flat.trial);
+        if (flat.trial.figure.worst <= goal) {
+            res[2] = 1;
+            current = std::move(flat);
+            search.phi_d_dropped = true;
+        }
     }
     for (GridTrial& t : search.trials)
         if (t.theta_h_res == res[0] && t.theta_d_res == res[1] && t.phi_d_res == res[2]) t.chosen = true;

@@ -115,11 +115,13 @@ const std::vector<ParamSpec>& param_specs() {
                           true, true, &C::scene_distance_max),
                      0.001),
         real("scene-light-angle-max", "Scene", "degrees",
-             "largest angle of the light from the paint normal the scene shows: bounds where "
+             "largest angle of the light from the paint normal the scene shows: below 90 the LUT's angular "
+             "axes cover only the pairs it allows (a lookup beyond is clamped and flagged), and it bounds where "
              "--interp-tolerance and sparkle check measure lookups",
              1, 90, true, true, &C::scene_light_angle_max),
         real("scene-view-angle-max", "Scene", "degrees",
-             "largest angle of the view from the paint normal the scene shows: bounds where "
+             "largest angle of the view from the paint normal the scene shows: below 90 the LUT's angular "
+             "axes cover only the pairs it allows (a lookup beyond is clamped and flagged), it bounds where "
              "--interp-tolerance and sparkle check measure lookups, and the footprint stretch the levels cover",
              1, 90, true, true, &C::scene_view_angle_max),
         zero_or_from(real("scene-fov", "Scene", "degrees",
@@ -129,6 +131,10 @@ const std::vector<ParamSpec>& param_specs() {
                      0.01),
         integer("scene-image-height", "Scene", "the camera's image height in pixels, with scene-fov (0: off)", 0,
                 1000000, &C::scene_image_height),
+        choice("scene-source", "Scene",
+               "the sky as a preset: the bake derives source-diameter from it (clear-sun 0.533, hazy 5: the sun "
+               "and its circumsolar aureole, overcast 20 degrees; none: off)",
+               {"none", "clear-sun", "hazy", "overcast"}, &C::scene_source),
         zero_or_from(real("interp-tolerance", "Numerics", "",
                           "0: the grid as given; else the bake chooses --theta-h-res, --theta-d-res and --phi-d-res "
                           "(from 16, 6, 4 up) so that lookups between texels (sparkle check) meet it: the 99th "
@@ -144,8 +150,13 @@ double camera_pixel_angle(double fov_deg, int image_height) {
     return 2 * std::atan(std::tan(fov_deg * M_PI / 360) / image_height) * 180 / M_PI * 60;
 }
 
+double scene_source_diameter(const std::string& preset) {
+    return preset == "clear-sun" ? 0.533 : preset == "hazy" ? 5.0 : preset == "overcast" ? 20.0 : 0.0;
+}
+
 BakeConfig scene_bake_config(const BakeConfig& config) {
     BakeConfig c = config;
+    if (scene_source_diameter(c.scene_source) > 0) c.source_diameter = scene_source_diameter(c.scene_source);
     if (c.scene_fov > 0 && c.scene_fov < 180 && c.scene_image_height > 0)
         c.pixel_angle = camera_pixel_angle(c.scene_fov, c.scene_image_height);
     if (!(c.scene_distance_min > 0 && std::isfinite(c.scene_distance_max) &&
@@ -237,6 +248,11 @@ std::vector<std::string> validate(const BakeConfig& c) {
                              std::to_string(c.scene_image_height) + " are not allowed: the pixel angle would be " +
                              format_number(derived) + " arcmin, must be 0.001 <= pixel-angle <= 600 (arcmin)");
     }
+    const double preset = scene_source_diameter(c.scene_source);
+    if (preset > 0 && c.source_diameter != defaults.source_diameter && c.source_diameter != preset)
+        errors.push_back("--source-diameter = " + format_number(c.source_diameter) +
+                         " is not allowed with --scene-source = " + c.scene_source +
+                         ": the preset derives source-diameter = " + format_number(preset) + "; give one or the other");
     if ((c.scene_distance_min > 0) != (c.scene_distance_max > 0))
         errors.push_back("--scene-distance-min = " + format_number(c.scene_distance_min) +
                          " and --scene-distance-max = " + format_number(c.scene_distance_max) +

@@ -103,30 +103,50 @@ void shape_quantiles(const ShapeLaw& law, double count, double coordinate, doubl
 bool texel_air_directions(const BakeConfig& c, int i, int j, int k, double l[3], double v[3]) {
     const double n = c.resin_index;
     double li[3], vi[3];
-    ref_double::spk_texel_resin_directions(n, theta_h_warp(c), i, j, k, c.theta_h_res, c.theta_d_res, c.phi_d_res, li,
-                                           vi);
+    ref_double::spk_texel_resin_directions(n, lut_axes(c), i, j, k, li, vi);
     const double cl = ref_double::spk_air_cosine(n, li), cv = ref_double::spk_air_cosine(n, vi);
     l[0] = n * li[0], l[1] = n * li[1], l[2] = cl;
     v[0] = n * vi[0], v[1] = n * vi[1], v[2] = cv;
     return cl > 0 && cv > 0 && li[2] > 0 && vi[2] > 0;
 }
 
-LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)), warp_(theta_h_warp(lut_.config)) {}
+LutSampler::LutSampler(Lut lut) : lut_(std::move(lut)), axes_(lut_axes(lut_.config)) {}
+
+void LutSampler::coordinates(const double l[3], const double v[3], double coord[3]) const {
+    // The refracted directions' half/difference angles (docs/lut-format.md §4), then the axes'
+    // inverses (§3): θ_h' = R u^p, θ_d' = asin(sin(D u)/n), φ_d' = π u.
+    const double n = lut_.config.resin_index;
+    double li[3], vi[3];
+    ref_double::spk_refract_in(n, l, li);
+    ref_double::spk_refract_in(n, v, vi);
+    HalfDiffAngles a = half_diff_angles(li, vi);
+    coord[0] = std::pow(a.theta_h / axes_.theta_h_max, 1 / axes_.warp) * (axes_.res_theta_h - 1);
+    coord[1] = std::asin(std::min(1.0, n * std::sin(a.theta_d))) / axes_.theta_d_air_max * (axes_.res_theta_d - 1);
+    coord[2] = a.phi_d / M_PI * (axes_.res_phi_d - 1);
+}
+
+// Beyond the last node by more than rounding (1e-9 of the axis): over the whole hemisphere no pair
+// is, θ_h' ≤ θ_c and θ_d' ≤ θ_c.
+bool LutSampler::beyond_domain(const double coord[3]) const {
+    const double slack = 1 + 1e-9;
+    return coord[0] > (axes_.res_theta_h - 1) * slack || coord[1] > (axes_.res_theta_d - 1) * slack;
+}
+
+bool LutSampler::outside_domain(const double l[3], const double v[3]) const {
+    if (l[2] <= 0 || v[2] <= 0) return false;
+    double coord[3];
+    coordinates(l, v, coord);
+    return beyond_domain(coord);
+}
 
 TexelStats LutSampler::lookup(const double l[3], const double v[3], int level) const {
     const BakeConfig& c = lut_.config;
     TexelStats s;
     if (l[2] <= 0 || v[2] <= 0) return s;
-    // The refracted directions' half/difference angles (docs/lut-format.md §4).
-    const double n = c.resin_index, range = std::asin(1 / n);
-    double li[3], vi[3];
-    ref_double::spk_refract_in(n, l, li);
-    ref_double::spk_refract_in(n, v, vi);
-    HalfDiffAngles a = half_diff_angles(li, vi);
     // Continuous texel coordinates; texel i is at coordinate i (docs/lut-format.md §3).
-    double coord[3] = {std::pow(a.theta_h / range, 1 / warp_) * (c.theta_h_res - 1),
-                       std::asin(std::min(1.0, n * std::sin(a.theta_d))) / (M_PI / 2) * (c.theta_d_res - 1),
-                       a.phi_d / M_PI * (c.phi_d_res - 1)};
+    double coord[3];
+    coordinates(l, v, coord);
+    s.outside_domain = beyond_domain(coord);
     int res[3] = {c.theta_h_res, c.theta_d_res, c.phi_d_res};
     int lo[3], hi[3];
     double f[3];

@@ -293,17 +293,21 @@ ExportReport export_engine_textures(const Lut& lut, const std::string& folder, c
     j["resinIndex"] = float(c.resin_index);
     j["sourceRadius"] = float(c.source_diameter * M_PI / 360);
     j["thetaHWarp"] = float(theta_h_warp(c));
+    j["thetaHMax"] = float(axis_domain(c).theta_h_max);
+    j["thetaDAirMax"] = float(axis_domain(c).theta_d_air_max);
     j["layout"] = {
         {"texture", "a 2D texture array of `layers` layers of thetaHRes x thetaDRes texels, stored as one image of "
                     "thetaHRes x (layers * thetaDRes) pixels, layer 0 on top"},
-        {"angles", "half/difference angles of the refracted directions (docs/lut-format.md sec. 4), "
-                   "theta_c = asin(1 / resinIndex)"},
+        {"angles", "half/difference angles of the refracted directions (docs/lut-format.md sec. 4), up to "
+                   "thetaHMax and asin(sin(thetaDAirMax) / resinIndex) (asin(1 / resinIndex) and pi/2 over the whole "
+                   "hemisphere; a lookup beyond is clamped to the edge)"},
         {"layer", "level * phiDRes + k, phi_d' = pi k / (phiDRes - 1)"},
-        {"row", "j within the layer, top row first: theta_d' = asin(sin((pi/2) j / (thetaDRes - 1)) / resinIndex)"},
-        {"column", "i: theta_h' = theta_c (i / (thetaHRes - 1))^thetaHWarp"},
-        {"uv", "((c_h + 0.5) / thetaHRes, (c_d + 0.5) / thetaDRes) with c_h = (theta_h' / theta_c)^(1 / thetaHWarp) "
-               "(thetaHRes - 1), c_d = asin(resinIndex sin theta_d') / (pi/2) (thetaDRes - 1), v = 0 at the top row "
-               "of a layer"},
+        {"row", "j within the layer, top row first: theta_d' = asin(sin(thetaDAirMax j / (thetaDRes - 1)) / "
+                "resinIndex)"},
+        {"column", "i: theta_h' = thetaHMax (i / (thetaHRes - 1))^thetaHWarp"},
+        {"uv", "((c_h + 0.5) / thetaHRes, (c_d + 0.5) / thetaDRes) with c_h = (theta_h' / thetaHMax)^(1 / "
+               "thetaHWarp) (thetaHRes - 1), c_d = asin(resinIndex sin theta_d') / thetaDAirMax (thetaDRes - 1), "
+               "v = 0 at the top row of a layer"},
         {"sampler", "linear min and mag filter, no mipmaps, clamp to edge; lerp the two phi_d layers in the shader"}};
     const ShapeLaw& law = lut.shape;
     j["law"] = {{"file", std::string(kLawFile)},

@@ -53,9 +53,10 @@ const char* kUnits = "N, mean, sparkle and var are reduced: divided by the air f
                      "small-source formula, 1 disk integrated); footprints: mm^2; distances: m; angles: radians";
 const char* kAxes =
     "half/difference angles of the refracted directions l', v' (resin index sparkleResinIndex), "
-    "theta_c = asin(1 / sparkleResinIndex); x: i in [0, thetaHRes), theta_h' = theta_c (i / (thetaHRes - 1))^p, "
-    "p = sparkleThetaHWarp; y: ((level * phiDRes + k) * thetaDRes + j), theta_d' = asin(sin(pi/2 j / "
-    "(thetaDRes - 1)) / sparkleResinIndex), phi_d' = pi k / (phiDRes - 1) (pi/2 if phiDRes = 1); level: "
+    "x: i in [0, thetaHRes), theta_h' = sparkleThetaHMax (i / (thetaHRes - 1))^p, p = sparkleThetaHWarp; "
+    "y: ((level * phiDRes + k) * thetaDRes + j), theta_d' = asin(sin(sparkleThetaDAirMax j / (thetaDRes - 1)) / "
+    "sparkleResinIndex), phi_d' = pi k / (phiDRes - 1) (pi/2 if phiDRes = 1); over the whole hemisphere "
+    "sparkleThetaHMax = asin(1 / sparkleResinIndex) and sparkleThetaDAirMax = pi/2; level: "
     "footprint baseFootprint * 4^level, distance x2 per level";
 
 std::string join(const std::vector<float>& v) {
@@ -349,9 +350,13 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
             path + ": LUT format version " + std::to_string(version) + " is not supported (this build reads version " +
             std::to_string(kLutFormatVersion) +
             (version < kLutFormatVersion
-                 ? ", whose axes are the refracted directions' and whose channels are reduced by the air factors: "
-                   "docs/lut-format.md). Re-bake it with this build: its configuration is the file's sparkleConfig "
-                   "attribute (`exrheader " +
+                 ? std::string(version < 4
+                                   ? ", whose axes are the refracted directions' and whose channels are reduced "
+                                     "by the air factors"
+                                   : ", whose axes' ranges follow the scene's light and view angles") +
+                       ": docs/lut-format.md). Re-bake it with this build: its configuration is the file's "
+                       "sparkleConfig "
+                       "attribute (`exrheader " +
                        path + "` prints it); save that text as a .toml file and run `sparkle bake --config FILE.toml`"
                  : ")"));
     // The paint and the rest of the bake, from the embedded configuration (for inspect --config
@@ -387,6 +392,8 @@ void check_header(const Imf::Header& h, const std::string& path, Lut& lut, FdISt
                                  " contradicts its configuration (" + format_number(lut.config.base_texel) + ")");
     const std::pair<const char*, double> air[] = {{"sparkleResinIndex", lut.config.resin_index},
                                                   {"sparkleThetaHWarp", theta_h_warp(lut.config)},
+                                                  {"sparkleThetaHMax", axis_domain(lut.config).theta_h_max},
+                                                  {"sparkleThetaDAirMax", axis_domain(lut.config).theta_d_air_max},
                                                   {"sparkleSourceRadius", lut.config.source_diameter * M_PI / 360}};
     for (const auto& [name, want] : air) {
         const float stated = attribute<Imf::FloatAttribute>(h, name, path).value();
@@ -504,17 +511,38 @@ double level_distance(const BakeConfig& c, int level) {
     return side_m / (c.pixel_angle / 60.0 * M_PI / 180.0);
 }
 
+AxisDomain axis_domain(const BakeConfig& c) {
+    const double n = c.resin_index, critical = std::asin(1 / n);
+    // The whole hemisphere exactly as before the cut (no round trip through the refraction).
+    if (c.scene_light_angle_max >= 90 && c.scene_view_angle_max >= 90) return {critical, M_PI / 2};
+    auto refracted = [n](double air_deg) { return std::asin(std::sin(std::min(air_deg, 90.0) * M_PI / 180) / n); };
+    const double half = (refracted(c.scene_light_angle_max) + refracted(c.scene_view_angle_max)) / 2;
+    return {half, std::asin(std::min(1.0, n * std::sin(half)))};
+}
+
 // The smallest exponent of {1, 1.25, …, 2} whose cell at θ_h' = σ is at most σ/8 wide: the
-// cell there is p θ_c (σ/θ_c)^{(p−1)/p} / (res − 1) (θ_h' = θ_c u^p). Linear for the default 12°
-// tilt spread, squared for narrow laws, which the linear axis would not resolve.
+// cell there is p R (σ/R)^{(p−1)/p} / (res − 1) (θ_h' = R u^p, R = θ_h,max). Linear for the
+// default 12° tilt spread, squared for narrow laws, which the linear axis would not resolve.
 double theta_h_warp(const BakeConfig& c) {
-    const double range = std::asin(1 / c.resin_index), sigma = std::min(c.tilt_spread * M_PI / 180, range);
+    const double range = axis_domain(c).theta_h_max, sigma = std::min(c.tilt_spread * M_PI / 180, range);
     for (int quarter = 4; quarter < 8; ++quarter) {
         const double p = quarter / 4.0;
         double width = p * range * std::pow(sigma / range, (p - 1) / p) / (c.theta_h_res - 1);
         if (width <= sigma / 8) return p;
     }
     return 2;
+}
+
+ref_double::SparkleAxes lut_axes(const BakeConfig& c) {
+    const AxisDomain domain = axis_domain(c);
+    ref_double::SparkleAxes axes;
+    axes.warp = theta_h_warp(c);
+    axes.theta_h_max = domain.theta_h_max;
+    axes.theta_d_air_max = domain.theta_d_air_max;
+    axes.res_theta_h = c.theta_h_res;
+    axes.res_theta_d = c.theta_d_res;
+    axes.res_phi_d = c.phi_d_res;
+    return axes;
 }
 
 const std::vector<std::string>& channel_names() {
@@ -673,6 +701,8 @@ void insert_sparkle_attributes(Imf::Header& header, const Lut& lut) {
     header.insert("sparkleBaseTexel", Imf::FloatAttribute(float(c.base_texel)));
     header.insert("sparkleResinIndex", Imf::FloatAttribute(float(c.resin_index)));
     header.insert("sparkleThetaHWarp", Imf::FloatAttribute(float(theta_h_warp(c))));
+    header.insert("sparkleThetaHMax", Imf::FloatAttribute(float(axis_domain(c).theta_h_max)));
+    header.insert("sparkleThetaDAirMax", Imf::FloatAttribute(float(axis_domain(c).theta_d_air_max)));
     header.insert("sparkleSourceRadius", Imf::FloatAttribute(float(c.source_diameter * M_PI / 360)));
     header.insert("sparklePixelAngleArcmin", Imf::FloatAttribute(float(c.pixel_angle)));
     header.insert("sparkleFootprints", Imf::FloatVectorAttribute(footprints));

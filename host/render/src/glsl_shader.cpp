@@ -86,7 +86,9 @@ uniform SpkLutInfo spk_info;
 uniform uint spk_seed;
 uniform int spk_width;
 uniform int spk_count;
-uniform int spk_output;  // 0: spk_shade's delta; 1: the lookup at the drawn level (mean.RGB, N); 2: its law (q0, q10, q19, k)
+// 0: spk_shade's delta; 1: the lookup at the drawn level (mean.RGB, N); 2: its law (q0, q10, q19, k);
+// 3: (outsideDomain, N, k, 0)
+uniform int spk_output;
 layout(location = 0) out vec4 spk_delta;
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
@@ -102,7 +104,9 @@ void main() {
     }
     int k = spk_choose_level(spk_info, spk_level_of_footprint(spk_info, px.l_footprint.w), px.position.xy, spk_seed);
     SpkStats st = spk_lookup(spk_info, px.l_footprint.xyz, px.v.xyz, k);
-    spk_delta = spk_output == 1 ? vec4(st.mean, st.count) : vec4(st.q[0], st.q[10], st.q[19], float(k));
+    spk_delta = spk_output == 1   ? vec4(st.mean, st.count)
+                : spk_output == 2 ? vec4(st.q[0], st.q[10], st.q[19], float(k))
+                                  : vec4(st.outsideDomain ? 1.0 : 0.0, st.count, float(k), 0.0);
 }
 )";
 
@@ -257,6 +261,8 @@ GlslShader::GlslShader(const std::string& shader_source, const std::string& expo
     set_float("spk_info.resinIndex", j.at("resinIndex"));
     set_float("spk_info.sourceRadius", j.at("sourceRadius"));
     set_float("spk_info.thetaHWarp", j.at("thetaHWarp"));
+    set_float("spk_info.thetaHMax", j.at("thetaHMax"));
+    set_float("spk_info.thetaDAirMax", j.at("thetaDAirMax"));
     set_int("spk_info.lawRows", rows);
     set_int("spk_info.lawColumns", columns);
     set_float("spk_info.lawLogNMin", law.at("logNMin"));

@@ -425,6 +425,7 @@ PixelSample SceneRenderer::sample(int x, int y) const {
         const TexelStats stats = sampler_.lookup(s.l, s.v, 0);  // mean.RGB is the same at every level
         double delta[3];
         sampler_.shade(s.l, s.v, s.footprint_mm2, s.surface_mm[0], s.surface_mm[1], uint32_t(scene_.seed), delta);
+        s.outside_domain = stats.outside_domain;
         for (int k = 0; k < 3; ++k) {
             s.flake_mean[k] = s.irradiance * stats.mean[k];
             s.sparkle[k] = s.irradiance * delta[k];
@@ -453,7 +454,7 @@ RgbImage SceneRenderer::render(const RenderOptions& options, std::vector<uint8_t
                 const PixelSample s = sample(x, y);
                 const size_t i = size_t(y) * image.width + x;
                 for (int k = 0; k < 3; ++k) image.rgb[3 * i + k] = float(s.radiance[k]);
-                if (object_mask) (*object_mask)[i] = s.hit;
+                if (object_mask) (*object_mask)[i] = s.hit ? (s.outside_domain ? 2 : 1) : 0;
             }
             const int finished = ++done;
             if (options.progress) {

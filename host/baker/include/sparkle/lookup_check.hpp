@@ -34,8 +34,9 @@ const char* check_quantity_name(int quantity);
 struct LookupPoint {
     double l[3], v[3];
     int level = 0;
-    double max_angle_deg = 0;  // max(θ_l, θ_v)
-    bool peak = false;         // the exact N at least a tenth of the largest N of its level
+    double max_angle_deg = 0;     // max(θ_l, θ_v)
+    bool peak = false;            // the exact N at least a tenth of the largest N of its level
+    bool outside_domain = false;  // beyond the LUT's axes (a scene-cut LUT's clamped lookup)
     std::array<double, kCheckQuantityCount> error{};
 };
 
@@ -49,7 +50,8 @@ struct CheckRegion {
 };
 
 struct LookupCheck {
-    double light_angle_max = 90, view_angle_max = 90;  // the points' domain (the LUT's scene keys)
+    double light_angle_max = 90, view_angle_max = 90;  // the points' domain (the LUT's scene keys by default)
+    size_t outside_domain = 0;                         // points beyond the LUT's axes (LutSampler::outside_domain)
     double reference_tolerance = 0;                    // the --tolerance the reference was prepared with
     std::vector<LookupPoint> points;
     std::vector<CheckRegion> regions;
@@ -61,9 +63,12 @@ struct LookupCheck {
 // the error is then the lookup's alone (interpolation, float storage). `reference_tolerance` > 0
 // prepares the reference with that --tolerance instead (the shape table of the law of the sum
 // finer), so that the error also counts what the LUT's own --tolerance let the sum law be off
-// (the speed-against-accuracy chart of `make bench`, docs/accuracy.md).
+// (the speed-against-accuracy chart of `make bench`, docs/accuracy.md). The reference covers the
+// whole hemisphere whatever the LUT's domain. The points lie within `light_angle_max` and
+// `view_angle_max` degrees of the normal (0: the LUT's scene-light-angle-max and
+// scene-view-angle-max); beyond a scene-cut LUT's domain they measure its clamping.
 LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed = 1, int threads = 0,
-                         double reference_tolerance = 0);
+                         double reference_tolerance = 0, double light_angle_max = 0, double view_angle_max = 0);
 
 // The figure a grid must meet: the largest of the 99th percentiles of the check's N, mean and var
 // (relative) and quantile (fraction of the spread) errors over its points up to kPeakFlankMaxAngle

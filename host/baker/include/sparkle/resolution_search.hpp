@@ -24,6 +24,7 @@ struct ResolutionSearch {
     double light_angle_max = 90, view_angle_max = 90;  // the domain (the scene's, docs/accuracy.md)
     std::vector<GridTrial> trials;                     // in the order baked
     GridTrial result;                                  // the grid taken, checked again with kFinalSamples points
+    bool phi_d_dropped = false;                        // one texel along φ_d met the tolerance
     double seconds = 0;
     std::string text() const;  // the header's sparkleResolutionSearch
 };
@@ -31,7 +32,11 @@ struct ResolutionSearch {
 // The search: from 16 × 6 × 4, each step bakes the grid with each axis 1.5 times finer (the
 // configuration's levels and everything else as given) and goes on from the one with the smallest
 // figure, until a grid's figure over kSearchSamples check points is at most 0.9 × the tolerance
-// (room for the sampling of the 99th percentile); then that grid's LUT is checked with
+// (room for the sampling of the 99th percentile). Then the axis the scene may not need is tried
+// away: the grid with one texel along φ_d (the statistics at φ_d' = 90°) is taken where it meets
+// the same goal, as it does for a narrow domain (light and view within 20° of the normal: 0.012
+// against 0.0034 with two texels, the default grid) and not for the hemisphere (0.16 overcast).
+// Then that grid's LUT is checked with
 // kFinalSamples points and returned, its configuration the chosen grid with interp-tolerance 0
 // (re-baking it gives the same LUT) and `resolution_search` saying what was done. Throws BakeError
 // if grids up to `max_res` (θ_h, θ_d, φ_d; kSearchMaxRes) do not meet the tolerance.

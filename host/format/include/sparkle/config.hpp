@@ -37,8 +37,8 @@ struct BakeConfig {
     // Scene: what the LUT will be seen at (scene_bake_config). Distances in m: both 0 (off), or the
     // camera's nearest and farthest distance, from which (with pixel_angle) the bake derives
     // base_texel and levels. The largest angles of the light and of the view from the paint normal
-    // that the scene shows bound the domain over which --interp-tolerance and `sparkle check`
-    // measure the lookups (the LUT still covers every direction).
+    // that the scene shows cut the LUT's angular axes to the pairs they allow (axis_domain, lut.hpp)
+    // and bound the domain over which --interp-tolerance and `sparkle check` measure the lookups.
     double scene_distance_min = 0, scene_distance_max = 0;
     double scene_light_angle_max = 90, scene_view_angle_max = 90;
     // The camera as a field of view and an image height instead of pixel_angle: both 0 (off), or
@@ -46,6 +46,11 @@ struct BakeConfig {
     // scene_bake_config derives pixel_angle, the centre pixel's angle 2·atan(tan(fov/2)/height).
     double scene_fov = 0;
     int scene_image_height = 0;
+    // The sky as a preset instead of source_diameter: none (off), clear-sun (the sun's 0.533°
+    // disk), hazy (a 5° disk: the sun with its circumsolar aureole, the field a pyrheliometer counts
+    // as direct sun) or overcast (a 20° disk, examples/light-overcast.toml); scene_bake_config sets
+    // source_diameter from it.
+    std::string scene_source = "none";
     // > 0: the bake chooses theta-h-res, theta-d-res and phi-d-res so that the lookup check's 99th
     // percentiles below 85° (N, mean, var, quantiles) meet it (resolution_search.hpp); 0: the grid as given.
     double interp_tolerance = 0;
@@ -72,13 +77,15 @@ struct ParamSpec {
 };
 
 // The configuration a bake uses: with scene-fov and scene-image-height set, pixel_angle =
-// 2·atan(tan(fov/2)/height) (the centre pixel's, in arcmin); with scene distances set,
+// 2·atan(tan(fov/2)/height) (the centre pixel's, in arcmin); with scene-source set,
+// source_diameter = scene_source_diameter(scene_source); with scene distances set,
 // base_texel = d_min·(pixel angle), so that level 0 is a pixel's footprint at d_min seen along the
 // normal, and the fewest levels whose last footprint holds a pixel's at d_max seen at
 // min(scene_view_angle_max, 85°) (the 1/cos θ_v stretch); otherwise `config` itself. validate()
-// refuses a scene beside other levels, base-texel or pixel-angle.
+// refuses a scene beside other levels, base-texel, pixel-angle or source-diameter.
 BakeConfig scene_bake_config(const BakeConfig& config);
 double camera_pixel_angle(double fov_deg, int image_height);  // arcmin
+double scene_source_diameter(const std::string& preset);      // degrees; 0 for none
 constexpr double kSceneStretchAngleMax = 85;
 
 // Every parameter, in the order of the documentation.

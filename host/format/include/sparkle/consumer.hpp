@@ -14,6 +14,9 @@ struct TexelStats {
     double mean[3] = {0, 0, 0}, sparkle[3] = {0, 0, 0}, var[3] = {0, 0, 0};
     double quantile[kQuantileCount] = {};  // of X given K ≥ 1, in mean sparkles
     double shape_coordinate = 0;           // Hκ, or Δ for shared occluders
+    // The pair lies beyond the LUT's angular domain (a scene-cut bake, docs/lut-format.md §3): the
+    // statistics are those at the domain's edge (the coordinates clamped), not the pair's own.
+    bool outside_domain = false;
 };
 
 // The half/difference angles of a (light, view) pair, unit vectors with the normal along +z;
@@ -115,9 +118,17 @@ public:
     void shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
                double delta[3]) const;
 
+    // Whether the pair (both above the horizon) lies beyond the LUT's angular domain, where lookup
+    // clamps to the domain's edge; never over the whole hemisphere.
+    bool outside_domain(const double l[3], const double v[3]) const;
+
 private:
+    // The pair's continuous texel coordinates (θ_h', θ_d', φ_d'), unclamped (texel i at i).
+    void coordinates(const double l[3], const double v[3], double coord[3]) const;
+    bool beyond_domain(const double coord[3]) const;
+
     Lut lut_;
-    double warp_;  // theta_h_warp of its configuration
+    ref_double::SparkleAxes axes_;  // lut_axes of its configuration
 };
 
 }  // namespace sparkle

@@ -16,8 +16,9 @@
 namespace sparkle {
 
 // 2: the per-texel `method` and `source` channels; 3: `occlusion`; 4: the refracted directions' axes,
-// the channels reduced by the air factors, sparkleResinIndex and sparkleSourceRadius
-constexpr int kLutFormatVersion = 4;
+// the channels reduced by the air factors, sparkleResinIndex and sparkleSourceRadius; 5: the axes'
+// ranges cut to the scene's angles (sparkleThetaHMax, sparkleThetaDAirMax)
+constexpr int kLutFormatVersion = 5;
 
 // An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
 // gigabytes on one thread first would serialise what the devices then do in parallel.
@@ -49,9 +50,23 @@ const std::array<double, kQuantileCount>& quantile_levels();
 double level_footprint(const BakeConfig& config, int level);
 double level_distance(const BakeConfig& config, int level);
 
-// The exponent p of the θ_h' axis, θ_h' = θ_c (i/(res − 1))^p (docs/lut-format.md §3): from 1
+// The exponent p of the θ_h' axis, θ_h' = θ_h,max (i/(res − 1))^p (docs/lut-format.md §3): from 1
 // (linear) for broad flake laws to 2 for narrow ones, chosen from the tilt spread and thetaHRes.
 double theta_h_warp(const BakeConfig& config);
+
+// The angular domain the axes span (docs/lut-format.md §3), radians: θ_h' up to theta_h_max and
+// θ_d' up to asin(sin(theta_d_air_max)/n). Over the whole hemisphere (the scene's light and view
+// angles 90°) θ_c = asin(1/n) and π/2. A scene whose light stays within θ_l,max and view within
+// θ_v,max of the normal refracts into θ_l' ≤ a = asin(sin θ_l,max / n) and θ_v' ≤ b likewise;
+// then θ_h' ≤ (a + b)/2 (h' is the midpoint of the arc from l' to v', and the angle from the
+// normal is convex along arcs inside the cone) and θ_d' ≤ (a + b)/2 (half the angle between l'
+// and v'): both bounds are met, θ_h' by l', v' at a and b in one azimuth, θ_d' in opposite ones.
+struct AxisDomain {
+    double theta_h_max = 0, theta_d_air_max = 0;
+};
+AxisDomain axis_domain(const BakeConfig& config);
+// The axes as the kernels' maths takes them (warp, ranges, resolutions).
+ref_double::SparkleAxes lut_axes(const BakeConfig& config);
 
 // The LUT's channel names in kernel channel order: N, P0, mean.{R,G,B}, sparkle.{R,G,B},
 // var.{R,G,B}, quantile.00 … quantile.19, method (SPK_SUM_* of the law that served the texel),

@@ -39,8 +39,9 @@ public:
 
     // spk_shade's delta (RGB) for each input, as a width × height pass (width · height ≥ the
     // inputs; the rest of the pass is empty); `seconds` (if given): the pass's draw to glFinish.
-    // `output` 1 and 2 (four floats a pixel) are diagnostics: spk_lookup at the level spk_shade
-    // picks, (mean.RGB, N) and (q₀, q₁₀, q₁₉, the level).
+    // `output` 1, 2 and 3 (four floats a pixel) are diagnostics: spk_lookup at the level spk_shade
+    // picks, (mean.RGB, N), (q₀, q₁₀, q₁₉, the level) and (1 outside the LUT's domain else 0, N,
+    // the level, 0).
     std::vector<float> shade(const std::vector<ShadeInput>& inputs, int width, int height, unsigned seed,
                              double* seconds = nullptr, int output = 0);
     // GL_RENDERER and GL_VERSION of the context.

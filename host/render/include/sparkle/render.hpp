@@ -71,14 +71,15 @@ struct PixelSample {
     double position[3]{};  // world, m
     double normal[3]{};    // world
     double tangent[3]{}, bitangent[3]{};
-    double surface_mm[2]{};    // the object's parameterisation (docs/lut-format.md §8 step 4)
-    double footprint_mm2 = 0;  // |∂p/∂x × ∂p/∂y| of the pixel, mm²
-    double l[3]{}, v[3]{};     // local (normal +z) directions to the sun and to the eye
-    double irradiance = 0;     // E: the source's part above the horizon (lut-format §8 step 7)
-    double regular[3]{};       // base colour and coat
-    double flake_mean[3]{};    // E·mean.RGB
-    double sparkle[3]{};       // E·(drawn sum − mean.RGB)
-    double radiance[3]{};      // regular + flake_mean + sparkle (or the background where no hit)
+    double surface_mm[2]{};       // the object's parameterisation (docs/lut-format.md §8 step 4)
+    double footprint_mm2 = 0;     // |∂p/∂x × ∂p/∂y| of the pixel, mm²
+    double l[3]{}, v[3]{};        // local (normal +z) directions to the sun and to the eye
+    double irradiance = 0;        // E: the source's part above the horizon (lut-format §8 step 7)
+    double regular[3]{};          // base colour and coat
+    double flake_mean[3]{};       // E·mean.RGB
+    double sparkle[3]{};          // E·(drawn sum − mean.RGB)
+    double radiance[3]{};         // regular + flake_mean + sparkle (or the background where no hit)
+    bool outside_domain = false;  // the pair lies beyond a scene-cut LUT's angles (TexelStats)
 };
 
 struct RenderOptions {
@@ -96,7 +97,9 @@ public:
     SceneRenderer(const LutSampler& sampler, RenderScene scene);
     // The pixel (x, y) from the top left, through its centre.
     PixelSample sample(int x, int y) const;
-    // Every pixel; `object_mask` (if given): 1 where the pixel sees the object.
+    // Every pixel; `object_mask` (if given): 1 where the pixel sees the object, 2 where it does and
+    // its (light, view) pair lies beyond the LUT's angular domain (PixelSample::outside_domain), 0
+    // elsewhere.
     RgbImage render(const RenderOptions& options = {}, std::vector<uint8_t>* object_mask = nullptr) const;
     const RenderScene& scene() const { return scene_; }
 
