@@ -332,6 +332,15 @@ TEST(Scene, TheScenesAnglesCutTheAxesToThePairsTheyAllow) {
         direction(60.5, phi, v);
         EXPECT_TRUE(sampler.outside_domain(l, v)) << phi;
     }
+    // inspect states the cut axes and the domain.
+    const std::string dir = test::make_temp_dir("scene-cut");
+    write_lut(dir + "/cut.exr", lut);
+    const auto inspect = test::run_command(test::cli_path() + " inspect " + dir + "/cut.exr");
+    EXPECT_EQ(inspect.exit_code, 0) << inspect.err;
+    EXPECT_NE(inspect.out.find("theta_h' = 30.32 deg u^"), std::string::npos) << inspect.out;
+    EXPECT_NE(inspect.out.find("theta_d' = asin(sin(49.22 deg u) / 1.5)"), std::string::npos) << inspect.out;
+    EXPECT_NE(inspect.out.find("domain: light up to 40 deg, view up to 60 deg"), std::string::npos) << inspect.out;
+    fs::remove_all(dir);
     const GridFigure own = grid_figure(check_lookup(lut, 30000, 7));
     const GridFigure reference = grid_figure(check_lookup(full, 30000, 7, 0, 0, 40, 60));
     std::cout << "lookup figure in the domain: cut " << own.worst << ", whole hemisphere's LUT " << reference.worst

@@ -426,10 +426,19 @@ int run_inspect(const std::string& path, bool config_only, bool map_given, int m
     const BakeConfig& c = lut.config;
     std::printf("%s: sparkle LUT format %d, written by %s on %s\n", path.c_str(), kLutFormatVersion,
                 lut.software.c_str(), lut.devices.c_str());
-    std::printf("axes: theta_h %d texels, warped theta_h = (pi/2) u^2, u = (i + 0.5)/%d\n", c.theta_h_res,
-                c.theta_h_res);
-    std::printf("      theta_d %d texels on [0, pi/2]; phi_d %d texels on [0, pi] (cell centres)\n", c.theta_d_res,
-                c.phi_d_res);
+    // The axes as docs/lut-format.md §3 states them: the refracted directions' angles, on nodes.
+    const AxisDomain domain = axis_domain(c);
+    const double deg = 180 / M_PI;
+    std::printf("axes (refracted directions, texels on nodes, u = index / (res - 1)): theta_h' %d texels, "
+                "theta_h' = %.4g deg u^%s\n",
+                c.theta_h_res, domain.theta_h_max * deg, format_number(theta_h_warp(c)).c_str());
+    std::printf("      theta_d' %d texels, theta_d' = asin(sin(%.4g deg u) / %s); phi_d' %d texels on [0, 180] deg%s\n",
+                c.theta_d_res, domain.theta_d_air_max * deg, format_number(c.resin_index).c_str(), c.phi_d_res,
+                c.phi_d_res == 1 ? " (one: dropped, at 90)" : "");
+    if (c.scene_light_angle_max < 90 || c.scene_view_angle_max < 90)
+        std::printf(
+            "      domain: light up to %s deg, view up to %s deg from the normal (beyond: clamped and flagged)\n",
+            format_number(c.scene_light_angle_max).c_str(), format_number(c.scene_view_angle_max).c_str());
     std::printf("      atlas %d x %d: x = i, y = (level * %d + k) * %d + j\n", c.theta_h_res,
                 c.levels * c.phi_d_res * c.theta_d_res, c.phi_d_res, c.theta_d_res);
     std::printf("levels (footprint x4, distance x2 per level; %s arcmin pixels):\n",
