@@ -966,7 +966,7 @@ TEST(CliInspect, ListsChannelsAndLevels) {
     EXPECT_TRUE(std::regex_search(r.out, std::regex("\n +0: footprint"))) << r.out;
     EXPECT_TRUE(std::regex_search(r.out, std::regex("\n +1: footprint"))) << r.out;
     EXPECT_FALSE(std::regex_search(r.out, std::regex("\n +2: footprint"))) << "only 2 levels were baked\n" << r.out;
-    EXPECT_TRUE(contains(r.out, "theta_h 8 texels")) << r.out;
+    EXPECT_TRUE(contains(r.out, "theta_h' 8 texels, theta_h' = 41.81 deg u^")) << r.out;
     EXPECT_TRUE(contains(r.out, std::string("sparkle ") + sparkle::kVersion)) << r.out;
     EXPECT_TRUE(contains(r.out, "configuration:")) << r.out;
     EXPECT_TRUE(contains(r.out, "\nocclusion: shared: ")) << r.out;
