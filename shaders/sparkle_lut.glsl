@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 4) in GLSL 4.50;
+// sparkle_lut.glsl - the engine recipe of docs/lut-format.md (LUT format version 5) in GLSL 4.50;
 // the format's quantile, `method` and `source` channels are informational and not needed here.
 // The same recipe as the reference consumer, host/format/src/consumer.cpp (LutSampler::shade), in float.
 //
@@ -228,8 +228,9 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     vec2 c = vec2(pow(a.x / info.thetaHMax, 1.0 / info.thetaHWarp),
                   atan(sd, sqrt(max(1.0 - sd * sd, 0.0))) / info.thetaDAirMax) *
              vec2(res - 1);
-    // Beyond the last texel by more than float rounding: a pair outside a scene-cut LUT's domain.
-    s.outsideDomain = any(greaterThan(c, vec2(res - 1) * 1.0001));
+    // Beyond the last texel by more than 1e-3 of the axis (float atan may be thousands of ulp off):
+    // a pair outside a scene-cut LUT's domain, as LutSampler::outside_domain decides it.
+    s.outsideDomain = any(greaterThan(c, vec2(res - 1) * 1.001));
     vec2 uv = (c + 0.5) / vec2(res);
 #ifdef SPK_LUT_FLIP_V
     uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)

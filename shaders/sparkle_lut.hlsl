@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
-// sparkle_lut.hlsl - the engine recipe of docs/lut-format.md (LUT format version 4) in HLSL (Shader
+// sparkle_lut.hlsl - the engine recipe of docs/lut-format.md (LUT format version 5) in HLSL (Shader
 // Model 5.1 / 6 style); the format's quantile, `method` and `source` channels are informational
 // and not needed here. The same recipe as shaders/sparkle_lut.glsl and as the reference consumer,
 // host/format/src/consumer.cpp (LutSampler::shade), in float; the functions, structs and constants
@@ -283,8 +283,9 @@ SpkStats spk_lookup(SpkLutInfo info, float3 l, float3 v, int level) {
     float2 c = float2(pow(a.x / info.thetaHMax, 1.0 / info.thetaHWarp),
                       atan2(sd, sqrt(max(1.0 - sd * sd, 0.0))) / info.thetaDAirMax) *
                (float2)(res - 1);
-    // Beyond the last texel by more than float rounding: a pair outside a scene-cut LUT's domain.
-    s.outsideDomain = any(c > (float2)(res - 1) * 1.0001);
+    // Beyond the last texel by more than 1e-3 of the axis (float atan may be thousands of ulp off):
+    // a pair outside a scene-cut LUT's domain, as LutSampler::outside_domain decides it.
+    s.outsideDomain = any(c > (float2)(res - 1) * 1.001);
     float2 uv = (c + 0.5) / (float2)res;
 #ifdef SPK_LUT_FLIP_V
     uv.y = 1.0 - uv.y;  // an importer that put each layer's top row at v = 1 (docs/lut-format.md sec. 13)

@@ -780,20 +780,26 @@ TEST(LutIo, AttributeWhoseSizeFieldDisagreesWithItsContentsIsRefused) {
 
 // Every seed of the reader's fuzzer (tests/fuzz/corpus/lut: hand-made damage and what the fuzzer
 // found) is read or refused with a std::runtime_error; under the sanitizers, without a memory
-// error. (That none allocates much: CliMemory.FuzzCorpusIsInspectedInASmallAddressSpace.)
+// error. (That none allocates much: CliMemory.FuzzCorpusIsInspectedInASmallAddressSpace.) The
+// seeds named valid-* are read: a format change must re-bake them, or the fuzzer starts from
+// files the version check refuses and never reaches the parsing behind it.
 TEST(LutIo, FuzzCorpusIsReadOrRefused) {
-    int files = 0;
+    int files = 0, valid = 0;
     for (const auto& entry : fs::directory_iterator(test::source_dir() + "/tests/fuzz/corpus/lut")) {
         ++files;
+        const bool should_read = entry.path().filename().string().rfind("valid-", 0) == 0;
+        valid += should_read;
         try {
             Lut lut = read_lut(entry.path().string());
             EXPECT_TRUE(validate(lut.config).empty()) << entry.path();
-        } catch (const std::runtime_error&) {
+        } catch (const std::runtime_error& e) {
+            EXPECT_FALSE(should_read) << entry.path() << " is refused: " << e.what();
         } catch (const std::exception& e) {
             ADD_FAILURE() << entry.path() << ": not a std::runtime_error: " << e.what();
         }
     }
     EXPECT_GE(files, 5);
+    EXPECT_GE(valid, 1);
 }
 
 // --compression: each lossless codec writes a file whose header says it and whose every value reads

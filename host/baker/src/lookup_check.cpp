@@ -100,10 +100,10 @@ LookupCheck check_lookup(const Lut& lut, size_t samples, uint64_t seed, int thre
     LookupCheck check;
     const BakeConfig& c = lut.config;
     auto t0 = Clock::now();
-    // The reference: the model at exact directions, prepared over the whole hemisphere (its
-    // configuration's angular domain only sizes a grid it does not use).
+    // The reference: the model at exact directions, prepared as the LUT's configuration prepares it
+    // (the same shape table; the axes' domain enters only through the range of shape coordinates an
+    // interference paint's table spans), so that the error is the lookup's alone.
     BakeConfig reference = c;
-    reference.scene_light_angle_max = reference.scene_view_angle_max = 90;
     if (reference_tolerance != 0) {
         reference.tolerance = reference_tolerance;
         const std::vector<std::string> errors = validate(reference);

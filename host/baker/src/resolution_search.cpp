@@ -25,7 +25,7 @@ std::string ResolutionSearch::text() const {
                   f.points, kFinalSamples, f.p99[kCheckN], f.p99[kCheckMean], f.p99[kCheckVar], f.p99[kCheckQuantiles],
                   trials.size(), kSearchSamples, seconds);
     std::string out = head;
-    if (phi_d_dropped) out.insert(out.find(";"), " (phi_d dropped: one texel along it meets the tolerance here)");
+    if (phi_d_dropped) out.insert(out.find(';'), " (phi_d dropped: one texel along it meets the tolerance here)");
     for (const GridTrial& t : trials) {
         char line[128];
         std::snprintf(line, sizeof line, " %dx%dx%d %.3g%s;", t.theta_h_res, t.theta_d_res, t.phi_d_res, t.figure.worst,

@@ -125,10 +125,11 @@ void LutSampler::coordinates(const double l[3], const double v[3], double coord[
     coord[2] = a.phi_d / M_PI * (axes_.res_phi_d - 1);
 }
 
-// Beyond the last node by more than rounding (1e-9 of the axis): over the whole hemisphere no pair
-// is, θ_h' ≤ θ_c and θ_d' ≤ θ_c.
+// Beyond the last node by more than 10⁻³ of the axis, as the shaders decide it (their float atan
+// may be thousands of ulp off: Vulkan allows 4096): over the whole hemisphere no pair is,
+// θ_h' ≤ θ_c and θ_d' ≤ θ_c; within the margin the clamp moves a lookup by less than 10⁻³ of the axis.
 bool LutSampler::beyond_domain(const double coord[3]) const {
-    const double slack = 1 + 1e-9;
+    const double slack = 1 + 1e-3;
     return coord[0] > (axes_.res_theta_h - 1) * slack || coord[1] > (axes_.res_theta_d - 1) * slack;
 }
 

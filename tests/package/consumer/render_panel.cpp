@@ -17,7 +17,7 @@ int main(int argc, char** argv) {
     const std::string exr = std::string(argv[2]) + ".exr", png = std::string(argv[2]) + ".png";
     sparkle::write_images(exr, image, png, sparkle::tone_map(image, mask, 0).rgb);
     size_t object = 0;
-    for (uint8_t m : mask) object += m;
+    for (uint8_t m : mask) object += m != 0;
     std::printf("rendered %d x %d, %zu pixels on the panel\n", image.width, image.height, object);
     return object > 0 ? 0 : 1;
 }

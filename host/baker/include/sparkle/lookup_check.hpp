@@ -63,8 +63,7 @@ struct LookupCheck {
 // the error is then the lookup's alone (interpolation, float storage). `reference_tolerance` > 0
 // prepares the reference with that --tolerance instead (the shape table of the law of the sum
 // finer), so that the error also counts what the LUT's own --tolerance let the sum law be off
-// (the speed-against-accuracy chart of `make bench`, docs/accuracy.md). The reference covers the
-// whole hemisphere whatever the LUT's domain. The points lie within `light_angle_max` and
+// (the speed-against-accuracy chart of `make bench`, docs/accuracy.md). The points lie within `light_angle_max` and
 // `view_angle_max` degrees of the normal (0: the LUT's scene-light-angle-max and
 // scene-view-angle-max); beyond a scene-cut LUT's domain they measure its clamping.
 LookupCheck check_lookup(const Lut& lut, size_t samples = 30000, uint64_t seed = 1, int threads = 0,

@@ -118,8 +118,8 @@ public:
     void shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
                double delta[3]) const;
 
-    // Whether the pair (both above the horizon) lies beyond the LUT's angular domain, where lookup
-    // clamps to the domain's edge; never over the whole hemisphere.
+    // Whether the pair (both above the horizon) lies beyond the LUT's angular domain by more than
+    // 10⁻³ of an axis, where lookup clamps to the domain's edge; never over the whole hemisphere.
     bool outside_domain(const double l[3], const double v[3]) const;
 
 private:
