@@ -93,9 +93,17 @@ sparkle_layer(format
   PUBLIC OpenEXR::OpenEXR
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json PNG::PNG)
 # The scene renderer of `sparkle render` (the reference consumer, per pixel, on the CPU).
-# glsl_shader.cpp: shaders/sparkle_lut.glsl run in a headless EGL OpenGL 4.5 context.
+# glsl_shader.cpp: shaders/sparkle_lut.glsl run in a headless EGL OpenGL 4.5 context; the shader's
+# text is compiled in (`sparkle render --backend glsl` works from any folder).
+set(EMBEDDED_GLSL ${PROJECT_BINARY_DIR}/generated/embedded_glsl.cpp)
+add_custom_command(
+  OUTPUT ${EMBEDDED_GLSL}
+  COMMAND ${CMAKE_COMMAND} -DINPUT=${PROJECT_SOURCE_DIR}/shaders/sparkle_lut.glsl -DOUTPUT=${EMBEDDED_GLSL}
+          -DNAME=kEmbeddedGlsl -P ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  DEPENDS ${PROJECT_SOURCE_DIR}/shaders/sparkle_lut.glsl ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  COMMENT "Embedding the GLSL recipe")
 sparkle_layer(render
-  SOURCES host/render/src/render.cpp host/render/src/glsl_shader.cpp
+  SOURCES host/render/src/render.cpp host/render/src/glsl_shader.cpp ${EMBEDDED_GLSL}
   INCLUDE ${PROJECT_SOURCE_DIR}/host/render/include
   PUBLIC sparkle_format Threads::Threads
   PRIVATE tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json OpenGL::OpenGL OpenGL::EGL)

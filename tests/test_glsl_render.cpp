@@ -15,6 +15,7 @@
 #include "sparkle/baker.hpp"
 #include "sparkle/export.hpp"
 #include "sparkle/glsl_shader.hpp"
+#include "sparkle/lut.hpp"
 #include "sparkle/render.hpp"
 #include "test_support.hpp"
 
@@ -183,5 +184,74 @@ TEST(GlslRender, AScenesCutLutShadesAndFlagsAsTheConsumer) {
     EXPECT_LE(disagree, a.pixels / 2000);
     EXPECT_LE(a.worst, 1e-3);
     EXPECT_LE(a.differing, a.pixels / 2000);
+    std::filesystem::remove_all(dir);
+}
+
+// `sparkle render --backend glsl`: the same scene with the sparkle term from the compiled-in GLSL,
+// the LUT exported with the default storage and sampled by the hardware filter, as an engine
+// does: the image as the consumer's but for the few pixels another cell, level or draw decides;
+// and through the CLI, which says which GL it ran on and refuses a backend it does not have.
+TEST(GlslRender, TheGlslBackendRendersTheConsumersImage) {
+    const LutSampler sampler(bake(BakeConfig{}));
+    RenderScene scene;
+    scene.width = 320;
+    scene.height = 180;
+    const SceneRenderer renderer(sampler, scene);
+    std::vector<uint8_t> mask;
+    const RgbImage cpu = renderer.render({}, &mask);
+    const std::string dir = test::make_temp_dir("glsl-backend");
+    export_engine_textures(sampler.lut(), dir + "/lut");
+    RgbImage gpu;
+    double pass = 0;
+    try {
+        GlslShader shader(embedded_glsl_source(), dir + "/lut", false);
+        gpu = render_glsl(renderer, shader, {}, nullptr, &pass);
+    } catch (const GlslError& e) {
+        FAIL() << "the GLSL could not be run: " << e.what();
+    }
+    ASSERT_EQ(gpu.rgb.size(), cpu.rgb.size());
+    size_t object = 0, differ = 0;
+    double worst = 0;
+    for (size_t i = 0; i < mask.size(); ++i) {
+        if (!mask[i]) {
+            for (int k = 0; k < 3; ++k) ASSERT_EQ(gpu.rgb[3 * i + k], cpu.rgb[3 * i + k]) << "background " << i;
+            continue;
+        }
+        ++object;
+        double off = 0;
+        for (int k = 0; k < 3; ++k)
+            off = std::max(off,
+                           std::abs(double(gpu.rgb[3 * i + k]) - cpu.rgb[3 * i + k]) / (cpu.rgb[3 * i + k] + 1e-30));
+        if (off > 0.02) ++differ;
+        else worst = std::max(worst, off);
+    }
+    std::cout << "--backend glsl against the consumer: " << differ << " of " << object
+              << " object pixels differ by more than 2 %, the others within " << worst << " (the pass " << pass
+              << " s)\n";
+    EXPECT_GT(object, 15000u);
+    EXPECT_LE(differ, object / 1000);
+    EXPECT_LE(worst, 0.02);
+
+    const std::string lut_path = dir + "/lut.exr";
+    write_lut(lut_path, sampler.lut());
+    const auto run = test::run_command(test::cli_path() + " render " + lut_path + " --backend glsl --width 64 " +
+                                       "--height 36 -o " + dir + "/g.exr --png none --json");
+    ASSERT_EQ(run.exit_code, 0) << run.err;
+    EXPECT_NE(run.out.find("\"backend\": \"glsl\""), std::string::npos) << run.out;
+    EXPECT_NE(run.out.find("OpenGL 4."), std::string::npos) << run.out;
+    EXPECT_TRUE(std::filesystem::exists(dir + "/g.exr"));
+    const auto bad = test::run_command(test::cli_path() + " render " + lut_path + " --backend vulkan -o " + dir +
+                                       "/v.exr");
+    EXPECT_EQ(bad.exit_code, 2);
+    EXPECT_NE(bad.err.find("--backend: vulkan not in {consumer,glsl}"), std::string::npos) << bad.err;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/v.exr"));
+    // No folder for the textures: a clear error, nothing written.
+    const auto no_tmp = test::run_command("TMPDIR=" + dir + "/missing " + test::cli_path() + " render " + lut_path +
+                                          " --backend glsl --width 64 --height 36 -o " + dir + "/t.exr");
+    EXPECT_EQ(no_tmp.exit_code, 2);
+    EXPECT_NE(no_tmp.err.find("--backend glsl: cannot make a folder for the textures in " + dir + "/missing (TMPDIR)"),
+              std::string::npos)
+        << no_tmp.err;
+    EXPECT_FALSE(std::filesystem::exists(dir + "/t.exr"));
     std::filesystem::remove_all(dir);
 }

@@ -26,6 +26,7 @@
 #include "sparkle/baker.hpp"
 #include "sparkle/bake_setup.hpp"
 #include "sparkle/export.hpp"
+#include "sparkle/glsl_shader.hpp"
 #include "sparkle/lookup_check.hpp"
 #include "sparkle/opencl_runtime.hpp"
 #include "sparkle/render.hpp"
@@ -543,7 +544,27 @@ struct RenderRequest {
     std::vector<std::string> scene_paths;
     RenderScene scene;
     std::map<std::string, std::vector<double>> triplets;
+    std::string backend = "consumer";  // consumer | glsl: what shades the sparkle term
     bool quiet = false;
+};
+
+// A folder of its own under TMPDIR (or /tmp), removed with everything in it at the end of scope.
+struct ScratchFolder {
+    std::string parent, path;
+    int error = 0;  // errno of a failed mkdtemp
+    ScratchFolder() {
+        const char* tmp = std::getenv("TMPDIR");  // NOLINT(concurrency-mt-unsafe): read before any thread
+        parent = tmp && *tmp ? tmp : "/tmp";
+        std::string name = parent + "/sparkle-render-XXXXXX";
+        if (mkdtemp(name.data())) path = name;
+        else error = errno;
+    }
+    ScratchFolder(const ScratchFolder&) = delete;
+    ScratchFolder& operator=(const ScratchFolder&) = delete;
+    ~ScratchFolder() {
+        std::error_code ec;
+        if (!path.empty()) fs::remove_all(path, ec);
+    }
 };
 
 void add_scene_options(CLI::App& cmd, RenderRequest& request) {
@@ -637,14 +658,40 @@ int run_render(RenderRequest& request, bool json) {
     RenderOptions options;
     options.cancel = &interrupted;
     options.progress = [&](double frac) { bar.update(size_t(std::lround(frac * scene.height)), size_t(scene.height)); };
+    // --backend glsl: the LUT exported as an engine takes it, uploaded into a headless GL context,
+    // the sparkle term shaded by the compiled-in shaders/sparkle_lut.glsl.
+    std::unique_ptr<GlslShader> shader;
+    std::unique_ptr<ScratchFolder> scratch;
+    std::string gl_renderer;
+    if (request.backend == "glsl") {
+        scratch = std::make_unique<ScratchFolder>();
+        const ScratchFolder& textures = *scratch;
+        if (textures.path.empty())
+            return fail("render", "--backend glsl: cannot make a folder for the textures in " + textures.parent +
+                                      " (TMPDIR): " + errno_text(textures.error) + "; nothing was written");
+        try {
+            export_engine_textures(sampler.lut(), textures.path + "/lut");
+            shader = std::make_unique<GlslShader>(embedded_glsl_source(), textures.path + "/lut", false);
+            gl_renderer = shader->renderer();
+        } catch (const std::exception& e) {
+            return fail("render", std::string("--backend glsl: the GLSL could not be run: ") + e.what() +
+                                      "; nothing was written");
+        }
+    }
     const auto start = std::chrono::steady_clock::now();
     RgbImage image;
     std::vector<uint8_t> mask;
+    double pass_seconds = 0;
     try {
-        image = SceneRenderer(sampler, scene).render(options, &mask);
+        const SceneRenderer renderer(sampler, scene);
+        image = shader ? render_glsl(renderer, *shader, options, &mask, &pass_seconds)
+                       : renderer.render(options, &mask);
     } catch (const RenderCancelled&) {
         if (!request.quiet) std::fputc('\n', stderr);
         return fail("render", "interrupted; nothing was written");
+    } catch (const GlslError& e) {
+        if (!request.quiet) std::fputc('\n', stderr);
+        return fail("render", std::string("--backend glsl: ") + e.what() + "; nothing was written");
     }
     if (!request.quiet && isatty(STDERR_FILENO)) std::fputc('\n', stderr);
     const double render_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -677,11 +724,18 @@ int run_render(RenderRequest& request, bool json) {
                             {"outside_lut_domain_pixels", outside},
                             {"display_scale", display.scale},
                             {"render_s", render_seconds},
+                            {"backend", request.backend},
+                            {"gl_renderer", gl_renderer},
+                            {"glsl_pass_s", pass_seconds},
                             {"scene", to_toml(scene)}};
         std::cout << j.dump(2) << "\n";
     } else if (!request.quiet) {
         std::printf("%s: %d x %d, linear radiance per unit E-perp and steradian (%zu pixels see the %s), %.2f s\n",
                     request.output.c_str(), scene.width, scene.height, object, scene.object.c_str(), render_seconds);
+        if (shader)
+            std::printf("sparkle term: shaders/sparkle_lut.glsl on %s (the pass %.3f s), the LUT exported as an "
+                        "engine uploads it\n",
+                        gl_renderer.c_str(), pass_seconds);
         if (!png.empty())
             std::printf("%s: display, radiance x %.4g (%s, x 2^%s EV), ACES filmic (Narkowicz 2015), sRGB\n",
                         png.c_str(), display.scale,
@@ -950,6 +1004,12 @@ int run_main(int argc, char** argv) {
                      "later files and the command line override")
         ->take_all()
         ->allow_extra_args(false);
+    render_cmd
+        ->add_option("--backend", render_request.backend,
+                     "what shades the sparkle term: consumer (the reference consumer, double, on the CPU) or glsl "
+                     "(shaders/sparkle_lut.glsl in a headless OpenGL 4.5 context, from the LUT's engine export)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"consumer", "glsl"}));
     add_scene_options(*render_cmd, render_request);
     render_cmd->add_flag("-q,--quiet", render_request.quiet, "no progress bar and no summary");
     render_cmd->add_flag("--json", json, "the summary as JSON on stdout");

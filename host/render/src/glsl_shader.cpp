@@ -112,6 +112,9 @@ void main() {
 
 }  // namespace
 
+extern const char* const kEmbeddedGlsl;
+const char* embedded_glsl_source() { return kEmbeddedGlsl; }
+
 struct GlslShader::State {
     EGLDisplay display = EGL_NO_DISPLAY;
     EGLContext context = EGL_NO_CONTEXT;

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "sparkle/config.hpp"
+#include "sparkle/glsl_shader.hpp"
 
 namespace sparkle {
 namespace {
@@ -285,7 +286,7 @@ bool SceneRenderer::intersect(const double o[3], const double d[3], double& t, d
     return true;
 }
 
-PixelSample SceneRenderer::sample(int x, int y) const {
+PixelSample SceneRenderer::sample(int x, int y, bool with_sparkle) const {
     PixelSample s;
     double d[3];
     ray(x + 0.5, y + 0.5, d);
@@ -423,8 +424,9 @@ PixelSample SceneRenderer::sample(int x, int y) const {
     // The flakes (docs/lut-format.md §8): their lobe E·mean.RGB and the sparkle term E·(sum − mean).
     if (s.irradiance > 0 && s.v[2] > 0) {
         const TexelStats stats = sampler_.lookup(s.l, s.v, 0);  // mean.RGB is the same at every level
-        double delta[3];
-        sampler_.shade(s.l, s.v, s.footprint_mm2, s.surface_mm[0], s.surface_mm[1], uint32_t(scene_.seed), delta);
+        double delta[3] = {0, 0, 0};
+        if (with_sparkle)
+            sampler_.shade(s.l, s.v, s.footprint_mm2, s.surface_mm[0], s.surface_mm[1], uint32_t(scene_.seed), delta);
         s.outside_domain = stats.outside_domain;
         for (int k = 0; k < 3; ++k) {
             s.flake_mean[k] = s.irradiance * stats.mean[k];
@@ -435,31 +437,25 @@ PixelSample SceneRenderer::sample(int x, int y) const {
     return s;
 }
 
-RgbImage SceneRenderer::render(const RenderOptions& options, std::vector<uint8_t>* object_mask) const {
-    RgbImage image;
-    image.width = scene_.width;
-    image.height = scene_.height;
-    image.rgb.assign(size_t(image.width) * image.height * 3, 0.0f);
-    if (object_mask) object_mask->assign(size_t(image.width) * image.height, 0);
+namespace {
+
+// fn(y) for every row, rows spread over the threads; the progress after each row, from one thread
+// at a time; RenderCancelled once `options.cancel` is set (checked per row).
+void for_each_row(int height, const RenderOptions& options, const std::function<void(int)>& fn) {
     std::atomic<int> next{0}, done{0};
     std::atomic<bool> cancelled{false};
     std::mutex progress_lock;
     auto work = [&] {
-        for (int y; (y = next.fetch_add(1)) < image.height;) {
+        for (int y; (y = next.fetch_add(1)) < height;) {
             if (cancelled || (options.cancel && *options.cancel)) {
                 cancelled = true;
                 return;
             }
-            for (int x = 0; x < image.width; ++x) {
-                const PixelSample s = sample(x, y);
-                const size_t i = size_t(y) * image.width + x;
-                for (int k = 0; k < 3; ++k) image.rgb[3 * i + k] = float(s.radiance[k]);
-                if (object_mask) (*object_mask)[i] = s.hit ? (s.outside_domain ? 2 : 1) : 0;
-            }
+            fn(y);
             const int finished = ++done;
             if (options.progress) {
                 std::lock_guard<std::mutex> lock(progress_lock);
-                options.progress(double(finished) / image.height);
+                options.progress(double(finished) / height);
             }
         }
     };
@@ -469,6 +465,75 @@ RgbImage SceneRenderer::render(const RenderOptions& options, std::vector<uint8_t
     work();
     for (auto& t : pool) t.join();
     if (cancelled) throw RenderCancelled();
+}
+
+uint8_t mask_value(const PixelSample& s) { return s.hit ? (s.outside_domain ? 2 : 1) : 0; }
+
+}  // namespace
+
+RgbImage SceneRenderer::render(const RenderOptions& options, std::vector<uint8_t>* object_mask) const {
+    RgbImage image;
+    image.width = scene_.width;
+    image.height = scene_.height;
+    image.rgb.assign(size_t(image.width) * image.height * 3, 0.0f);
+    if (object_mask) object_mask->assign(size_t(image.width) * image.height, 0);
+    for_each_row(image.height, options, [&](int y) {
+        for (int x = 0; x < image.width; ++x) {
+            const PixelSample s = sample(x, y);
+            const size_t i = size_t(y) * image.width + x;
+            for (int k = 0; k < 3; ++k) image.rgb[3 * i + k] = float(s.radiance[k]);
+            if (object_mask) (*object_mask)[i] = mask_value(s);
+        }
+    });
+    return image;
+}
+
+// The CPU's part per pixel (everything but the sparkle term), then one GLSL pass over the lit
+// object pixels' shading inputs, as an engine's G-buffer would hold them (float), in a pass as
+// wide as the image.
+RgbImage render_glsl(const SceneRenderer& renderer, GlslShader& shader, const RenderOptions& options,
+                     std::vector<uint8_t>* object_mask, double* pass_seconds) {
+    const RenderScene& scene = renderer.scene();
+    RgbImage image;
+    image.width = scene.width;
+    image.height = scene.height;
+    const size_t pixels = size_t(image.width) * image.height;
+    image.rgb.assign(pixels * 3, 0.0f);
+    if (object_mask) object_mask->assign(pixels, 0);
+    std::vector<float> irradiance(pixels, 0.0f);
+    std::vector<uint8_t> lit(pixels, 0);
+    std::vector<ShadeInput> inputs(pixels);
+    for_each_row(image.height, options, [&](int y) {
+        for (int x = 0; x < image.width; ++x) {
+            const PixelSample s = renderer.sample(x, y, false);
+            const size_t i = size_t(y) * image.width + x;
+            for (int k = 0; k < 3; ++k) image.rgb[3 * i + k] = float(s.radiance[k]);
+            if (object_mask) (*object_mask)[i] = mask_value(s);
+            if (!s.hit || !(s.irradiance > 0) || !(s.v[2] > 0)) continue;
+            lit[i] = 1;
+            irradiance[i] = float(s.irradiance);
+            ShadeInput& in = inputs[i];
+            for (int k = 0; k < 3; ++k) {
+                in.l[k] = float(s.l[k]);
+                in.v[k] = float(s.v[k]);
+            }
+            in.footprint = float(s.footprint_mm2);
+            in.surface_mm[0] = float(s.surface_mm[0]);
+            in.surface_mm[1] = float(s.surface_mm[1]);
+        }
+    });
+    std::vector<ShadeInput> packed;
+    std::vector<size_t> where;
+    for (size_t i = 0; i < pixels; ++i)
+        if (lit[i]) {
+            packed.push_back(inputs[i]);
+            where.push_back(i);
+        }
+    if (packed.empty()) return image;
+    const int height = int((packed.size() + size_t(image.width) - 1) / size_t(image.width));
+    const std::vector<float> delta = shader.shade(packed, image.width, height, uint32_t(scene.seed), pass_seconds);
+    for (size_t p = 0; p < packed.size(); ++p)
+        for (int k = 0; k < 3; ++k) image.rgb[3 * where[p] + k] += irradiance[where[p]] * delta[3 * p + k];
     return image;
 }
 

@@ -27,6 +27,9 @@ struct GlslError : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
 
+// shaders/sparkle_lut.glsl as this build compiled it in.
+const char* embedded_glsl_source();
+
 class GlslShader {
 public:
     // `shader_source`: the text of shaders/sparkle_lut.glsl; `export_folder`: what `sparkle

@@ -95,8 +95,9 @@ class SceneRenderer {
 public:
     // Throws std::invalid_argument for a scene validate() refuses.
     SceneRenderer(const LutSampler& sampler, RenderScene scene);
-    // The pixel (x, y) from the top left, through its centre.
-    PixelSample sample(int x, int y) const;
+    // The pixel (x, y) from the top left, through its centre; without its sparkle term (sparkle
+    // 0) unless `with_sparkle`.
+    PixelSample sample(int x, int y, bool with_sparkle = true) const;
     // Every pixel; `object_mask` (if given): 1 where the pixel sees the object, 2 where it does and
     // its (light, view) pair lies beyond the LUT's angular domain (PixelSample::outside_domain), 0
     // elsewhere.
@@ -111,6 +112,14 @@ private:
     double eye_[3], forward_[3], right_[3], up_[3], tan_half_;
     double sun_[3], source_radius_, source_radiance_;
 };
+
+class GlslShader;
+// The same image with the sparkle term shaded by shaders/sparkle_lut.glsl (`shader`, the LUT's
+// export uploaded as an engine uploads it) instead of the reference consumer: the rest of each
+// pixel from the CPU, then one fragment pass over the lit object pixels' inputs in float.
+// `pass_seconds` (if given): the GLSL pass's time. Throws GlslError as GlslShader::shade does.
+RgbImage render_glsl(const SceneRenderer& renderer, GlslShader& shader, const RenderOptions& options = {},
+                     std::vector<uint8_t>* object_mask = nullptr, double* pass_seconds = nullptr);
 
 // The display image: every pixel's linear radiance × 2^exposure × k, k = `scale` if > 0, else
 // 0.18 / the median luminance (Rec. 709 Y) of the pixels that see the object (of every pixel where
