@@ -234,9 +234,11 @@ TEST(GlslRender, TheGlslBackendRendersTheConsumersImage) {
 
     const std::string lut_path = dir + "/lut.exr";
     write_lut(lut_path, sampler.lut());
-    const auto run = test::run_command(test::cli_path() + " render " + lut_path + " --backend glsl --width 64 " +
-                                       "--height 36 -o " + dir + "/g.exr --png none --json");
+    std::filesystem::create_directories(dir + "/scratch");
+    const auto run = test::run_command("TMPDIR=" + dir + "/scratch " + test::cli_path() + " render " + lut_path +
+                                       " --backend glsl --width 64 --height 36 -o " + dir + "/g.exr --png none --json");
     ASSERT_EQ(run.exit_code, 0) << run.err;
+    EXPECT_TRUE(std::filesystem::is_empty(dir + "/scratch")) << "the exported textures are removed after the render";
     EXPECT_NE(run.out.find("\"backend\": \"glsl\""), std::string::npos) << run.out;
     EXPECT_NE(run.out.find("OpenGL 4."), std::string::npos) << run.out;
     EXPECT_TRUE(std::filesystem::exists(dir + "/g.exr"));
