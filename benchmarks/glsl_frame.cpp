@@ -45,15 +45,7 @@ int main(int argc, char** argv) {
         for (int x = 0; x < scene.width; ++x) {
             const PixelSample s = renderer.sample(x, y);
             if (!s.hit || !(s.irradiance > 0)) continue;
-            ShadeInput p;
-            for (int k = 0; k < 3; ++k) {
-                p.l[k] = float(s.l[k]);
-                p.v[k] = float(s.v[k]);
-            }
-            p.footprint = float(s.footprint_mm2);
-            p.surface_mm[0] = float(s.surface_mm[0]);
-            p.surface_mm[1] = float(s.surface_mm[1]);
-            inputs.push_back(p);
+            inputs.push_back(shade_input(s));
         }
     GlslShader shader(source.str(), folder, false);
     std::filesystem::remove_all(folder);

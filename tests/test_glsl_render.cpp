@@ -48,14 +48,7 @@ Pixels scene_pixels(const LutSampler& sampler) {
         for (int x = 0; x < scene.width; ++x) {
             const PixelSample s = renderer.sample(x, y);
             if (!s.hit || !(s.irradiance > 0)) continue;
-            ShadeInput in;
-            for (int k = 0; k < 3; ++k) {
-                in.l[k] = float(s.l[k]);
-                in.v[k] = float(s.v[k]);
-            }
-            in.footprint = float(s.footprint_mm2);
-            in.surface_mm[0] = float(s.surface_mm[0]);
-            in.surface_mm[1] = float(s.surface_mm[1]);
+            const ShadeInput in = shade_input(s);
             const double l[3] = {in.l[0], in.l[1], in.l[2]}, v[3] = {in.v[0], in.v[1], in.v[2]};
             double delta[3];
             sampler.shade(l, v, in.footprint, in.surface_mm[0], in.surface_mm[1], uint32_t(scene.seed), delta);

@@ -488,6 +488,18 @@ RgbImage SceneRenderer::render(const RenderOptions& options, std::vector<uint8_t
     return image;
 }
 
+ShadeInput shade_input(const PixelSample& s) {
+    ShadeInput in;
+    for (int k = 0; k < 3; ++k) {
+        in.l[k] = float(s.l[k]);
+        in.v[k] = float(s.v[k]);
+    }
+    in.footprint = float(s.footprint_mm2);
+    in.surface_mm[0] = float(s.surface_mm[0]);
+    in.surface_mm[1] = float(s.surface_mm[1]);
+    return in;
+}
+
 // The CPU's part per pixel (everything but the sparkle term), then one GLSL pass over the lit
 // object pixels' shading inputs, as an engine's G-buffer would hold them (float), in a pass as
 // wide as the image.
@@ -512,14 +524,7 @@ RgbImage render_glsl(const SceneRenderer& renderer, GlslShader& shader, const Re
             if (!s.hit || !(s.irradiance > 0) || !(s.v[2] > 0)) continue;
             lit[i] = 1;
             irradiance[i] = float(s.irradiance);
-            ShadeInput& in = inputs[i];
-            for (int k = 0; k < 3; ++k) {
-                in.l[k] = float(s.l[k]);
-                in.v[k] = float(s.v[k]);
-            }
-            in.footprint = float(s.footprint_mm2);
-            in.surface_mm[0] = float(s.surface_mm[0]);
-            in.surface_mm[1] = float(s.surface_mm[1]);
+            inputs[i] = shade_input(s);
         }
     });
     std::vector<ShadeInput> packed;

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "sparkle/consumer.hpp"
+#include "sparkle/glsl_shader.hpp"
 #include "sparkle/image.hpp"
 
 namespace sparkle {
@@ -113,7 +114,9 @@ private:
     double sun_[3], source_radius_, source_radiance_;
 };
 
-class GlslShader;
+// A pixel's shading inputs as an engine's G-buffer holds them (float), for GlslShader::shade.
+ShadeInput shade_input(const PixelSample& s);
+
 // The same image with the sparkle term shaded by shaders/sparkle_lut.glsl (`shader`, the LUT's
 // export uploaded as an engine uploads it) instead of the reference consumer: the rest of each
 // pixel from the CPU, then one fragment pass over the lit object pixels' inputs in float.
