@@ -448,7 +448,6 @@ SPK_FN void spk_visible_law(const SparkleParams* P, real separation, real* hidde
  * lies beyond the critical cone stand for no pair of air directions: they hold the continuation of
  * the same resin-side functions, so that interpolation inside the cone stays right up to its edge
  * (the horizon). */
-SPK_FN real spk_critical_angle(real n) { return asin(RL(1.0) / n); }
 SPK_FN void spk_texel_directions(real theta_h, real theta_d, real phi_d, real* l, real* v) {
     real sd = sin(theta_d), cd = cos(theta_d);
     real dx = sd * cos(phi_d), dy = sd * sin(phi_d), dz = cd;
