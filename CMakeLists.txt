@@ -131,8 +131,17 @@ foreach(target IN ITEMS sparkle_baker_objects sparkle_baker sparkle_baker_shared
                                               CL_HPP_MINIMUM_OPENCL_VERSION=120)
 endforeach()
 
+# The image-level ground truth (`sparkle render --backend flakes`): a scene from a fixed paint of
+# explicit flakes (host/truth). Over the render and baker layers; internal to the CLI, the tests
+# and the benchmarks, not installed.
+add_library(sparkle_truth STATIC host/truth/src/flake_truth.cpp)
+target_include_directories(sparkle_truth PUBLIC ${PROJECT_SOURCE_DIR}/host/truth/include)
+target_compile_options(sparkle_truth PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+target_link_libraries(sparkle_truth PUBLIC sparkle_render sparkle_baker)
+
 add_executable(sparkle host/cli/main.cpp host/cli/json_report.cpp)
-target_link_libraries(sparkle PRIVATE sparkle_baker sparkle_render CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(sparkle PRIVATE sparkle_baker sparkle_render sparkle_truth CLI11::CLI11
+                                      nlohmann_json::nlohmann_json)
 target_compile_options(sparkle PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 
 # cmake --install: the libraries (static and shared), the headers (the kernels' shared maths

@@ -30,3 +30,8 @@ target_compile_options(multi_bounce PRIVATE -Wall -Wextra -Wno-ignored-attribute
 add_executable(glsl_frame glsl_frame.cpp)
 target_link_libraries(glsl_frame PRIVATE sparkle_baker sparkle_render)
 target_compile_options(glsl_frame PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# The LUT's images against the explicit-flake ground truth (docs/rendering.md).
+add_executable(image_truth image_truth.cpp)
+target_link_libraries(image_truth PRIVATE sparkle_truth)
+target_compile_options(image_truth PRIVATE -Wall -Wextra -Wno-ignored-attributes)

@@ -97,6 +97,11 @@ typedef struct {
     real clear_coat;             /* mm of clear resin above the flake layer, in which the parts of
                                   * tilted flakes that stick out of the layer still block (0: the
                                   * layer's top is the resin surface, and they do not) */
+    real occluder_reach_tan;     /* 0: each candidate's field is drawn as far as its own two rays
+                                  * reach; > 0: as far as any ray up to this tangent of its angle
+                                  * from the normal reaches (tan asin(1/n) holds every refracted
+                                  * ray), so that a flake's occluders do not depend on the rays: a
+                                  * fixed paint seen from anywhere (host/truth) */
     unsigned int seed;
     int occlusion;               /* SPK_SIM_* */
     int disc_points;             /* points per candidate flake (shared and independent modes) */
@@ -192,6 +197,7 @@ SPK_FN int spk_occluder_field(const SparkleParams* P, const FlakeSimSetup* S, un
         if (rays & (1 << k))
             spread = fmax(spread, len[k] * sqrt(w[3 * k] * w[3 * k] + w[3 * k + 1] * w[3 * k + 1]));
     }
+    if (S->occluder_reach_tan > RL(0.0)) spread = fmax(spread, (reach + S->clear_coat) * S->occluder_reach_tan);
     real region = radius + b_max + spread;
     real top = S->occluder_top, bottom = fmin(S->occluder_bottom, reach + b_max);
     if (bottom < top) return count;

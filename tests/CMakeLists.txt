@@ -93,3 +93,5 @@ add_test(NAME package_install_and_consume
                  ${PROJECT_BINARY_DIR} ${PROJECT_BINARY_DIR}/package-test)
 set_tests_properties(package_install_and_consume PROPERTIES TIMEOUT 900
   ENVIRONMENT "OCL_ICD_VENDORS=/etc/OpenCL/vendors/pocl.icd;POCL_CACHE_DIR=${POCL_CACHE};SPARKLE_CACHE_DIR=${PROJECT_BINARY_DIR}/sparkle-cache")
+sparkle_test(test_flake_truth)
+target_link_libraries(test_flake_truth PRIVATE sparkle_truth)

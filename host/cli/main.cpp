@@ -29,6 +29,7 @@
 #include "sparkle/glsl_shader.hpp"
 #include "sparkle/lookup_check.hpp"
 #include "sparkle/opencl_runtime.hpp"
+#include "sparkle/flake_truth.hpp"
 #include "sparkle/render.hpp"
 #include "sparkle/version.hpp"
 
@@ -544,7 +545,7 @@ struct RenderRequest {
     std::vector<std::string> scene_paths;
     RenderScene scene;
     std::map<std::string, std::vector<double>> triplets;
-    std::string backend = "consumer";  // consumer | glsl: what shades the sparkle term
+    std::string backend = "consumer";  // consumer | glsl | flakes: what shades the sparkle term
     bool quiet = false;
 };
 
@@ -682,10 +683,20 @@ int run_render(RenderRequest& request, bool json) {
     RgbImage image;
     std::vector<uint8_t> mask;
     double pass_seconds = 0;
+    FlakeTruthImage truth;
     try {
         const SceneRenderer renderer(sampler, scene);
-        image = shader ? render_glsl(renderer, *shader, options, &mask, &pass_seconds)
-                       : renderer.render(options, &mask);
+        if (request.backend == "flakes") {
+            // The ground truth: the LUT's paint as explicit flakes fixed on the surface (its seed the scene's).
+            FlakeTruthOptions truth_options;
+            truth_options.seed = uint32_t(scene.seed);
+            truth = render_flake_truth(renderer, sampler.lut().config, truth_options, options);
+            image = std::move(truth.radiance);
+            mask = truth.mask;
+        } else {
+            image = shader ? render_glsl(renderer, *shader, options, &mask, &pass_seconds)
+                           : renderer.render(options, &mask);
+        }
     } catch (const RenderCancelled&) {
         if (!request.quiet) std::fputc('\n', stderr);
         return fail("render", "interrupted; nothing was written");
@@ -727,6 +738,8 @@ int run_render(RenderRequest& request, bool json) {
                             {"backend", request.backend},
                             {"gl_renderer", gl_renderer},
                             {"glsl_pass_s", pass_seconds},
+                            {"flake_candidates", truth.candidates},
+                            {"flake_sparkles", truth.sparkle_total},
                             {"scene", to_toml(scene)}};
         std::cout << j.dump(2) << "\n";
     } else if (!request.quiet) {
@@ -736,6 +749,10 @@ int run_render(RenderRequest& request, bool json) {
             std::printf("sparkle term: shaders/sparkle_lut.glsl on %s (the pass %.3f s), the LUT exported as an "
                         "engine uploads it\n",
                         gl_renderer.c_str(), pass_seconds);
+        if (request.backend == "flakes")
+            std::printf("flakes: explicit, fixed on the surface (seed %d): %ld tested, %ld sparkling, each through "
+                        "its own occluders\n",
+                        scene.seed, truth.candidates, truth.sparkle_total);
         if (!png.empty())
             std::printf("%s: display, radiance x %.4g (%s, x 2^%s EV), ACES filmic (Narkowicz 2015), sRGB\n",
                         png.c_str(), display.scale,
@@ -1006,10 +1023,12 @@ int run_main(int argc, char** argv) {
         ->allow_extra_args(false);
     render_cmd
         ->add_option("--backend", render_request.backend,
-                     "what shades the sparkle term: consumer (the reference consumer, double, on the CPU) or glsl "
-                     "(shaders/sparkle_lut.glsl in a headless OpenGL 4.5 context, from the LUT's engine export)")
+                     "what shades the sparkle term: consumer (the reference consumer, double, on the CPU), glsl "
+                     "(shaders/sparkle_lut.glsl in a headless OpenGL 4.5 context, from the LUT's engine export) or "
+                     "flakes (the ground truth: the LUT's paint as explicit flakes fixed on the surface, no LUT "
+                     "statistics; slow, docs/rendering.md)")
         ->capture_default_str()
-        ->check(CLI::IsMember({"consumer", "glsl"}));
+        ->check(CLI::IsMember({"consumer", "glsl", "flakes"}));
     add_scene_options(*render_cmd, render_request);
     render_cmd->add_flag("-q,--quiet", render_request.quiet, "no progress bar and no summary");
     render_cmd->add_flag("--json", json, "the summary as JSON on stdout");

@@ -112,6 +112,7 @@ ref_float::FlakeSimSetup to_float(const Setup& d) {
     f.occluder_tilt_sigma = float(d.occluder_tilt_sigma);
     f.occluder_tilt_cut = float(d.occluder_tilt_cut);
     f.clear_coat = float(d.clear_coat);
+    f.occluder_reach_tan = float(d.occluder_reach_tan);
     f.seed = d.seed;
     f.occlusion = d.occlusion;
     f.disc_points = d.disc_points;

@@ -286,6 +286,49 @@ bool SceneRenderer::intersect(const double o[3], const double d[3], double& t, d
     return true;
 }
 
+bool SceneRenderer::surface_point(const double surface_mm[2], double p[3], double t[3], double b[3],
+                                  double n[3]) const {
+    const double r = scene_.object_size, u = surface_mm[0] / 1000, v = surface_mm[1] / 1000;
+    if (scene_.object == "panel") {
+        if (std::abs(u) > r / 2 || std::abs(v) > r / 2) return false;
+        p[0] = u, p[1] = v, p[2] = 0;
+        n[0] = n[1] = 0, n[2] = 1;
+        t[0] = 1, t[1] = t[2] = 0;
+    } else if (scene_.object == "cylinder") {
+        // α = atan2(n_z, −n_y): n = (0, −cos α, sin α).
+        const double alpha = v / r;
+        if (std::abs(u) > scene_.object_length / 2 || std::abs(alpha) > M_PI) return false;
+        n[0] = 0, n[1] = -std::cos(alpha), n[2] = std::sin(alpha);
+        t[0] = 1, t[1] = t[2] = 0;
+        p[0] = u;
+    } else {
+        // λ = v/r, φ = u/(r cos λ): n = (cos λ sin φ, −cos λ cos φ, sin λ), t = (cos φ, sin φ, 0).
+        const double lambda = v / r;
+        if (std::abs(lambda) >= M_PI / 2) return false;
+        const double phi = u / (r * std::cos(lambda));
+        if (std::abs(phi) > M_PI) return false;
+        n[0] = std::cos(lambda) * std::sin(phi), n[1] = -std::cos(lambda) * std::cos(phi), n[2] = std::sin(lambda);
+        t[0] = std::cos(phi), t[1] = std::sin(phi), t[2] = 0;
+        p[0] = r * n[0];
+    }
+    if (scene_.object != "panel") {
+        p[1] = r * n[1];
+        p[2] = r + r * n[2];
+    }
+    cross(n, t, b);
+    return true;
+}
+
+bool SceneRenderer::project(const double world[3], double& px, double& py) const {
+    const double d[3] = {world[0] - eye_[0], world[1] - eye_[1], world[2] - eye_[2]};
+    const double z = dot(d, forward_);
+    if (!(z > 0)) return false;
+    const double aspect = double(scene_.width) / scene_.height;
+    px = (dot(d, right_) / z / (tan_half_ * aspect) + 1) * scene_.width / 2;
+    py = (1 - dot(d, up_) / z / tan_half_) * scene_.height / 2;
+    return true;
+}
+
 PixelSample SceneRenderer::sample(int x, int y, bool with_sparkle) const {
     PixelSample s;
     double d[3];
@@ -369,6 +412,10 @@ PixelSample SceneRenderer::sample(int x, int y, bool with_sparkle) const {
     double area[3];
     cross(px, py, area);
     s.footprint_mm2 = 1e6 * std::sqrt(dot(area, area));
+    s.surface_dx_mm[0] = 1000 * dot(px, s.tangent);
+    s.surface_dx_mm[1] = 1000 * dot(px, s.bitangent);
+    s.surface_dy_mm[0] = 1000 * dot(py, s.tangent);
+    s.surface_dy_mm[1] = 1000 * dot(py, s.bitangent);
     double v[3] = {-d[0], -d[1], -d[2]};
     for (const auto& [world, local] : {std::pair{(const double*)sun_, s.l}, std::pair{(const double*)v, s.v}}) {
         local[0] = dot(world, s.tangent);
@@ -437,10 +484,6 @@ PixelSample SceneRenderer::sample(int x, int y, bool with_sparkle) const {
     return s;
 }
 
-namespace {
-
-// fn(y) for every row, rows spread over the threads; the progress after each row, from one thread
-// at a time; RenderCancelled once `options.cancel` is set (checked per row).
 void for_each_row(int height, const RenderOptions& options, const std::function<void(int)>& fn) {
     std::atomic<int> next{0}, done{0};
     std::atomic<bool> cancelled{false};
@@ -466,6 +509,8 @@ void for_each_row(int height, const RenderOptions& options, const std::function<
     for (auto& t : pool) t.join();
     if (cancelled) throw RenderCancelled();
 }
+
+namespace {
 
 uint8_t mask_value(const PixelSample& s) { return s.hit ? (s.outside_domain ? 2 : 1) : 0; }
 

@@ -74,6 +74,8 @@ struct PixelSample {
     double tangent[3]{}, bitangent[3]{};
     double surface_mm[2]{};       // the object's parameterisation (docs/lut-format.md §8 step 4)
     double footprint_mm2 = 0;     // |∂p/∂x × ∂p/∂y| of the pixel, mm²
+    double surface_dx_mm[2]{};    // ∂p/∂x and ∂p/∂y in surface_mm's coordinates: the footprint's
+    double surface_dy_mm[2]{};    // edges on the paint (its tangent and bitangent parts)
     double l[3]{}, v[3]{};        // local (normal +z) directions to the sun and to the eye
     double irradiance = 0;        // E: the source's part above the horizon (lut-format §8 step 7)
     double regular[3]{};          // base colour and coat
@@ -92,6 +94,10 @@ struct RenderCancelled : std::runtime_error {
     RenderCancelled() : std::runtime_error("the render was cancelled") {}
 };
 
+// fn(y) for every row of `height`, rows spread over options.threads; the progress after each row,
+// from one thread at a time; RenderCancelled once `options.cancel` is set (checked per row).
+void for_each_row(int height, const RenderOptions& options, const std::function<void(int)>& fn);
+
 class SceneRenderer {
 public:
     // Throws std::invalid_argument for a scene validate() refuses.
@@ -104,6 +110,19 @@ public:
     // elsewhere.
     RgbImage render(const RenderOptions& options = {}, std::vector<uint8_t>* object_mask = nullptr) const;
     const RenderScene& scene() const { return scene_; }
+
+    // The exact inverse of a sample's surface parameterisation: the point of the object's surface
+    // at `surface_mm` and its frame (tangent, bitangent, normal), as sample() gives them at a hit.
+    // False where surface_mm lies off the object (beyond the panel or the cylinder's ends).
+    bool surface_point(const double surface_mm[2], double position[3], double tangent[3], double bitangent[3],
+                       double normal[3]) const;
+    // Where a world point projects on the image (pixel coordinates from the top left; a pixel's
+    // centre at x + ½); false behind the camera.
+    bool project(const double world[3], double& px, double& py) const;
+    const double* eye() const { return eye_; }
+    const double* sun() const { return sun_; }                   // unit vector to the source's centre
+    double source_radius() const { return source_radius_; }      // rad
+    double source_radiance() const { return source_radiance_; }  // L_src, per unit E⊥
 
 private:
     bool intersect(const double origin[3], const double dir[3], double& t, double normal[3]) const;

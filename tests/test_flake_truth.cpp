@@ -1,0 +1,171 @@
+// SPDX-License-Identifier: Apache-2.0
+// The image-level ground truth (issue 12, point 3; host/truth): a fixed paint of explicit flakes
+// rendered pixel by pixel. That it is fixed (the same flakes whatever the window, the threads or
+// the camera), that its counting is right (in the model's own analytic attenuation, against the
+// LUT baked with that same reading: a check of the truth's machinery, not of the LUT's occlusion),
+// and the LUT's image against it with explicit occluders: the mean between the two layer tops the
+// model does not resolve, the contrast, the bright sparkles per area and the distribution's shape.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "sparkle/baker.hpp"
+#include "sparkle/flake_truth.hpp"
+#include "test_support.hpp"
+
+using namespace sparkle;
+
+namespace {
+
+const LutSampler& sampler_for(const std::string& occlusion) {
+    static const LutSampler shared(bake(BakeConfig{}));
+    static const LutSampler independent([] {
+        BakeConfig c;
+        c.occlusion = "independent";
+        return bake(c);
+    }());
+    return occlusion == "shared" ? shared : independent;
+}
+
+// The cylinder of the gallery seen by a 1920 × 1080, 40° camera from `distance` (m).
+RenderScene camera_at(double distance) {
+    RenderScene scene;
+    scene.width = 1920;
+    scene.height = 1080;
+    const double n = std::sqrt(1.04);
+    scene.camera_position = {0, -distance / n, 0.3 + distance * 0.2 / n};
+    scene.camera_target = {0, 0, 0.3};
+    return scene;
+}
+
+std::array<int, 4> centred(const RenderScene& scene, int w, int h) {
+    return {(scene.width - w) / 2, (scene.height - h) / 2, w, h};
+}
+
+}  // namespace
+
+// A pixel's value does not depend on the window it is rendered in nor on the threads; a camera
+// moved by a few pixels' worth sees the same flakes: the sparkles found at the same surface place.
+TEST(FlakeTruth, ThePaintIsFixedOnTheSurface) {
+    const RenderScene scene = camera_at(1);
+    const SceneRenderer renderer(sampler_for("shared"), scene);
+    FlakeTruthOptions a;
+    a.window = centred(scene, 48, 32);
+    FlakeTruthOptions b = a;
+    b.window = {a.window[0] + 16, a.window[1] + 8, 24, 16};
+    RenderOptions one_thread;
+    one_thread.threads = 1;
+    const FlakeTruthImage wa = render_flake_truth(renderer, sampler_for("shared").lut().config, a);
+    const FlakeTruthImage wb = render_flake_truth(renderer, sampler_for("shared").lut().config, b, one_thread);
+    ASSERT_GT(wa.sparkle_total, 50);
+    for (int y = 0; y < 16; ++y)
+        for (int x = 0; x < 24; ++x)
+            for (int k = 0; k < 3; ++k)
+                ASSERT_EQ(wb.flakes[3 * (size_t(y) * 24 + x) + k], wa.flakes[3 * (size_t(y + 8) * 48 + x + 16) + k])
+                    << "pixel " << x << ", " << y;
+    // Another seed is another paint.
+    FlakeTruthOptions c = a;
+    c.seed = 2;
+    const FlakeTruthImage wc = render_flake_truth(renderer, sampler_for("shared").lut().config, c);
+    EXPECT_NE(wc.flakes, wa.flakes);
+    EXPECT_EQ(wa.truncated, 0);
+}
+
+// The truth's counting (the paint's cells and normal bins, the projection into pixels, the
+// footprint's normalisation) against the model where both read occlusion alike: with the analytic
+// attenuation e^{−zκ} in the truth and the LUT baked with --occlusion independent (the same
+// reading), their means agree over 16320 pixels at 3 m (footprint ~3.4 mm², level ~4.2) within
+// 4 standard errors + 2 % (the small-source and grid interpolation errors of the LUT).
+TEST(FlakeTruth, ItsCountingMatchesTheModelUnderTheModelsOwnAttenuation) {
+    const RenderScene scene = camera_at(3);
+    const SceneRenderer renderer(sampler_for("independent"), scene);
+    FlakeTruthOptions options;
+    options.window = centred(scene, 240, 68);
+    options.occlusion = Occlusion::Analytic;
+    const FlakeTruthImage truth = render_flake_truth(renderer, sampler_for("independent").lut().config, options);
+    const auto bands = compare_with_lut(renderer, truth, options.window, {0, 90});
+    ASSERT_EQ(bands.size(), 1u);
+    const BandComparison& b = bands[0];
+    ASSERT_GT(b.pixels, 16000);
+    EXPECT_NEAR(b.mean_truth, b.mean_lut, 4 * b.mean_se + 0.02 * b.mean_lut)
+        << "truth " << b.mean_truth << ", LUT " << b.mean_lut << " ± " << b.mean_se;
+    EXPECT_NEAR(b.mean_lobe, b.mean_lut, 4 * b.mean_se);  // the sparkle term redistributes
+    EXPECT_LT(truth.largest_cone_fraction, 0.8);
+    EXPECT_EQ(truth.truncated, 0);
+}
+
+// The LUT's image against explicit occluders (the default paint and LUT, sun, 3 m: 16320 pixels,
+// footprint ~3.4 mm², ~0.75 sparkles a pixel), as the texel-level comparison bounds the model
+// (docs/accuracy.md): the LUT's mean between the truth with the flake layer's top at the resin
+// surface and the truth under a clear coat (the model does not resolve which), each within 4
+// standard errors; the contrast (standard deviation) within 10 %; the visible sparkles a pixel
+// (−ln of the dark pixels' share) within 10 % of either truth's; the bright pixels (above 4× the
+// mean) per cm² within 4 standard errors + 10 %. The distribution's shape, the means set equal, is
+// bounded, not passed: the recipe shows each pixel one cell's sum at the dithered level's cell
+// area (docs/lut-format.md §8 step 3), not at the pixel's own footprint, and the model hides
+// 5–8 % more sparkles than the explicit flakes; measured D = 0.028–0.041 at 2.6–3.7 m (the KS
+// test's critical value at 0.1 % here is 0.022; docs/rendering.md "Against explicit flakes").
+TEST(FlakeTruth, TheLutsImageAgreesWithExplicitFlakesAsTheModelIsBounded) {
+    const RenderScene scene = camera_at(3);
+    const SceneRenderer renderer(sampler_for("shared"), scene);
+    FlakeTruthOptions options;
+    options.window = centred(scene, 240, 68);
+    const FlakeTruthImage top = render_flake_truth(renderer, sampler_for("shared").lut().config, options);
+    options.clear_coat = 0.02;  // above the largest flake radius (16.5 µm): as thick as any
+    const FlakeTruthImage coat = render_flake_truth(renderer, sampler_for("shared").lut().config, options);
+    const BandComparison t = compare_with_lut(renderer, top, options.window, {0, 90})[0];
+    const BandComparison c = compare_with_lut(renderer, coat, options.window, {0, 90})[0];
+    ASSERT_GT(t.pixels, 16000);
+    EXPECT_GT(t.mean_truth + 4 * t.mean_se, t.mean_lut) << "resin top " << t.mean_truth << ", LUT " << t.mean_lut;
+    EXPECT_LT(c.mean_truth - 4 * c.mean_se, c.mean_lut) << "clear coat " << c.mean_truth << ", LUT " << c.mean_lut;
+    EXPECT_NEAR(t.sd_lut / t.sd_truth, 1, 0.1) << "sd LUT " << t.sd_lut << ", truth " << t.sd_truth;
+    const double visible_lut = -std::log(t.dark_lut);
+    for (const BandComparison* truth : {&t, &c})
+        EXPECT_NEAR(visible_lut / -std::log(truth->dark_truth), 1, 0.1)
+            << "dark pixels: LUT " << t.dark_lut << ", truth " << truth->dark_truth;
+    EXPECT_NEAR(t.bright_lut, t.bright_truth, 4 * t.bright_se + 0.1 * t.bright_truth);
+    EXPECT_GT(t.bright_truth, 0.5);  // per cm²: the sparkles are there to count
+    EXPECT_LT(t.ks_shape, 0.05) << "critical at 0.1 %: " << t.ks_critical;
+    EXPECT_EQ(top.truncated + coat.truncated, 0);
+    EXPECT_LT(std::max(top.largest_cone_fraction, coat.largest_cone_fraction), 0.8);
+}
+
+TEST(FlakeTruth, AWindowOffTheImageIsRefused) {
+    const RenderScene scene = camera_at(3);
+    const SceneRenderer renderer(sampler_for("shared"), scene);
+    FlakeTruthOptions options;
+    options.window = {1900, 0, 40, 10};
+    EXPECT_THROW(render_flake_truth(renderer, sampler_for("shared").lut().config, options), std::invalid_argument);
+    options.window = {0, 0, 10, 10};
+    options.disc_points = 0;
+    EXPECT_THROW(render_flake_truth(renderer, sampler_for("shared").lut().config, options), std::invalid_argument);
+}
+
+// `sparkle render --backend flakes`: the library's truth of the same scene, bit for bit (the
+// paint's seed the scene's), and its counts in the JSON summary.
+TEST(FlakeTruth, TheCliRendersTheTruthAsTheLibraryDoes) {
+    const std::string dir = test::make_temp_dir("flake-truth");
+    const std::string lut = dir + "/lut.exr";
+    write_lut(lut, sampler_for("shared").lut());
+    const test::CommandResult r = test::run_command(test::cli_path() + " render '" + lut +
+                                                    "' --backend flakes --json --width 64 --height 36 --fov 4 --seed 3 -o '" +
+                                                    dir + "/truth.exr'");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_NE(r.out.find("\"backend\": \"flakes\""), std::string::npos) << r.out;
+    RenderScene scene;
+    scene.width = 64;
+    scene.height = 36;
+    scene.fov = 4;  // a 4.6 mm² footprint a pixel: the truth in well under a second
+    scene.seed = 3;
+    FlakeTruthOptions options;
+    options.seed = 3;
+    const FlakeTruthImage expected =
+        render_flake_truth(SceneRenderer(sampler_for("shared"), scene), sampler_for("shared").lut().config, options);
+    EXPECT_GT(expected.sparkle_total, 0);
+    EXPECT_NE(r.out.find("\"flake_sparkles\": " + std::to_string(expected.sparkle_total)), std::string::npos) << r.out;
+    const RgbImage got = read_exr_image(dir + "/truth.exr");
+    EXPECT_EQ(got.rgb, expected.radiance.rgb);
+    EXPECT_TRUE(std::filesystem::exists(dir + "/truth.png"));
+    std::filesystem::remove_all(dir);
+}
