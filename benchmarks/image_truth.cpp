@@ -27,9 +27,9 @@ namespace {
 struct Case {
     const char* name;
     bool overcast;
-    double distance;  // m, from the target
+    double distance;    // m, from the target
     int width, height;  // the window, centred on the frame
-    int disc_points;  // 64 in sun (P0 matters), 16 under overcast (P0 is 0; thousands of sparkles a pixel)
+    int disc_points;    // 64 in sun (P0 matters), 16 under overcast (P0 is 0; thousands of sparkles a pixel)
 };
 
 // A window of the LUT's render: the same pixels as the truth's.
@@ -104,12 +104,12 @@ int main(int argc, char** argv) {
         for (size_t k = 0; k < bands.size(); ++k) {
             const BandComparison& b = bands[k];
             if (b.pixels < 16) continue;
-            std::printf("| %s | %.3g | %.0f–%.0f° | %ld | %.4g | %.4g | %.2g | %.4g | %.3g | %.3g | %.3f | %.3f | %.3g | "
-                        "%.3g | %.2g | %.3f | %.3f | %.3f |\n",
-                        c.name, b.footprint_mm2, b.theta_lo, b.theta_hi, b.pixels, b.mean_lut, b.mean_truth, b.mean_se,
-                        coated_bands[k].mean_truth, b.sd_lut, b.sd_truth, b.dark_lut, b.dark_truth, b.bright_lut,
-                        b.bright_truth, b.bright_se,
-                        b.ks, b.ks_shape, b.ks_critical);
+            std::printf(
+                "| %s | %.3g | %.0f–%.0f° | %ld | %.4g | %.4g | %.2g | %.4g | %.3g | %.3g | %.3f | %.3f | %.3g | "
+                "%.3g | %.2g | %.3f | %.3f | %.3f |\n",
+                c.name, b.footprint_mm2, b.theta_lo, b.theta_hi, b.pixels, b.mean_lut, b.mean_truth, b.mean_se,
+                coated_bands[k].mean_truth, b.sd_lut, b.sd_truth, b.dark_lut, b.dark_truth, b.bright_lut,
+                b.bright_truth, b.bright_se, b.ks, b.ks_shape, b.ks_critical);
         }
         std::fprintf(stderr,
                      "%s: window %d x %d at (%d, %d): %ld candidates, %ld sparkles (clear coat: %ld), largest cone "

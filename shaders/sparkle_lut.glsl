@@ -74,6 +74,7 @@ struct SpkStats {
     vec3 var;        // variance of the sum / E^2, sr^-2
     float q[SPK_QUANTILES];  // quantiles of the sum given K >= 1, in mean sparkles
     bool outsideDomain;      // beyond a scene-cut LUT's angles: the statistics at its edge (docs sec. 3)
+    float shape;             // the shape coordinate (the law's second axis), for spk_law_quantiles
 };
 
 // docs/lut-format.md, sec. 5 "Channels", quantile probability levels (= sparkleQuantileLevels).
@@ -216,6 +217,7 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     s.mean = s.sparkle = s.var = vec3(0.0);
     for (int i = 0; i < SPK_QUANTILES; ++i) s.q[i] = 0.0;
     s.outsideDomain = false;
+    s.shape = 0.0;
     if (l.z <= 0.0 || v.z <= 0.0) return s;
     float n = info.resinIndex;
     vec4 a = spk_half_diff(spk_refract_in(n, l), spk_refract_in(n, v));
@@ -258,7 +260,8 @@ SpkStats spk_lookup(SpkLutInfo info, vec3 l, vec3 v, int level) {
     s.mean = tex[SPK_TEX_MEAN].xyz * t_lv;
     s.sparkle = tex[SPK_TEX_SPARKLE].xyz * (t_lv / light);
     s.var = tex[SPK_TEX_VAR].xyz * (t2_lv / light);
-    spk_law_quantiles(info, s.count, tex[SPK_TEX_NP0].z, s.q);
+    s.shape = tex[SPK_TEX_NP0].z;
+    spk_law_quantiles(info, s.count, s.shape, s.q);
     return s;
 }
 
@@ -375,6 +378,14 @@ vec3 spk_shade(SpkLutInfo info, vec3 l, vec3 v, float footprint, vec2 pos_mm, ui
     float side = info.baseTexel * ldexp(1.0, k);
     vec2 u = spk_draw_uniform(ivec2(floor(pos_mm / side)), uint(k), seed);
     SpkStats s = spk_lookup(info, l, v, k);
+    // Step 5: the law of the pixel's own footprint, not of the level's cell: N and var scale with
+    // Sigma / Sigma_k (Sigma_k = Sigma0 * 4^k), the shape law is read at that N; the level chooses
+    // only the cell, where a sparkle sits.
+    float scale = footprint / (info.baseFootprint * exp2(2.0 * float(k)));
+    s.count *= scale;
+    s.p0 = exp(-s.count);
+    s.var *= scale;
+    spk_law_quantiles(info, s.count, s.shape, s.q);
     return spk_draw(s, u) - s.mean;
 }
 

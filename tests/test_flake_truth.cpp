@@ -4,7 +4,8 @@
 // the camera), that its counting is right (in the model's own analytic attenuation, against the
 // LUT baked with that same reading: a check of the truth's machinery, not of the LUT's occlusion),
 // and the LUT's image against it with explicit occluders: the mean between the two layer tops the
-// model does not resolve, the contrast, the bright sparkles per area and the distribution's shape.
+// model does not resolve, the contrast, the visible and the bright sparkles per area, and the
+// distribution's shape.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -96,17 +97,15 @@ TEST(FlakeTruth, ItsCountingMatchesTheModelUnderTheModelsOwnAttenuation) {
 }
 
 // The LUT's image against explicit occluders (the default paint and LUT, sun, 3 m: 16320 pixels,
-// footprint ~3.4 mm², ~0.75 sparkles a pixel), as the texel-level comparison bounds the model
-// (docs/accuracy.md): the LUT's mean between the truth with the flake layer's top at the resin
-// surface and the truth under a clear coat (the model does not resolve which), each within 4
-// standard errors; the contrast (standard deviation) within 10 %; the visible sparkles a pixel
-// (−ln of the dark pixels' share) within 10 % of either truth's; the bright pixels (above 4× the
-// mean) per cm² within 4 standard errors + 10 %. The distribution's shape, the means set equal, is
-// bounded, not passed: the recipe shows each pixel one cell's sum at the dithered level's cell
-// area (docs/lut-format.md §8 step 3), not at the pixel's own footprint, and the model hides
-// 5–8 % more sparkles than the explicit flakes; measured D = 0.028–0.041 at 2.6–3.7 m (the KS
-// test's critical value at 0.1 % here is 0.022; docs/rendering.md "Against explicit flakes").
-TEST(FlakeTruth, TheLutsImageAgreesWithExplicitFlakesAsTheModelIsBounded) {
+// footprint ~3.4 mm², ~0.75 sparkles a pixel): the LUT's mean between the truth with the flake
+// layer's top at the resin surface and the truth under a clear coat (the model does not resolve
+// which; docs/accuracy.md), each within 4 standard errors; the contrast (standard deviation)
+// within 5 %; the visible sparkles a pixel (−ln of the dark pixels' share) within 10 % of either
+// truth's (the texel level's bound); the bright pixels (above 4× the mean) per cm² within 4
+// standard errors + 10 %; and, the means set equal, the two-sample KS test at 0.1 %. Measured:
+// sd 0.3359 / 0.3353, D 0.0175 against 0.0216 — with the recipe's former draw at the level's own
+// N (docs/lut-format.md §8 step 5) sd 0.3549 and D 0.032, which fails.
+TEST(FlakeTruth, TheLutsImageAgreesWithExplicitFlakes) {
     const RenderScene scene = camera_at(3);
     const SceneRenderer renderer(sampler_for("shared"), scene);
     FlakeTruthOptions options;
@@ -119,14 +118,14 @@ TEST(FlakeTruth, TheLutsImageAgreesWithExplicitFlakesAsTheModelIsBounded) {
     ASSERT_GT(t.pixels, 16000);
     EXPECT_GT(t.mean_truth + 4 * t.mean_se, t.mean_lut) << "resin top " << t.mean_truth << ", LUT " << t.mean_lut;
     EXPECT_LT(c.mean_truth - 4 * c.mean_se, c.mean_lut) << "clear coat " << c.mean_truth << ", LUT " << c.mean_lut;
-    EXPECT_NEAR(t.sd_lut / t.sd_truth, 1, 0.1) << "sd LUT " << t.sd_lut << ", truth " << t.sd_truth;
+    EXPECT_NEAR(t.sd_lut / t.sd_truth, 1, 0.05) << "sd LUT " << t.sd_lut << ", truth " << t.sd_truth;
     const double visible_lut = -std::log(t.dark_lut);
     for (const BandComparison* truth : {&t, &c})
         EXPECT_NEAR(visible_lut / -std::log(truth->dark_truth), 1, 0.1)
             << "dark pixels: LUT " << t.dark_lut << ", truth " << truth->dark_truth;
     EXPECT_NEAR(t.bright_lut, t.bright_truth, 4 * t.bright_se + 0.1 * t.bright_truth);
     EXPECT_GT(t.bright_truth, 0.5);  // per cm²: the sparkles are there to count
-    EXPECT_LT(t.ks_shape, 0.05) << "critical at 0.1 %: " << t.ks_critical;
+    EXPECT_LT(t.ks_shape, t.ks_critical) << "D " << t.ks_shape;
     EXPECT_EQ(top.truncated + coat.truncated, 0);
     EXPECT_LT(std::max(top.largest_cone_fraction, coat.largest_cone_fraction), 0.8);
 }
@@ -148,9 +147,9 @@ TEST(FlakeTruth, TheCliRendersTheTruthAsTheLibraryDoes) {
     const std::string dir = test::make_temp_dir("flake-truth");
     const std::string lut = dir + "/lut.exr";
     write_lut(lut, sampler_for("shared").lut());
-    const test::CommandResult r = test::run_command(test::cli_path() + " render '" + lut +
-                                                    "' --backend flakes --json --width 64 --height 36 --fov 4 --seed 3 -o '" +
-                                                    dir + "/truth.exr'");
+    const test::CommandResult r = test::run_command(
+        test::cli_path() + " render '" + lut +
+        "' --backend flakes --json --width 64 --height 36 --fov 4 --seed 3 -o '" + dir + "/truth.exr'");
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_NE(r.out.find("\"backend\": \"flakes\""), std::string::npos) << r.out;
     RenderScene scene;
@@ -160,8 +159,8 @@ TEST(FlakeTruth, TheCliRendersTheTruthAsTheLibraryDoes) {
     scene.seed = 3;
     FlakeTruthOptions options;
     options.seed = 3;
-    const FlakeTruthImage expected =
-        render_flake_truth(SceneRenderer(sampler_for("shared"), scene), sampler_for("shared").lut().config, options);
+    const FlakeTruthImage expected = render_flake_truth(SceneRenderer(sampler_for("shared"), scene),
+                                                        sampler_for("shared").lut().config, options);
     EXPECT_GT(expected.sparkle_total, 0);
     EXPECT_NE(r.out.find("\"flake_sparkles\": " + std::to_string(expected.sparkle_total)), std::string::npos) << r.out;
     const RgbImage got = read_exr_image(dir + "/truth.exr");

@@ -70,9 +70,9 @@ struct Comparison {
 
 // A pixel differs where any channel is off by more than `tolerance` of |Δ_cpu| + mean (a sparkle
 // drawn in one and not the other, or another level picked: the float ties of §11). Measured on
-// llvmpipe: float textures and the exact filter, 4 of 17944 pixels beyond 10⁻³, the others within
-// 6.7·10⁻⁴; the export's default storage and the hardware filter, none beyond 2 %, the others within
-// 0.31 % (before the shader took asin and acos through atan: 1358 beyond 10⁻³, docs/lut-format.md §4).
+// llvmpipe: float textures and the exact filter, 2 of 17944 pixels beyond 10⁻³, the others within
+// 5.4·10⁻⁴; the export's default storage and the hardware filter, none beyond 2 %, the others within
+// 0.27 % (before the shader took asin and acos through atan: 1358 beyond 10⁻³, docs/lut-format.md §4).
 Comparison compare(const Pixels& px, const std::vector<float>& glsl, double tolerance) {
     Comparison c;
     c.pixels = px.inputs.size();
@@ -238,7 +238,7 @@ TEST(GlslRender, TheGlslBackendRendersTheConsumersImage) {
     const auto bad = test::run_command(test::cli_path() + " render " + lut_path + " --backend vulkan -o " + dir +
                                        "/v.exr");
     EXPECT_EQ(bad.exit_code, 2);
-    EXPECT_NE(bad.err.find("--backend: vulkan not in {consumer,glsl}"), std::string::npos) << bad.err;
+    EXPECT_NE(bad.err.find("--backend: vulkan not in {consumer,glsl,flakes}"), std::string::npos) << bad.err;
     EXPECT_FALSE(std::filesystem::exists(dir + "/v.exr"));
     // No folder for the textures: a clear error, nothing written.
     const auto no_tmp = test::run_command("TMPDIR=" + dir + "/missing " + test::cli_path() + " render " + lut_path +

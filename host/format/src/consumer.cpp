@@ -245,6 +245,17 @@ void LutSampler::shade(const double l[3], const double v[3], double footprint, d
     double side = base_texel() * std::ldexp(1.0, k);
     DrawUniform u = draw_uniform(int32_t(std::floor(x_mm / side)), int32_t(std::floor(y_mm / side)), uint32_t(k), seed);
     TexelStats s = lookup(l, v, k);
+    // The law of the pixel's own footprint Σ, not of the level's cell (docs/lut-format.md §8
+    // step 5): N and var grow with the area summed (level k's texel holds Σ_k = Σ₀·4^k), the mean
+    // and one sparkle's brightness do not, and the shape law is read at the scaled N. The level
+    // chooses only the cell, so where a sparkle sits. (The cell's own law showed each pixel a sum
+    // over Σ_k or 4Σ_k around its Σ: too many dark and too many bright pixels against the
+    // explicit-flake truth, docs/rendering.md.)
+    const double scale = footprint / (base_footprint() * std::ldexp(1.0, 2 * k));
+    s.count *= scale;
+    s.p0 = std::exp(-s.count);
+    for (double& var : s.var) var *= scale;
+    shape_quantiles(lut_.shape, s.count, s.shape_coordinate, s.quantile);
     double sum[3];
     draw(s, u.value(), sum);  // u exact in double (48 bits)
     for (int c = 0; c < 3; ++c) delta[c] = sum[c] - s.mean[c];

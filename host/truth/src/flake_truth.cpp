@@ -46,8 +46,8 @@ public:
         diameter_spread_ = config.diameter_spread * 1e-3;
     }
     struct Flake {
-        double u, v;       // surface position, mm
-        double m[3];       // normal in the surface's local frame
+        double u, v;             // surface position, mm
+        double m[3];             // normal in the surface's local frame
         double depth, diameter;  // mm
         uint32_t texel, id;      // its identity: the counters of its occluder field
     };
@@ -126,8 +126,8 @@ private:
             f.diameter = diameter_mean_ + diameter_spread_ * std::sqrt(-2 * std::log(w[2])) * std::cos(2 * M_PI * w[3]);
             for (uint32_t t = 0; f.diameter <= 0 && t < 64; ++t) {
                 uniforms(ci, cj, bin_id, 0x80000000u + 64 * uint32_t(k) + t, w);
-                f.diameter =
-                    diameter_mean_ + diameter_spread_ * std::sqrt(-2 * std::log(w[0])) * std::cos(2 * M_PI * w[1]);
+                f.diameter = diameter_mean_ +
+                             diameter_spread_ * std::sqrt(-2 * std::log(w[0])) * std::cos(2 * M_PI * w[1]);
             }
             if (f.diameter <= 0) continue;
             f.texel = (ci & 0xFFFFu) | (cj << 16);
@@ -264,7 +264,8 @@ FlakeTruthImage render_flake_truth(const SceneRenderer& renderer, const BakeConf
                     // the eye ray refracted in, mirrored about m, refracted out, a sparkle if it
                     // leaves within the source's disk (and above the world's horizon, where the
                     // source is).
-                    const double vi[3] = {vl[0] / n, vl[1] / n, std::sqrt(1 - (vl[0] * vl[0] + vl[1] * vl[1]) / (n * n))};
+                    const double vi[3] = {vl[0] / n, vl[1] / n,
+                                          std::sqrt(1 - (vl[0] * vl[0] + vl[1] * vl[1]) / (n * n))};
                     const double vm = dot(vi, f.m);
                     if (vm <= 0) return;
                     const double r[3] = {2 * vm * f.m[0] - vi[0], 2 * vm * f.m[1] - vi[1], 2 * vm * f.m[2] - vi[2]};
@@ -286,8 +287,8 @@ FlakeTruthImage render_flake_truth(const SceneRenderer& renderer, const BakeConf
                     } else {
                         const double centre[3] = {0, 0, -f.depth}, w[6] = {r[0], r[1], r[2], vi[0], vi[1], vi[2]};
                         int cut = 0;
-                        ref_double::spk_candidate_transmittance(&P, &S, f.texel, f.id, centre, f.m, 0.5 * f.diameter,
-                                                                w, trans, &cut);
+                        ref_double::spk_candidate_transmittance(&P, &S, f.texel, f.id, centre, f.m, 0.5 * f.diameter, w,
+                                                                trans, &cut);
                         row_truncated += cut;
                     }
                     const double t_out = 1 - ref_double::spk_fresnel_dielectric(e[2], n);

@@ -24,23 +24,25 @@ namespace sparkle {
 struct FlakeTruthOptions {
     uint32_t seed = 1;                        // the paint's realisation
     Occlusion occlusion = Occlusion::Shared;  // Analytic: the model's e^{−zκ} instead of occluders
-    int disc_points = 64;  // points per flake for its visible fraction F (the mean is unbiased at any
-                           // count; fewer points call slivers hidden and add noise to F: P0, spread)
-    double clear_coat = 0;  // mm of clear resin over the flake layer, in which the parts of tilted
-                            // flakes sticking out of it block (0: the layer's top is the resin
-                            // surface; docs/accuracy.md: the model does not resolve which)
-    std::array<int, 4> window{0, 0, 0, 0};    // x, y, width, height of the pixels rendered; 0 × 0: all
+    // Points per flake for its visible fraction F: the mean is unbiased at any count; fewer points
+    // call slivers hidden and add noise to F (the dark share and the spread).
+    int disc_points = 64;
+    // mm of clear resin over the flake layer, in which the parts of tilted flakes sticking out of it
+    // block (0: the layer's top is the resin surface; docs/accuracy.md: the model does not resolve
+    // which). Any coat above the largest flake radius blocks the same.
+    double clear_coat = 0;
+    std::array<int, 4> window{0, 0, 0, 0};  // x, y, width, height of the pixels rendered; 0 × 0: all
 };
 
 struct FlakeTruthImage {
-    RgbImage radiance;           // the window's pixels: regular part + the flakes' sum; the background
-    std::vector<uint8_t> mask;   // 1 where the pixel sees the object and the source lights it
-    std::vector<float> flakes;   // per pixel, RGB: the flakes' part of the radiance alone
-    std::vector<int> sparkles;   // per pixel: flakes that mirror the eye into the source (before occlusion)
-    long candidates = 0;         // flakes tested (normal near a pixel's fortunate one)
-    long sparkle_total = 0;      // of those, the ones that sparkle
+    RgbImage radiance;                 // the window's pixels: regular part + the flakes' sum; the background
+    std::vector<uint8_t> mask;         // 1 where the pixel sees the object and the source lights it
+    std::vector<float> flakes;         // per pixel, RGB: the flakes' part of the radiance alone
+    std::vector<int> sparkles;         // per pixel: flakes that mirror the eye into the source (before occlusion)
+    long candidates = 0;               // flakes tested (normal near a pixel's fortunate one)
+    long sparkle_total = 0;            // of those, the ones that sparkle
     double largest_cone_fraction = 0;  // largest offset of a sparkling normal / the radius searched (< 1)
-    long truncated = 0;          // occluder fields or flake counts cut short (must be 0)
+    long truncated = 0;                // occluder fields or flake counts cut short (must be 0)
 };
 
 // Throws std::invalid_argument for a window off the image or disc_points < 1; RenderCancelled as
@@ -54,17 +56,17 @@ FlakeTruthImage render_flake_truth(const SceneRenderer& renderer, const BakeConf
 struct BandComparison {
     double theta_lo = 0, theta_hi = 0;  // the band, degrees
     long pixels = 0;
-    double area_mm2 = 0;                // the pixels' footprints on the paint
-    double footprint_mm2 = 0;           // their median footprint
+    double area_mm2 = 0;                               // the pixels' footprints on the paint
+    double footprint_mm2 = 0;                          // their median footprint
     double mean_lut = 0, mean_truth = 0, mean_se = 0;  // means; the standard error of their difference
-    double mean_lobe = 0;               // the LUT's E·mean alone (no sparkle term): its table's part
-    double sd_lut = 0, sd_truth = 0;    // standard deviations: the sparkles' contrast
+    double mean_lobe = 0;                              // the LUT's E·mean alone (no sparkle term): its table's part
+    double sd_lut = 0, sd_truth = 0;                   // standard deviations: the sparkles' contrast
     double dark_lut = 0, dark_truth = 0;  // the share of pixels without a sparkle (flakes' part ≤ 10⁻⁹ of the mean)
-    double threshold = 0;               // `bright_factor` × the truth's mean
+    double threshold = 0;                 // `bright_factor` × the truth's mean
     double bright_lut = 0, bright_truth = 0;  // pixels above the threshold per cm² of paint
-    double bright_se = 0;               // the standard error of their difference (Poisson counts)
-    double ks = 0, ks_critical = 0;     // two-sample Kolmogorov–Smirnov D; its critical value at 0.1 %
-    double ks_shape = 0;                // D with the LUT's values scaled to the truth's mean: the shape alone
+    double bright_se = 0;                     // the standard error of their difference (Poisson counts)
+    double ks = 0, ks_critical = 0;           // two-sample Kolmogorov–Smirnov D; its critical value at 0.1 %
+    double ks_shape = 0;                      // D with the LUT's values scaled to the truth's mean: the shape alone
 };
 std::vector<BandComparison> compare_with_lut(const SceneRenderer& renderer, const FlakeTruthImage& truth,
                                              const std::array<int, 4>& window, const std::vector<double>& band_edges,
