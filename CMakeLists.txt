@@ -134,7 +134,7 @@ endforeach()
 # The image-level ground truth (`sparkle render --backend flakes`): a scene from a fixed paint of
 # explicit flakes (host/truth). Over the render and baker layers; internal to the CLI, the tests
 # and the benchmarks, not installed.
-add_library(sparkle_truth STATIC host/truth/src/flake_truth.cpp)
+add_library(sparkle_truth STATIC host/truth/src/flake_truth.cpp host/truth/src/path_stability.cpp)
 target_include_directories(sparkle_truth PUBLIC ${PROJECT_SOURCE_DIR}/host/truth/include)
 target_compile_options(sparkle_truth PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 target_link_libraries(sparkle_truth PUBLIC sparkle_render sparkle_baker)

@@ -35,3 +35,8 @@ target_compile_options(glsl_frame PRIVATE -Wall -Wextra -Wno-ignored-attributes)
 add_executable(image_truth image_truth.cpp)
 target_link_libraries(image_truth PRIVATE sparkle_truth)
 target_compile_options(image_truth PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# Temporal stability on camera paths against the explicit-flake truth (docs/rendering.md).
+add_executable(path_stability path_stability.cpp)
+target_link_libraries(path_stability PRIVATE sparkle_truth)
+target_compile_options(path_stability PRIVATE -Wall -Wextra -Wno-ignored-attributes)

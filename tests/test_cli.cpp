@@ -1215,6 +1215,24 @@ TEST(CliInterrupt, SigintDuringRenderWritesNothing) {
     EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
 }
 
+// The explicit-flake backend is interrupted as the consumer's is (a 960 × 540 truth takes tens of
+// seconds): nothing written, an existing image untouched.
+TEST(CliInterrupt, SigintDuringTheFlakeTruthWritesNothing) {
+    TempDir dir("interrupt-flakes");
+    const std::string lut = dir / "lut.exr";
+    ASSERT_EQ(run_command(cli() + " bake -q --theta-h-res 16 --theta-d-res 8 --phi-d-res 4 --levels 4 -o " + quote(lut))
+                  .exit_code,
+              0);
+    const std::string output = dir / "truth.exr";
+    write_text(output, "SENTINEL\n");
+    CommandResult r = interrupt_after_start(
+        cli() + " render " + quote(lut) + " -q --backend flakes --png none -o " + quote(output), 0.5);
+    EXPECT_EQ(r.exit_code, 2) << describe(r);
+    EXPECT_TRUE(contains(r.err, "sparkle render: error: interrupted; nothing was written")) << describe(r);
+    EXPECT_EQ(read_text(output), "SENTINEL\n");
+    EXPECT_TRUE(hidden_entries(dir.path()).empty()) << "left behind: " << join(hidden_entries(dir.path()));
+}
+
 TEST(CliInterrupt, SigintLeavesExistingOutputUntouched) {
     TempDir dir("interrupt-sentinel");
     std::string output = dir / "lut.exr";

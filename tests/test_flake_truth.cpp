@@ -13,6 +13,7 @@
 
 #include "sparkle/baker.hpp"
 #include "sparkle/flake_truth.hpp"
+#include "sparkle/path_stability.hpp"
 #include "test_support.hpp"
 
 using namespace sparkle;
@@ -167,4 +168,54 @@ TEST(FlakeTruth, TheCliRendersTheTruthAsTheLibraryDoes) {
     EXPECT_EQ(got.rgb, expected.radiance.rgb);
     EXPECT_TRUE(std::filesystem::exists(dir + "/truth.png"));
     std::filesystem::remove_all(dir);
+}
+
+// The camera paths: a dolly in geometric steps along the base camera's line of sight, an orbit
+// about the vertical through the target at a constant distance and height.
+TEST(PathStability, ThePathsMoveTheCameraAsStated) {
+    const RenderScene base = camera_at(1);
+    const auto dolly = dolly_path(base, 1, 4, 3);
+    ASSERT_EQ(dolly.size(), 3u);
+    for (size_t f = 0; f < 3; ++f) {
+        double d = 0;
+        for (int k = 0; k < 3; ++k) d += std::pow(dolly[f].camera_position[k] - base.camera_target[k], 2);
+        EXPECT_NEAR(std::sqrt(d), std::pow(2.0, double(f)), 1e-12);
+        EXPECT_NEAR(dolly[f].camera_position[0], 0, 1e-12);
+    }
+    const auto orbit = orbit_path(base, 3, -30, 30, 3);
+    EXPECT_NEAR(orbit[1].camera_position[0], 0, 1e-12);
+    EXPECT_NEAR(orbit[2].camera_position[0], -orbit[0].camera_position[0], 1e-12);
+    EXPECT_GT(orbit[2].camera_position[0], 0);  // +30°: from −y toward +x
+    for (const RenderScene& s : orbit) {
+        const double dx = s.camera_position[0], dy = s.camera_position[1], dz = s.camera_position[2] - 0.3;
+        EXPECT_NEAR(std::sqrt(dx * dx + dy * dy + dz * dz), 3, 1e-12);
+        EXPECT_NEAR(dz, 3 * 0.2 / std::sqrt(1.04), 1e-12);
+    }
+    EXPECT_THROW(measure_path_stability(sampler_for("shared"), {base}, {{0, 0}}), std::invalid_argument);
+}
+
+// A dolly from 8 m to 32 m (16 frames, the distance ×1.097 a frame; footprints 30–500 mm², where
+// the fixed paint's pixels change by ~¼ of their value a frame) with 60 points fixed on the
+// cylinder, each frame's pixel holding a point shaded by the LUT and by the explicit flakes. The
+// LUT's sparkles stay on the surface: where its pixel keeps its level its value changes no more
+// than the paint's does (+10 %), and over the path within 0.7–1.2× of it. Where the pixel takes
+// another level the recipe draws a new cell: the pop, bounded at 1.6× the paint's own change on
+// the same pairs. Measured: all pairs 0.246 / 0.235, level kept 0.223 / 0.236, level changed
+// 0.343 / 0.234 (181 of 900 pairs), frame-to-frame correlation 0.658 / 0.764.
+TEST(PathStability, OnADollyTheLutsSparklesStayOnTheSurfaceAndPopBoundedly) {
+    const RenderScene base = camera_at(8);
+    std::vector<std::array<double, 2>> points;
+    for (int j = 0; j < 5; ++j)
+        for (int i = 0; i < 12; ++i) points.push_back({-150 + 300.0 * i / 11, -30 + 180.0 * j / 4});
+    const PathStability r = measure_path_stability(sampler_for("shared"), dolly_path(base, 8, 32, 16), points);
+    ASSERT_GT(r.pairs, 600);
+    ASSERT_GT(r.level_changes, 100);
+    EXPECT_LT(r.flicker_lut_within_level, 1.1 * r.flicker_truth_within_level)
+        << "LUT " << r.flicker_lut_within_level << ", truth " << r.flicker_truth_within_level;
+    EXPECT_GT(r.flicker_lut, 0.7 * r.flicker_truth) << "LUT " << r.flicker_lut << ", truth " << r.flicker_truth;
+    EXPECT_LT(r.flicker_lut, 1.2 * r.flicker_truth) << "LUT " << r.flicker_lut << ", truth " << r.flicker_truth;
+    EXPECT_LT(r.flicker_lut_at_level_change, 1.6 * r.flicker_truth_at_level_change)
+        << "LUT " << r.flicker_lut_at_level_change << ", truth " << r.flicker_truth_at_level_change;
+    EXPECT_GT(r.correlation_lut, r.correlation_truth - 0.15);
+    EXPECT_EQ(r.truncated, 0);
 }

@@ -231,8 +231,7 @@ void LutSampler::draw(const TexelStats& s, double u, double rgb[3]) {
     for (int c = 0; c < 3; ++c) rgb[c] = s.mean[c] * x / mean_x;
 }
 
-void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
-                       double delta[3]) const {
+int LutSampler::dithered_level(double footprint, double x_mm, double y_mm, uint32_t seed) const {
     double level = level_of_footprint(footprint);
     int k = int(std::floor(level));
     double frac = level - k;
@@ -242,6 +241,12 @@ void LutSampler::shade(const double l[3], const double v[3], double footprint, d
                                    uint32_t(k + 1), seed ^ 0x9e3779b9U);
         if (pick < frac) ++k;
     }
+    return k;
+}
+
+void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
+                       double delta[3]) const {
+    const int k = dithered_level(footprint, x_mm, y_mm, seed);
     double side = base_texel() * std::ldexp(1.0, k);
     DrawUniform u = draw_uniform(int32_t(std::floor(x_mm / side)), int32_t(std::floor(y_mm / side)), uint32_t(k), seed);
     TexelStats s = lookup(l, v, k);

@@ -111,6 +111,11 @@ public:
     // float: coarse < ⌊p·2²⁴⌋, or equal and fine < frac(p·2²⁴) (p·2²⁴ and its parts are exact).
     static bool sparkle_present(const DrawUniform& u, float p);
 
+    // The level k a pixel's draw takes (docs/lut-format.md §8 step 3): ⌊ℓ⌋ or ⌊ℓ⌋ + 1 with
+    // probability frac(ℓ), decided per cell of the coarser level; its cell is
+    // (⌊x/s_k⌋, ⌊y/s_k⌋), s_k = base_texel()·2^k.
+    int dithered_level(double footprint, double x_mm, double y_mm, uint32_t seed) const;
+
     // The whole recipe for one pixel: choose the level from the footprint (dithered between the two
     // nearest levels by a hash of the coarser cell), find the surface cell of that level containing
     // (x, y) mm, draw its sum with the cell's hash, and return sum − <L>, per unit irradiance, to be
