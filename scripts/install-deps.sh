@@ -2,7 +2,8 @@
 # SPDX-License-Identifier: Apache-2.0
 # Installs the Debian 12 packages the build, the bake and the tests need, if any is missing;
 # `install-deps.sh fuzz` also clang with libFuzzer for `make fuzz`, `install-deps.sh lint`
-# clang-format and clang-tidy for `make lint`, `install-deps.sh bench` matplotlib for `make bench`'s chart.
+# clang-format and clang-tidy for `make lint`, `install-deps.sh bench` matplotlib for `make bench`'s chart,
+# `install-deps.sh gallery` ffmpeg for scripts/render_orbit.sh's animation.
 set -euo pipefail
 packages=(
   cmake make g++ pkg-config
@@ -15,6 +16,7 @@ packages=(
 [ "${1:-}" = fuzz ] && packages+=(clang-14 libclang-rt-14-dev)
 [ "${1:-}" = lint ] && packages+=(clang-format-14 clang-tidy-14)
 [ "${1:-}" = bench ] && packages+=(python3-matplotlib)
+[ "${1:-}" = gallery ] && packages+=(ffmpeg)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
