@@ -72,8 +72,9 @@ TEST(Render, FootprintsFromRayDifferentialsMatchThePinholeClosedForm) {
 
 // The sparkle term redistributes the flake light: over a panel's pixels its mean is zero within
 // 4 standard errors of the pixels' mean (the standard error doubled: neighbouring pixels can share
-// a cell), and the radiance is the sum of its parts (measured over 29600 pixels, 39 % of them
-// with a sparkle: −5.7·10⁻⁵ against a standard error of 1.7·10⁻⁴ and a flake mean of 0.022).
+// a cell), and the radiance is the sum of its parts (measured over 29600 pixels, 41 % of them
+// with a sparkle: 2.3·10⁻⁴ against a standard error of 1.6·10⁻⁴ and a flake mean of 0.022; with
+// the recipe's draw at the pixel's own footprint, docs/lut-format.md §8 step 5).
 TEST(Render, TheSparkleTermAveragesToZeroOverThePanel) {
     RenderScene scene;
     scene.object = "panel";

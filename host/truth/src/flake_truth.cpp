@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "sparkle/model.hpp"
+#include "sparkle/statistics.hpp"
 
 namespace sparkle {
 namespace {
@@ -320,24 +321,6 @@ FlakeTruthImage render_flake_truth(const SceneRenderer& renderer, const BakeConf
 
 namespace {
 
-double luminance(const double rgb[3]) { return 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]; }
-
-// Two-sample Kolmogorov–Smirnov statistic: the largest gap between the empirical CDFs, ties
-// stepped together.
-double ks_statistic(std::vector<double> a, std::vector<double> b) {
-    std::sort(a.begin(), a.end());
-    std::sort(b.begin(), b.end());
-    size_t i = 0, j = 0;
-    double d = 0;
-    while (i < a.size() && j < b.size()) {
-        const double x = std::min(a[i], b[j]);
-        while (i < a.size() && a[i] <= x) ++i;
-        while (j < b.size() && b[j] <= x) ++j;
-        d = std::max(d, std::abs(double(i) / a.size() - double(j) / b.size()));
-    }
-    return d;
-}
-
 void mean_sd(const std::vector<double>& x, double& mean, double& sd) {
     mean = 0;
     for (double v : x) mean += v;
@@ -366,8 +349,8 @@ std::vector<BandComparison> compare_with_lut(const SceneRenderer& renderer, cons
             const PixelSample s = renderer.sample(win[0] + col, win[1] + row);
             double flakes[3];
             for (int k = 0; k < 3; ++k) flakes[k] = s.flake_mean[k] + s.sparkle[k];
-            lut[o] = luminance(flakes);
-            lobe[o] = luminance(s.flake_mean);
+            lut[o] = rec709_luminance(flakes);
+            lobe[o] = rec709_luminance(s.flake_mean);
             theta[o] = std::acos(std::clamp(s.v[2], -1.0, 1.0)) * 180 / M_PI;
             footprint[o] = s.footprint_mm2;
         }
@@ -383,7 +366,7 @@ std::vector<BandComparison> compare_with_lut(const SceneRenderer& renderer, cons
             const double rgb[3] = {truth.flakes[3 * o], truth.flakes[3 * o + 1], truth.flakes[3 * o + 2]};
             a.push_back(lut[o]);
             c.mean_lobe += lobe[o];
-            t.push_back(luminance(rgb));
+            t.push_back(rec709_luminance(rgb));
             f.push_back(footprint[o]);
             c.area_mm2 += footprint[o];
         }
@@ -416,7 +399,7 @@ std::vector<BandComparison> compare_with_lut(const SceneRenderer& renderer, cons
         if (c.mean_lut > 0)
             for (double& x : a) x *= c.mean_truth / c.mean_lut;
         c.ks_shape = ks_statistic(a, t);
-        c.ks_critical = 1.949 * std::sqrt(2.0 / double(c.pixels));  // c(α = 0.001) √((n + m)/(n m)), n = m
+        c.ks_critical = ks_critical_001(size_t(c.pixels), size_t(c.pixels));
         bands.push_back(c);
     }
     return bands;

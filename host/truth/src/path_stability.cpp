@@ -8,8 +8,6 @@
 namespace sparkle {
 namespace {
 
-double luminance(const double rgb[3]) { return 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]; }
-
 // What one frame shows at one tracked point.
 struct Seen {
     bool seen = false;
@@ -38,7 +36,7 @@ Seen look(const SceneRenderer& renderer, const LutSampler& sampler, const BakeCo
     if (du * du + dv * dv > 16 * s.footprint_mm2 + 1e-6) return out;
     double flakes[3];
     for (int k = 0; k < 3; ++k) flakes[k] = s.flake_mean[k] + s.sparkle[k];
-    out.lut = luminance(flakes);
+    out.lut = rec709_luminance(flakes);
     out.footprint = s.footprint_mm2;
     out.level = sampler.dithered_level(s.footprint_mm2, s.surface_mm[0], s.surface_mm[1], uint32_t(scene.seed));
     truth.window = {x, y, 1, 1};
@@ -47,7 +45,7 @@ Seen look(const SceneRenderer& renderer, const LutSampler& sampler, const BakeCo
     const FlakeTruthImage image = render_flake_truth(renderer, paint, truth, one);
     if (!image.mask[0]) return out;
     const double rgb[3] = {image.flakes[0], image.flakes[1], image.flakes[2]};
-    out.truth = luminance(rgb);
+    out.truth = rec709_luminance(rgb);
     truncated += image.truncated;
     out.seen = true;
     return out;
@@ -77,22 +75,29 @@ struct FlickerSum {
     }
 };
 
-}  // namespace
-
-std::vector<RenderScene> dolly_path(const RenderScene& base, double distance_near, double distance_far, int frames) {
-    std::vector<RenderScene> path;
-    double dir[3], len = 0;
+// The unit vector from the base camera's target to its position.
+std::array<double, 3> from_target(const RenderScene& base) {
+    std::array<double, 3> dir{};
+    double len = 0;
     for (int k = 0; k < 3; ++k) {
         dir[k] = base.camera_position[k] - base.camera_target[k];
         len += dir[k] * dir[k];
     }
-    len = std::sqrt(len);
+    for (double& c : dir) c /= std::sqrt(len);
+    return dir;
+}
+
+}  // namespace
+
+std::vector<RenderScene> dolly_path(const RenderScene& base, double distance_near, double distance_far, int frames) {
+    std::vector<RenderScene> path;
+    const std::array<double, 3> dir = from_target(base);
     for (int f = 0; f < frames; ++f) {
         // Distances in geometric steps: the footprint grows by the same factor every frame.
         const double d = distance_near *
                          std::pow(distance_far / distance_near, frames > 1 ? double(f) / (frames - 1) : 0.0);
         RenderScene s = base;
-        for (int k = 0; k < 3; ++k) s.camera_position[k] = base.camera_target[k] + dir[k] / len * d;
+        for (int k = 0; k < 3; ++k) s.camera_position[k] = base.camera_target[k] + dir[k] * d;
         path.push_back(s);
     }
     return path;
@@ -101,21 +106,16 @@ std::vector<RenderScene> dolly_path(const RenderScene& base, double distance_nea
 std::vector<RenderScene> orbit_path(const RenderScene& base, double distance, double azimuth_from, double azimuth_to,
                                     int frames) {
     std::vector<RenderScene> path;
-    double dir[3], len = 0;
-    for (int k = 0; k < 3; ++k) {
-        dir[k] = base.camera_position[k] - base.camera_target[k];
-        len += dir[k] * dir[k];
-    }
-    len = std::sqrt(len);
+    const std::array<double, 3> dir = from_target(base);
     for (int f = 0; f < frames; ++f) {
         // About the vertical through the target, from the base camera's azimuth.
         const double a = (azimuth_from + (azimuth_to - azimuth_from) * (frames > 1 ? double(f) / (frames - 1) : 0.0)) *
                          M_PI / 180;
-        const double x = dir[0] / len, y = dir[1] / len;
+        const double x = dir[0], y = dir[1];
         RenderScene s = base;
         s.camera_position = {base.camera_target[0] + distance * (x * std::cos(a) - y * std::sin(a)),
                              base.camera_target[1] + distance * (x * std::sin(a) + y * std::cos(a)),
-                             base.camera_target[2] + distance * dir[2] / len};
+                             base.camera_target[2] + distance * dir[2]};
         path.push_back(s);
     }
     return path;

@@ -21,6 +21,9 @@
 
 namespace sparkle {
 
+// Rec. 709 luminance of linear RGB: the one number the comparisons below take of a pixel.
+inline double rec709_luminance(const double rgb[3]) { return 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]; }
+
 struct FlakeTruthOptions {
     uint32_t seed = 1;                        // the paint's realisation
     Occlusion occlusion = Occlusion::Shared;  // Analytic: the model's e^{−zκ} instead of occluders
