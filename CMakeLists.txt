@@ -22,6 +22,14 @@ find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+include(CheckLinkerFlag)
+
+# A build ID in every binary: the caches of values that depend on the code (the shape and light
+# tables, host/baker/src/bake_setup.cpp) key by it, so that another build computes them again.
+check_linker_flag(CXX "-Wl,--build-id=sha1" SPARKLE_LINKER_BUILD_ID)
+if(SPARKLE_LINKER_BUILD_ID)
+  add_link_options("-Wl,--build-id=sha1")
+endif()
 
 # The one version number: project(VERSION) above, configured into sparkle/version.hpp (the CLI's
 # --version, the LUT header's sparkleSoftware, the package's version file).
@@ -119,6 +127,7 @@ sparkle_layer(baker
     host/baker/src/sum_methods.cpp
     host/baker/src/visible_fraction.cpp
     host/baker/src/visible_fraction_store.cpp
+    host/baker/src/cache_file.cpp
     host/baker/src/statistics.cpp
     host/baker/src/multi_bounce.cpp
     host/baker/src/lookup_check.cpp

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "sparkle/bake_setup.hpp"
 
+#include "sparkle/cache_file.hpp"
+#include "sparkle/version.hpp"
 #include "sparkle/visible_fraction.hpp"
 #include "sparkle/visible_fraction_store.hpp"
 
@@ -10,6 +12,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <stdexcept>
 #include <thread>
 
 namespace sparkle {
@@ -121,8 +124,26 @@ std::string source_method_text(const SourceQuadrature& source) {
 static_assert(sizeof(ref_double::SparkleParams) <= 1024,
               "kernel parameters beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
 
+namespace {
+// Opaque flakes under shared occluders: per node of Δ the hidden fraction and the visible law's
+// moments 2–4 (SparkleParams::visible_law); empty for other paints.
+std::vector<float> visible_law_moments(const BakeConfig& c) {
+    if (c.flake_kind != "metal" || c.occlusion != "shared") return {};
+    DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);
+    double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
+    double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+    std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
+    std::vector<float> moments(4 * SPK_HIDDEN_NODES);
+    for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
+        moments[4 * k] = float(laws->laws[k].hidden);
+        for (int j = 0; j < 3; ++j) moments[4 * k + 1 + j] = float(laws->laws[k].moment[2 + j]);
+    }
+    return moments;
+}
+
+// make_params with the visible law's moments given (from the cache of prepare_bake's tables).
 template <class Params>
-Params make_params(const BakeConfig& c, const ShapeTable& shape) {
+Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vector<float>& visible_law) {
     using R = decltype(Params{}.resin_index);
     DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);  // mm
     double sigma = c.tilt_spread * M_PI / 180.0;
@@ -185,12 +206,9 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.visible_fraction = metal && p.occlusion == SPK_OCCLUSION_SHARED;
     p.hidden_step = R(separation_max / (SPK_HIDDEN_NODES - 1));
     if (p.visible_fraction) {
-        std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
-        const VisibleLaws& visible = *laws;
-        for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
-            p.visible_law[4 * k] = float(visible.laws[k].hidden);
-            for (int j = 0; j < 3; ++j) p.visible_law[4 * k + 1 + j] = float(visible.laws[k].moment[2 + j]);
-        }
+        if (visible_law.size() != 4 * size_t(SPK_HIDDEN_NODES))
+            throw std::logic_error("params_with: the visible law's moments are missing");
+        std::copy(visible_law.begin(), visible_law.end(), p.visible_law);
     }
     p.flake_kind = metal ? SPK_FLAKE_METAL : SPK_FLAKE_INTERFERENCE;
     p.res_theta_h = c.theta_h_res;
@@ -205,6 +223,12 @@ Params make_params(const BakeConfig& c, const ShapeTable& shape) {
     p.shape_depth_count = shape.depth_count;
     return p;
 }
+}  // namespace
+
+template <class Params>
+Params make_params(const BakeConfig& c, const ShapeTable& shape) {
+    return params_with<Params>(c, shape, visible_law_moments(c));
+}
 
 template ref_double::SparkleParams make_params<ref_double::SparkleParams>(const BakeConfig&, const ShapeTable&);
 template ref_float::SparkleParams make_params<ref_float::SparkleParams>(const BakeConfig&, const ShapeTable&);
@@ -214,18 +238,18 @@ namespace {
 // refracted directions lie within the critical cone, so cos α and cos θ_l' are at least
 // √(1 − 1/n²) and §3's Pr ≤ p(0)·A / (4(n² − 1)); the disk integral obeys the same bound with A
 // the disk's solid angle. ×2 for rounding.
-double shape_count_max(const BakeConfig& c) {
+double shape_count_max(const BakeConfig& c, const std::vector<float>& visible_law) {
     ShapeTable flat;
     flat.n_count = 1;
     flat.depth_count = 1;
     flat.values.assign(kQuantileCount, 1.0f);
-    auto probe = make_params<ref_double::SparkleParams>(c, flat);
+    auto probe = params_with<ref_double::SparkleParams>(c, flat, visible_law);
     double n2 = c.resin_index * c.resin_index;
     return 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
            probe.tilt_density_norm / (4 * (n2 - 1));
 }
 
-// Recent shape tables of this process, keyed by what they depend on: the configuration without the
+// Recent shape and light tables, keyed by what they depend on: the configuration without the
 // parts that cannot change them (the grid's angular resolution for metal flakes, whose one optical
 // depth or simulated columns do not depend on it; the precision; --interp-tolerance). A bake that
 // chooses its grid bakes and checks many grids of one paint (resolution_search.cpp), and `sparkle
@@ -237,30 +261,89 @@ std::string shape_table_key(const BakeConfig& c) {
     k.interp_tolerance = 0;
     return to_toml(k);
 }
-struct ShapeTableMemo {
-    std::mutex mutex;
-    std::vector<std::pair<std::string, std::shared_ptr<const ShapeTable>>> recent;  // newest last
+// The shape and light tables of a configuration: built together, kept together.
+struct BakeTables {
+    ShapeTable shape;
+    LightTable light;
+    std::vector<float> visible_law;  // visible_law_moments
 };
-ShapeTableMemo& shape_table_memo() {
-    static ShapeTableMemo memo;
+struct BakeTablesMemo {
+    std::mutex mutex;
+    std::vector<std::pair<std::string, std::shared_ptr<const BakeTables>>> recent;  // newest last
+};
+BakeTablesMemo& bake_tables_memo() {
+    static BakeTablesMemo memo;
     return memo;
 }
 ShapeTable bake_shape_table(const BakeConfig& c);
 
-// The shape table of `c`, from the memo or built (and then kept).
-std::shared_ptr<const ShapeTable> memoised_shape_table(const BakeConfig& c) {
+// The tables on disk (cache_file.hpp): they depend on the code as much as on the configuration,
+// so the key holds the build ID of this library; a build without one keeps nothing on disk.
+constexpr char kTablesMagic[] = "sparkle shape and light tables 1\n";
+std::string bake_tables_payload(const BakeTables& t) {
+    const ShapeTable& s = t.shape;
+    PayloadWriter out;
+    for (double x : {s.log_n_min, s.log_n_step, s.switch_count, s.switch_error, s.gaussian_switch_count,
+                     s.gaussian_switch_error, s.lattice_error, s.lattice_error_depth, s.mean_rescale,
+                     s.mean_rescale_count, s.depth_min, s.depth_step, s.sampling_error})
+        out.put(x);
+    for (int32_t n : {s.n_count, s.depth_count, s.simulated_flakes, t.light.nodes}) out.put(n);
+    out.put_vector(s.values);
+    out.put_vector(t.light.values);
+    out.put_vector(t.visible_law);
+    return out.bytes();
+}
+bool read_bake_tables(const std::string& payload, BakeTables& t) {
+    ShapeTable& s = t.shape;
+    PayloadReader in(payload);
+    bool ok = true;
+    for (double* x : {&s.log_n_min, &s.log_n_step, &s.switch_count, &s.switch_error, &s.gaussian_switch_count,
+                      &s.gaussian_switch_error, &s.lattice_error, &s.lattice_error_depth, &s.mean_rescale,
+                      &s.mean_rescale_count, &s.depth_min, &s.depth_step, &s.sampling_error})
+        ok = ok && in.get(*x);
+    int32_t n_count = 0, depth_count = 0, flakes = 0, light_nodes = 0;
+    ok = ok && in.get(n_count) && in.get(depth_count) && in.get(flakes) && in.get(light_nodes);
+    ok = ok && n_count > 0 && depth_count > 0 && light_nodes > 0 &&
+         in.get_counted_vector(s.values, uint64_t(n_count) * uint64_t(depth_count) * kQuantileCount) &&
+         in.get_counted_vector(t.light.values, 2 * uint64_t(light_nodes)) &&
+         in.get_counted_vector(t.visible_law, 4 * uint64_t(SPK_HIDDEN_NODES)) && in.done();
+    if (!ok || s.values.size() != size_t(n_count) * size_t(depth_count) * kQuantileCount ||
+        t.light.values.size() != 2 * size_t(light_nodes))
+        return false;
+    s.n_count = n_count;
+    s.depth_count = depth_count;
+    s.simulated_flakes = flakes;
+    t.light.nodes = light_nodes;
+    return true;
+}
+
+// The tables of `c`: from this process's memo, else from the cache on disk, else built (and then
+// kept in both).
+std::shared_ptr<const BakeTables> memoised_bake_tables(const BakeConfig& c) {
     const std::string key = shape_table_key(c);
-    ShapeTableMemo& memo = shape_table_memo();
+    BakeTablesMemo& memo = bake_tables_memo();
     {
         std::lock_guard<std::mutex> lock(memo.mutex);
-        for (const auto& [cached_key, table] : memo.recent)
-            if (cached_key == key) return table;
+        for (const auto& [cached_key, tables] : memo.recent)
+            if (cached_key == key) return tables;
     }
-    auto table = std::make_shared<const ShapeTable>(bake_shape_table(c));  // outside the lock: seconds
+    // Outside the lock: building takes up to seconds.
+    const std::string dir = code_build_id().empty() ? "" : cache_dir();
+    const std::string disk_key = "sparkle " + std::string(kVersion) + " build " + code_build_id() + "\n" + key;
+    const std::string path = dir.empty() ? "" : cache_file_path(dir, "bake-tables", disk_key);
+    auto tables = std::make_shared<BakeTables>();
+    std::string payload;
+    if (path.empty() || !read_cache_file(path, kTablesMagic, disk_key, payload) ||
+        !read_bake_tables(payload, *tables)) {
+        tables->shape = bake_shape_table(c);
+        tables->light = light_table(c);
+        tables->visible_law = visible_law_moments(c);
+        if (!path.empty()) write_cache_file(path, kTablesMagic, disk_key, bake_tables_payload(*tables));
+    }
     std::lock_guard<std::mutex> lock(memo.mutex);
-    memo.recent.emplace_back(key, table);
+    memo.recent.emplace_back(key, tables);
     if (memo.recent.size() > 4) memo.recent.erase(memo.recent.begin());
-    return table;
+    return tables;
 }
 }  // namespace
 
@@ -269,10 +352,12 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     s.config = c;
     s.texels_per_level = size_t(c.theta_h_res) * c.theta_d_res * c.phi_d_res;
     s.texel_count = s.texels_per_level * c.levels;
-    s.shape = *memoised_shape_table(c);
-    s.params_double = make_params<ref_double::SparkleParams>(c, s.shape);
-    s.params_float = make_params<ref_float::SparkleParams>(c, s.shape);
-    s.count_max = shape_count_max(c);
+    const std::shared_ptr<const BakeTables> tables = memoised_bake_tables(c);
+    s.shape = tables->shape;
+    s.light = tables->light;
+    s.params_double = params_with<ref_double::SparkleParams>(c, s.shape, tables->visible_law);
+    s.params_float = params_with<ref_float::SparkleParams>(c, s.shape, tables->visible_law);
+    s.count_max = shape_count_max(c, tables->visible_law);
     return s;
 }
 
@@ -319,7 +404,7 @@ ShapeTable bake_shape_table(const BakeConfig& c) {
         if (!(depth_min <= depth_max)) depth_min = depth_max = 0;
         depth_count = depth_max - depth_min > 1e-9 * (1 + depth_max) ? shape_depth_columns(c.tolerance) : 1;
     }
-    const double count_max = shape_count_max(c);
+    const double count_max = shape_count_max(c, visible_law_moments(c));
     if (simulated) {
         // The same inputs as make_params's, so that the cached laws are found.
         double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);

@@ -246,9 +246,9 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
         w.context = cl::Context(w.info.device);
         w.queue = cl::CommandQueue(w.context, w.info.device);
         w.transfer = cl::CommandQueue(w.context, w.info.device);
-        cl::Program program(w.context, source);
+        cl::Program program;
         try {
-            program.build({w.info.device}, build_options(double_precision).c_str());
+            program = build_program_cached(w.context, w.info.device, source, build_options(double_precision));
         } catch (const cl::BuildError& e) {
             auto logs = e.getBuildLog();
             std::string log;
@@ -256,8 +256,7 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
             w.report.error = "program build failed; build log:\n" + log;
             return;
         } catch (const cl::Error& e) {
-            std::string log = program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(w.info.device);
-            w.report.error = "program build failed: " + describe(e) + "; build log:\n" + log;
+            w.report.error = "program build failed: " + describe(e);
             return;
         }
         std::string layout = double_precision ? params_layout_problem<ref_double::SparkleParams, double>(w, program)
@@ -630,7 +629,7 @@ void describe_laws(Lut& lut, const BakeConfig& config, const BakeSetup& setup, B
     lut.sum_method = method;
     lut.source_method = source_method_text(source_quadrature(config));
     lut.shape = engine_shape_law(setup);
-    lut.light = light_table(config);
+    lut.light = setup.light;
     if (setup.shape.lattice_error > config.tolerance) {
         char text[480];
         if (std::isfinite(setup.shape.lattice_error))

@@ -7,6 +7,9 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "sparkle/cache_file.hpp"
+#include "sparkle/version.hpp"
+
 namespace sparkle {
 
 // Generated at build time from kernels/ (cmake/embed_kernels.cmake).
@@ -130,17 +133,58 @@ std::string sum_methods_source() {
            kEmbeddedSumReferenceHeader + "\n" + kEmbeddedSumMethods;
 }
 
+namespace {
+constexpr char kProgramMagic[] = "sparkle program binary 1\n";
+
+// A program's binary depends on the device, its driver and platform, the options and the source.
+std::string program_cache_key(const cl::Device& device, const std::string& source, const std::string& options) {
+    const cl::Platform platform(device.getInfo<CL_DEVICE_PLATFORM>());
+    return "sparkle " + std::string(kVersion) + "\nplatform " + platform.getInfo<CL_PLATFORM_NAME>() + " " +
+           platform.getInfo<CL_PLATFORM_VERSION>() + "\ndevice " + device.getInfo<CL_DEVICE_NAME>() + " " +
+           device.getInfo<CL_DEVICE_VENDOR>() + " " + device.getInfo<CL_DEVICE_VERSION>() + " driver " +
+           device.getInfo<CL_DRIVER_VERSION>() + "\noptions " + options + "\nsource " + content_hash(source) + " of " +
+           std::to_string(source.size()) + " bytes";
+}
+}  // namespace
+
+std::string program_cache_path(const cl::Device& device, const std::string& source, const std::string& options) {
+    const std::string dir = cache_dir();
+    return dir.empty() ? "" : cache_file_path(dir, "program", program_cache_key(device, source, options));
+}
+
+cl::Program build_program_cached(const cl::Context& context, const cl::Device& device, const std::string& source,
+                                 const std::string& options) {
+    const std::string path = program_cache_path(device, source, options);
+    const std::string key = path.empty() ? "" : program_cache_key(device, source, options);
+    std::string binary;
+    if (!path.empty() && read_cache_file(path, kProgramMagic, key, binary)) {
+        try {
+            cl::Program program(context, {device}, cl::Program::Binaries{{binary.begin(), binary.end()}});
+            program.build({device}, options.c_str());
+            return program;
+        } catch (const cl::Error&) {
+            // A binary the driver refuses (another driver behind the same names): built from source.
+        }
+    }
+    cl::Program program(context, source);
+    program.build({device}, options.c_str());
+    if (!path.empty()) {
+        const auto binaries = program.getInfo<CL_PROGRAM_BINARIES>();
+        if (binaries.size() == 1 && !binaries[0].empty())
+            write_cache_file(path, kProgramMagic, key, std::string(binaries[0].begin(), binaries[0].end()));
+    }
+    return program;
+}
+
 cl::Program build_program(const cl::Context& context, const cl::Device& device, const std::string& source,
                           bool double_precision, const std::string& what) {
-    cl::Program program(context, source);
     try {
-        program.build({device}, build_options(double_precision).c_str());
+        return build_program_cached(context, device, source, build_options(double_precision));
     } catch (const cl::BuildError& e) {
         std::string log;
         for (const auto& entry : e.getBuildLog()) log += entry.second;
         throw std::runtime_error(what + " program build failed:\n" + log);
     }
-    return program;
 }
 
 std::string build_options(bool double_precision) {

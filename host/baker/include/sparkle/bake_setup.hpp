@@ -16,6 +16,7 @@ namespace sparkle {
 struct BakeSetup {
     BakeConfig config;
     ShapeTable shape;
+    LightTable light;  // light_table(config)
     ref_double::SparkleParams params_double;
     ref_float::SparkleParams params_float;
     size_t texel_count = 0;
@@ -44,7 +45,8 @@ inline double visible_sampling_target(double tolerance) { return tolerance / 2; 
 template <class Params>
 Params make_params(const BakeConfig& config, const ShapeTable& shape);
 
-// Validate-free: callers validate first (sparkle::validate). Builds the shape table.
+// Validate-free: callers validate first (sparkle::validate). Builds the shape and light tables, or
+// reads them from this process's last few or from the cache on disk (cache_file.hpp).
 BakeSetup prepare_bake(const BakeConfig& config);
 
 // The LUT's shape law (docs/lut-format.md §5): the law of the sum the bake's kernels use

@@ -37,7 +37,16 @@ std::string flake_sim_source();
 // prelude.cl + sparkle_model.h + flake_sim.h + sum_reference.h + sum_methods.cl (embedded): every law of the sparkle sum.
 std::string sum_methods_source();
 
-// Builds `source` for `device` (build_options(double_precision)); a failed build throws
+// Builds `source` for `device` with `options`, from the program's binary in the cache on disk
+// (cache_file.hpp) where one was kept for this device, driver, platform, options and source, else
+// from the source (and then keeps its binary). Throws what cl::Program::build throws for the
+// source.
+cl::Program build_program_cached(const cl::Context& context, const cl::Device& device, const std::string& source,
+                                 const std::string& options);
+// Where build_program_cached keeps that program's binary; empty without a cache folder.
+std::string program_cache_path(const cl::Device& device, const std::string& source, const std::string& options);
+
+// build_program_cached with build_options(double_precision); a failed build throws
 // std::runtime_error "<what> program build failed:" followed by the build log.
 cl::Program build_program(const cl::Context& context, const cl::Device& device, const std::string& source,
                           bool double_precision, const std::string& what);

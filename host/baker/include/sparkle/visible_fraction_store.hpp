@@ -11,8 +11,7 @@
 
 namespace sparkle {
 
-// $SPARKLE_CACHE_DIR if set ("none": no cache, the empty string), else $XDG_CACHE_HOME/sparkle,
-// else $HOME/.cache/sparkle, else no cache.
+// The bake's cache folder (cache_file.hpp's cache_dir).
 std::string visible_fraction_cache_dir();
 
 // The file of `key` in `dir`: dir/visible-fraction-<64-bit FNV-1a of the key, hex>.bin.
