@@ -99,7 +99,7 @@ TEST(BakeCaches, ABinaryTheDriverRefusesIsBuiltFromSourceAgain) {
     const std::string dir = test::make_temp_dir("program-cache");
     const char* before = std::getenv("SPARKLE_CACHE_DIR");
     const std::string saved = before ? before : "";
-    setenv("SPARKLE_CACHE_DIR", dir.c_str(), 1);
+    setenv("SPARKLE_CACHE_DIR", dir.c_str(), 1);  // NOLINT(concurrency-mt-unsafe): before any thread of the test
     const std::vector<DeviceInfo> devices = list_devices();
     ASSERT_FALSE(devices.empty());
     const cl::Device device = devices[0].device;
@@ -131,9 +131,9 @@ TEST(BakeCaches, ABinaryTheDriverRefusesIsBuiltFromSourceAgain) {
     queue.enqueueReadBuffer(buffer, CL_TRUE, 0, x.size() * sizeof(float), x.data());
     EXPECT_EQ(x, (std::vector<float>{3.0f, -4.0f, 6.5f, 0.0f}));
     EXPECT_NE(read_bytes(path), bad) << "the refused binary was kept";
-    if (before)
-        setenv("SPARKLE_CACHE_DIR", saved.c_str(), 1);
-    else
-        unsetenv("SPARKLE_CACHE_DIR");
+    // NOLINTBEGIN(concurrency-mt-unsafe): the test's threads are done
+    if (before) setenv("SPARKLE_CACHE_DIR", saved.c_str(), 1);
+    else unsetenv("SPARKLE_CACHE_DIR");
+    // NOLINTEND(concurrency-mt-unsafe)
     fs::remove_all(dir);
 }

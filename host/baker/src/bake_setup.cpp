@@ -133,10 +133,10 @@ std::vector<float> visible_law_moments(const BakeConfig& c) {
     double area_factor = tilt_mean_cosine(c.tilt_spread * M_PI / 180.0);
     double separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
     std::shared_ptr<const VisibleLaws> laws = visible_laws_of(c, diameters, area_factor, separation_max);
-    std::vector<float> moments(4 * SPK_HIDDEN_NODES);
+    std::vector<float> moments(4 * size_t(SPK_HIDDEN_NODES));
     for (int k = 0; k < SPK_HIDDEN_NODES; ++k) {
-        moments[4 * k] = float(laws->laws[k].hidden);
-        for (int j = 0; j < 3; ++j) moments[4 * k + 1 + j] = float(laws->laws[k].moment[2 + j]);
+        moments[4 * size_t(k)] = float(laws->laws[k].hidden);
+        for (int j = 0; j < 3; ++j) moments[4 * size_t(k) + 1 + j] = float(laws->laws[k].moment[2 + j]);
     }
     return moments;
 }

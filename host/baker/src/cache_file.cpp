@@ -38,7 +38,7 @@ struct BuildIdSearch {
     uintptr_t address = 0;
     std::string hex;
 };
-int find_build_id(struct dl_phdr_info* info, size_t, void* data) {
+int find_build_id(struct dl_phdr_info* info, size_t /*size*/, void* data) {
     auto* search = static_cast<BuildIdSearch*>(data);
     bool holds = false;
     for (int i = 0; i < info->dlpi_phnum && !holds; ++i) {
@@ -50,6 +50,7 @@ int find_build_id(struct dl_phdr_info* info, size_t, void* data) {
     for (int i = 0; i < info->dlpi_phnum; ++i) {
         const auto& ph = info->dlpi_phdr[i];
         if (ph.p_type != PT_NOTE) continue;
+        // NOLINTNEXTLINE(performance-no-int-to-ptr): the loader hands the module's base as an integer
         const char* at = reinterpret_cast<const char*>(info->dlpi_addr + ph.p_vaddr);
         const char* end = at + ph.p_memsz;
         // Each note: its header, then the name and the descriptor, each padded to 4 bytes.
