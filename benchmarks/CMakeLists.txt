@@ -40,3 +40,10 @@ target_compile_options(image_truth PRIVATE -Wall -Wextra -Wno-ignored-attributes
 add_executable(path_stability path_stability.cpp)
 target_link_libraries(path_stability PRIVATE sparkle_truth)
 target_compile_options(path_stability PRIVATE -Wall -Wextra -Wno-ignored-attributes)
+
+# The OpenCL bake against the same maths compiled on the host with OpenMP (issue 13's baseline):
+# native code, no FMA contraction (as the kernels' FP_CONTRACT OFF).
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+add_executable(cpu_baseline cpu_baseline.cpp)
+target_link_libraries(cpu_baseline PRIVATE sparkle_baker OpenMP::OpenMP_CXX)
+target_compile_options(cpu_baseline PRIVATE -O3 -march=native -ffp-contract=off -Wall -Wextra -Wno-ignored-attributes)

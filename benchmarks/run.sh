@@ -10,7 +10,10 @@
 #   3. BM_HeavyBake on one and on two equal single-threaded PoCL devices (POCL_DEVICES=basic and
 #      "basic basic", POCL_MAX_PTHREAD_COUNT=1), alternating one bake each for HEAVY_ROUNDS rounds
 #      (default 5): speed-up T1/T2 and parallel efficiency T1/(2·T2) per round, median and spread;
-#   4. a CLI heavy bake (HEAVY_CLI) on "basic basic" for its per-device share lines;
+#   4. a CLI heavy bake (HEAVY_CLI) on "basic basic" for its per-device share lines; then the
+#      OpenCL bake of HEAVY against the same maths compiled on the host with OpenMP (cpu_baseline,
+#      BASELINE_ROUNDS alternating rounds, default 3): ratio, texels/s, FLOPs per texel counted,
+#      fraction of the measured FP32 peak and write bandwidth;
 #   5. speed against accuracy (benchmarks/speed_accuracy.py): whole CLI bakes at many settings, each
 #      timed and checked, into benchmarks/results/speed_accuracy.{csv,md,png};
 #   6. `sparkle render` of the default scene at 1920 x 1080 from the default LUT, N runs: the render
@@ -39,7 +42,7 @@ HEAVY=${HEAVY:-768,64,32,10}
 HEAVY_CLI=${HEAVY_CLI:-256,64,16,10}
 SPARKLE=$BUILD/sparkle
 BENCH=$BUILD/benchmarks/bench_bake
-for exe in "$SPARKLE" "$BENCH" "$BUILD/benchmarks/glsl_frame"; do
+for exe in "$SPARKLE" "$BENCH" "$BUILD/benchmarks/glsl_frame" "$BUILD/benchmarks/cpu_baseline"; do
   if [[ ! -x $exe ]]; then
     echo "benchmarks/run.sh: $exe not found: build first (make bench, or cmake --build $BUILD)" >&2
     exit 1
@@ -267,6 +270,14 @@ if [[ ${SKIP_CLI_HEAVY:-0} != 1 ]]; then
   rm -f "$TMP/heavy.exr"
 fi
 
+# ---- 4b. The OpenCL bake against the same maths on the host (OpenMP) -------------------------------
+log "cpu_baseline: $HEAVY, ${BASELINE_ROUNDS:-3} alternating rounds of the OpenCL bake and the OpenMP port (float, double)"
+begin_section
+POCL_CACHE_DIR=$WARM_CACHE SPARKLE_CACHE_DIR=$WARM_CACHE/sparkle "$BUILD/benchmarks/cpu_baseline" "$HEAVY" \
+  "${BASELINE_ROUNDS:-3}" >"$TMP/baseline.md" 2>"$TMP/baseline.err" || { cat "$TMP/baseline.err" >&2; exit 1; }
+end_section baseline
+BASELINE=$(cat "$TMP/baseline.md")
+
 # ---- 5. Speed against accuracy ---------------------------------------------------------------
 SPEED_ACCURACY="(skipped: SKIP_SPEED_ACCURACY=1)"
 OTHERS[accuracy]=n/a
@@ -382,6 +393,10 @@ Target: parallel efficiency >= 90 % with 2 equal basic devices: **$(verdict "$EF
 \`\`\`
 $CLI_HEAVY
 \`\`\`
+
+## The OpenCL bake against the same maths on the host (\`cpu_baseline\`; other processes used ${OTHERS[baseline]} % of the CPUs meanwhile)
+
+$BASELINE
 
 ## Speed against accuracy
 

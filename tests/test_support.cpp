@@ -205,7 +205,8 @@ namespace sparkle::test {
 std::string small_config_text() { return to_toml(small_config()); }
 
 void write_crafted_lut(const std::string& path, const std::string& config_text, int width, int height, bool pixels) {
-    // The header write_lut makes, taken from a real file of the small grid.
+    // The header write_lut makes with ZIP (16-scanline blocks, the codec the crafted files' attacks
+    // need), taken from a real file of the small grid.
     std::string dir = make_temp_dir("craft");
     Lut lut;
     lut.config = small_config();
@@ -214,7 +215,7 @@ void write_crafted_lut(const std::string& path, const std::string& config_text, 
     lut.data.assign(lut.texel_count() * kChannelCount, 0.0f);
     lut.shape = minimal_shape_law();
     lut.light = minimal_light_table();
-    write_lut(dir + "/base.exr", lut);
+    write_lut(dir + "/base.exr", lut, nullptr, {}, LutCompression::Zip);
     Imf::Header header = Imf::InputFile((dir + "/base.exr").c_str()).header();
     std::filesystem::remove_all(dir);
 

@@ -921,10 +921,12 @@ int run_main(int argc, char** argv) {
     bake_cmd->add_option("-o,--output", output, "the LUT file to write (atomically)")
         ->capture_default_str()
         ->group("Output");
-    std::string compression = "zip";
+    std::string compression = "none";
     bake_cmd
         ->add_option("--compression", compression,
-                     "the file's lossless OpenEXR codec: zip (16-scanline zlib), zips (one-scanline zlib), rle, none")
+                     "the file's lossless OpenEXR codec: none (the default: the default LUT's write takes a seventh "
+                     "of zip's time, the file is 26 % larger), rle, zip (16-scanline zlib: the smallest), zips "
+                     "(one-scanline zlib)")
         ->check(CLI::IsMember({"zip", "zips", "rle", "none"}))
         ->capture_default_str()
         ->group("Output")

@@ -161,7 +161,7 @@ const char* compression_name(LutCompression compression);
 LutCompression compression_from_name(const std::string& name);
 
 void write_lut(const std::string& path, const Lut& lut, const std::atomic<bool>* cancel = nullptr,
-               const std::function<void(double)>& progress = {}, LutCompression compression = LutCompression::Zip);
+               const std::function<void(double)>& progress = {}, LutCompression compression = LutCompression::None);
 
 // The temporary that process `pid` writes `path` through: ".NAME.tmp-PID" in the same folder;
 // where that would exceed the folder's limit on a name (255 bytes), NAME is cut and followed by a
