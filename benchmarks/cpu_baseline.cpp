@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
 
     std::vector<double> t_cl, t_float, t_double;
     std::vector<float> host(setup.texel_count * kChannelCount);
-    double max_rel_float = 0, max_rel_double = 0;
+    double max_rel_float = 0, max_rel_double = 0, codes_float = 0, codes_double = 0;
     for (int r = 0; r < rounds; ++r) {
         BakeReport report;
         Lut lut = bake(c, {}, &report);
@@ -163,9 +163,18 @@ int main(int argc, char** argv) {
         auto t0 = Clock::now();
         bake_float(setup, host);
         t_float.push_back(seconds_since(t0));
-        // Per channel, the largest difference as a fraction of the channel's largest magnitude.
-        auto compare = [&](double& worst) {
+        // Per channel, the largest difference as a fraction of the channel's largest magnitude; the
+        // codes of the sum's law and of the source treatment (which flip where float and double
+        // fall on two sides of a switch) as the share of texels whose code differs.
+        auto compare = [&](double& worst, double& codes) {
+            for (int ch : {SPK_CH_METHOD, SPK_CH_SOURCE}) {
+                const size_t first = size_t(ch) * setup.texel_count;
+                size_t differ = 0;
+                for (size_t i = first; i < first + setup.texel_count; ++i) differ += host[i] != lut.data[i];
+                codes = std::max(codes, double(differ) / texels);
+            }
             for (int ch = 0; ch < kChannelCount; ++ch) {
+                if (ch == SPK_CH_METHOD || ch == SPK_CH_SOURCE) continue;
                 const size_t first = size_t(ch) * setup.texel_count, last = first + setup.texel_count;
                 double range = 0, difference = 0;
                 for (size_t i = first; i < last; ++i) {
@@ -175,11 +184,11 @@ int main(int argc, char** argv) {
                 if (range > 0) worst = std::max(worst, difference / range);
             }
         };
-        if (r == 0) compare(max_rel_float);
+        if (r == 0) compare(max_rel_float, codes_float);
         t0 = Clock::now();
         bake_double(setup, host);
         t_double.push_back(seconds_since(t0));
-        if (r == 0) compare(max_rel_double);
+        if (r == 0) compare(max_rel_double, codes_double);
     }
     double counted_texels = 0;
     const flop_count::Tally ops = count_operations(c, counted_texels);
@@ -203,8 +212,9 @@ int main(int argc, char** argv) {
     std::printf("\nOpenCL ÷ best CPU baseline, as a speed: **%.2f×** (the baseline %s).\n",
                 std::min(fl.median, db.median) / cl.median, fl.median <= db.median ? "in float" : "in double");
     std::printf("The port against the OpenCL LUT: largest difference in any channel, as a fraction of that "
-                "channel's largest value, %.3g (float), %.3g (double; the kernels compute in float).\n\n",
-                max_rel_float, max_rel_double);
+                "channel's largest value, %.3g (float), %.3g (double; the kernels compute in float); texels "
+                "whose law or source code differs: %.2g (float), %.2g (double).\n\n",
+                max_rel_float, max_rel_double, codes_float, codes_double);
     std::printf("Operations per texel, counted on the float model over the 64 x 16 x 8 x %d grid (every "
                 "texel; the angular part shared by the levels): %.1f add/sub, %.1f mul, %.1f div (%.1f "
                 "arithmetic FLOPs), %.1f compares and fmin/fmax; calls: %.2f sqrt, %.2f exp/expm1/erfc, %.2f "

@@ -60,7 +60,9 @@ inline Counted operator-(Counted a) { return -a.v; }
         return a.v op b.v;                          \
     }
 FC_CMP(<)
-FC_CMP(>) FC_CMP(<=) FC_CMP(>=) FC_CMP(==) FC_CMP(!=)
+FC_CMP(>)
+FC_CMP(<=)
+FC_CMP(>=) FC_CMP(==) FC_CMP(!=)
 #undef FC_CMP
 #define FC_F1(name, field)           \
     inline Counted name(Counted a) { \

@@ -60,6 +60,7 @@
 #define SPK_OCCLUSION_INDEPENDENT 1
 #define SPK_OVERLAP_NODES 24   /* nodes of the overlap table Ω (value and slope each) */
 #define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-sparkle law (hidden share, moments; shape columns) */
+#define SPK_VISIBILITY_NODES 24 /* nodes of the shared occluders' <V>(Δ) table (value and slope each) */
 #endif
 
 /* Everything a texel evaluation needs; filled by the host (make_params, host/baker/src/bake_setup.cpp).
@@ -87,16 +88,18 @@ typedef struct {
     real shape_depth_step;
     real gaussian_switch_count; /* N from which the Gaussian meets the tolerance (inf: nowhere) */
     real source_error_max;    /* the small-source formula serves a texel where its estimate is below */
-    real quantile_level[SPK_QUANTILES]; /* probability levels of the stored quantiles */
-    real quantile_z[SPK_QUANTILES];     /* their standard normal quantiles */
     real projected_area_factor; /* c̄ = E[cos β]: an occluder's mean footprint is c̄·S (§4) */
     real overlap_step;        /* mm: spacing of the overlap table's nodes in x = zΔ */
     real hidden_step;         /* spacing in Δ of the visible-fraction table's nodes */
     real theta_h_warp;        /* exponent p of the θ_h' axis: θ_h' = θ_h,max (i/(res − 1))^p */
     real theta_h_max;         /* θ_h' of the axis's last node (θ_c over the whole hemisphere) */
     real theta_d_air_max;     /* air angle of the θ_d' axis's last node (π/2 over the whole hemisphere) */
+    real visibility_max;      /* Δ of the <V>(Δ) table's last node; 0: no table (spk_shared_visibility) */
+    real visibility_scale;    /* Δ_c of its warp, Δ = Δ_c (e^{uL} − 1) */
+    real visibility_log_range; /* L = ln(1 + Δ_max/Δ_c) */
     float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
     float visible_law[4 * SPK_HIDDEN_NODES];    /* h, E[Y²], E[Y³], E[Y⁴] of one visible sparkle at Δ_k (§4; visible_sparkle_law) */
+    float visibility_table[2 * SPK_VISIBILITY_NODES]; /* <V>, d<V>/du at u_k = k/(K − 1) (spk_shared_visibility) */
     int flake_kind;
     int occlusion;            /* SPK_OCCLUSION_SHARED or SPK_OCCLUSION_INDEPENDENT */
     int visibility_panels;    /* even number of depth panels of the visibility moments */
@@ -116,10 +119,11 @@ typedef struct {
     X(film_index, 1) X(film_thickness_nm, 1) X(wavelength_nm, 3) X(luminance_weight, 3) \
     X(source_solid_angle, 1) X(source_versine, 1) X(size_moment, 5) X(base_footprint, 1) \
     X(shape_log_n_min, 1) X(shape_log_n_step, 1) X(shape_depth_min, 1) X(shape_depth_step, 1) \
-    X(gaussian_switch_count, 1) X(source_error_max, 1) X(quantile_level, SPK_QUANTILES) \
-    X(quantile_z, SPK_QUANTILES) X(projected_area_factor, 1) X(overlap_step, 1) X(hidden_step, 1) \
-    X(theta_h_warp, 1) X(theta_h_max, 1) X(theta_d_air_max, 1)
-#define SPK_PARAMS_FLOATS(X) X(overlap_table, 2 * SPK_OVERLAP_NODES) X(visible_law, 4 * SPK_HIDDEN_NODES)
+    X(gaussian_switch_count, 1) X(source_error_max, 1) X(projected_area_factor, 1) X(overlap_step, 1) \
+    X(hidden_step, 1) X(theta_h_warp, 1) X(theta_h_max, 1) X(theta_d_air_max, 1) X(visibility_max, 1) \
+    X(visibility_scale, 1) X(visibility_log_range, 1)
+#define SPK_PARAMS_FLOATS(X) X(overlap_table, 2 * SPK_OVERLAP_NODES) X(visible_law, 4 * SPK_HIDDEN_NODES) \
+    X(visibility_table, 2 * SPK_VISIBILITY_NODES)
 #define SPK_PARAMS_INTS(X) X(flake_kind, 1) X(occlusion, 1) X(visibility_panels, 1) X(visible_fraction, 1) \
     X(res_theta_h, 1) X(res_theta_d, 1) X(res_phi_d, 1) X(levels, 1) X(shape_n_count, 1) \
     X(shape_depth_count, 1) X(source_rings, 1) X(source_azimuths, 1)
@@ -387,6 +391,32 @@ SPK_FN void spk_visibility_moments(const SparkleParams* P, real eps_l, real eps_
     *second = (RL(4.0) * fine2 / k - RL(2.0) * coarse2 / k) / RL(3.0);
 }
 
+/* <V> of opaque flakes under shared occluders (ε_l = ε_v = 1), a function of Δ alone, which every
+ * texel and every node of a source disk evaluates (the panels' expm1s were four fifths of an
+ * overcast bake): tabulated per bake (make_params) at u_k = k/(K − 1), Δ = Δ_c (e^{uL} − 1),
+ * value and slope in u (cubic Hermite). V changes where HΔ is about a flake diameter and is flat
+ * beyond, so Δ_c = d/(2H) (at most Δ_max) puts the nodes there in thick layers and spreads them
+ * evenly in thin ones. Used only where make_params verified it against spk_visibility_moments
+ * (visibility_max 0 otherwise); beyond Δ_max (texels past the critical cone) the panels serve. */
+SPK_FN real spk_shared_visibility(const SparkleParams* P, real separation) {
+    if (!(P->visibility_max > RL(0.0)) || separation > P->visibility_max) {
+        real mean, second;
+        spk_visibility_moments(P, RL(1.0), RL(1.0), separation, &mean, &second);
+        return mean;
+    }
+    real t = log1p(fmax(separation, RL(0.0)) / P->visibility_scale) / P->visibility_log_range *
+             (real)(SPK_VISIBILITY_NODES - 1);
+    int k = (int)floor(t);
+    if (k > SPK_VISIBILITY_NODES - 2) k = SPK_VISIBILITY_NODES - 2;
+    if (k < 0) k = 0;
+    real u = t - (real)k, h = RL(1.0) / (real)(SPK_VISIBILITY_NODES - 1);
+    real v0 = (real)P->visibility_table[2 * k], d0 = (real)P->visibility_table[2 * k + 1];
+    real v1 = (real)P->visibility_table[2 * k + 2], d1 = (real)P->visibility_table[2 * k + 3];
+    real u2 = u * u, u3 = u2 * u;
+    return v0 * (RL(2.0) * u3 - RL(3.0) * u2 + RL(1.0)) + d0 * h * (u3 - RL(2.0) * u2 + u) +
+           v1 * (RL(3.0) * u2 - RL(2.0) * u3) + d1 * h * (u3 - u2);
+}
+
 /* The optical depth x of the exponential depth profile (the independent reading's) whose g has the
  * same E[g²] as the shared profile: E[g²] = <e^{−2zκ}>/<e^{−zκ}>² = y coth y with y = Hκ/2, an
  * increasing convex function, y ≤ ratio; bisection. The shape table and the approximate sum laws
@@ -532,7 +562,7 @@ SPK_FN void spk_texel_moments_factored(const SparkleParams* P, SparkleGeometry g
     for (c = 0; c < 3; ++c) {
         real r = spk_flake_reflectance(P, c, g.cos_alpha);
         if (P->visible_fraction) { /* metal: every channel the same; the table shapes the sum */
-            if (c == 0) spk_visibility_moments(P, RL(1.0), RL(1.0), g.separation, &attenuation, &second);
+            if (c == 0) attenuation = spk_shared_visibility(P, g.separation);
         } else {
             depth = spk_visibility(P, spk_extinction_factor(P, c, g.cos_li), spk_extinction_factor(P, c, g.cos_vi),
                                    g.separation, &attenuation, &second);
@@ -663,7 +693,7 @@ SPK_FN void spk_disk_moments(const SparkleParams* P, const real* l, const real* 
             for (c = 0; c < 3; ++c) {
                 real r = spk_flake_reflectance(P, c, g.cos_alpha);
                 if (P->visible_fraction) {
-                    if (c == 0) spk_visibility_moments(P, RL(1.0), RL(1.0), g.separation, &attenuation, &visible2);
+                    if (c == 0) attenuation = spk_shared_visibility(P, g.separation);
                 } else {
                     depth = spk_visibility(P, spk_extinction_factor(P, c, g.cos_li),
                                            spk_extinction_factor(P, c, g.cos_vi), g.separation, &attenuation,
@@ -722,6 +752,25 @@ SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
     return P->size_moment[k] * gk;
 }
 
+/* The probability levels of the stored quantiles (docs/lut-format.md §5; quantile_levels() on the
+ * host, which a test holds them to) and the standard normal quantiles of those doubles, correctly
+ * rounded (30-digit arithmetic). Constants of the format, not parameters: the parameter block
+ * keeps its room for the paint's tables. */
+SPK_FN real spk_quantile_level(int i) {
+    const real u[SPK_QUANTILES] = {RL(0.0001), RL(0.001), RL(0.01), RL(0.03), RL(0.06), RL(0.1), RL(0.15),
+                                   RL(0.2),    RL(0.3),   RL(0.4),  RL(0.5),  RL(0.6),  RL(0.7), RL(0.8),
+                                   RL(0.9),    RL(0.95),  RL(0.98), RL(0.995), RL(0.999), RL(0.9999)};
+    return u[i];
+}
+SPK_FN real spk_quantile_z(int i) {
+    const real z[SPK_QUANTILES] = {RL(-3.7190164854556806), RL(-3.0902323061678135), RL(-2.3263478740408411), RL(-1.880793608151251),
+                                   RL(-1.5547735945968536), RL(-1.2815515655446004), RL(-1.0364333894937896), RL(-0.84162123357291417),
+                                   RL(-0.52440051270804082), RL(-0.25334710313579974), RL(0.0), RL(0.25334710313579974),
+                                   RL(0.52440051270804066), RL(0.84162123357291436), RL(1.2815515655446006), RL(1.6448536269514723),
+                                   RL(2.0537489106318227), RL(2.5758293035489005), RL(3.0902323061678133), RL(3.7190164854557084)};
+    return z[i];
+}
+
 /* Mean of the distribution an engine samples from quantiles q at levels u (docs/lut-format.md):
  * the quantile function is linear between nodes and constant beyond the first and last,
  * E = q₀u₀ + Σ (u_{i+1} − u_i)(q_i + q_{i+1})/2 + q_last (1 − u_last). */
@@ -734,9 +783,11 @@ SPK_FN real spk_sampled_mean(const real* u, const real* q) {
 
 /* Scale quantiles q so that the engine's piecewise-linear sampling has exactly the mean
  * E[X | K≥1] = N / (1 − e^{−N}), which keeps E[L_pixel] = L_paint (§7) despite the finite nodes. */
-SPK_FN void spk_scale_to_conditional_mean(const SparkleParams* P, real count, real* q) {
+SPK_FN void spk_scale_to_conditional_mean(real count, real* q) {
     int i;
-    real sampled = spk_sampled_mean(P->quantile_level, q);
+    real levels[SPK_QUANTILES];
+    for (i = 0; i < SPK_QUANTILES; ++i) levels[i] = spk_quantile_level(i);
+    real sampled = spk_sampled_mean(levels, q);
     if (!(sampled > RL(0.0))) return; /* all zero: nothing to scale */
     real scale = RL(1.0) / (spk_depth_mean(count) * sampled);
     for (i = 0; i < SPK_QUANTILES; ++i) q[i] *= scale;
@@ -747,8 +798,8 @@ SPK_FN void spk_scale_to_conditional_mean(const SparkleParams* P, real count, re
 SPK_FN void spk_sum_gaussian(const SparkleParams* P, real count, real depth, real* q) {
     int i;
     real sigma = sqrt(count * spk_sparkle_moment(P, 2, depth));
-    for (i = 0; i < SPK_QUANTILES; ++i) q[i] = fmax(count + sigma * P->quantile_z[i], RL(0.0));
-    spk_scale_to_conditional_mean(P, count, q);
+    for (i = 0; i < SPK_QUANTILES; ++i) q[i] = fmax(count + sigma * spk_quantile_z(i), RL(0.0));
+    spk_scale_to_conditional_mean(count, q);
 }
 
 /* Skew- and kurtosis-corrected: Cornish–Fisher from the compound-Poisson cumulants κ_j = N E[Y^j]
@@ -764,12 +815,12 @@ SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real dept
     real sigma = sqrt(count * m2);
     real skew = m3 / (m2 * sqrt(m2 * count)), kurt = m4 / (m2 * m2 * count);
     for (i = 0; i < SPK_QUANTILES; ++i) {
-        real z = P->quantile_z[i], z2 = z * z;
+        real z = spk_quantile_z(i), z2 = z * z;
         real w = z + (z2 - RL(1.0)) * skew / RL(6.0) + (z2 * z - RL(3.0) * z) * kurt / RL(24.0) -
                  (RL(2.0) * z2 * z - RL(5.0) * z) * skew * skew / RL(36.0);
         q[i] = fmax(count + sigma * w, RL(0.0));
     }
-    spk_scale_to_conditional_mean(P, count, q);
+    spk_scale_to_conditional_mean(count, q);
 }
 
 /* Bilinear lookup in (ln N, coordinate) of a table of quantiles divided by their sampled mean,

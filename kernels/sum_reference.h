@@ -139,20 +139,19 @@ SPK_FN real spk_sparkle_max(const SumReferenceSetup* S, real depth) {
  * uniformly over [kh − h/2, kh + h/2] (the FFT method's convention, shape_table.cpp): the
  * piecewise-linear CDF inverted at the stored levels, clamped at 0. Levels above ½ are found from
  * the top down, summing the upper tail, so that float resolves them as well as the lower ones. */
-SPK_FN void spk_lattice_quantiles(const SparkleParams* P, SPK_GLOBAL const real* w, int size, real h,
-                                  real* q) {
+SPK_FN void spk_lattice_quantiles(SPK_GLOBAL const real* w, int size, real h, real* q) {
     int i, j, k = 0;
     real total = RL(0.0), below = RL(0.0), above = RL(0.0);
     for (i = 0; i < size; ++i) total += w[i];
-    for (i = 0; i < SPK_QUANTILES && P->quantile_level[i] <= RL(0.5); ++i) {
-        real target = P->quantile_level[i] * total;
+    for (i = 0; i < SPK_QUANTILES && spk_quantile_level(i) <= RL(0.5); ++i) {
+        real target = spk_quantile_level(i) * total;
         while (k < size - 1 && below + w[k] < target) below += w[k++];
         real frac = w[k] > RL(0.0) ? (target - below) / w[k] : RL(0.5);
         q[i] = fmax(((real)k - RL(0.5) + fmin(fmax(frac, RL(0.0)), RL(1.0))) * h, RL(0.0));
     }
     k = size - 1;
     for (j = SPK_QUANTILES - 1; j >= i; --j) {
-        real target = (RL(1.0) - P->quantile_level[j]) * total;
+        real target = (RL(1.0) - spk_quantile_level(j)) * total;
         while (k > 0 && above + w[k] < target) above += w[k--];
         real frac = w[k] > RL(0.0) ? (target - above) / w[k] : RL(0.5);
         q[j] = fmax(((real)k + RL(0.5) - fmin(fmax(frac, RL(0.0)), RL(1.0))) * h, RL(0.0));
@@ -184,8 +183,8 @@ SPK_FN void spk_sum_panjer(const SparkleParams* P, const SumReferenceSetup* S, S
     spk_sparkle_lattice(S, G, h, depth, J + 1, f);
     if (count <= RL(0.0)) { /* N → 0: X | K ≥ 1 is one sparkle */
         for (k = 0; k < L; ++k) p[k] = k <= J ? f[k] : RL(0.0);
-        spk_lattice_quantiles(P, p, L, h, q);
-        spk_scale_to_conditional_mean(P, count, q);
+        spk_lattice_quantiles(p, L, h, q);
+        spk_scale_to_conditional_mean(count, q);
         return;
     }
     p[0] = RL(1.0);
@@ -198,8 +197,8 @@ SPK_FN void spk_sum_panjer(const SparkleParams* P, const SumReferenceSetup* S, S
             for (j = 0; j <= k; ++j) p[j] *= RL(8.271806125530277e-25);
     }
     p[0] *= -expm1(-count * f[0]);
-    spk_lattice_quantiles(P, p, L, h, q);
-    spk_scale_to_conditional_mean(P, count, q);
+    spk_lattice_quantiles(p, L, h, q);
+    spk_scale_to_conditional_mean(count, q);
 }
 
 /* A uniform in (0, 1) from 24 bits. */
@@ -235,8 +234,8 @@ SPK_FN void spk_heap_sort(SPK_GLOBAL real* x, int n) {
  * e^{−N}))/N; K = 1 at N = 0), each sparkle a diameter from the truncated normal (Box–Muller, d ≤ 0 redrawn) and
  * a depth z ~ U[0, H], Y = d² e^{−zκ}/<e^{−zκ}>. O(samples·N); the quantiles are those of the
  * sorted sums (linear between order statistics), so their error is ~ √(u(1 − u)/samples) / f(q). */
-SPK_FN void spk_sum_monte_carlo(const SparkleParams* P, const SumReferenceSetup* S, real count,
-                                real depth, unsigned int texel, SPK_GLOBAL real* scratch, real* q) {
+SPK_FN void spk_sum_monte_carlo(const SumReferenceSetup* S, real count, real depth, unsigned int texel,
+                                SPK_GLOBAL real* scratch, real* q) {
     int n = S->samples < S->lattice_max ? S->samples : S->lattice_max, i, s;
     unsigned int key[2], ctr[4], r[4];
     key[0] = S->seed;
@@ -268,13 +267,13 @@ SPK_FN void spk_sum_monte_carlo(const SparkleParams* P, const SumReferenceSetup*
     }
     spk_heap_sort(scratch, n);
     for (i = 0; i < SPK_QUANTILES; ++i) {
-        real pos = P->quantile_level[i] * (real)n - RL(0.5);
+        real pos = spk_quantile_level(i) * (real)n - RL(0.5);
         pos = fmin(fmax(pos, RL(0.0)), (real)(n - 1));
         int lo = (int)floor(pos);
         int hi = lo + 1 < n ? lo + 1 : lo;
         q[i] = scratch[lo] + (scratch[hi] - scratch[lo]) * (pos - (real)lo);
     }
-    spk_scale_to_conditional_mean(P, count, q);
+    spk_scale_to_conditional_mean(count, q);
 }
 
 /* Any of the five laws at one (N, Hκ) point; SPK_SUM_* selects. */
@@ -285,6 +284,6 @@ SPK_FN void spk_sum_by_method(const SparkleParams* P, const SumReferenceSetup* S
     if (method == SPK_SUM_GAUSSIAN) spk_sum_gaussian(P, count, depth, q);
     else if (method == SPK_SUM_CORNISH_FISHER) spk_sum_cornish_fisher(P, count, depth, q);
     else if (method == SPK_SUM_PANJER) spk_sum_panjer(P, S, cdf_integral, count, depth, scratch, q);
-    else if (method == SPK_SUM_MONTE_CARLO) spk_sum_monte_carlo(P, S, count, depth, texel, scratch, q);
+    else if (method == SPK_SUM_MONTE_CARLO) spk_sum_monte_carlo(S, count, depth, texel, scratch, q);
     else spk_sum_exact_table(P, shape, count, depth, q);
 }

@@ -7,9 +7,12 @@
 // depth quadrature.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "sparkle/bake_setup.hpp"
+#include "sparkle/paint_laws.hpp"
 #include "sparkle/visible_fraction.hpp"
 #include "test_support.hpp"
 
@@ -232,6 +235,64 @@ TEST(Model, SharedOcclusionHotSpotAndIndependentLimits) {
     // Ω(∞)/(HΔ) = (8<a³>/3)/(<πa²> HΔ) ≈ 0.85 a/(HΔ): the relative excess is about cover·that.
     EXPECT_NEAR(mean / ref_double::spk_depth_mean(2 * cover_q), 1, 0.02);
     EXPECT_GT(mean, ref_double::spk_depth_mean(2 * cover_q));
+}
+
+// The table of <V>(Δ) that every texel and disk node reads for opaque flakes under shared
+// occluders (spk_shared_visibility) against the panels it tabulates, at 997 separations up to
+// Δ_max, in double and in the kernels' float; beyond Δ_max, and for a layer so thick that the
+// table is refused (H/d = 600), the panels themselves serve.
+TEST(Model, SharedVisibilityTableMatchesThePanelsItTabulates) {
+    struct Paint {
+        double density, diameter, thickness;
+        bool tabulated;
+    };
+    for (const Paint& paint : {Paint{16000, 15, 15, true}, Paint{1000, 15, 60, true}, Paint{200000, 15, 5, true},
+                               Paint{16000, 60, 400, true}, Paint{16000, 5, 3000, false}}) {
+        BakeConfig c;
+        c.flake_density = paint.density;
+        c.diameter_mean = paint.diameter;
+        c.diameter_spread = paint.diameter / 5;
+        c.layer_thickness = paint.thickness;
+        ASSERT_TRUE(validate(c).empty());
+        ShapeTable flat;
+        flat.n_count = 1;
+        flat.depth_count = 1;
+        const Params p = make_params<Params>(c, flat);
+        const auto pf = make_params<ref_float::SparkleParams>(c, flat);
+        const double gap_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        const std::string what = std::to_string(paint.density) + " /mm², d " + std::to_string(paint.diameter) +
+                                 " µm, H " + std::to_string(paint.thickness) + " µm";
+        ASSERT_EQ(p.visibility_max > 0, paint.tabulated) << what;
+        EXPECT_EQ(pf.visibility_max > 0, paint.tabulated) << what;
+        double worst = 0, worst_float = 0;
+        for (int i = 0; i <= 1000; ++i) {
+            const double sep = gap_max * 1.003 * i / 1000;  // the last few beyond Δ_max
+            double mean = 0, second = 0;
+            ref_double::spk_visibility_moments(&p, 1, 1, sep, &mean, &second);
+            const double table = ref_double::spk_shared_visibility(&p, sep);
+            if (!paint.tabulated || sep > gap_max) {
+                EXPECT_EQ(table, mean) << what << ", Δ " << sep;
+                continue;
+            }
+            worst = std::max(worst, std::fabs(table / mean - 1));
+            worst_float = std::max(worst_float,
+                                   std::fabs(ref_float::spk_shared_visibility(&pf, float(sep)) / mean - 1));
+        }
+        EXPECT_LT(worst, 5e-6) << what;
+        EXPECT_LT(worst_float, 2e-5) << what;
+    }
+}
+
+// The quantile levels and normal quantiles the kernels hold as constants are the format's
+// (quantile_levels()) and the standard normal quantiles of them (normal_quantile, to 1e-14).
+TEST(Model, QuantileConstantsAreTheFormatsLevelsAndTheirNormalQuantiles) {
+    for (int i = 0; i < kQuantileCount; ++i) {
+        const double level = quantile_levels()[i];
+        EXPECT_EQ(ref_double::spk_quantile_level(i), level) << i;
+        EXPECT_EQ(ref_float::spk_quantile_level(i), float(level)) << i;
+        EXPECT_NEAR(ref_double::spk_quantile_z(i), normal_quantile(level), 1e-14) << i;
+        EXPECT_EQ(ref_float::spk_quantile_z(i), float(ref_double::spk_quantile_z(i))) << i;
+    }
 }
 
 // The panel rule of spk_visibility_moments against a 20000-point midpoint rule of the same

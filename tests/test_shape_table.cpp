@@ -159,7 +159,7 @@ TEST(ShapeTable, InterpolationAndApproximationsMeetTheTolerance) {
                     auto exact = compound_poisson_quantiles(law, depth, count, levels_vector());
                     // The stored quantiles are scaled so that piecewise-linear sampling keeps the
                     // exact mean N / (1 − e^{−N}); compare like with like.
-                    double sampled = ref_double::spk_sampled_mean(p.quantile_level, exact.data());
+                    double sampled = ref_double::spk_sampled_mean(quantile_levels().data(), exact.data());
                     double exact_mean = 1 / ref_double::spk_depth_mean(count);
                     worst_mean = std::max(worst_mean, std::fabs(sampled / exact_mean - 1));
                     double err = quantile_error(std::vector<double>(q, q + kQuantileCount), exact, count);

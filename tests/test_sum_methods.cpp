@@ -93,7 +93,7 @@ TEST(SumMethods, MonteCarloMatchesTheFftWithinItsStatisticalError) {
             plan_lattice(sparkle_law(DiameterLaw(c.diameter_mean, c.diameter_spread)), p.depth, p.count).step;
         // Compare at the exact conditional mean, as the kernels scale both.
         double mean = 1 / ref_double::spk_depth_mean(p.count);
-        double se = ref_double::spk_sampled_mean(in.params.quantile_level, e.data());
+        double se = ref_double::spk_sampled_mean(quantile_levels().data(), e.data());
         for (double& x : e) x *= mean / se;
         for (int i = 2; i + 2 < kQuantileCount; ++i) {
             double density = (u[i + 1] - u[i - 1]) / (e[i + 1] - e[i - 1]);

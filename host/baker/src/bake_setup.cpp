@@ -14,6 +14,7 @@
 #include <mutex>
 #include <stdexcept>
 #include <thread>
+#include <type_traits>
 
 namespace sparkle {
 namespace {
@@ -141,6 +142,44 @@ std::vector<float> visible_law_moments(const BakeConfig& c) {
     return moments;
 }
 
+// Opaque flakes under shared occluders: the table of <V>(Δ) that spk_shared_visibility reads,
+// values from the panels of spk_visibility_moments, slopes in u by central differences (one-sided
+// at the ends) a 64th of a node apart. Kept only if the table, read as the kernels read it (its
+// floats), is within 5e-6 relative of the panels at every interval's quarter points (the panels
+// themselves are held to 2e-5 of a fine quadrature, test_model): over densities 1e3–2e5 /mm²,
+// diameters 5–60 µm and layers 5 µm – 3 mm the worst is 1.3e-5 (then the panels serve), the
+// default paint's 1e-8.
+void set_shared_visibility_table(ref_double::SparkleParams& p, const BakeConfig& c, double separation_max) {
+    constexpr int kNodes = SPK_VISIBILITY_NODES;
+    const double scale = std::fmin(0.5 * c.diameter_mean / c.layer_thickness, separation_max);
+    const double range = std::log1p(separation_max / scale);
+    auto panels = [&](double u) {
+        double mean = 0, second = 0;
+        ref_double::spk_visibility_moments(&p, 1, 1, scale * std::expm1(u * range), &mean, &second);
+        return mean;
+    };
+    const double h = 1.0 / (kNodes - 1), e = h / 64;
+    for (int k = 0; k < kNodes; ++k) {
+        const double u = k * h;
+        const double slope = k == 0            ? (-3 * panels(0) + 4 * panels(e) - panels(2 * e)) / (2 * e)
+                             : k == kNodes - 1 ? (3 * panels(1) - 4 * panels(1 - e) + panels(1 - 2 * e)) / (2 * e)
+                                               : (panels(u + e) - panels(u - e)) / (2 * e);
+        p.visibility_table[2 * k] = float(panels(u));
+        p.visibility_table[2 * k + 1] = float(slope);
+    }
+    p.visibility_max = separation_max;
+    p.visibility_scale = scale;
+    p.visibility_log_range = range;
+    double worst = 0;
+    for (int k = 0; k + 1 < kNodes; ++k)
+        for (double f : {0.25, 0.5, 0.75}) {
+            const double u = (k + f) * h, direct = panels(u);
+            const double table = ref_double::spk_shared_visibility(&p, scale * std::expm1(u * range));
+            worst = std::max(worst, std::fabs(table / direct - 1));
+        }
+    if (!(worst <= 5e-6)) p.visibility_max = 0;
+}
+
 // make_params with the visible law's moments given (from the cache of prepare_bake's tables).
 template <class Params>
 Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vector<float>& visible_law) {
@@ -179,10 +218,6 @@ Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vect
     p.shape_depth_min = R(shape.depth_min);
     p.shape_depth_step = R(shape.depth_step);
     p.gaussian_switch_count = R(shape.gaussian_switch_count);
-    for (int i = 0; i < kQuantileCount; ++i) {
-        p.quantile_level[i] = R(quantile_levels()[i]);
-        p.quantile_z[i] = R(normal_quantile(quantile_levels()[i]));
-    }
     // Shared occlusion (§4): the occluders' mean projected area factor and the overlap table over
     // x = zΔ up to HΔ_max, Δ_max = 2/√(n² − 1) (both refracted ways at the critical angle, opposite
     // azimuths), or only up to the largest diameter, beyond which Ω is constant.
@@ -221,6 +256,18 @@ Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vect
     p.levels = c.levels;
     p.shape_n_count = shape.n_count;
     p.shape_depth_count = shape.depth_count;
+    p.visibility_max = 0;
+    if (p.visible_fraction) {
+        if constexpr (std::is_same_v<Params, ref_double::SparkleParams>) {
+            set_shared_visibility_table(p, c, separation_max);
+        } else {
+            const auto d = params_with<ref_double::SparkleParams>(c, shape, visible_law);
+            p.visibility_max = R(d.visibility_max);
+            p.visibility_scale = R(d.visibility_scale);
+            p.visibility_log_range = R(d.visibility_log_range);
+            std::copy(std::begin(d.visibility_table), std::end(d.visibility_table), p.visibility_table);
+        }
+    }
     return p;
 }
 }  // namespace

@@ -308,10 +308,6 @@ double approximation_error(int method, const DiameterLaw& diameters, double dept
                            const std::vector<double>& exact) {
     ref_double::SparkleParams p{};
     for (int k = 0; k <= 4; ++k) p.size_moment[k] = diameters.size_moment(k);
-    for (int i = 0; i < kQuantileCount; ++i) {
-        p.quantile_level[i] = quantile_levels()[i];
-        p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
-    }
     std::vector<double> q(kQuantileCount);
     if (method == SPK_SUM_GAUSSIAN) ref_double::spk_sum_gaussian(&p, count, depth, q.data());
     else ref_double::spk_sum_cornish_fisher(&p, count, depth, q.data());
@@ -326,10 +322,6 @@ double approximation_error_of_moments(int method, const double* moment, double c
     p.hidden_step = 1;
     for (int k = 0; k < SPK_HIDDEN_NODES; ++k)
         for (int j = 0; j < 3; ++j) p.visible_law[4 * k + 1 + j] = float(moment[2 + j]);
-    for (int i = 0; i < kQuantileCount; ++i) {
-        p.quantile_level[i] = quantile_levels()[i];
-        p.quantile_z[i] = normal_quantile(quantile_levels()[i]);
-    }
     std::vector<double> q(kQuantileCount);
     if (method == SPK_SUM_GAUSSIAN) ref_double::spk_sum_gaussian(&p, count, 0.0, q.data());
     else ref_double::spk_sum_cornish_fisher(&p, count, 0.0, q.data());
