@@ -164,8 +164,8 @@ void set_shared_visibility_table(ref_double::SparkleParams& p, const BakeConfig&
         const double slope = k == 0            ? (-3 * panels(0) + 4 * panels(e) - panels(2 * e)) / (2 * e)
                              : k == kNodes - 1 ? (3 * panels(1) - 4 * panels(1 - e) + panels(1 - 2 * e)) / (2 * e)
                                                : (panels(u + e) - panels(u - e)) / (2 * e);
-        p.visibility_table[2 * k] = float(panels(u));
-        p.visibility_table[2 * k + 1] = float(slope);
+        p.visibility_table[2 * size_t(k)] = float(panels(u));
+        p.visibility_table[2 * size_t(k) + 1] = float(slope);
     }
     p.visibility_max = separation_max;
     p.visibility_scale = scale;
