@@ -62,7 +62,8 @@ inline Counted operator-(Counted a) { return -a.v; }
 FC_CMP(<)
 FC_CMP(>)
 FC_CMP(<=)
-FC_CMP(>=) FC_CMP(==) FC_CMP(!=)
+FC_CMP(>=)
+FC_CMP(==) FC_CMP(!=)
 #undef FC_CMP
 #define FC_F1(name, field)           \
     inline Counted name(Counted a) { \

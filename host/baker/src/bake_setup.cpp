@@ -180,9 +180,18 @@ void set_shared_visibility_table(ref_double::SparkleParams& p, const BakeConfig&
     if (!(worst <= 5e-6)) p.visibility_max = 0;
 }
 
+// How params_with fills the shared occluders' <V>(Δ) table: built (in double; float parameters
+// round the double ones' table, or `built`'s, double parameters of the same configuration), or
+// left out by probes that read neither occlusion nor the sum (visibility_max 0: the panels).
+struct VisibilityTableSource {
+    const ref_double::SparkleParams* built = nullptr;
+    bool skip = false;
+};
+
 // make_params with the visible law's moments given (from the cache of prepare_bake's tables).
 template <class Params>
-Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vector<float>& visible_law) {
+Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vector<float>& visible_law,
+                   VisibilityTableSource table = {}) {
     using R = decltype(Params{}.resin_index);
     DiameterLaw diameters(c.diameter_mean * 1e-3, c.diameter_spread * 1e-3);  // mm
     double sigma = c.tilt_spread * M_PI / 180.0;
@@ -257,11 +266,11 @@ Params params_with(const BakeConfig& c, const ShapeTable& shape, const std::vect
     p.shape_n_count = shape.n_count;
     p.shape_depth_count = shape.depth_count;
     p.visibility_max = 0;
-    if (p.visible_fraction) {
+    if (p.visible_fraction && !table.skip) {
         if constexpr (std::is_same_v<Params, ref_double::SparkleParams>) {
             set_shared_visibility_table(p, c, separation_max);
         } else {
-            const auto d = params_with<ref_double::SparkleParams>(c, shape, visible_law);
+            const auto d = table.built ? *table.built : params_with<ref_double::SparkleParams>(c, shape, visible_law);
             p.visibility_max = R(d.visibility_max);
             p.visibility_scale = R(d.visibility_scale);
             p.visibility_log_range = R(d.visibility_log_range);
@@ -290,7 +299,7 @@ double shape_count_max(const BakeConfig& c, const std::vector<float>& visible_la
     flat.n_count = 1;
     flat.depth_count = 1;
     flat.values.assign(kQuantileCount, 1.0f);
-    auto probe = params_with<ref_double::SparkleParams>(c, flat, visible_law);
+    auto probe = params_with<ref_double::SparkleParams>(c, flat, visible_law, {nullptr, true});
     double n2 = c.resin_index * c.resin_index;
     return 2 * probe.flakes_per_area * level_footprint(c, c.levels - 1) * probe.source_solid_angle *
            probe.tilt_density_norm / (4 * (n2 - 1));
@@ -403,7 +412,7 @@ BakeSetup prepare_bake(const BakeConfig& c) {
     s.shape = tables->shape;
     s.light = tables->light;
     s.params_double = params_with<ref_double::SparkleParams>(c, s.shape, tables->visible_law);
-    s.params_float = params_with<ref_float::SparkleParams>(c, s.shape, tables->visible_law);
+    s.params_float = params_with<ref_float::SparkleParams>(c, s.shape, tables->visible_law, {&s.params_double});
     s.count_max = shape_count_max(c, tables->visible_law);
     return s;
 }

@@ -526,7 +526,12 @@ std::vector<Worker> plan_workers(const BakeConfig& config, const BakeOptions& op
         workers[i].report.index = selected[i].index;
         workers[i].report.name = selected[i].name;
         bool pocl = selected[i].platform == "Portable Computing Language";
-        size_t cap = pocl ? kPoclMaxChunk : kMaxChunk;
+        // PoCL's launches all have the cap's width (kPoclMaxChunk), so a small bake's chunks
+        // would run mostly work-items that return at once: there the cap is a sixteenth of each
+        // device's share. The default bake's kernels (8192 angular texels, one pthread device):
+        // 27 ms at 16384, 18 ms at 1024, 16 ms at 512 (best of 5); 768 x 64 x 32 keeps 16384.
+        const size_t share = request.total / (16 * selected.size()) / kGranule * kGranule;
+        size_t cap = pocl ? std::min(kPoclMaxChunk, std::max(kMinChunk, share)) : kMaxChunk;
         if (options.chunk_texels) cap = std::max(kGranule, options.chunk_texels / kGranule * kGranule);
         // Each output buffer holds a chunk's every level: at most 64 MiB and a quarter of the
         // device's largest allocation.
