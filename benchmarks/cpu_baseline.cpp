@@ -163,23 +163,27 @@ int main(int argc, char** argv) {
         auto t0 = Clock::now();
         bake_float(setup, host);
         t_float.push_back(seconds_since(t0));
-        // Per channel, the largest difference as a fraction of the channel's largest magnitude; the
-        // codes of the sum's law and of the source treatment (which flip where float and double
-        // fall on two sides of a switch) as the share of texels whose code differs.
+        // Per channel, the largest difference as a fraction of the channel's largest magnitude,
+        // over the texels whose law of the sum and source treatment agree; those codes (which flip
+        // where float and double fall on two sides of a switch) as the share of texels that differ.
         auto compare = [&](double& worst, double& codes) {
-            for (int ch : {SPK_CH_METHOD, SPK_CH_SOURCE}) {
-                const size_t first = size_t(ch) * setup.texel_count;
-                size_t differ = 0;
-                for (size_t i = first; i < first + setup.texel_count; ++i) differ += host[i] != lut.data[i];
-                codes = std::max(codes, double(differ) / texels);
-            }
+            const size_t n = setup.texel_count;
+            std::vector<char> same(n, 1);
+            size_t differ = 0;
+            for (int ch : {SPK_CH_METHOD, SPK_CH_SOURCE})
+                for (size_t i = 0; i < n; ++i)
+                    if (same[i] && host[size_t(ch) * n + i] != lut.data[size_t(ch) * n + i]) {
+                        same[i] = 0;
+                        ++differ;
+                    }
+            codes = double(differ) / texels;
             for (int ch = 0; ch < kChannelCount; ++ch) {
                 if (ch == SPK_CH_METHOD || ch == SPK_CH_SOURCE) continue;
-                const size_t first = size_t(ch) * setup.texel_count, last = first + setup.texel_count;
                 double range = 0, difference = 0;
-                for (size_t i = first; i < last; ++i) {
-                    range = std::max(range, double(std::fabs(lut.data[i])));
-                    difference = std::max(difference, double(std::fabs(host[i] - lut.data[i])));
+                for (size_t i = 0; i < n; ++i) {
+                    const size_t at = size_t(ch) * n + i;
+                    range = std::max(range, double(std::fabs(lut.data[at])));
+                    if (same[i]) difference = std::max(difference, double(std::fabs(host[at] - lut.data[at])));
                 }
                 if (range > 0) worst = std::max(worst, difference / range);
             }
@@ -212,8 +216,9 @@ int main(int argc, char** argv) {
     std::printf("\nOpenCL ÷ best CPU baseline, as a speed: **%.2f×** (the baseline %s).\n",
                 std::min(fl.median, db.median) / cl.median, fl.median <= db.median ? "in float" : "in double");
     std::printf("The port against the OpenCL LUT: largest difference in any channel, as a fraction of that "
-                "channel's largest value, %.3g (float), %.3g (double; the kernels compute in float); texels "
-                "whose law or source code differs: %.2g (float), %.2g (double).\n\n",
+                "channel's largest value, %.3g (float), %.3g (double; the kernels compute in float), over the "
+                "texels whose law of the sum and source treatment agree; texels where they differ: %.2g (float), "
+                "%.2g (double).\n\n",
                 max_rel_float, max_rel_double, codes_float, codes_double);
     std::printf("Operations per texel, counted on the float model over the 64 x 16 x 8 x %d grid (every "
                 "texel; the angular part shared by the levels): %.1f add/sub, %.1f mul, %.1f div (%.1f "

@@ -63,7 +63,8 @@ FC_CMP(<)
 FC_CMP(>)
 FC_CMP(<=)
 FC_CMP(>=)
-FC_CMP(==) FC_CMP(!=)
+FC_CMP(==)
+FC_CMP(!=)
 #undef FC_CMP
 #define FC_F1(name, field)           \
     inline Counted name(Counted a) { \
