@@ -924,8 +924,8 @@ int run_main(int argc, char** argv) {
     std::string compression = "none";
     bake_cmd
         ->add_option("--compression", compression,
-                     "the file's lossless OpenEXR codec: none (the default: the default LUT's write takes a seventh "
-                     "of zip's time, the file is 26 % larger), rle, zip (16-scanline zlib: the smallest), zips "
+                     "the file's lossless OpenEXR codec: none (the default: the default LUT's write takes a third of "
+                     "zip's time, the file is 26 % larger), rle, zip (16-scanline zlib: the smallest), zips "
                      "(one-scanline zlib)")
         ->check(CLI::IsMember({"zip", "zips", "rle", "none"}))
         ->capture_default_str()
