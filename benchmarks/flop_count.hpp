@@ -71,11 +71,11 @@ FC_CMP(!=)
         ++tally.field;               \
         return std::name(a.v);       \
     }
-    FC_F1(sqrt, sqrt) FC_F1(exp, exp) FC_F1(expm1, exp) FC_F1(log, log) FC_F1(log1p, log) FC_F1(erfc, exp)
-        FC_F1(sin, trig) FC_F1(cos, trig) FC_F1(acos, inverse_trig) FC_F1(asin, inverse_trig) FC_F1(atan, inverse_trig)
-            FC_F1(floor, other) FC_F1(fabs, other)
+FC_F1(sqrt, sqrt)
+FC_F1(exp, exp) FC_F1(expm1, exp) FC_F1(log, log) FC_F1(log1p, log) FC_F1(erfc, exp) FC_F1(sin, trig) FC_F1(cos, trig)
+    FC_F1(acos, inverse_trig) FC_F1(asin, inverse_trig) FC_F1(atan, inverse_trig) FC_F1(floor, other) FC_F1(fabs, other)
 #undef FC_F1
-                inline Counted atan2(Counted a, Counted b) {
+        inline Counted atan2(Counted a, Counted b) {
     ++tally.inverse_trig;
     return std::atan2(a.v, b.v);
 }

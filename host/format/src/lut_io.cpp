@@ -118,27 +118,49 @@ std::string temporary_prefix(const fs::path& target) {
 class FdOStream : public Imf::OStream {
 public:
     FdOStream(int fd, const std::string& name) : Imf::OStream(name.c_str()), fd_(fd), name_(name) {}
+    // OpenEXR writes a scanline file in pieces of a few kB (the default LUT: 7500 of them), so
+    // they are gathered into 1 MiB writes (flush() writes the rest; stage_exr calls it).
     void write(const char c[], int n) override {
+        if (buffer_.size() + size_t(n) > kBuffer) flush();
+        if (size_t(n) >= kBuffer) {
+            write_at(c, size_t(n), pos_);
+        } else {
+            if (buffer_.empty()) buffer_at_ = pos_;
+            buffer_.append(c, size_t(n));
+        }
+        pos_ += uint64_t(n);
+    }
+    uint64_t tellp() override { return pos_; }
+    void seekp(uint64_t pos) override {
+        if (pos != pos_) flush();
+        pos_ = pos;
+    }
+    void flush() {
+        if (buffer_.empty()) return;
+        write_at(buffer_.data(), buffer_.size(), buffer_at_);
+        buffer_.clear();
+    }
+    std::string error;
+
+private:
+    static constexpr size_t kBuffer = size_t(1) << 20;
+    void write_at(const char* c, size_t n, uint64_t at) {
         size_t done = 0;
-        while (done < size_t(n)) {
-            ssize_t w = ::pwrite(fd_, c + done, size_t(n) - done, off_t(pos_ + done));
+        while (done < n) {
+            ssize_t w = ::pwrite(fd_, c + done, n - done, off_t(at + done));
             if (w < 0 && errno == EINTR) continue;
             if (w <= 0) {
+                buffer_.clear();  // nothing more is written
                 error = name_ + ": " + errno_text(w < 0 ? errno : EIO);
                 throw Iex::IoExc(error);
             }
             done += size_t(w);
         }
-        pos_ += uint64_t(n);
     }
-    uint64_t tellp() override { return pos_; }
-    void seekp(uint64_t pos) override { pos_ = pos; }
-    std::string error;
-
-private:
     int fd_;
     std::string name_;
-    uint64_t pos_ = 0;
+    uint64_t pos_ = 0, buffer_at_ = 0;
+    std::string buffer_;
 };
 
 // An OpenEXR input stream on a file descriptor opened by read_lut (which has checked that it is
@@ -796,6 +818,7 @@ std::string stage_exr(const std::string& path, const Imf::Header& header, const 
                 if (progress) progress(double(std::min(height, y + 256)) / height);
             }
         }
+        if (stream.error.empty()) stream.flush();  // what the destructor's offset table left buffered
         if (!stream.error.empty()) throw std::runtime_error(stream.error);
         sync_and_close(fd, temp);
         if (cancel && *cancel) throw LutWriteCancelled();
