@@ -1,12 +1,20 @@
-// A float that counts the arithmetic done on it.
+// SPDX-License-Identifier: Apache-2.0
+// A float that counts the arithmetic done on it, for cpu_baseline's FLOPs per texel: the model
+// (kernels/sparkle_model.h) compiled with `real` = Counted runs exactly the float model's
+// operations, and `tally` says how many of each kind (one thread at a time).
 #pragma once
 #include <cmath>
 #include <cstdint>
+
 namespace flop_count {
+
 struct Tally {
-    uint64_t add = 0, mul = 0, div = 0, compare = 0, sqrt = 0, exp = 0, log = 0, trig = 0, inverse_trig = 0, other = 0;
+    uint64_t add = 0, mul = 0, div = 0, compare = 0;                  // +, −; ×; ÷; <, >, fmin, fmax …
+    uint64_t sqrt = 0, exp = 0, log = 0, trig = 0, inverse_trig = 0;  // calls
+    uint64_t other = 0;                                               // floor, fabs
 };
 inline thread_local Tally tally;
+
 struct Counted {
     float v;
     Counted() = default;
@@ -37,59 +45,35 @@ struct Counted {
         return *this;
     }
 };
-inline Counted operator+(Counted a, Counted b) {
-    ++tally.add;
-    return a.v + b.v;
-}
-inline Counted operator-(Counted a, Counted b) {
-    ++tally.add;
-    return a.v - b.v;
-}
-inline Counted operator*(Counted a, Counted b) {
-    ++tally.mul;
-    return a.v * b.v;
-}
-inline Counted operator/(Counted a, Counted b) {
-    ++tally.div;
-    return a.v / b.v;
-}
+
+inline Counted operator+(Counted a, Counted b) { return ++tally.add, Counted(a.v + b.v); }
+inline Counted operator-(Counted a, Counted b) { return ++tally.add, Counted(a.v - b.v); }
+inline Counted operator*(Counted a, Counted b) { return ++tally.mul, Counted(a.v * b.v); }
+inline Counted operator/(Counted a, Counted b) { return ++tally.div, Counted(a.v / b.v); }
 inline Counted operator-(Counted a) { return -a.v; }
-#define FC_CMP(op)                                  \
-    inline bool operator op(Counted a, Counted b) { \
-        ++tally.compare;                            \
-        return a.v op b.v;                          \
-    }
-FC_CMP(<)
-FC_CMP(>)
-FC_CMP(<=)
-FC_CMP(>=)
-FC_CMP(==)
-FC_CMP(!=)
-#undef FC_CMP
-#define FC_F1(name, field)           \
-    inline Counted name(Counted a) { \
-        ++tally.field;               \
-        return std::name(a.v);       \
-    }
-FC_F1(sqrt, sqrt)
-FC_F1(exp, exp) FC_F1(expm1, exp) FC_F1(log, log) FC_F1(log1p, log) FC_F1(erfc, exp) FC_F1(sin, trig) FC_F1(cos, trig)
-    FC_F1(acos, inverse_trig) FC_F1(asin, inverse_trig) FC_F1(atan, inverse_trig) FC_F1(floor, other) FC_F1(fabs, other)
-#undef FC_F1
-        inline Counted atan2(Counted a, Counted b) {
-    ++tally.inverse_trig;
-    return std::atan2(a.v, b.v);
-}
-inline Counted pow(Counted a, Counted b) {
-    ++tally.exp;
-    ++tally.log;
-    return std::pow(a.v, b.v);
-}
-inline Counted fmax(Counted a, Counted b) {
-    ++tally.compare;
-    return std::fmax(a.v, b.v);
-}
-inline Counted fmin(Counted a, Counted b) {
-    ++tally.compare;
-    return std::fmin(a.v, b.v);
-}
+inline bool operator<(Counted a, Counted b) { return ++tally.compare, a.v < b.v; }
+inline bool operator>(Counted a, Counted b) { return ++tally.compare, a.v > b.v; }
+inline bool operator<=(Counted a, Counted b) { return ++tally.compare, a.v <= b.v; }
+inline bool operator>=(Counted a, Counted b) { return ++tally.compare, a.v >= b.v; }
+inline bool operator==(Counted a, Counted b) { return ++tally.compare, a.v == b.v; }
+inline bool operator!=(Counted a, Counted b) { return ++tally.compare, a.v != b.v; }
+
+inline Counted sqrt(Counted a) { return ++tally.sqrt, Counted(std::sqrt(a.v)); }
+inline Counted exp(Counted a) { return ++tally.exp, Counted(std::exp(a.v)); }
+inline Counted expm1(Counted a) { return ++tally.exp, Counted(std::expm1(a.v)); }
+inline Counted erfc(Counted a) { return ++tally.exp, Counted(std::erfc(a.v)); }
+inline Counted log(Counted a) { return ++tally.log, Counted(std::log(a.v)); }
+inline Counted log1p(Counted a) { return ++tally.log, Counted(std::log1p(a.v)); }
+inline Counted pow(Counted a, Counted b) { return tally.exp += 1, tally.log += 1, Counted(std::pow(a.v, b.v)); }
+inline Counted sin(Counted a) { return ++tally.trig, Counted(std::sin(a.v)); }
+inline Counted cos(Counted a) { return ++tally.trig, Counted(std::cos(a.v)); }
+inline Counted acos(Counted a) { return ++tally.inverse_trig, Counted(std::acos(a.v)); }
+inline Counted asin(Counted a) { return ++tally.inverse_trig, Counted(std::asin(a.v)); }
+inline Counted atan(Counted a) { return ++tally.inverse_trig, Counted(std::atan(a.v)); }
+inline Counted atan2(Counted a, Counted b) { return ++tally.inverse_trig, Counted(std::atan2(a.v, b.v)); }
+inline Counted floor(Counted a) { return ++tally.other, Counted(std::floor(a.v)); }
+inline Counted fabs(Counted a) { return ++tally.other, Counted(std::fabs(a.v)); }
+inline Counted fmax(Counted a, Counted b) { return ++tally.compare, Counted(std::fmax(a.v, b.v)); }
+inline Counted fmin(Counted a, Counted b) { return ++tally.compare, Counted(std::fmin(a.v, b.v)); }
+
 }  // namespace flop_count

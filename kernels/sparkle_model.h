@@ -60,7 +60,7 @@
 #define SPK_OCCLUSION_INDEPENDENT 1
 #define SPK_OVERLAP_NODES 24   /* nodes of the overlap table Ω (value and slope each) */
 #define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-sparkle law (hidden share, moments; shape columns) */
-#define SPK_VISIBILITY_NODES 24 /* nodes of the shared occluders' <V>(Δ) table (value and slope each) */
+#define SPK_VISIBILITY_NODES 36 /* nodes of the shared occluders' <V>(Δ) table (value and slope each) */
 #endif
 
 /* Everything a texel evaluation needs; filled by the host (make_params, host/baker/src/bake_setup.cpp).
@@ -94,7 +94,7 @@ typedef struct {
     real theta_h_warp;        /* exponent p of the θ_h' axis: θ_h' = θ_h,max (i/(res − 1))^p */
     real theta_h_max;         /* θ_h' of the axis's last node (θ_c over the whole hemisphere) */
     real theta_d_air_max;     /* air angle of the θ_d' axis's last node (π/2 over the whole hemisphere) */
-    real visibility_max;      /* Δ of the <V>(Δ) table's last node; 0: no table (spk_shared_visibility) */
+    real visibility_max;      /* Δ of the <V>(Δ) table's last node, tan 2θ_c; 0: no table (spk_shared_visibility) */
     real visibility_scale;    /* Δ_c of its warp, Δ = Δ_c (e^{uL} − 1) */
     real visibility_log_range; /* L = ln(1 + Δ_max/Δ_c) */
     float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
@@ -396,8 +396,9 @@ SPK_FN void spk_visibility_moments(const SparkleParams* P, real eps_l, real eps_
  * overcast bake): tabulated per bake (make_params) at u_k = k/(K − 1), Δ = Δ_c (e^{uL} − 1),
  * value and slope in u (cubic Hermite). V changes where HΔ is about a flake diameter and is flat
  * beyond, so Δ_c = d/(2H) (at most Δ_max) puts the nodes there in thick layers and spreads them
- * evenly in thin ones. Used only where make_params verified it against spk_visibility_moments
- * (visibility_max 0 otherwise); beyond Δ_max (texels past the critical cone) the panels serve. */
+ * evenly in thin ones. It spans the texels' separations beyond the critical cone too (up to
+ * tan 2θ_c). Used only where make_params verified it against spk_visibility_moments
+ * (visibility_max 0 otherwise); beyond its last node the panels serve. */
 SPK_FN real spk_shared_visibility(const SparkleParams* P, real separation) {
     if (!(P->visibility_max > RL(0.0)) || separation > P->visibility_max) {
         real mean, second;

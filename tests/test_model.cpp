@@ -238,9 +238,9 @@ TEST(Model, SharedOcclusionHotSpotAndIndependentLimits) {
 }
 
 // The table of <V>(Δ) that every texel and disk node reads for opaque flakes under shared
-// occluders (spk_shared_visibility) against the panels it tabulates, at 997 separations up to
-// Δ_max, in double and in the kernels' float; beyond Δ_max, and for a layer so thick that the
-// table is refused (H/d = 600), the panels themselves serve.
+// occluders (spk_shared_visibility) against the panels it tabulates, at 1000 separations up to
+// its end (tan 2θ_c, the texels' largest), in double and in the kernels' float; beyond it, and
+// for a layer so thick that the table is refused (H/d = 600), the panels themselves serve.
 TEST(Model, SharedVisibilityTableMatchesThePanelsItTabulates) {
     struct Paint {
         double density, diameter, thickness;
@@ -259,10 +259,11 @@ TEST(Model, SharedVisibilityTableMatchesThePanelsItTabulates) {
         flat.depth_count = 1;
         const Params p = make_params<Params>(c, flat);
         const auto pf = make_params<ref_float::SparkleParams>(c, flat);
-        const double gap_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
+        const double gap_max = std::tan(2 * std::asin(1 / c.resin_index));
         const std::string what = std::to_string(paint.density) + " /mm², d " + std::to_string(paint.diameter) +
                                  " µm, H " + std::to_string(paint.thickness) + " µm";
         ASSERT_EQ(p.visibility_max > 0, paint.tabulated) << what;
+        if (paint.tabulated) EXPECT_NEAR(p.visibility_max, gap_max, 1e-12) << what;
         EXPECT_EQ(pf.visibility_max > 0, paint.tabulated) << what;
         double worst = 0, worst_float = 0;
         for (int i = 0; i <= 1000; ++i) {

@@ -144,15 +144,18 @@ std::vector<float> visible_law_moments(const BakeConfig& c) {
 
 // Opaque flakes under shared occluders: the table of <V>(Δ) that spk_shared_visibility reads,
 // values from the panels of spk_visibility_moments, slopes in u by central differences (one-sided
-// at the ends) a 64th of a node apart. Kept only if the table, read as the kernels read it (its
-// floats), is within 5e-6 relative of the panels at every interval's quarter points (the panels
-// themselves are held to 2e-5 of a fine quadrature, test_model): over densities 1e3–2e5 /mm²,
-// diameters 5–60 µm and layers 5 µm – 3 mm the worst is 1.3e-5 (then the panels serve), the
-// default paint's 1e-8.
+// at the ends) a 64th of a node apart. It spans the separations of the LUT's texels too, whose
+// refracted directions beyond the critical cone reach 2θ_c from the normal (l' at θ_h' + θ_d',
+// v' at θ_d' − θ_h' on the other side: Δ up to tan 2θ_c, 8.9 at n = 1.5, where Δ_max is 1.8;
+// 28 % of the default grid's texels lie beyond Δ_max), 2θ_c capped at 85°. Kept only if the table, read as the kernels read it (its floats), is within 5e-6
+// relative of the panels at every interval's quarter points (the panels themselves are held to
+// 2e-5 of a fine quadrature, test_model); otherwise the panels serve.
 void set_shared_visibility_table(ref_double::SparkleParams& p, const BakeConfig& c, double separation_max) {
     constexpr int kNodes = SPK_VISIBILITY_NODES;
-    const double scale = std::fmin(0.5 * c.diameter_mean / c.layer_thickness, separation_max);
-    const double range = std::log1p(separation_max / scale);
+    const double theta_c = std::asin(1 / c.resin_index);
+    const double reach = std::fmax(separation_max, std::tan(std::fmin(2 * theta_c, 85 * M_PI / 180)));
+    const double scale = std::fmin(0.5 * c.diameter_mean / c.layer_thickness, reach);
+    const double range = std::log1p(reach / scale);
     auto panels = [&](double u) {
         double mean = 0, second = 0;
         ref_double::spk_visibility_moments(&p, 1, 1, scale * std::expm1(u * range), &mean, &second);
@@ -167,7 +170,7 @@ void set_shared_visibility_table(ref_double::SparkleParams& p, const BakeConfig&
         p.visibility_table[2 * size_t(k)] = float(panels(u));
         p.visibility_table[2 * size_t(k) + 1] = float(slope);
     }
-    p.visibility_max = separation_max;
+    p.visibility_max = reach;
     p.visibility_scale = scale;
     p.visibility_log_range = range;
     double worst = 0;
