@@ -149,6 +149,10 @@ int main(int argc, char** argv) {
         return 2;
     }
     const int rounds = argc > 2 ? std::max(1, std::atoi(argv[2])) : 3;
+    if (const std::vector<std::string> problems = validate(c); !problems.empty()) {
+        for (const std::string& p : problems) std::fprintf(stderr, "cpu_baseline: %s\n", p.c_str());
+        return 2;
+    }
     const BakeSetup setup = prepare_bake(c);
     const double texels = double(setup.texel_count);
     bake(BakeConfig{});  // warm: the kernels built, the caches read
@@ -210,7 +214,7 @@ int main(int argc, char** argv) {
         std::printf("| %s | %.3f | %.3f – %.3f | %.3g | %.2f |\n", name, s.median, s.min, s.max, texels / s.median,
                     s.median / cl.median);
     };
-    row("OpenCL (PoCL, default devices), float: the kernels' compute time", cl);
+    row("OpenCL (every device of OCL_ICD_VENDORS; PoCL unless set), float: the kernels' compute time", cl);
     row("C++ port, OpenMP, float", fl);
     row("C++ port, OpenMP, double", db);
     std::printf("\nOpenCL ÷ best CPU baseline, as a speed: **%.2f×** (the baseline %s).\n",

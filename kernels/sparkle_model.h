@@ -60,7 +60,7 @@
 #define SPK_OCCLUSION_INDEPENDENT 1
 #define SPK_OVERLAP_NODES 24   /* nodes of the overlap table Ω (value and slope each) */
 #define SPK_HIDDEN_NODES 9     /* nodes in Δ of the visible-sparkle law (hidden share, moments; shape columns) */
-#define SPK_VISIBILITY_NODES 36 /* nodes of the shared occluders' <V>(Δ) table (value and slope each) */
+#define SPK_VISIBILITY_NODES 34 /* nodes of the shared occluders' <V>(Δ) table (value and slope each) */
 #endif
 
 /* Everything a texel evaluation needs; filled by the host (make_params, host/baker/src/bake_setup.cpp).
@@ -94,7 +94,7 @@ typedef struct {
     real theta_h_warp;        /* exponent p of the θ_h' axis: θ_h' = θ_h,max (i/(res − 1))^p */
     real theta_h_max;         /* θ_h' of the axis's last node (θ_c over the whole hemisphere) */
     real theta_d_air_max;     /* air angle of the θ_d' axis's last node (π/2 over the whole hemisphere) */
-    real visibility_max;      /* Δ of the <V>(Δ) table's last node, tan 2θ_c; 0: no table (spk_shared_visibility) */
+    real visibility_max;      /* Δ of the <V>(Δ) table's last node (make_params); 0: no table (spk_shared_visibility) */
     real visibility_scale;    /* Δ_c of its warp, Δ = Δ_c (e^{uL} − 1) */
     real visibility_log_range; /* L = ln(1 + Δ_max/Δ_c) */
     float overlap_table[2 * SPK_OVERLAP_NODES]; /* Ω(x_k), Ω'(x_k) (§4; overlap_table) */
@@ -395,9 +395,9 @@ SPK_FN void spk_visibility_moments(const SparkleParams* P, real eps_l, real eps_
  * texel and every node of a source disk evaluates (the panels' expm1s were four fifths of an
  * overcast bake): tabulated per bake (make_params) at u_k = k/(K − 1), Δ = Δ_c (e^{uL} − 1),
  * value and slope in u (cubic Hermite). V changes where HΔ is about a flake diameter and is flat
- * beyond, so Δ_c = d/(2H) (at most Δ_max) puts the nodes there in thick layers and spreads them
- * evenly in thin ones. It spans the texels' separations beyond the critical cone too (up to
- * tan 2θ_c). Used only where make_params verified it against spk_visibility_moments
+ * beyond, so Δ_c = d/(2H) (at most the table's end) puts the nodes there in thick layers and
+ * spreads them evenly in thin ones. It spans the texels' separations beyond the critical cone
+ * too: its end is the larger of Δ_max and tan 2θ_c (2θ_c capped at 85°). Used only where make_params verified it against spk_visibility_moments
  * (visibility_max 0 otherwise); beyond its last node the panels serve. */
 SPK_FN real spk_shared_visibility(const SparkleParams* P, real separation) {
     if (!(P->visibility_max > RL(0.0)) || separation > P->visibility_max) {
@@ -754,8 +754,8 @@ SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
 }
 
 /* The probability levels of the stored quantiles (docs/lut-format.md §5; quantile_levels() on the
- * host, which a test holds them to) and the standard normal quantiles of those doubles, correctly
- * rounded (30-digit arithmetic). Constants of the format, not parameters: the parameter block
+ * host, which a test holds them to) and the standard normal quantiles of those doubles, the
+ * doubles nearest them (40-digit arithmetic). Constants of the format, not parameters: the parameter block
  * keeps its room for the paint's tables. */
 SPK_FN real spk_quantile_level(int i) {
     const real u[SPK_QUANTILES] = {RL(0.0001), RL(0.001), RL(0.01), RL(0.03), RL(0.06), RL(0.1), RL(0.15),
@@ -764,11 +764,11 @@ SPK_FN real spk_quantile_level(int i) {
     return u[i];
 }
 SPK_FN real spk_quantile_z(int i) {
-    const real z[SPK_QUANTILES] = {RL(-3.7190164854556806), RL(-3.0902323061678135), RL(-2.3263478740408411), RL(-1.880793608151251),
-                                   RL(-1.5547735945968536), RL(-1.2815515655446004), RL(-1.0364333894937896), RL(-0.84162123357291417),
-                                   RL(-0.52440051270804082), RL(-0.25334710313579974), RL(0.0), RL(0.25334710313579974),
-                                   RL(0.52440051270804066), RL(0.84162123357291436), RL(1.2815515655446006), RL(1.6448536269514723),
-                                   RL(2.0537489106318227), RL(2.5758293035489005), RL(3.0902323061678133), RL(3.7190164854557084)};
+    const real z[SPK_QUANTILES] = {RL(-3.7190164854556804), RL(-3.0902323061678136), RL(-2.326347874040841), RL(-1.8807936081512509),
+                                   RL(-1.5547735945968535), RL(-1.2815515655446004), RL(-1.0364333894937896), RL(-0.8416212335729142),
+                                   RL(-0.5244005127080408), RL(-0.2533471031357997), RL(0.0), RL(0.2533471031357997),
+                                   RL(0.5244005127080407), RL(0.8416212335729144), RL(1.2815515655446006), RL(1.6448536269514722),
+                                   RL(2.0537489106318225), RL(2.5758293035489004), RL(3.090232306167813), RL(3.7190164854557084)};
     return z[i];
 }
 

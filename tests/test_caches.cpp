@@ -65,7 +65,7 @@ TEST(BakeCaches, TheTablesAndTheProgramAreKeptReadBackAndRebuiltWhenCorrupt) {
     const std::string dir = test::make_temp_dir("bake-caches");
     const std::string cache = dir + "/cache";
     const std::string base = "SPARKLE_CACHE_DIR='" + cache + "' " + test::cli_path() +
-                             " bake -q --theta-h-res 8 --theta-d-res 4 --phi-d-res 2 --levels 2 "
+                             " bake -q --devices 0 --theta-h-res 8 --theta-d-res 4 --phi-d-res 2 --levels 2 "
                              "--flake-density 11000 -o " +
                              dir + "/";
     auto bake = [&](const std::string& out) {

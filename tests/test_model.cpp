@@ -291,7 +291,7 @@ TEST(Model, QuantileConstantsAreTheFormatsLevelsAndTheirNormalQuantiles) {
         const double level = quantile_levels()[i];
         EXPECT_EQ(ref_double::spk_quantile_level(i), level) << i;
         EXPECT_EQ(ref_float::spk_quantile_level(i), float(level)) << i;
-        EXPECT_NEAR(ref_double::spk_quantile_z(i), normal_quantile(level), 1e-14) << i;
+        EXPECT_NEAR(ref_double::spk_quantile_z(i), normal_quantile(level), 1e-14) << i;  // normal_quantile's own error
         EXPECT_EQ(ref_float::spk_quantile_z(i), float(ref_double::spk_quantile_z(i))) << i;
     }
 }

@@ -121,9 +121,12 @@ std::string source_method_text(const SourceQuadrature& source) {
     return text;
 }
 
-// The parameters travel as one kernel argument: OpenCL 1.2 guarantees 1024 bytes for all of them.
-static_assert(sizeof(ref_double::SparkleParams) <= 1024,
-              "kernel parameters beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
+// The parameters travel as one kernel argument. OpenCL 1.2 guarantees 1024 bytes for all of a
+// kernel's arguments together: bake_texels's are the block, two buffers and two ints, 1000 + 24
+// bytes in double (prepare_worker checks each device's CL_DEVICE_MAX_PARAMETER_SIZE against
+// them, and says so where it is smaller).
+static_assert(sizeof(ref_double::SparkleParams) + 2 * 8 + 2 * 4 <= 1024,
+              "bake_texels's arguments beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
 
 namespace {
 // Opaque flakes under shared occluders: per node of Δ the hidden fraction and the visible law's
@@ -178,7 +181,8 @@ void set_shared_visibility_table(ref_double::SparkleParams& p, const BakeConfig&
         for (double f : {0.25, 0.5, 0.75}) {
             const double u = (k + f) * h, direct = panels(u);
             const double table = ref_double::spk_shared_visibility(&p, scale * std::expm1(u * range));
-            worst = std::max(worst, std::fabs(table / direct - 1));
+            const double error = std::fabs(table / direct - 1);
+            if (!(error <= worst)) worst = error;  // a NaN stays, and refuses the table
         }
     if (!(worst <= 5e-6)) p.visibility_max = 0;
 }
@@ -430,7 +434,8 @@ ShapeTable bake_shape_table(const BakeConfig& c) {
     flat.n_count = 1;
     flat.depth_count = 1;
     flat.values.assign(kQuantileCount, 1.0f);
-    auto probe = make_params<ref_double::SparkleParams>(c, flat);
+    // A probe for the interference depths and the hidden step: no <V> table.
+    auto probe = params_with<ref_double::SparkleParams>(c, flat, visible_law_moments(c), {nullptr, true});
     // The optical depth Hκ that shapes a texel's sum does not depend on the level. Metal flakes give
     // one value for every direction (κ = 2D<S>); interference flakes a range, found by evaluating
     // the level-0 grid with the double reference, over which the shape table gets 8 or more columns.

@@ -259,6 +259,17 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
             w.report.error = "program build failed: " + describe(e);
             return;
         }
+        // bake_texels's arguments: the parameter block, two buffers and two ints.
+        const size_t argument_bytes =
+            (double_precision ? sizeof(ref_double::SparkleParams) : sizeof(ref_float::SparkleParams)) +
+            2 * size_t(w.info.device.getInfo<CL_DEVICE_ADDRESS_BITS>() / 8) + 2 * sizeof(cl_int);
+        const size_t allowed = w.info.device.getInfo<CL_DEVICE_MAX_PARAMETER_SIZE>();
+        if (argument_bytes > allowed) {
+            w.report.error = "the kernel's arguments take " + std::to_string(argument_bytes) +
+                             " bytes and this device allows " + std::to_string(allowed) +
+                             " (CL_DEVICE_MAX_PARAMETER_SIZE)" + (double_precision ? "; try --precision float" : "");
+            return;
+        }
         std::string layout = double_precision ? params_layout_problem<ref_double::SparkleParams, double>(w, program)
                                               : params_layout_problem<ref_float::SparkleParams, float>(w, program);
         if (!layout.empty()) {

@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "sparkle/cache_file.hpp"
 
+#include "sparkle/lut.hpp"
+
 #include <elf.h>
 #include <fcntl.h>
 #include <link.h>
@@ -10,7 +12,10 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
+#include <chrono>
+#include <functional>
 #include <random>
+#include <thread>
 
 namespace sparkle {
 namespace {
@@ -115,14 +120,21 @@ bool read_cache_file(const std::string& path, const std::string& magic, const st
 bool write_cache_file(const std::string& path, const std::string& magic, const std::string& key,
                       const std::string& payload) {
     size_t slash = path.rfind('/');
+    if (magic.size() + key.size() + payload.size() + 9 > kLargest) return false;  // it would never be read
     if (slash == std::string::npos || !make_directories(path.substr(0, slash))) return false;
     std::string bytes = magic + key + "\n" + payload;
     const uint64_t sum = fnv1a(bytes.data(), bytes.size());
     bytes.append(reinterpret_cast<const char*>(&sum), sizeof sum);
     // A name of its own per writer, so that two bakes of one paint never write into one file.
-    std::random_device entropy;
+    unsigned salt;
+    try {
+        salt = std::random_device{}();
+    } catch (const std::exception&) {  // no entropy source: the clock and the thread distinguish
+        salt = unsigned(std::chrono::steady_clock::now().time_since_epoch().count()) ^
+               unsigned(std::hash<std::thread::id>{}(std::this_thread::get_id()));
+    }
     char suffix[48];
-    std::snprintf(suffix, sizeof suffix, ".tmp.%ld.%08x", long(getpid()), unsigned(entropy()));
+    std::snprintf(suffix, sizeof suffix, ".tmp.%ld.%08x", long(getpid()), salt);
     const std::string temporary = path + suffix;
     int fd = open(temporary.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
     if (fd < 0) return false;
@@ -140,12 +152,21 @@ bool write_cache_file(const std::string& path, const std::string& magic, const s
     return ok;
 }
 
+std::string module_build_id(const void* address) {
+    BuildIdSearch search;
+    search.address = reinterpret_cast<uintptr_t>(address);
+    dl_iterate_phdr(find_build_id, &search);
+    return search.hex;
+}
+
 std::string code_build_id() {
+    // This library's, and the format library's where it is another module (shared builds): the
+    // tables depend on both (the axes, the levels' footprints, the quantile levels).
     static const std::string id = [] {
-        BuildIdSearch search;
-        search.address = reinterpret_cast<uintptr_t>(&find_build_id);
-        dl_iterate_phdr(find_build_id, &search);
-        return search.hex;
+        const std::string own = module_build_id(reinterpret_cast<const void*>(&find_build_id));
+        const std::string format = module_build_id(reinterpret_cast<const void*>(&quantile_levels));
+        if (own.empty() || format.empty()) return std::string();
+        return format == own ? own : own + "+" + format;
     }();
     return id;
 }

@@ -161,7 +161,10 @@ cl::Program build_program_cached(const cl::Context& context, const cl::Device& d
         try {
             cl::Program program(context, {device}, cl::Program::Binaries{{binary.begin(), binary.end()}});
             program.build({device}, options.c_str());
-            return program;
+            // Its kernels too: a binary that builds but whose kernels cannot be made is no good.
+            std::vector<cl::Kernel> kernels;
+            program.createKernels(&kernels);
+            if (!kernels.empty()) return program;
         } catch (const cl::Error&) {
             // A binary the driver refuses (another driver behind the same names): built from source.
         }
@@ -169,9 +172,13 @@ cl::Program build_program_cached(const cl::Context& context, const cl::Device& d
     cl::Program program(context, source);
     program.build({device}, options.c_str());
     if (!path.empty()) {
-        const auto binaries = program.getInfo<CL_PROGRAM_BINARIES>();
-        if (binaries.size() == 1 && !binaries[0].empty())
-            write_cache_file(path, kProgramMagic, key, std::string(binaries[0].begin(), binaries[0].end()));
+        // Only a cache: a driver that cannot hand its binary back keeps nothing.
+        try {
+            const auto binaries = program.getInfo<CL_PROGRAM_BINARIES>();
+            if (binaries.size() == 1 && !binaries[0].empty())
+                write_cache_file(path, kProgramMagic, key, std::string(binaries[0].begin(), binaries[0].end()));
+        } catch (const cl::Error&) {
+        }
     }
     return program;
 }

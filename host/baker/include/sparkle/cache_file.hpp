@@ -31,9 +31,13 @@ bool read_cache_file(const std::string& path, const std::string& magic, const st
 bool write_cache_file(const std::string& path, const std::string& magic, const std::string& key,
                       const std::string& payload);
 
-// The GNU build ID of the module (executable or shared library) this code is linked into, as hex;
-// empty where the toolchain wrote none. A cache of values that depend on the code itself keys by
-// it, so that any other build computes them again.
+// The GNU build ID, as hex, of the module (executable or shared library) whose loaded segments
+// hold `address`; empty where the toolchain wrote none.
+std::string module_build_id(const void* address);
+
+// The build ID of the module this library is linked into, joined by that of the format library
+// where that is another module; empty where either has none. A cache of values that depend on the
+// code itself keys by it, so that any other build computes them again.
 std::string code_build_id();
 
 // A payload in the machine's own byte order (a cache is not moved between machines).
