@@ -125,7 +125,7 @@ std::string source_method_text(const SourceQuadrature& source) {
 // kernel's arguments together: bake_texels's are the block, two buffers and two ints, 1000 + 24
 // bytes in double (prepare_worker checks each device's CL_DEVICE_MAX_PARAMETER_SIZE against
 // them, and says so where it is smaller).
-static_assert(sizeof(ref_double::SparkleParams) + 2 * 8 + 2 * 4 <= 1024,
+static_assert(sizeof(ref_double::SparkleParams) + 2 * sizeof(uint64_t) + 2 * sizeof(int32_t) <= 1024,
               "bake_texels's arguments beyond CL_DEVICE_MAX_PARAMETER_SIZE's minimum");
 
 namespace {
