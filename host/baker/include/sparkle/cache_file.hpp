@@ -50,7 +50,7 @@ public:
     template <class T>
     void put_vector(const std::vector<T>& values) {
         put(uint64_t(values.size()));
-        bytes_.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+        if (!values.empty()) bytes_.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
     }
     const std::string& bytes() const { return bytes_; }
 
@@ -73,7 +73,7 @@ public:
     bool get_vector(std::vector<T>& values, size_t count) {
         if ((bytes_.size() - at_) / sizeof(T) < count) return false;
         values.resize(count);
-        std::memcpy(values.data(), bytes_.data() + at_, count * sizeof(T));
+        if (count > 0) std::memcpy(values.data(), bytes_.data() + at_, count * sizeof(T));  // data() may be null
         at_ += count * sizeof(T);
         return true;
     }
