@@ -8,8 +8,6 @@
 
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include "sparkle/baker.hpp"
 #include "sparkle/cache_file.hpp"
@@ -17,21 +15,11 @@
 #include "test_support.hpp"
 
 using namespace sparkle;
+using test::read_bytes;
+using test::write_bytes;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string read_bytes(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    std::ostringstream s;
-    s << in.rdbuf();
-    return s.str();
-}
-
-void write_bytes(const std::string& path, const std::string& bytes) {
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out << bytes;
-}
 
 // The one file of `dir` whose name starts with `kind`-; empty if none or several.
 std::string cache_file_of(const std::string& dir, const std::string& kind) {

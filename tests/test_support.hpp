@@ -30,6 +30,10 @@ CommandResult run_command(const std::string& command_line);
 // A fresh empty folder under the system temp folder, removed by the caller if it wishes.
 std::string make_temp_dir(const std::string& tag);
 
+// A file's whole contents (empty if it cannot be read), and a file written with exactly `bytes`.
+std::string read_bytes(const std::string& path);
+void write_bytes(const std::string& path, const std::string& bytes);
+
 // Philox4x32-10 keyed by a seed: uniform(stream, index, k) in (0, 1), a pure function of its
 // arguments, as in the kernels' counter-based scheme.
 class CounterRng {

@@ -23,6 +23,8 @@
 #include "test_support.hpp"
 
 using namespace sparkle;
+using test::read_bytes;
+using test::write_bytes;
 namespace fs = std::filesystem;
 
 namespace {
@@ -36,16 +38,6 @@ struct Paint {
         separation_max = 2 / std::sqrt(c.resin_index * c.resin_index - 1);
     }
 };
-
-std::string read_bytes(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
-void write_bytes(const std::string& path, const std::string& bytes) {
-    std::ofstream out(path, std::ios::binary | std::ios::trunc);
-    out << bytes;
-}
 
 void expect_same_table(const VisibleFractionTable& a, const VisibleFractionTable& b) {
     EXPECT_EQ(a.flakes, b.flakes);
