@@ -64,8 +64,9 @@ int main(int argc, char** argv) {
                 for (size_t j = i; j < std::min(inputs.size(), i + 4096); ++j) {
                     const ShadeInput& p = inputs[j];
                     const double l[3] = {p.l[0], p.l[1], p.l[2]}, v[3] = {p.v[0], p.v[1], p.v[2]};
+                    const double h[3] = {p.half_object[0], p.half_object[1], p.half_object[2]};
                     double d[3];
-                    sampler.shade(l, v, p.footprint, p.surface_mm[0], p.surface_mm[1], 1, d);
+                    sampler.shade(l, v, h, p.footprint, p.surface_mm[0], p.surface_mm[1], 1, d);
                     for (int k = 0; k < 3; ++k) out[3 * j + k] = float(d[k]);
                 }
         };

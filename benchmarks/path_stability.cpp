@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
 // Temporal stability on camera paths (issue 12, point 4; docs/rendering.md "On a camera path"):
 // the default paint in sun, the gallery's cylinder, a 1920 × 1080, 40° camera on a dolly from
-// 0.5 m to 50 m (120 frames, the distance ×1.039 a frame) and on an orbit at 3 m (−40° … 40°, 1°
-// a frame); 240 points fixed on the surface tracked through the frames, each frame's pixel holding
+// 0.5 m to 50 m (120 frames, the distance ×1.039 a frame), on an orbit at 3 m (−40° … 40°, 1°
+// a frame) and on a slow orbit (−2° … 2°, 0.1° a frame: the half vector turns by about a third of
+// a sun-sized flake's window a frame); 240 points fixed on the surface tracked through the frames, each frame's pixel holding
 // a point shaded by the LUT and by the explicit-flake truth (measure_path_stability). Prints the
 // summary of each path and a row per frame.
 // Usage: path_stability [POINTS_SCALE]   (default 1: 24 × 10 points)
@@ -36,9 +37,11 @@ int main(int argc, char** argv) {
         std::vector<double> coordinate;
         const char* unit;
     } paths[] = {{"dolly 0.5 m to 50 m", dolly_path(base, 0.5, 50, 120), {}, "m"},
-                 {"orbit at 3 m, -40 to 40 deg", orbit_path(base, 3, -40, 40, 81), {}, "deg"}};
+                 {"orbit at 3 m, -40 to 40 deg", orbit_path(base, 3, -40, 40, 81), {}, "deg"},
+                 {"slow orbit at 3 m, -2 to 2 deg", orbit_path(base, 3, -2, 2, 41), {}, "deg"}};
     for (int f = 0; f < 120; ++f) paths[0].coordinate.push_back(0.5 * std::pow(100.0, f / 119.0));
     for (int f = 0; f < 81; ++f) paths[1].coordinate.push_back(-40 + 1.0 * f);
+    for (int f = 0; f < 41; ++f) paths[2].coordinate.push_back(-2 + 0.1 * f);
     for (const Path& p : paths) {
         const PathStability r = measure_path_stability(sampler, p.frames, points);
         std::printf("## %s: %d frames, %d points, %ld pairs seen in both frames\n\n", p.name, r.frames, r.points,

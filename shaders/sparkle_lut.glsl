@@ -290,7 +290,7 @@ uint spk_hash32(uint x) {
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", step 4: the hash chain seed ^ 0x6a09e667 -> level -> x -> y
-// of cell_uniform() (the offset keeps the all-zero input off spk_hash32's fixed point 0).
+// of cell_hash() (the offset keeps the all-zero input off spk_hash32's fixed point 0).
 uint spk_cell_hash(ivec2 cell, uint level, uint seed) {
     uint h = spk_hash32(seed ^ 0x6a09e667u);
     h = spk_hash32(h ^ level);
@@ -299,31 +299,54 @@ uint spk_cell_hash(ivec2 cell, uint level, uint seed) {
     return h;
 }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 4: u = ((h >> 8) + 0.5)*2^-24 in (0, 1), exact in float.
-float spk_cell_uniform(ivec2 cell, uint level, uint seed) {
-    return (float(spk_cell_hash(cell, level, seed) >> 8u) + 0.5) * (1.0 / 16777216.0);
-}
-
-// docs/lut-format.md, sec. 8 "Recipe", step 4: the draw's uniform in two float-exact parts,
-// (coarse, fine) = (h >> 8, ((h' >> 8) + 0.5)*2^-24) with h' = spk_hash32(h ^ 0x3c6ef372):
-// u = (coarse + fine)*2^-24 has 48 bits, so that u < p holds with probability p down to p ~ 2^-48
-// (a 24-bit u made the draw's mean 80 percent too high at N = 1e-7). As draw_uniform() in consumer.cpp.
-vec2 spk_draw_uniform(ivec2 cell, uint level, uint seed) {
-    uint h = spk_cell_hash(cell, level, seed);
+// docs/lut-format.md, sec. 8 "Recipe", step 4: the draw's uniform of hash h in two float-exact
+// parts, (coarse, fine) = (h >> 8, ((h' >> 8) + 0.5)*2^-24) with h' = spk_hash32(h ^ 0x3c6ef372):
+// u = (coarse + fine)*2^-24 has 48 bits, so that a sparkle is present with probability p down to
+// p ~ 2^-48 (a 24-bit u made the draw's mean 80 percent too high at N = 1e-7). As draw_uniform().
+vec2 spk_hash_uniform(uint h) {
     return vec2(float(h >> 8u), (float(spk_hash32(h ^ 0x3c6ef372u) >> 8u) + 0.5) * (1.0 / 16777216.0));
 }
+vec2 spk_draw_uniform(ivec2 cell, uint level, uint seed) { return spk_hash_uniform(spk_cell_hash(cell, level, seed)); }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 3: the dithered level. Level k + 1 with probability
-// frac(level), decided per cell of level k + 1 with the hash seeded seed ^ 0x9e3779b9.
-int spk_choose_level(SpkLutInfo info, float level, vec2 pos_mm, uint seed) {
+// docs/lut-format.md, sec. 8 "Recipe", step 3: the direction key. The lattice cell of the
+// object-space half vector h (side a = 3*pi/8 * rho, rho the source's angular radius), offset per
+// surface cell by o_i = ((spk_hash32(h_cell ^ K_i) >> 8) + 0.5)*2^-24: d = floor(h / a + o). As
+// direction_lattice() in consumer.cpp.
+ivec3 spk_direction_lattice(uint cellHash, vec3 halfObject, float side) {
+    vec3 o = vec3(float(spk_hash32(cellHash ^ 0xa54ff53au) >> 8u), float(spk_hash32(cellHash ^ 0x510e527fu) >> 8u),
+                  float(spk_hash32(cellHash ^ 0x9b05688cu) >> 8u));
+    o = (o + 0.5) * (1.0 / 16777216.0);
+    return ivec3(floor(normalize(halfObject) / side + o));
+}
+uint spk_direction_keyed_hash(uint cellHash, ivec3 d) {
+    uint h = spk_hash32(cellHash ^ uint(d.x));
+    h = spk_hash32(h ^ uint(d.y));
+    return spk_hash32(h ^ uint(d.z));
+}
+
+// The arrival E = -ln(1 - u) ~ Exp(1) of the 48-bit uniform (coarse, fine): a series below 1e-3,
+// where 1 - u cancels.
+float spk_arrival(vec2 u) {
+    float x = (u.x + u.y) * (1.0 / 16777216.0);
+    return x < 1e-3 ? x * (1.0 + x * (0.5 + x / 3.0)) : -log(1.0 - x);
+}
+
+// docs/lut-format.md, sec. 8 "Recipe", step 3: the pixel's arrival. k = floor(level), f =
+// level - k; the arrivals A_k, A_k+1 of the cells of levels k and k + 1 holding pos_mm, each keyed
+// by the direction cell of halfObject, race: E = min(A_k / (1 - f), A_k+1 / f) (A_k where f = 0 or
+// at the last level). E ~ Exp(1) at every f and moves continuously with the footprint: the
+// pixel's sparkles pass from the finer cell's to the coarser's without a pop.
+float spk_level_arrival(SpkLutInfo info, int j, vec2 pos_mm, vec3 halfObject, uint seed) {
+    uint h = spk_cell_hash(ivec2(floor(pos_mm / (info.baseTexel * ldexp(1.0, j)))), uint(j), seed);
+    ivec3 d = spk_direction_lattice(h, halfObject, 3.0 * SPK_PI / 8.0 * info.sourceRadius);
+    return spk_arrival(spk_hash_uniform(spk_direction_keyed_hash(h, d)));
+}
+float spk_pixel_arrival(SpkLutInfo info, float level, vec2 pos_mm, vec3 halfObject, uint seed) {
     int k = int(floor(level));
-    float frac = level - float(k);
-    if (k + 1 < info.levels && frac > 0.0) {
-        float coarse = info.baseTexel * ldexp(1.0, k + 1);
-        float pick = spk_cell_uniform(ivec2(floor(pos_mm / coarse)), uint(k + 1), seed ^ 0x9e3779b9u);
-        if (pick < frac) ++k;
-    }
-    return k;
+    float f = level - float(k);
+    float fine = spk_level_arrival(info, k, pos_mm, halfObject, seed);
+    if (!(f > 0.0) || k + 1 >= info.levels) return fine;
+    return min(fine / (1.0 - f), spk_level_arrival(info, k + 1, pos_mm, halfObject, seed) / f);
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", step 6: the mean of the piecewise-linear quantile function
@@ -336,15 +359,15 @@ float spk_sampled_mean(float q[SPK_QUANTILES]) {
     return m;
 }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 6: the sum per unit irradiance. p = 1 - exp(-N)
-// (a series below 1e-3, where float cancels); 0 unless u < p (u of spk_draw_uniform); X the
-// piecewise-linear quantile function at w = u / p; the sum is mean.RGB * X / E[X] with E[X] = p * spk_sampled_mean(q).
-vec3 spk_draw(SpkStats s, vec2 u) {
+// docs/lut-format.md, sec. 8 "Recipe", step 6: the sum per unit irradiance for the pixel's
+// arrival E. 0 unless E < N; then u = 1 - exp(-E) and p = 1 - exp(-N) (series below 1e-3, where
+// float cancels), X the piecewise-linear quantile function at w = u / p; the sum is mean.RGB * X / E[X]
+// with E[X] = p * spk_sampled_mean(q).
+vec3 spk_draw(SpkStats s, float arrival) {
+    if (!(arrival < s.count)) return vec3(0.0);
     float p = s.count < 1e-3 ? s.count * (1.0 - 0.5 * s.count) : 1.0 - exp(-s.count);
-    // u < p with u = (u.x + u.y)*2^-24: p*2^24 and its integer and fractional parts are exact.
-    float scaled = p * 16777216.0, whole = floor(scaled);
-    if (!(u.x < whole || (u.x == whole && u.y < scaled - whole))) return vec3(0.0);
-    float w = (u.x + u.y) / scaled;
+    float u = arrival < 1e-3 ? arrival * (1.0 - 0.5 * arrival) : 1.0 - exp(-arrival);
+    float w = min(u / p, 1.0);
     float x;
     if (w <= SPK_QUANTILE_LEVELS[0]) {
         x = s.q[0];
@@ -370,29 +393,33 @@ float spk_source_irradiance(float radius, float cos_theta) {
 
 // docs/lut-format.md, sec. 8 "Recipe", steps 2-7 for one pixel: returns delta = drawn sum - mean,
 // per unit irradiance; the pixel is L_pixel = L_paint + E*delta (step 7). l, v: unit vectors toward
-// the sun and the eye in the local frame (spk_to_local); footprint: Sigma in mm^2; pos_mm: the
-// surface position in mm; seed: a per-paint seed (any value, 0 included: the chain starts from
+// the sun and the eye in the local frame (spk_to_local); halfObject: the sum of the same two unit
+// vectors in the object's frame (fixed to the body; any length); footprint: Sigma in mm^2; pos_mm:
+// the surface position in mm; seed: a per-paint seed (any value, 0 included: the chain starts from
 // seed ^ 0x6a09e667, docs/lut-format.md sec. 11).
-vec3 spk_shade(SpkLutInfo info, vec3 l, vec3 v, float footprint, vec2 pos_mm, uint seed) {
-    int k = spk_choose_level(info, spk_level_of_footprint(info, footprint), pos_mm, seed);
-    float side = info.baseTexel * ldexp(1.0, k);
-    vec2 u = spk_draw_uniform(ivec2(floor(pos_mm / side)), uint(k), seed);
+vec3 spk_shade(SpkLutInfo info, vec3 l, vec3 v, vec3 halfObject, float footprint, vec2 pos_mm, uint seed) {
+    float level = spk_level_of_footprint(info, footprint);
+    float arrival = spk_pixel_arrival(info, level, pos_mm, halfObject, seed);
+    // Any level's texels give the same law once scaled to the pixel's footprint; floor(level)'s.
+    int k = int(floor(level));
     SpkStats s = spk_lookup(info, l, v, k);
-    // Step 5: the law of the pixel's own footprint, not of the level's cell: N and var scale with
-    // Sigma / Sigma_k (Sigma_k = Sigma0 * 4^k), the shape law is read at that N; the level chooses
-    // only the cell, where a sparkle sits.
+    // Step 5: the law of the pixel's own footprint, not of the level's cell: N scales with
+    // Sigma / Sigma_k (Sigma_k = Sigma0 * 4^k), one sparkle's share and the variance of the
+    // pixel's mean with Sigma_k / Sigma, the shape law is read at the scaled N.
     float scale = footprint / (info.baseFootprint * exp2(2.0 * float(k)));
     s.count *= scale;
     s.p0 = exp(-s.count);
-    s.var *= scale;
+    s.sparkle /= scale;
+    s.var /= scale;
     spk_law_quantiles(info, s.count, s.shape, s.q);
-    return spk_draw(s, u) - s.mean;
+    return spk_draw(s, arrival) - s.mean;
 }
 
 #ifdef SPARKLE_LUT_GLSL_TEST
 // Compile-only harness. Output 1 is a bit mask of the known answers of docs/lut-format.md (sec. 9
-// "Known answers") that spk_cell_hash / spk_cell_uniform get wrong; all inputs are constants, so an
-// optimiser folds it (tests/test_glsl.cpp checks the folded value is 0).
+// "Known answers") that spk_cell_hash, spk_draw_uniform and spk_direction_keyed_hash get wrong;
+// all inputs are constants, so an optimiser folds it (tests/test_glsl.cpp checks the folded value
+// is 0).
 layout(location = 0) in vec3 spk_test_position_mm;  // object-space position, mm
 layout(location = 1) in vec2 spk_test_surface_mm;   // surface parameterisation, mm
 layout(location = 2) in vec3 spk_test_normal;
@@ -403,14 +430,20 @@ layout(location = 1) out uint spk_test_hash_mismatch;
 
 // x, y, level, seed -> h >> 8 (the uniform is (that + 0.5) / 2^24).
 #define SPK_TEST_KNOWN(bit, x, y, level, seed, bits24)                                            \
-    if ((spk_cell_hash(ivec2(x, y), level, seed) >> 8u) != bits24 ||                              \
-        spk_cell_uniform(ivec2(x, y), level, seed) != (float(bits24) + 0.5) / 16777216.0)        \
-        mask |= 1u << bit;
+    if ((spk_cell_hash(ivec2(x, y), level, seed) >> 8u) != bits24) mask |= 1u << bit;
 
 // x, y, level, seed -> h' >> 8 of the draw uniform's fine part (docs/lut-format.md sec. 9).
 #define SPK_TEST_FINE(bit, cx, cy, level, seed, fine24)                                             \
     if (spk_draw_uniform(ivec2(cx, cy), level, seed).x != float(spk_cell_hash(ivec2(cx, cy), level, seed) >> 8u) ||  \
         spk_draw_uniform(ivec2(cx, cy), level, seed).y != (float(fine24) + 0.5) / 16777216.0)         \
+        mask |= 1u << bit;
+
+// x, y, level, seed, d -> g >> 8 of the direction-keyed hash and g' >> 8 of its uniform's fine part
+// (docs/lut-format.md sec. 9, the second table).
+#define SPK_TEST_KEYED(bit, cx, cy, level, seed, dx, dy, dz, keyed24, fine24)                            \
+    if ((spk_direction_keyed_hash(spk_cell_hash(ivec2(cx, cy), level, seed), ivec3(dx, dy, dz)) >> 8u) != keyed24 || \
+        spk_hash_uniform(spk_direction_keyed_hash(spk_cell_hash(ivec2(cx, cy), level, seed), ivec3(dx, dy, dz))).y !=   \
+            (float(fine24) + 0.5) / 16777216.0)                                                          \
         mask |= 1u << bit;
 
 void main() {
@@ -431,6 +464,14 @@ void main() {
     SPK_TEST_FINE(13u, -2147483647 - 1, 2147483647, 9u, 0xffffffffu, 6314738u)
     SPK_TEST_FINE(14u, 42, 17, 1u, 0x9e3779beu, 11167697u)
     SPK_TEST_FINE(15u, 1000, 2000, 5u, 0x075bcd15u, 6714746u)
+    SPK_TEST_KEYED(16u, 0, 0, 0u, 0x00000000u, 0, 0, 0, 9078484u, 2362157u)
+    SPK_TEST_KEYED(17u, 1, 0, 0u, 0x00000000u, 1, 0, 0, 6346635u, 13156114u)
+    SPK_TEST_KEYED(18u, 0, 1, 0u, 0x00000000u, 0, 1, 0, 5272536u, 14917440u)
+    SPK_TEST_KEYED(19u, -1, -1, 0u, 0x00000000u, 0, 0, 1, 3683571u, 14863619u)
+    SPK_TEST_KEYED(20u, 12345, -6789, 3u, 0x00000007u, -1, -1, -1, 11932701u, 5938358u)
+    SPK_TEST_KEYED(21u, -2147483647 - 1, 2147483647, 9u, 0xffffffffu, -2147483647 - 1, 2147483647, 0, 1398452u, 5715359u)
+    SPK_TEST_KEYED(22u, 42, 17, 1u, 0x9e3779beu, 123, -456, 789, 16379225u, 1549254u)
+    SPK_TEST_KEYED(23u, 1000, 2000, 5u, 0x075bcd15u, 42, 17, -5, 9038325u, 2789008u)
 
     spk_test_hash_mismatch = mask;
 
@@ -439,7 +480,8 @@ void main() {
     vec3 l = spk_to_local(n, normalize(spk_test_to_sun));
     vec3 v = spk_to_local(n, normalize(spk_test_to_eye));
     float footprint = spk_pixel_footprint(spk_test_position_mm);
-    vec3 delta = spk_shade(info, l, v, footprint, spk_test_surface_mm, 7u);
+    vec3 delta = spk_shade(info, l, v, normalize(spk_test_to_sun) + normalize(spk_test_to_eye), footprint,
+                           spk_test_surface_mm, 7u);
     float irradiance = 1.0e5 * max(l.z, 0.0);  // E of the sun at this point, lx
     vec3 paint = vec3(0.1) * irradiance;       // L_paint, which contains E*mean
     spk_test_color = vec4(paint + irradiance * delta, spk_source_irradiance(0.0046, l.z));

@@ -213,7 +213,7 @@ TEST(Distribution, DetectsAWrongShape) {
 }
 
 // The whole recipe, shade(): over many surface cells at a footprint between two levels the
-// pixel's sparkle delta averages to zero (E[L_pixel] = L_paint), with the dithered level choice.
+// pixel's sparkle delta averages to zero (E[L_pixel] = L_paint), with the two levels' arrivals racing.
 TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
     BakeConfig c = distribution_config();
     LutSampler sampler(bake(c));
@@ -224,9 +224,10 @@ TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
     double sum = 0, sum2 = 0;
     const int n = 200000;
     double side = c.base_texel * 64;  // cells of level 6 and finer tile this
+    const double half[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
     for (int s = 0; s < n; ++s) {
         double delta[3];
-        sampler.shade(l, v, footprint, (s % 500 + 0.5) * side, (s / 500 + 0.5) * side, 7, delta);
+        sampler.shade(l, v, half, footprint, (s % 500 + 0.5) * side, (s / 500 + 0.5) * side, 7, delta);
         sum += delta[1];
         sum2 += delta[1] * delta[1];
     }

@@ -141,29 +141,33 @@ TEST(EdgeStability, OvercastSource) {
     expect_sane(c, "60 deg source, tilt 2 deg");
 }
 
-// The draw's 48-bit uniform (docs/lut-format.md §8 step 4): counted over every value of its fine
-// part at the boundary, the shaders' float presence test u < p holds with probability p to
-// 2⁻⁴⁸/p relative, down to N = 10⁻¹²; a 24-bit u (the draw before) was 19 % high at N = 10⁻⁷ and
-// never sparkled below 3·10⁻⁸.
+// The draw's 48-bit uniform and its arrival (docs/lut-format.md §8 steps 4, 6): in the shaders'
+// float arithmetic (arrival_float, as spk_arrival), the presence test E < N holds with probability
+// p = 1 − e^{−N} to 10⁻⁵ relative (the float logarithm of 1 − u: 2.5·10⁻⁶ at N = 10⁻²) plus the
+// uniform's own resolution 2⁻⁴⁸/p, down to N = 10⁻¹²: found by bisection of the 2⁴⁸ uniforms (E is
+// non-decreasing in u). A 24-bit u (the draw before) was 19 % high at N = 10⁻⁷ and never sparkled
+// below 3·10⁻⁸.
 TEST(DrawUniform, PresenceProbabilityIsPDownToTinyN) {
     const double two24 = 16777216.0;
-    for (double n : {1e-3, 1e-5, 1e-6, 1e-7, 3e-8, 1e-9, 1e-12}) {
-        const float p = float(-std::expm1(-n));
-        const double scaled = double(p) * two24, whole = std::floor(scaled);
-        // coarse < ⌊P⌋: present for any fine part; coarse > ⌊P⌋: never.
-        if (whole >= 1) {
-            EXPECT_TRUE(LutSampler::sparkle_present({whole - 1, (two24 - 0.5) / two24}, p));
-            EXPECT_TRUE(LutSampler::sparkle_present({0, (two24 - 0.5) / two24}, p));
+    auto uniform = [&](uint64_t i) {
+        DrawUniform u;
+        u.coarse = double(i >> 24);
+        u.fine = (double(i & 0xffffffu) + 0.5) / two24;
+        return u;
+    };
+    for (double n : {0.5, 1e-2, 1e-3, 9e-4, 1e-5, 1e-6, 1e-7, 3e-8, 1e-9, 1e-12}) {
+        const float count = float(n);
+        uint64_t lo = 0, hi = uint64_t(1) << 48;  // the first uniform whose arrival is not below N
+        while (lo < hi) {
+            const uint64_t mid = lo + (hi - lo) / 2;
+            if (arrival_float(uniform(mid)) < count) lo = mid + 1;
+            else hi = mid;
         }
-        EXPECT_FALSE(LutSampler::sparkle_present({whole + 1, 0.5 / two24}, p));
-        uint64_t boundary = 0;
-        for (uint32_t b = 0; b < (1u << 24); ++b)
-            boundary += LutSampler::sparkle_present({whole, (b + 0.5) / two24}, p);
-        const double present = (whole * two24 + double(boundary)) / (two24 * two24);
-        EXPECT_LE(std::fabs(present / double(p) - 1), 1.0 / (two24 * two24 * double(p)) + 1e-9) << "N = " << n;
+        const double present = double(lo) / (two24 * two24), p = -std::expm1(-double(count));
+        EXPECT_LE(std::fabs(present / p - 1), 1e-5 + 1 / (two24 * two24 * p)) << "N = " << n;
         // What the 24-bit uniform gave.
-        const double old = std::ceil(scaled - 0.5) / two24;
-        if (n == 1e-7) EXPECT_GT(old / double(p) - 1, 0.1);
+        const double old = std::ceil(double(float(p)) * two24 - 0.5) / two24;
+        if (n == 1e-7) EXPECT_GT(old / p - 1, 0.1);
         if (n == 1e-9) EXPECT_EQ(old, 0.0);
     }
 }

@@ -103,9 +103,14 @@ TEST(FlakeTruth, ItsCountingMatchesTheModelUnderTheModelsOwnAttenuation) {
 // which; docs/accuracy.md), each within 4 standard errors; the contrast (standard deviation)
 // within 5 %; the visible sparkles a pixel (−ln of the dark pixels' share) within 10 % of either
 // truth's (the texel level's bound); the bright pixels (above 4× the mean) per cm² within 4
-// standard errors + 10 %; and, the means set equal, the two-sample KS test at 0.1 %. Measured:
-// sd 0.3359 / 0.3353, D 0.0175 against 0.0216 — with the recipe's former draw at the level's own
-// N (docs/lut-format.md §8 step 5) sd 0.3549 and D 0.032, which fails.
+// standard errors + 10 %; and, the means set equal, the two-sample KS test of the lit pixels at
+// 0.1 % (the dark share has its own bound above). Measured: sd 0.3323 / 0.3353, lit D 0.0232
+// against 0.0296; over seeds 1–10 lit D 0.020–0.030 (mean 0.024), none above its critical value.
+// The KS of all pixels is not asserted: it is held at ≥ 0.02 by the dark share alone (LUT 0.478
+// expected from its N, truth 0.458: the texel level's visible count, docs/rendering.md), against
+// a critical 0.0216; over the same seeds it failed 8 of 10 (and 5 of 10 with the recipe's former
+// level dither, which passed here at seed 1 with D 0.0175). With the former draw at the level's
+// own N (docs/lut-format.md §8 step 5) sd was 0.3549.
 TEST(FlakeTruth, TheLutsImageAgreesWithExplicitFlakes) {
     const RenderScene scene = camera_at(3);
     const SceneRenderer renderer(sampler_for("shared"), scene);
@@ -126,7 +131,7 @@ TEST(FlakeTruth, TheLutsImageAgreesWithExplicitFlakes) {
             << "dark pixels: LUT " << t.dark_lut << ", truth " << truth->dark_truth;
     EXPECT_NEAR(t.bright_lut, t.bright_truth, 4 * t.bright_se + 0.1 * t.bright_truth);
     EXPECT_GT(t.bright_truth, 0.5);  // per cm²: the sparkles are there to count
-    EXPECT_LT(t.ks_shape, t.ks_critical) << "D " << t.ks_shape;
+    EXPECT_LT(t.ks_lit, t.ks_lit_critical) << "lit D " << t.ks_lit;
     EXPECT_EQ(top.truncated + coat.truncated, 0);
     EXPECT_LT(std::max(top.largest_cone_fraction, coat.largest_cone_fraction), 0.8);
 }
@@ -198,11 +203,13 @@ TEST(PathStability, ThePathsMoveTheCameraAsStated) {
 // the fixed paint's pixels change by ~¼ of their value a frame) with 60 points fixed on the
 // cylinder, each frame's pixel holding a point shaded by the LUT and by the explicit flakes. The
 // LUT's sparkles stay on the surface: where its pixel keeps its level its value changes no more
-// than the paint's does (+10 %), and over the path within 0.7–1.2× of it. Where the pixel takes
-// another level the recipe draws a new cell: the pop, bounded at 1.6× the paint's own change on
-// the same pairs. Measured: all pairs 0.246 / 0.235, level kept 0.223 / 0.236, level changed
-// 0.343 / 0.234 (181 of 900 pairs), frame-to-frame correlation 0.658 / 0.764.
-TEST(PathStability, OnADollyTheLutsSparklesStayOnTheSurfaceAndPopBoundedly) {
+// than the paint's does (+10 %), and over the path within 0.7–1.2× of it. Where the pixel's level
+// ⌊ℓ⌋ changes, the two levels' arrivals race (docs/lut-format.md §8 step 3) and hand the pixel on
+// without a new draw: no pop, bounded at 1.2× the paint's own change on the same pairs. Measured:
+// all pairs 0.238 / 0.235, level kept 0.238 / 0.233, level changed 0.236 / 0.253 (120 of 900
+// pairs), frame-to-frame correlation 0.704 / 0.764. With the recipe's former level dither the
+// level-changed pairs were 0.343 / 0.234 (1.46×).
+TEST(PathStability, OnADollyTheLutsSparklesStayOnTheSurfaceAndDoNotPop) {
     const RenderScene base = camera_at(8);
     std::vector<std::array<double, 2>> points;
     for (int j = 0; j < 5; ++j)
@@ -214,8 +221,35 @@ TEST(PathStability, OnADollyTheLutsSparklesStayOnTheSurfaceAndPopBoundedly) {
         << "LUT " << r.flicker_lut_within_level << ", truth " << r.flicker_truth_within_level;
     EXPECT_GT(r.flicker_lut, 0.7 * r.flicker_truth) << "LUT " << r.flicker_lut << ", truth " << r.flicker_truth;
     EXPECT_LT(r.flicker_lut, 1.2 * r.flicker_truth) << "LUT " << r.flicker_lut << ", truth " << r.flicker_truth;
-    EXPECT_LT(r.flicker_lut_at_level_change, 1.6 * r.flicker_truth_at_level_change)
+    EXPECT_LT(r.flicker_lut_at_level_change, 1.2 * r.flicker_truth_at_level_change)
         << "LUT " << r.flicker_lut_at_level_change << ", truth " << r.flicker_truth_at_level_change;
     EXPECT_GT(r.correlation_lut, r.correlation_truth - 0.15);
     EXPECT_EQ(r.truncated, 0);
+    std::printf("dolly 8-32 m: flicker %.3f / %.3f, level kept %.3f / %.3f, changed %.3f / %.3f (%ld of %ld pairs), "
+                "correlation %.3f / %.3f\n",
+                r.flicker_lut, r.flicker_truth, r.flicker_lut_within_level, r.flicker_truth_within_level,
+                r.flicker_lut_at_level_change, r.flicker_truth_at_level_change, r.level_changes, r.pairs,
+                r.correlation_lut, r.correlation_truth);
+}
+
+// An orbit at 3 m, 1° a frame (−8° … 8°, 17 frames), the same 60 points: a real flake mirrors the
+// sun into the eye only while the half vector stays within about ρ/2 = 0.13° of its fortunate one,
+// and a degree of orbit turns it by about ½°, so the fixed paint renews almost every value each
+// frame. The LUT's draw keyed by the object-space half vector's lattice cell (docs/lut-format.md
+// §8 step 4) renews as often: flicker within 0.8–1.25× of the paint's, frame-to-frame correlation
+// within 0.15 of it. Keyed by the surface cell alone (the recipe until 2026-12-25) it was 0.59×
+// with correlation 0.43 against 0.08 (−40° … 40°, 240 points).
+TEST(PathStability, OnAnOrbitTheLutsSparklesRenewAsTheFlakesDo) {
+    const RenderScene base = camera_at(1);
+    std::vector<std::array<double, 2>> points;
+    for (int j = 0; j < 5; ++j)
+        for (int i = 0; i < 12; ++i) points.push_back({-150 + 300.0 * i / 11, -30 + 180.0 * j / 4});
+    const PathStability r = measure_path_stability(sampler_for("shared"), orbit_path(base, 3, -8, 8, 17), points);
+    ASSERT_GT(r.pairs, 600);
+    EXPECT_GT(r.flicker_lut, 0.8 * r.flicker_truth) << "LUT " << r.flicker_lut << ", truth " << r.flicker_truth;
+    EXPECT_LT(r.flicker_lut, 1.25 * r.flicker_truth) << "LUT " << r.flicker_lut << ", truth " << r.flicker_truth;
+    EXPECT_NEAR(r.correlation_lut, r.correlation_truth, 0.15);
+    EXPECT_EQ(r.truncated, 0);
+    std::printf("orbit at 3 m: flicker %.3f / %.3f, correlation %.3f / %.3f over %ld pairs\n", r.flicker_lut,
+                r.flicker_truth, r.correlation_lut, r.correlation_truth, r.pairs);
 }

@@ -106,10 +106,18 @@ TEST(Glsl, IsAscii) {
 TEST(Glsl, HashConstantsMatchTheConsumer) {
     std::string glsl = slurp(shader_path());
     std::string cpp = slurp(test::source_dir() + "/host/format/src/consumer.cpp");
-    for (const char* constant : {"0x7feb352d", "0x846ca68b", "0x9e3779b9"}) {
+    for (const char* constant : {"0x7feb352d", "0x846ca68b"}) {
         EXPECT_NE(glsl.find(constant), std::string::npos) << constant << " missing in the GLSL";
         EXPECT_NE(cpp.find(constant), std::string::npos) << constant << " missing in consumer.cpp";
     }
+    // The fine part's and the direction lattice's offsets of consumer.hpp, where the chain uses them.
+    for (const char* use : {"spk_hash32(h ^ 0x3c6ef372u)", "spk_hash32(cellHash ^ 0xa54ff53au)",
+                            "spk_hash32(cellHash ^ 0x510e527fu)", "spk_hash32(cellHash ^ 0x9b05688cu)"})
+        EXPECT_NE(glsl.find(use), std::string::npos) << use << " missing in the GLSL";
+    EXPECT_EQ(kFineHashOffset, 0x3c6ef372u);
+    EXPECT_EQ(kDirectionHashOffsets[0], 0xa54ff53au);
+    EXPECT_EQ(kDirectionHashOffsets[1], 0x510e527fu);
+    EXPECT_EQ(kDirectionHashOffsets[2], 0x9b05688cu);
     // The shifts of lowbias32, in order, in the GLSL hash.
     std::regex body("uint spk_hash32\\(uint x\\) \\{([^}]*)\\}");
     std::smatch m;
@@ -194,10 +202,11 @@ TEST(Glsl, ShaderHashGivesTheKnownAnswers) {
         GTEST_SKIP() << "spirv-opt did not fold the known-answer check to a constant";
     uint32_t mask = uint32_t(std::stoul(constant[1]));
     EXPECT_EQ(mask & 0xff00u, 0u) << "the draw uniform's fine part differs from draw_uniform (rows 8..15)";
+    EXPECT_EQ(mask & 0xff0000u, 0u) << "the direction-keyed hash differs from direction_keyed_hash (rows 16..23)";
     for (int bit = 0; bit < 8; ++bit)
-        EXPECT_FALSE(mask & (1u << bit)) << "GLSL hash chain differs from cell_uniform at " << kKnownAnswers[bit].x
-                                         << ", " << kKnownAnswers[bit].y << ", level " << kKnownAnswers[bit].level
-                                         << ", seed " << kKnownAnswers[bit].seed;
+        EXPECT_FALSE(mask & (1u << bit)) << "GLSL hash chain differs from cell_hash at " << kKnownAnswers[bit].x << ", "
+                                         << kKnownAnswers[bit].y << ", level " << kKnownAnswers[bit].level << ", seed "
+                                         << kKnownAnswers[bit].seed;
 }
 
 // The draw uniform's fine part (docs/lut-format.md §8 step 4, §9): the harness's SPK_TEST_FINE rows
@@ -224,4 +233,10 @@ TEST(Glsl, FineKnownAnswersOfTheConsumer) {
         ++rows;
     }
     EXPECT_EQ(rows, 8);
+}
+
+// The direction key (docs/lut-format.md §8 step 4, §9's second table): the harness's SPK_TEST_KEYED
+// rows are the consumer's direction_keyed_hash and draw_uniform, bits 16..23 of the folded mask.
+TEST(Glsl, KeyedKnownAnswersOfTheConsumer) {
+    EXPECT_EQ(test::check_keyed_known_answers(slurp(shader_path()), "GLSL"), 8);
 }

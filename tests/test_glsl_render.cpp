@@ -50,8 +50,9 @@ Pixels scene_pixels(const LutSampler& sampler) {
             if (!s.hit || !(s.irradiance > 0)) continue;
             const ShadeInput in = shade_input(s);
             const double l[3] = {in.l[0], in.l[1], in.l[2]}, v[3] = {in.v[0], in.v[1], in.v[2]};
+            const double h[3] = {in.half_object[0], in.half_object[1], in.half_object[2]};
             double delta[3];
-            sampler.shade(l, v, in.footprint, in.surface_mm[0], in.surface_mm[1], uint32_t(scene.seed), delta);
+            sampler.shade(l, v, h, in.footprint, in.surface_mm[0], in.surface_mm[1], uint32_t(scene.seed), delta);
             const TexelStats stats = sampler.lookup(l, v, 0);
             px.inputs.push_back(in);
             px.cpu_outside.push_back(sampler.outside_domain(l, v));

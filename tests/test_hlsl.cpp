@@ -161,15 +161,23 @@ TEST(Hlsl, HashConstantsMatchTheConsumerAndTheGlsl) {
     std::string glsl = slurp(glsl_path());
     std::string cpp = slurp(test::source_dir() + "/host/format/src/consumer.cpp");
     std::string hpp = slurp(test::source_dir() + "/host/format/include/sparkle/consumer.hpp");
-    for (const char* constant : {"0x7feb352d", "0x846ca68b", "0x9e3779b9"}) {
+    for (const char* constant : {"0x7feb352d", "0x846ca68b"}) {
         EXPECT_NE(hlsl.find(constant), std::string::npos) << constant << " missing in the HLSL";
         EXPECT_NE(glsl.find(constant), std::string::npos) << constant << " missing in the GLSL";
         EXPECT_NE(cpp.find(constant), std::string::npos) << constant << " missing in consumer.cpp";
     }
-    // The seed offset kCellHashOffset, and the dither seed, where the chain uses them.
+    // The seed offset kCellHashOffset, the fine part's and the direction lattice's offsets, where
+    // the chain uses them.
     EXPECT_EQ(kCellHashOffset, 0x6a09e667u);
-    EXPECT_NE(hpp.find("0x6a09e667"), std::string::npos) << "kCellHashOffset moved";
-    for (const char* use : {"spk_hash32(seed ^ 0x6a09e667u)", "seed ^ 0x9e3779b9u"}) {
+    EXPECT_EQ(kFineHashOffset, 0x3c6ef372u);
+    EXPECT_EQ(kDirectionHashOffsets[0], 0xa54ff53au);
+    EXPECT_EQ(kDirectionHashOffsets[1], 0x510e527fu);
+    EXPECT_EQ(kDirectionHashOffsets[2], 0x9b05688cu);
+    for (const char* constant : {"0x6a09e667", "0x3c6ef372", "0xa54ff53a", "0x510e527f", "0x9b05688c"})
+        EXPECT_NE(hpp.find(constant), std::string::npos) << constant << " moved out of consumer.hpp";
+    for (const char* use :
+         {"spk_hash32(seed ^ 0x6a09e667u)", "spk_hash32(h ^ 0x3c6ef372u)", "spk_hash32(cellHash ^ 0xa54ff53au)",
+          "spk_hash32(cellHash ^ 0x510e527fu)", "spk_hash32(cellHash ^ 0x9b05688cu)"}) {
         EXPECT_NE(hlsl.find(use), std::string::npos) << use << " missing in the HLSL";
         EXPECT_NE(glsl.find(use), std::string::npos) << use << " missing in the GLSL";
     }
@@ -248,9 +256,9 @@ TEST(Hlsl, ShaderHashGivesTheKnownAnswers) {
     uint32_t mask = uint32_t(std::stoul(constant[1]));
     EXPECT_EQ(mask, 0u);
     for (int bit = 0; bit < 8; ++bit)
-        EXPECT_FALSE(mask & (1u << bit)) << "HLSL hash chain differs from cell_uniform at " << kKnownAnswers[bit].x
-                                         << ", " << kKnownAnswers[bit].y << ", level " << kKnownAnswers[bit].level
-                                         << ", seed " << kKnownAnswers[bit].seed;
+        EXPECT_FALSE(mask & (1u << bit)) << "HLSL hash chain differs from cell_hash at " << kKnownAnswers[bit].x << ", "
+                                         << kKnownAnswers[bit].y << ", level " << kKnownAnswers[bit].level << ", seed "
+                                         << kKnownAnswers[bit].seed;
 }
 
 // The draw uniform's fine part (docs/lut-format.md §8 step 4, §9): the harness's SPK_TEST_FINE rows
@@ -277,4 +285,10 @@ TEST(Hlsl, FineKnownAnswersOfTheConsumer) {
         ++rows;
     }
     EXPECT_EQ(rows, 8);
+}
+
+// The direction key (docs/lut-format.md §8 step 4, §9's second table): the harness's SPK_TEST_KEYED
+// rows are the consumer's direction_keyed_hash and draw_uniform, bits 16..23 of the folded mask.
+TEST(Hlsl, KeyedKnownAnswersOfTheConsumer) {
+    EXPECT_EQ(test::check_keyed_known_answers(slurp(shader_path()), "HLSL"), 8);
 }

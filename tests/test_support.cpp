@@ -3,6 +3,8 @@
 
 #include "sparkle/statistics.hpp"
 
+#include <gtest/gtest.h>
+
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <regex>
 #include <sstream>
 #include <stdexcept>
 
@@ -251,6 +254,46 @@ void write_crafted_lut(const std::string& path, const std::string& config_text, 
         frame.insert(name, Imf::Slice(Imf::FLOAT, (char*)zeros.data(), sizeof(float), sizeof(float) * width));
     out.setFrameBuffer(frame);
     out.writePixels(height);
+}
+
+int64_t parse_shader_int(std::string text) {
+    text = std::regex_replace(text, std::regex("^\\s+|\\s+$"), "");
+    const size_t minus = text.find(" - ");
+    if (minus != std::string::npos)
+        return parse_shader_int(text.substr(0, minus)) - parse_shader_int(text.substr(minus + 3));
+    if (!text.empty() && (text.back() == 'u' || text.back() == 'U')) text.pop_back();
+    return std::stoll(text, nullptr, 0);
+}
+
+int check_keyed_known_answers(const std::string& shader_source, const std::string& language) {
+    const std::regex row(
+        "SPK_TEST_KEYED\\((\\d+)u, ([^,]+), ([^,]+), ([^,]+), ([^,]+), ([^,]+), ([^,]+), ([^,]+), (\\d+)u, (\\d+)u\\)");
+    const std::string doc = read_bytes(source_dir() + "/docs/lut-format.md");
+    int rows = 0;
+    for (auto it = std::sregex_iterator(shader_source.begin(), shader_source.end(), row); it != std::sregex_iterator();
+         ++it) {
+        const std::smatch& m = *it;
+        const int bit = std::stoi(m[1]);
+        EXPECT_GE(bit, 16);
+        EXPECT_LT(bit, 24);
+        const uint32_t h = cell_hash(int32_t(parse_shader_int(m[2])), int32_t(parse_shader_int(m[3])),
+                                     uint32_t(parse_shader_int(m[4])), uint32_t(parse_shader_int(m[5])));
+        const int32_t d[3] = {int32_t(parse_shader_int(m[6])), int32_t(parse_shader_int(m[7])),
+                              int32_t(parse_shader_int(m[8]))};
+        const uint32_t g = direction_keyed_hash(h, d), fine = hash32(g ^ kFineHashOffset);
+        const DrawUniform u = draw_uniform(g);
+        EXPECT_EQ(u.coarse, double(g >> 8));
+        EXPECT_EQ(u.fine, ((fine >> 8) + 0.5) / 16777216.0);
+        EXPECT_EQ(std::stoll(m[9]), int64_t(g >> 8)) << language << " keyed row " << bit;
+        EXPECT_EQ(std::stoll(m[10]), int64_t(fine >> 8)) << language << " keyed row " << bit;
+        for (uint32_t value : {g, fine}) {
+            char hex[16];
+            std::snprintf(hex, sizeof hex, "0x%08x", value);
+            EXPECT_NE(doc.find(hex), std::string::npos) << hex << " missing in docs/lut-format.md §9";
+        }
+        ++rows;
+    }
+    return rows;
 }
 
 }  // namespace sparkle::test

@@ -100,4 +100,11 @@ void write_crafted_lut(const std::string& path, const std::string& config_text, 
                        bool pixels = true);
 // The sparkleConfig text of a small valid LUT (small_config()).
 std::string small_config_text();
+
+// An integer literal of a shader harness: decimal or hex, optional u suffix, or "a - b".
+int64_t parse_shader_int(std::string text);
+// The direction-keyed rows of a shader harness (SPK_TEST_KEYED, docs/lut-format.md §9's second
+// table) against the consumer's cell_hash / direction_keyed_hash / draw_uniform and the document;
+// the messages name `language`. Returns the number of rows checked.
+int check_keyed_known_answers(const std::string& shader_source, const std::string& language);
 }  // namespace sparkle::test

@@ -44,18 +44,41 @@ double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
     return ((cell_hash(x, y, level, seed) >> 8) + 0.5) * (1.0 / 16777216.0);
 }
 
-DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
-    uint32_t h = cell_hash(x, y, level, seed);
+DrawUniform draw_uniform(uint32_t h) {
     DrawUniform u;
     u.coarse = double(h >> 8);
     u.fine = ((hash32(h ^ kFineHashOffset) >> 8) + 0.5) * (1.0 / 16777216.0);
     return u;
 }
 
-bool LutSampler::sparkle_present(const DrawUniform& u, float p) {
-    const float scaled = p * 16777216.0f;  // exact: a power of two
-    const float whole = std::floor(scaled);
-    return float(u.coarse) < whole || (float(u.coarse) == whole && float(u.fine) < scaled - whole);
+DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
+    return draw_uniform(cell_hash(x, y, level, seed));
+}
+
+double direction_cell_side(double source_radius) { return 3 * M_PI / 8 * source_radius; }
+
+void direction_lattice(uint32_t cell_hash, const double half_object[3], double side, int32_t d[3]) {
+    // As the shaders: the unit half vector and the quotient in float (an engine's precision).
+    const float len = std::sqrt(float(half_object[0]) * float(half_object[0]) +
+                                float(half_object[1]) * float(half_object[1]) +
+                                float(half_object[2]) * float(half_object[2]));
+    for (int i = 0; i < 3; ++i) {
+        const float offset = float(((hash32(cell_hash ^ kDirectionHashOffsets[i]) >> 8) + 0.5) * (1.0 / 16777216.0));
+        d[i] = int32_t(std::floor(float(half_object[i]) / len / float(side) + offset));
+    }
+}
+
+uint32_t direction_keyed_hash(uint32_t cell_hash, const int32_t d[3]) {
+    uint32_t h = hash32(cell_hash ^ uint32_t(d[0]));
+    h = hash32(h ^ uint32_t(d[1]));
+    return hash32(h ^ uint32_t(d[2]));
+}
+
+double arrival(const DrawUniform& u) { return -std::log1p(-u.value()); }
+
+float arrival_float(const DrawUniform& u) {
+    const float x = (float(u.coarse) + float(u.fine)) * (1.0f / 16777216.0f);
+    return x < 1e-3f ? x * (1.0f + x * (0.5f + x / 3.0f)) : -std::log(1.0f - x);
 }
 
 double source_irradiance(double radius, double cos_theta) {
@@ -231,38 +254,47 @@ void LutSampler::draw(const TexelStats& s, double u, double rgb[3]) {
     for (int c = 0; c < 3; ++c) rgb[c] = s.mean[c] * x / mean_x;
 }
 
-int LutSampler::dithered_level(double footprint, double x_mm, double y_mm, uint32_t seed) const {
-    double level = level_of_footprint(footprint);
-    int k = int(std::floor(level));
-    double frac = level - k;
-    if (k + 1 < lut_.config.levels && frac > 0) {
-        double coarse = base_texel() * std::ldexp(1.0, k + 1);
-        double pick = cell_uniform(int32_t(std::floor(x_mm / coarse)), int32_t(std::floor(y_mm / coarse)),
-                                   uint32_t(k + 1), seed ^ 0x9e3779b9U);
-        if (pick < frac) ++k;
-    }
-    return k;
+double LutSampler::pixel_arrival(double footprint, double x_mm, double y_mm, const double half_object[3],
+                                 uint32_t seed) const {
+    const double level = level_of_footprint(footprint);
+    const int k = int(std::floor(level));
+    const double f = level - k;
+    const double side = direction_cell_side(double(float(lut_.config.source_diameter * M_PI / 360)));
+    auto level_arrival = [&](int j) {
+        const double s = base_texel() * std::ldexp(1.0, j);
+        const uint32_t h = cell_hash(int32_t(std::floor(x_mm / s)), int32_t(std::floor(y_mm / s)), uint32_t(j), seed);
+        int32_t d[3];
+        direction_lattice(h, half_object, side, d);
+        return arrival(draw_uniform(direction_keyed_hash(h, d)));
+    };
+    const double fine = level_arrival(k);
+    if (!(f > 0) || k + 1 >= lut_.config.levels) return fine;
+    return std::min(fine / (1 - f), level_arrival(k + 1) / f);
 }
 
-void LutSampler::shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
-                       double delta[3]) const {
-    const int k = dithered_level(footprint, x_mm, y_mm, seed);
-    double side = base_texel() * std::ldexp(1.0, k);
-    DrawUniform u = draw_uniform(int32_t(std::floor(x_mm / side)), int32_t(std::floor(y_mm / side)), uint32_t(k), seed);
+void LutSampler::shade(const double l[3], const double v[3], const double half_object[3], double footprint, double x_mm,
+                       double y_mm, uint32_t seed, double delta[3]) const {
+    const double e = pixel_arrival(footprint, x_mm, y_mm, half_object, seed);
+    // Any level's texels give the same law once scaled to the pixel's footprint (the bake scales
+    // level 0's by 4^k); ⌊ℓ⌋'s are read.
+    const int k = int(std::floor(level_of_footprint(footprint)));
     TexelStats s = lookup(l, v, k);
     // The law of the pixel's own footprint Σ, not of the level's cell (docs/lut-format.md §8
-    // step 5): N and var grow with the area summed (level k's texel holds Σ_k = Σ₀·4^k), the mean
-    // and one sparkle's brightness do not, and the shape law is read at the scaled N. The level
-    // chooses only the cell, so where a sparkle sits. (The cell's own law showed each pixel a sum
-    // over Σ_k or 4Σ_k around its Σ: too many dark and too many bright pixels against the
+    // step 5): N grows with the area summed (level k's texel holds Σ_k = Σ₀·4^k), one sparkle's
+    // share of the pixel and the variance of the pixel's mean shrink with it, the mean does not,
+    // and the shape law is read at the scaled N. (The cell's own law showed each pixel a sum over
+    // Σ_k or 4Σ_k around its Σ: too many dark and too many bright pixels against the
     // explicit-flake truth, docs/rendering.md.)
     const double scale = footprint / (base_footprint() * std::ldexp(1.0, 2 * k));
     s.count *= scale;
     s.p0 = std::exp(-s.count);
-    for (double& var : s.var) var *= scale;
+    for (int c = 0; c < 3; ++c) {
+        s.sparkle[c] /= scale;
+        s.var[c] /= scale;
+    }
     shape_quantiles(lut_.shape, s.count, s.shape_coordinate, s.quantile);
     double sum[3];
-    draw(s, u.value(), sum);  // u exact in double (48 bits)
+    draw(s, -std::expm1(-e), sum);  // u = 1 − e^{−E}: present iff E < N
     for (int c = 0; c < 3; ++c) delta[c] = sum[c] - s.mean[c];
 }
 

@@ -80,13 +80,13 @@ void main() {
 }
 )";
 const char* kFragmentMain = R"(
-struct SpkPixel { vec4 l_footprint; vec4 v; vec4 position; };
+struct SpkPixel { vec4 l_footprint; vec4 v; vec4 position; vec4 half_object; };
 layout(std430, binding = 0) readonly buffer SpkPixels { SpkPixel spk_pixels[]; };
 uniform SpkLutInfo spk_info;
 uniform uint spk_seed;
 uniform int spk_width;
 uniform int spk_count;
-// 0: spk_shade's delta; 1: the lookup at the drawn level (mean.RGB, N); 2: its law (q0, q10, q19, k);
+// 0: spk_shade's delta; 1: the lookup at level floor(l) (mean.RGB, N); 2: its law (q0, q10, q19, k);
 // 3: (outsideDomain, N, k, 0)
 uniform int spk_output;
 layout(location = 0) out vec4 spk_delta;
@@ -99,10 +99,11 @@ void main() {
     }
     SpkPixel px = spk_pixels[i];
     if (spk_output == 0) {
-        spk_delta = vec4(spk_shade(spk_info, px.l_footprint.xyz, px.v.xyz, px.l_footprint.w, px.position.xy, spk_seed), 1.0);
+        spk_delta = vec4(spk_shade(spk_info, px.l_footprint.xyz, px.v.xyz, px.half_object.xyz, px.l_footprint.w,
+                                   px.position.xy, spk_seed), 1.0);
         return;
     }
-    int k = spk_choose_level(spk_info, spk_level_of_footprint(spk_info, px.l_footprint.w), px.position.xy, spk_seed);
+    int k = int(floor(spk_level_of_footprint(spk_info, px.l_footprint.w)));
     SpkStats st = spk_lookup(spk_info, px.l_footprint.xyz, px.v.xyz, k);
     spk_delta = spk_output == 1   ? vec4(st.mean, st.count)
                 : spk_output == 2 ? vec4(st.q[0], st.q[10], st.q[19], float(k))
@@ -291,13 +292,14 @@ std::vector<float> GlslShader::shade(const std::vector<ShadeInput>& inputs, int 
     if (width < 1 || height < 1 || size_t(width) * height < inputs.size())
         throw std::invalid_argument("GlslShader::shade: the pass has fewer pixels than the inputs");
     eglMakeCurrent(s.display, EGL_NO_SURFACE, EGL_NO_SURFACE, s.context);
-    std::vector<float> packed(std::max<size_t>(1, inputs.size()) * 12, 0.0f);
+    std::vector<float> packed(std::max<size_t>(1, inputs.size()) * 16, 0.0f);
     for (size_t i = 0; i < inputs.size(); ++i) {
         const ShadeInput& p = inputs[i];
-        float* q = &packed[12 * i];
+        float* q = &packed[16 * i];
         q[0] = p.l[0], q[1] = p.l[1], q[2] = p.l[2], q[3] = p.footprint;
         q[4] = p.v[0], q[5] = p.v[1], q[6] = p.v[2];
         q[8] = p.surface_mm[0], q[9] = p.surface_mm[1];
+        q[12] = p.half_object[0], q[13] = p.half_object[1], q[14] = p.half_object[2];
     }
     GLuint buffer = 0, target = 0, fbo = 0;
     glGenBuffers(1, &buffer);

@@ -422,6 +422,9 @@ PixelSample SceneRenderer::sample(int x, int y, bool with_sparkle) const {
         local[1] = dot(world, s.bitangent);
         local[2] = dot(world, n);
     }
+    // The draw's direction key: the half vector in the object's frame (world: the objects stand still).
+    const double v_length = std::sqrt(dot(v, v));
+    for (int k = 0; k < 3; ++k) s.half_object[k] = sun_[k] + v[k] / v_length;
     // The paint's regular part: its diffuse base under the sun and the sky and ground it faces,
     // through the resin surface both ways, and the coat's mirror image of the environment.
     const double resin = sampler_.lut().config.resin_index;
@@ -473,7 +476,8 @@ PixelSample SceneRenderer::sample(int x, int y, bool with_sparkle) const {
         const TexelStats stats = sampler_.lookup(s.l, s.v, 0);  // mean.RGB is the same at every level
         double delta[3] = {0, 0, 0};
         if (with_sparkle)
-            sampler_.shade(s.l, s.v, s.footprint_mm2, s.surface_mm[0], s.surface_mm[1], uint32_t(scene_.seed), delta);
+            sampler_.shade(s.l, s.v, s.half_object, s.footprint_mm2, s.surface_mm[0], s.surface_mm[1],
+                           uint32_t(scene_.seed), delta);
         s.outside_domain = stats.outside_domain;
         for (int k = 0; k < 3; ++k) {
             s.flake_mean[k] = s.irradiance * stats.mean[k];
@@ -538,6 +542,7 @@ ShadeInput shade_input(const PixelSample& s) {
     for (int k = 0; k < 3; ++k) {
         in.l[k] = float(s.l[k]);
         in.v[k] = float(s.v[k]);
+        in.half_object[k] = float(s.half_object[k]);
     }
     in.footprint = float(s.footprint_mm2);
     in.surface_mm[0] = float(s.surface_mm[0]);

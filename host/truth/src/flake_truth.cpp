@@ -400,6 +400,15 @@ std::vector<BandComparison> compare_with_lut(const SceneRenderer& renderer, cons
             for (double& x : a) x *= c.mean_truth / c.mean_lut;
         c.ks_shape = ks_statistic(a, t);
         c.ks_critical = ks_critical_001(size_t(c.pixels), size_t(c.pixels));
+        std::vector<double> lit_lut, lit_truth;
+        for (size_t k = 0; k < a.size(); ++k) {
+            if (a[k] > 1e-9 * c.mean_truth) lit_lut.push_back(a[k]);
+            if (t[k] > 1e-9 * c.mean_truth) lit_truth.push_back(t[k]);
+        }
+        if (lit_lut.size() > 1 && lit_truth.size() > 1) {
+            c.ks_lit = ks_statistic(lit_lut, lit_truth);
+            c.ks_lit_critical = ks_critical_001(lit_lut.size(), lit_truth.size());
+        }
         bands.push_back(c);
     }
     return bands;

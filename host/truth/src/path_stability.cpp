@@ -38,7 +38,7 @@ Seen look(const SceneRenderer& renderer, const LutSampler& sampler, const BakeCo
     for (int k = 0; k < 3; ++k) flakes[k] = s.flake_mean[k] + s.sparkle[k];
     out.lut = rec709_luminance(flakes);
     out.footprint = s.footprint_mm2;
-    out.level = sampler.dithered_level(s.footprint_mm2, s.surface_mm[0], s.surface_mm[1], uint32_t(scene.seed));
+    out.level = int(std::floor(sampler.level_of_footprint(s.footprint_mm2)));
     truth.window = {x, y, 1, 1};
     RenderOptions one;
     one.threads = 1;

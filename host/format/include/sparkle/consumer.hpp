@@ -36,7 +36,7 @@ double cell_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
 
 // The draw's uniform, 48 bits in two float-exact parts (docs/lut-format.md §8 step 4):
 // coarse = h >> 8 (an integer below 2²⁴) and fine = ((h' >> 8) + ½)·2⁻²⁴ with h' =
-// hash32(h ⊕ kFineHashOffset), u = (coarse + fine)·2⁻²⁴. The sparkle test u < p then holds with
+// hash32(h ⊕ kFineHashOffset), u = (coarse + fine)·2⁻²⁴. A sparkle's presence then holds with
 // probability p to p's own precision down to p ≈ 2⁻⁴⁸, where a 24-bit u made the draw's mean +1.3 %
 // off at N = 10⁻⁵ and +80 % at 10⁻⁷.
 constexpr uint32_t kFineHashOffset = 0x3c6ef372U;
@@ -44,7 +44,28 @@ struct DrawUniform {
     double coarse = 0, fine = 0.5 / 16777216.0;
     double value() const { return (coarse + fine) / 16777216.0; }
 };
-DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);
+DrawUniform draw_uniform(uint32_t h);                                           // of any hash h
+DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);  // of cell_hash
+
+// The direction key (docs/lut-format.md §8 step 3). A flake mirrors the sun into the eye only while
+// the half vector stays within about ρ/2 of its fortunate one (ρ the source's angular radius), so a
+// cell's draw is keyed by the lattice cell of the pixel's object-space half vector h: side
+// a = (3π/8)·ρ, offset per surface cell by o_i = ((hash32(h_cell ⊕ K_i) >> 8) + ½)·2⁻²⁴ so that
+// cells do not all change at once; d_i = ⌊h_i/a + o_i⌋, and the keyed hash is
+// hash32(hash32(hash32(h_cell ⊕ d_x) ⊕ d_y) ⊕ d_z). The side matches the paint's decorrelation rate:
+// two views δ apart share a flake with probability 1 − 2δ/(πr) + … for a fortunate disc of radius
+// r = ρ/2, and a lattice of side a is crossed at the mean rate 1.5/a per unit angle.
+constexpr uint32_t kDirectionHashOffsets[3] = {0xa54ff53aU, 0x510e527fU, 0x9b05688cU};
+double direction_cell_side(double source_radius);
+void direction_lattice(uint32_t cell_hash, const double half_object[3], double side, int32_t d[3]);
+uint32_t direction_keyed_hash(uint32_t cell_hash, const int32_t d[3]);
+
+// The arrival E = −ln(1 − u) ~ Exp(1) of a uniform u: the pixel holds a sparkle iff E < N, and
+// u = 1 − e^{−E} picks its brightness (docs/lut-format.md §8 step 6).
+double arrival(const DrawUniform& u);
+// The same in the shaders' float arithmetic (spk_arrival): u = (coarse + fine)·2⁻²⁴ in float,
+// u·(1 + u·(½ + u/3)) below 10⁻³, else −ln(1 − u).
+float arrival_float(const DrawUniform& u);
 
 // The irradiance per unit radiance of a uniform disk (spherical cap) source of angular radius
 // `radius` (radians) whose centre is at cos θ = `cos_theta` from the normal: ∫ cos θ_s dω_s over
@@ -107,21 +128,23 @@ public:
     // mean.RGB on average wherever the channels are interpolated (for u of draw_uniform's 48 bits,
     // down to p ≈ 2⁻⁴⁸).
     static void draw(const TexelStats& stats, double u, double rgb[3]);
-    // Whether the draw's u = (coarse + fine)·2⁻²⁴ is below p, decided as the shaders decide it in
-    // float: coarse < ⌊p·2²⁴⌋, or equal and fine < frac(p·2²⁴) (p·2²⁴ and its parts are exact).
-    static bool sparkle_present(const DrawUniform& u, float p);
+    // The pixel's arrival (docs/lut-format.md §8 step 3): with ℓ = level_of_footprint(footprint),
+    // k = ⌊ℓ⌋ and f = ℓ − k, the arrivals A_k, A_{k+1} of the cells of levels k and k + 1 holding
+    // (x, y) mm (cell (⌊x/s_j⌋, ⌊y/s_j⌋), s_j = base_texel()·2^j), each keyed by the direction cell
+    // of `half_object` (the object-space half vector, any length), race:
+    // E = min(A_k/(1 − f), A_{k+1}/f), A_k where f = 0. E ~ Exp(1) at every f (the minimum of
+    // independent exponentials of rates 1 − f and f) and moves continuously with the footprint:
+    // the pixel's sparkles pass from the finer cell's to the coarser's as it grows, without a pop.
+    double pixel_arrival(double footprint, double x_mm, double y_mm, const double half_object[3], uint32_t seed) const;
 
-    // The level k a pixel's draw takes (docs/lut-format.md §8 step 3): ⌊ℓ⌋ or ⌊ℓ⌋ + 1 with
-    // probability frac(ℓ), decided per cell of the coarser level; its cell is
-    // (⌊x/s_k⌋, ⌊y/s_k⌋), s_k = base_texel()·2^k.
-    int dithered_level(double footprint, double x_mm, double y_mm, uint32_t seed) const;
-
-    // The whole recipe for one pixel: choose the level from the footprint (dithered between the two
-    // nearest levels by a hash of the coarser cell), find the surface cell of that level containing
-    // (x, y) mm, draw its sum with the cell's hash, and return sum − <L>, per unit irradiance, to be
-    // added to the paint's regular luminance: L_pixel = L_paint + E · delta.
-    void shade(const double l[3], const double v[3], double footprint, double x_mm, double y_mm, uint32_t seed,
-               double delta[3]) const;
+    // The whole recipe for one pixel: the pixel's arrival (pixel_arrival), the lookup at level
+    // ⌊ℓ⌋ scaled to the pixel's own footprint, the draw with u = 1 − e^{−E}, and return
+    // sum − <L>, per unit irradiance, to be added to the paint's regular luminance:
+    // L_pixel = L_paint + E_sun · delta. l, v: local (normal +z) directions to the sun and the eye;
+    // half_object: the half vector of the same directions in the object's frame (fixed to the
+    // body; world space for a body that does not move).
+    void shade(const double l[3], const double v[3], const double half_object[3], double footprint, double x_mm,
+               double y_mm, uint32_t seed, double delta[3]) const;
 
     // Whether the pair (both above the horizon) lies beyond the LUT's angular domain by more than
     // 10⁻³ of an axis, where lookup clamps to the domain's edge; never over the whole hemisphere.

@@ -14,9 +14,11 @@
 namespace sparkle {
 
 // One pixel's shading inputs (docs/lut-format.md §8): l, v unit in the local frame (normal +z),
-// the footprint Σ in mm², the surface position in mm.
+// the half vector in the object's frame (any length), the footprint Σ in mm², the surface position
+// in mm.
 struct ShadeInput {
     float l[3], v[3];
+    float half_object[3];
     float footprint = 0;
     float surface_mm[2];
 };

@@ -77,6 +77,7 @@ struct PixelSample {
     double surface_dx_mm[2]{};    // ∂p/∂x and ∂p/∂y in surface_mm's coordinates: the footprint's
     double surface_dy_mm[2]{};    // edges on the paint (its tangent and bitangent parts)
     double l[3]{}, v[3]{};        // local (normal +z) directions to the sun and to the eye
+    double half_object[3]{};      // their sum in the object's frame (world): the draw's direction key
     double irradiance = 0;        // E: the source's part above the horizon (lut-format §8 step 7)
     double regular[3]{};          // base colour and coat
     double flake_mean[3]{};       // E·mean.RGB

@@ -70,6 +70,9 @@ struct BandComparison {
     double bright_se = 0;                     // the standard error of their difference (Poisson counts)
     double ks = 0, ks_critical = 0;           // two-sample Kolmogorov–Smirnov D; its critical value at 0.1 %
     double ks_shape = 0;                      // D with the LUT's values scaled to the truth's mean: the shape alone
+    // D of the lit pixels alone (scaled so), and its critical value at 0.1 %: the sparkles' law
+    // apart from how many pixels hold none (dark_lut, dark_truth)
+    double ks_lit = 0, ks_lit_critical = 0;
 };
 std::vector<BandComparison> compare_with_lut(const SceneRenderer& renderer, const FlakeTruthImage& truth,
                                              const std::array<int, 4>& window, const std::vector<double>& band_edges,
