@@ -316,7 +316,9 @@ ivec3 spk_direction_lattice(uint cellHash, vec3 halfObject, float side) {
     vec3 o = vec3(float(spk_hash32(cellHash ^ 0xa54ff53au) >> 8u), float(spk_hash32(cellHash ^ 0x510e527fu) >> 8u),
                   float(spk_hash32(cellHash ^ 0x9b05688cu) >> 8u));
     o = (o + 0.5) * (1.0 / 16777216.0);
-    return ivec3(floor(normalize(halfObject) / side + o));
+    // A zero vector (no pair above the surface has one) keys the lattice's cell at 0, as the consumer.
+    float len2 = dot(halfObject, halfObject);
+    return ivec3(floor((len2 > 0.0 ? halfObject * inversesqrt(len2) / side : vec3(0.0)) + o));
 }
 uint spk_direction_keyed_hash(uint cellHash, ivec3 d) {
     uint h = spk_hash32(cellHash ^ uint(d.x));

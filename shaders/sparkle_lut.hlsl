@@ -372,7 +372,9 @@ int3 spk_direction_lattice(uint cellHash, float3 halfObject, float side) {
     float3 o = float3((float)(spk_hash32(cellHash ^ 0xa54ff53au) >> 8u), (float)(spk_hash32(cellHash ^ 0x510e527fu) >> 8u),
                       (float)(spk_hash32(cellHash ^ 0x9b05688cu) >> 8u));
     o = (o + 0.5) * (1.0 / 16777216.0);
-    return (int3)floor(normalize(halfObject) / side + o);
+    // A zero vector (no pair above the surface has one) keys the lattice's cell at 0, as the consumer.
+    float len2 = dot(halfObject, halfObject);
+    return (int3)floor((len2 > 0.0 ? halfObject * rsqrt(len2) / side : float3(0.0, 0.0, 0.0)) + o);
 }
 uint spk_direction_keyed_hash(uint cellHash, int3 d) {
     uint h = spk_hash32(cellHash ^ asuint(d.x));

@@ -8,6 +8,7 @@
 // sample means against <L> within 4 standard errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -233,4 +234,94 @@ TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
     }
     double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
     EXPECT_NEAR(mean, 0.0, 4 * sd / std::sqrt(double(n)));
+}
+
+// The pixel's arrival (docs/lut-format.md §8 steps 3–4) is Exp(1) wherever the footprint lies
+// between two levels: over 100000 surface cells, at f = 0, 0.3 and 0.9 of a level, one-sample KS
+// against 1 − e^{−E} at 0.1 % (critical 1.95/√n). Two racing exponentials of rates 1 − f and f.
+TEST(Distribution, ThePixelsArrivalIsExponentialAtAnyFootprint) {
+    const LutSampler sampler(bake(test::small_config()));
+    const double half[3] = {0.1, -0.2, 1.0};
+    const int n = 100000;
+    for (double f : {0.0, 0.3, 0.9}) {
+        const double footprint = sampler.base_footprint() * std::pow(4.0, 1 + f);  // level 1 + f
+        const double side = sampler.base_texel() * 4;                              // level 2's cells
+        std::vector<double> e;
+        for (int s = 0; s < n; ++s)
+            e.push_back(sampler.pixel_arrival(footprint, (s % 400 + 0.5) * side, (s / 400 + 0.5) * side, half, 7));
+        std::sort(e.begin(), e.end());
+        double d = 0;
+        for (int i = 0; i < n; ++i) {
+            const double cdf = -std::expm1(-e[size_t(i)]);
+            d = std::max({d, std::abs(cdf - double(i) / n), std::abs(cdf - double(i + 1) / n)});
+        }
+        EXPECT_LT(d, 1.95 / std::sqrt(double(n))) << "f = " << f;
+    }
+}
+
+// The hand-over between levels is continuous: just below a level boundary the arrival is the
+// coarser level's (within the rate's 1/f), and at the boundary it is exactly that level's own; so
+// a footprint crossing it changes no pixel's draw. Across 20000 cells the arrival at ℓ = 2 − 10⁻⁶
+// is within 2·10⁻⁶ relative of the one at ℓ = 2 wherever the coarser cell's wins the race (the
+// finer's A/(1 − f) is 10⁶ A there: all but a few in 10⁶).
+TEST(Distribution, TheLevelsHandOverContinuously) {
+    const LutSampler sampler(bake(test::small_config()));
+    const double half[3] = {-0.3, 0.4, 0.8};
+    const double at = sampler.base_footprint() * 16, below = at * std::pow(4.0, -1e-6);
+    const double side = sampler.base_texel() * 0.37;  // positions off the cells' edges
+    int jumps = 0;
+    for (int s = 0; s < 20000; ++s) {
+        const double x = (s % 200 + 0.5) * side, y = (s / 200 + 0.5) * side;
+        const double e0 = sampler.pixel_arrival(below, x, y, half, 3), e1 = sampler.pixel_arrival(at, x, y, half, 3);
+        jumps += std::abs(e0 - e1) > 2e-6 * e1;
+    }
+    EXPECT_LE(jumps, 2);
+}
+
+// The direction key (docs/lut-format.md §8 step 4): a cell's arrival stays while the object-space
+// half vector stays in its lattice cell of side a = (3π/8)·ρ and is new beyond it. Turning the
+// half vector by δ = a/10 about a random axis renews a cell with probability about
+// 1.5·δ/a = 0.15 (the lattice's mean crossing rate; measured 0.144), by 3a almost always (1.000);
+// a zero vector keys cell 0.
+TEST(Distribution, TheDirectionKeyRenewsAtTheLatticesRate) {
+    const LutSampler sampler(bake(test::small_config()));
+    const double rho = double(float(sampler.lut().config.source_diameter * M_PI / 360));
+    const double a = direction_cell_side(rho);
+    EXPECT_DOUBLE_EQ(a, 3 * M_PI / 8 * rho);
+    const double footprint = sampler.base_footprint();  // level 0, f = 0: one cell's arrival
+    const test::CounterRng rng(11);
+    for (double turn : {0.1, 3.0}) {
+        int renewed = 0;
+        const int n = 40000;
+        for (int s = 0; s < n; ++s) {
+            // A random unit half vector and a random direction perpendicular to it (Philox).
+            const double r[3] = {rng.uniform(uint64_t(s), 0, 0), rng.uniform(uint64_t(s), 0, 1),
+                                 rng.uniform(uint64_t(s), 0, 2)};
+            const double z = 2 * r[0] - 1, phi = 2 * M_PI * r[1], rr = std::sqrt(1 - z * z);
+            const double h[3] = {rr * std::cos(phi), rr * std::sin(phi), z};
+            double t[3] = {-h[1], h[0], 0};
+            if (std::abs(h[2]) > 0.9) t[0] = 0, t[1] = -h[2], t[2] = h[1];
+            const double tl = std::sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]);
+            double b[3] = {h[1] * t[2] - h[2] * t[1], h[2] * t[0] - h[0] * t[2], h[0] * t[1] - h[1] * t[0]};
+            const double psi = 2 * M_PI * r[2], angle = turn * a;
+            double turned[3];
+            for (int k = 0; k < 3; ++k) {
+                const double dir = (std::cos(psi) * t[k] / tl + std::sin(psi) * b[k] / tl);
+                turned[k] = std::cos(angle) * h[k] + std::sin(angle) * dir;
+            }
+            const double x = (s % 200 + 0.5) * sampler.base_texel(), y = (s / 200 + 0.5) * sampler.base_texel();
+            renewed += sampler.pixel_arrival(footprint, x, y, h, 5) !=
+                       sampler.pixel_arrival(footprint, x, y, turned, 5);
+        }
+        const double share = double(renewed) / n;
+        std::printf("turned by %.1f a: %.4f of %d cells renewed\n", turn, share, n);
+        if (turn < 1) EXPECT_NEAR(share, 0.15, 0.03) << "turned by a/10";
+        else EXPECT_GT(share, 0.95) << "turned by 3a";
+    }
+    const double zero[3] = {0, 0, 0};
+    int32_t d[3];
+    direction_lattice(cell_hash(0, 0, 0, 5), zero, a, d);
+    EXPECT_EQ(d[0], 0);
+    EXPECT_EQ(d[1], 0);
+    EXPECT_EQ(d[2], 0);
 }

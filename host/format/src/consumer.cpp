@@ -62,9 +62,11 @@ void direction_lattice(uint32_t cell_hash, const double half_object[3], double s
     const float len = std::sqrt(float(half_object[0]) * float(half_object[0]) +
                                 float(half_object[1]) * float(half_object[1]) +
                                 float(half_object[2]) * float(half_object[2]));
+    // A zero or non-finite vector (no pair above the surface has one) keys the lattice's cell at 0.
+    const bool usable = len > 0 && std::isfinite(len);
     for (int i = 0; i < 3; ++i) {
         const float offset = float(((hash32(cell_hash ^ kDirectionHashOffsets[i]) >> 8) + 0.5) * (1.0 / 16777216.0));
-        d[i] = int32_t(std::floor(float(half_object[i]) / len / float(side) + offset));
+        d[i] = int32_t(std::floor((usable ? float(half_object[i]) / len / float(side) : 0.0f) + offset));
     }
 }
 
