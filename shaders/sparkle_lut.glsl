@@ -308,17 +308,19 @@ vec2 spk_hash_uniform(uint h) {
 }
 vec2 spk_draw_uniform(ivec2 cell, uint level, uint seed) { return spk_hash_uniform(spk_cell_hash(cell, level, seed)); }
 
-// docs/lut-format.md, sec. 8 "Recipe", step 3: the direction key. The lattice cell of the
-// object-space half vector h (side a = 3*pi/8 * rho, rho the source's angular radius), offset per
+// docs/lut-format.md, sec. 8 "Recipe", step 4: the direction key. The lattice cell of the
+// object-space half vector h (side a = 1.1780972 * rho = 3*pi/8 * rho in float, rho the source's angular radius), offset per
 // surface cell by o_i = ((spk_hash32(h_cell ^ K_i) >> 8) + 0.5)*2^-24: d = floor(h / a + o). As
 // direction_lattice() in consumer.cpp.
 ivec3 spk_direction_lattice(uint cellHash, vec3 halfObject, float side) {
     vec3 o = vec3(float(spk_hash32(cellHash ^ 0xa54ff53au) >> 8u), float(spk_hash32(cellHash ^ 0x510e527fu) >> 8u),
                   float(spk_hash32(cellHash ^ 0x9b05688cu) >> 8u));
     o = (o + 0.5) * (1.0 / 16777216.0);
-    // A zero vector (no pair above the surface has one) keys the lattice's cell at 0, as the consumer.
+    // A squared length outside (1e-30, 1e30), zero or not finite included (no pair above the
+    // surface has one), keys the lattice's cell floor(o) = 0, as the consumer.
     float len2 = dot(halfObject, halfObject);
-    return ivec3(floor((len2 > 0.0 ? halfObject * inversesqrt(len2) / side : vec3(0.0)) + o));
+    bool usable = len2 > 1e-30 && len2 < 1e30;
+    return ivec3(floor((usable ? halfObject * inversesqrt(len2) / side : vec3(0.0)) + o));
 }
 uint spk_direction_keyed_hash(uint cellHash, ivec3 d) {
     uint h = spk_hash32(cellHash ^ uint(d.x));
@@ -326,11 +328,13 @@ uint spk_direction_keyed_hash(uint cellHash, ivec3 d) {
     return spk_hash32(h ^ uint(d.z));
 }
 
-// The arrival E = -ln(1 - u) ~ Exp(1) of the 48-bit uniform (coarse, fine): a series below 1e-3,
-// where 1 - u cancels.
+// The arrival E = -ln(1 - u) ~ Exp(1) of the 48-bit uniform (coarse, fine): the series
+// u + u^2/2 + ... + u^6/6 below 0.05 (GLSL's log may be 2^-21 off near 1, 5e-4 of E at u = 1e-3),
+// else -ln of 1 - u formed as ((2^24 - coarse) - fine)*2^-24, never 0. As arrival_float().
 float spk_arrival(vec2 u) {
     float x = (u.x + u.y) * (1.0 / 16777216.0);
-    return x < 1e-3 ? x * (1.0 + x * (0.5 + x / 3.0)) : -log(1.0 - x);
+    if (x < 0.05) return x * (1.0 + x * (0.5 + x * (1.0 / 3.0 + x * (0.25 + x * (0.2 + x / 6.0)))));
+    return -log(((16777216.0 - u.x) - u.y) * (1.0 / 16777216.0));
 }
 
 // docs/lut-format.md, sec. 8 "Recipe", step 3: the pixel's arrival. k = floor(level), f =
@@ -340,7 +344,7 @@ float spk_arrival(vec2 u) {
 // pixel's sparkles pass from the finer cell's to the coarser's without a pop.
 float spk_level_arrival(SpkLutInfo info, int j, vec2 pos_mm, vec3 halfObject, uint seed) {
     uint h = spk_cell_hash(ivec2(floor(pos_mm / (info.baseTexel * ldexp(1.0, j)))), uint(j), seed);
-    ivec3 d = spk_direction_lattice(h, halfObject, 3.0 * SPK_PI / 8.0 * info.sourceRadius);
+    ivec3 d = spk_direction_lattice(h, halfObject, 1.1780972 * info.sourceRadius);
     return spk_arrival(spk_hash_uniform(spk_direction_keyed_hash(h, d)));
 }
 float spk_pixel_arrival(SpkLutInfo info, float level, vec2 pos_mm, vec3 halfObject, uint seed) {
@@ -361,15 +365,21 @@ float spk_sampled_mean(float q[SPK_QUANTILES]) {
     return m;
 }
 
+// 1 - exp(-x) for x >= 0: the series x - x^2/2 + ... - x^6/720 below 0.05 (exp may be 3 + 2|x| ulp
+// off, 4e-4 of the difference at x = 1e-3), else 1 - exp(-x).
+float spk_one_minus_exp(float x) {
+    if (x < 0.05) return x * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0 - x / 720.0)))));
+    return 1.0 - exp(-x);
+}
+
 // docs/lut-format.md, sec. 8 "Recipe", step 6: the sum per unit irradiance for the pixel's
-// arrival E. 0 unless E < N; then u = 1 - exp(-E) and p = 1 - exp(-N) (series below 1e-3, where
-// float cancels), X the piecewise-linear quantile function at w = u / p; the sum is mean.RGB * X / E[X]
-// with E[X] = p * spk_sampled_mean(q).
+// arrival E. 0 unless E < N; then u = 1 - exp(-E) and p = 1 - exp(-N) (spk_one_minus_exp), X the
+// piecewise-linear quantile function at w = min(u / p, 1); the sum is mean.RGB * X / E[X] with
+// E[X] = p * spk_sampled_mean(q).
 vec3 spk_draw(SpkStats s, float arrival) {
     if (!(arrival < s.count)) return vec3(0.0);
-    float p = s.count < 1e-3 ? s.count * (1.0 - 0.5 * s.count) : 1.0 - exp(-s.count);
-    float u = arrival < 1e-3 ? arrival * (1.0 - 0.5 * arrival) : 1.0 - exp(-arrival);
-    float w = min(u / p, 1.0);
+    float p = spk_one_minus_exp(s.count), u = spk_one_minus_exp(arrival);
+    float w = min(u / p, 1.0);  // u < p but for rounding
     float x;
     if (w <= SPK_QUANTILE_LEVELS[0]) {
         x = s.q[0];
@@ -411,8 +421,10 @@ vec3 spk_shade(SpkLutInfo info, vec3 l, vec3 v, vec3 halfObject, float footprint
     float scale = footprint / (info.baseFootprint * exp2(2.0 * float(k)));
     s.count *= scale;
     s.p0 = exp(-s.count);
-    s.sparkle /= scale;
-    s.var /= scale;
+    if (scale > 0.0) {
+        s.sparkle /= scale;
+        s.var /= scale;
+    }
     spk_law_quantiles(info, s.count, s.shape, s.q);
     return spk_draw(s, arrival) - s.mean;
 }

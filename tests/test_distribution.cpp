@@ -223,6 +223,7 @@ TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
     test::texel_directions(c, texel, l, v);
     double footprint = level_footprint(c, 5) * 2.0;  // level 5.5
     double sum = 0, sum2 = 0;
+    int dark = 0;
     const int n = 200000;
     double side = c.base_texel * 64;  // cells of level 6 and finer tile this
     const double half[3] = {l[0] + v[0], l[1] + v[1], l[2] + v[2]};
@@ -231,9 +232,16 @@ TEST(Distribution, ShadeIsUnbiasedBetweenLevels) {
         sampler.shade(l, v, half, footprint, (s % 500 + 0.5) * side, (s / 500 + 0.5) * side, 7, delta);
         sum += delta[1];
         sum2 += delta[1] * delta[1];
+        dark += delta[1] == -sampler.lookup(l, v, 5).mean[1];
     }
     double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
     EXPECT_NEAR(mean, 0.0, 4 * sd / std::sqrt(double(n)));
+    // The share of pixels without a sparkle is e^{−N} of the pixel's own N: level 5's texel N
+    // times Σ/Σ₅ = 2 (docs/lut-format.md §8 step 5); 4 standard errors of a binomial share. (The
+    // mean alone cannot see a wrong N: X/E[X] makes it exact at any N.)
+    const double p0 = std::exp(-2 * sampler.lookup(l, v, 5).count);
+    EXPECT_NEAR(double(dark) / n, p0, 4 * std::sqrt(p0 * (1 - p0) / n) + 1e-12)
+        << "N " << 2 * sampler.lookup(l, v, 5).count;
 }
 
 // The pixel's arrival (docs/lut-format.md §8 steps 3–4) is Exp(1) wherever the footprint lies
@@ -269,13 +277,28 @@ TEST(Distribution, TheLevelsHandOverContinuously) {
     const double half[3] = {-0.3, 0.4, 0.8};
     const double at = sampler.base_footprint() * 16, below = at * std::pow(4.0, -1e-6);
     const double side = sampler.base_texel() * 0.37;  // positions off the cells' edges
-    int jumps = 0;
+    // And the shaded pixel: its statistics are read at level 1 below the boundary and at level 2 on
+    // it, scaled to the same footprint: the same delta but for the footprint's 1.4·10⁻⁶, which the
+    // quantile function's steepest segments magnify up to ~70× (measured: every cell within 10⁻⁴ of
+    // |Δ| + mean; a new draw moves most by far more than the 10⁻³ asserted).
+    test::Texel texel = test::find_texel(sampler.lut(), 2, 0.3);
+    double l[3], v[3];
+    test::texel_directions(sampler.lut().config, texel, l, v);
+    int jumps = 0, shade_jumps = 0, lit = 0;
     for (int s = 0; s < 20000; ++s) {
         const double x = (s % 200 + 0.5) * side, y = (s / 200 + 0.5) * side;
         const double e0 = sampler.pixel_arrival(below, x, y, half, 3), e1 = sampler.pixel_arrival(at, x, y, half, 3);
         jumps += std::abs(e0 - e1) > 2e-6 * e1;
+        double d0[3], d1[3];
+        sampler.shade(l, v, half, below, x, y, 3, d0);
+        sampler.shade(l, v, half, at, x, y, 3, d1);
+        const TexelStats st = sampler.lookup(l, v, 2);
+        shade_jumps += std::abs(d0[1] - d1[1]) > 1e-3 * (std::abs(d1[1]) + st.mean[1]);
+        lit += d1[1] > -st.mean[1];
     }
     EXPECT_LE(jumps, 2);
+    EXPECT_LE(shade_jumps, 2);
+    EXPECT_GT(lit, 1000);  // sparkles to compare
 }
 
 // The direction key (docs/lut-format.md §8 step 4): a cell's arrival stays while the object-space
@@ -287,7 +310,8 @@ TEST(Distribution, TheDirectionKeyRenewsAtTheLatticesRate) {
     const LutSampler sampler(bake(test::small_config()));
     const double rho = double(float(sampler.lut().config.source_diameter * M_PI / 360));
     const double a = direction_cell_side(rho);
-    EXPECT_DOUBLE_EQ(a, 3 * M_PI / 8 * rho);
+    EXPECT_EQ(a, double(1.1780972f * float(rho)));  // 3π/8 in float, times ρ in float (§8 step 4)
+    EXPECT_NEAR(a, 3 * M_PI / 8 * rho, 1e-6 * a);
     const double footprint = sampler.base_footprint();  // level 0, f = 0: one cell's arrival
     const test::CounterRng rng(11);
     for (double turn : {0.1, 3.0}) {
@@ -317,6 +341,19 @@ TEST(Distribution, TheDirectionKeyRenewsAtTheLatticesRate) {
         std::printf("turned by %.1f a: %.4f of %d cells renewed\n", turn, share, n);
         if (turn < 1) EXPECT_NEAR(share, 0.15, 0.03) << "turned by a/10";
         else EXPECT_GT(share, 0.95) << "turned by 3a";
+    }
+    // One half vector turned one way in every cell: the cells' offsets spread the renewals, so about
+    // δ/a of them renew (the turn is along x from the pole: only d_x can change), not none or all.
+    {
+        const double from[3] = {0, 0, 1}, to[3] = {std::sin(0.1 * a), 0, std::cos(0.1 * a)};
+        int renewed = 0;
+        const int n = 40000;
+        for (int s = 0; s < n; ++s) {
+            const double x = (s % 200 + 0.5) * sampler.base_texel(), y = (s / 200 + 0.5) * sampler.base_texel();
+            renewed += sampler.pixel_arrival(footprint, x, y, from, 5) != sampler.pixel_arrival(footprint, x, y, to, 5);
+        }
+        std::printf("one turn by a/10 along x: %.4f of %d cells renewed\n", double(renewed) / n, n);
+        EXPECT_NEAR(double(renewed) / n, 0.1, 0.015);
     }
     const double zero[3] = {0, 0, 0};
     int32_t d[3];

@@ -106,7 +106,9 @@ TEST(FlakeTruth, ItsCountingMatchesTheModelUnderTheModelsOwnAttenuation) {
 // standard errors + 10 %; and, the means set equal, the two-sample KS test of the lit pixels at
 // 0.1 % (the dark share has its own bound above). Measured: sd 0.3323 / 0.3353, lit D 0.0232
 // against 0.0296; over seeds 1–10 lit D 0.020–0.030 (mean 0.024), none above its critical value.
-// The KS of all pixels is not asserted: it is held at ≥ 0.02 by the dark share alone (LUT 0.478
+// The dark share is bounded by the visible-sparkles assertion (10 % of −ln: a share 0.037 above
+// the truth's here; measured 0.023). The KS of all pixels is not asserted: it is held at ≥ 0.02 by
+// the dark share alone (LUT 0.478
 // expected from its N, truth 0.458: the texel level's visible count, docs/rendering.md), against
 // a critical 0.0216; over the same seeds it failed 8 of 10 (and 5 of 10 with the recipe's former
 // level dither, which passed here at seed 1 with D 0.0175). With the former draw at the level's

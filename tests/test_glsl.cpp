@@ -115,6 +115,10 @@ TEST(Glsl, HashConstantsMatchTheConsumer) {
                             "spk_hash32(cellHash ^ 0x510e527fu)", "spk_hash32(cellHash ^ 0x9b05688cu)"})
         EXPECT_NE(glsl.find(use), std::string::npos) << use << " missing in the GLSL";
     EXPECT_EQ(kFineHashOffset, 0x3c6ef372u);
+    // The direction lattice's side per source radius, 3π/8 in float, as the consumer's.
+    EXPECT_NE(glsl.find("1.1780972 * info.sourceRadius"), std::string::npos) << "the lattice side in the GLSL";
+    EXPECT_EQ(kDirectionSidePerRadius, float(3 * M_PI / 8));
+    EXPECT_EQ(kDirectionSidePerRadius, 1.1780972f);
     EXPECT_EQ(kDirectionHashOffsets[0], 0xa54ff53au);
     EXPECT_EQ(kDirectionHashOffsets[1], 0x510e527fu);
     EXPECT_EQ(kDirectionHashOffsets[2], 0x9b05688cu);

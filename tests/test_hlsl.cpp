@@ -170,6 +170,9 @@ TEST(Hlsl, HashConstantsMatchTheConsumerAndTheGlsl) {
     // the chain uses them.
     EXPECT_EQ(kCellHashOffset, 0x6a09e667u);
     EXPECT_EQ(kFineHashOffset, 0x3c6ef372u);
+    // The direction lattice's side per source radius, 3π/8 in float, as the consumer's.
+    EXPECT_NE(hlsl.find("1.1780972 * info.sourceRadius"), std::string::npos) << "the lattice side in the HLSL";
+    EXPECT_EQ(kDirectionSidePerRadius, float(3 * M_PI / 8));
     EXPECT_EQ(kDirectionHashOffsets[0], 0xa54ff53au);
     EXPECT_EQ(kDirectionHashOffsets[1], 0x510e527fu);
     EXPECT_EQ(kDirectionHashOffsets[2], 0x9b05688cu);

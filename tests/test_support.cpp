@@ -286,10 +286,36 @@ int check_keyed_known_answers(const std::string& shader_source, const std::strin
         EXPECT_EQ(u.fine, ((fine >> 8) + 0.5) / 16777216.0);
         EXPECT_EQ(std::stoll(m[9]), int64_t(g >> 8)) << language << " keyed row " << bit;
         EXPECT_EQ(std::stoll(m[10]), int64_t(fine >> 8)) << language << " keyed row " << bit;
-        for (uint32_t value : {g, fine}) {
-            char hex[16];
-            std::snprintf(hex, sizeof hex, "0x%08x", value);
-            EXPECT_NE(doc.find(hex), std::string::npos) << hex << " missing in docs/lut-format.md §9";
+        // The document's row of this g (§9's second table): every column.
+        char hex[16];
+        std::snprintf(hex, sizeof hex, "0x%08x", g);
+        const size_t at = doc.find("| " + std::string(hex) + " |");
+        EXPECT_NE(at, std::string::npos) << hex << " missing in docs/lut-format.md §9";
+        if (at != std::string::npos) {
+            const size_t begin = doc.rfind('\n', at) + 1, end = doc.find('\n', at);
+            std::string line = doc.substr(begin, end - begin);
+            const std::string minus = "\u2212";  // the document's minus sign
+            for (size_t p; (p = line.find(minus)) != std::string::npos;) line.replace(p, minus.size(), "-");
+            std::vector<std::string> cells;
+            std::stringstream cut(line);
+            for (std::string cell; std::getline(cut, cell, '|');) {
+                cell = std::regex_replace(cell, std::regex("^\\s+|\\s+$"), "");
+                if (!cell.empty()) cells.push_back(cell);
+            }
+            EXPECT_EQ(cells.size(), 10u) << line;
+            if (cells.size() == 10) {
+                EXPECT_EQ(std::stoll(cells[0]), parse_shader_int(m[2])) << line;
+                EXPECT_EQ(std::stoll(cells[1]), parse_shader_int(m[3])) << line;
+                EXPECT_EQ(std::stoll(cells[2]), parse_shader_int(m[4])) << line;
+                EXPECT_EQ(std::stoll(cells[3], nullptr, 16), parse_shader_int(m[5])) << line;
+                char d_text[64];
+                std::snprintf(d_text, sizeof d_text, "(%d, %d, %d)", d[0], d[1], d[2]);
+                EXPECT_EQ(cells[4], d_text) << line;
+                EXPECT_EQ(std::stoll(cells[6]), int64_t(g >> 8)) << line;
+                EXPECT_EQ(uint32_t(std::stoull(cells[7], nullptr, 16)), fine) << line;
+                EXPECT_EQ(std::stoll(cells[8]), int64_t(fine >> 8)) << line;
+                EXPECT_NEAR(std::stod(cells[9]), arrival(u), 1e-15 * arrival(u)) << line;
+            }
         }
         ++rows;
     }

@@ -55,18 +55,20 @@ DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed) {
     return draw_uniform(cell_hash(x, y, level, seed));
 }
 
-double direction_cell_side(double source_radius) { return 3 * M_PI / 8 * source_radius; }
+double direction_cell_side(double source_radius) {
+    return double(kDirectionSidePerRadius * float(source_radius));  // in float, as the shaders
+}
 
 void direction_lattice(uint32_t cell_hash, const double half_object[3], double side, int32_t d[3]) {
-    // As the shaders: the unit half vector and the quotient in float (an engine's precision).
-    const float len = std::sqrt(float(half_object[0]) * float(half_object[0]) +
-                                float(half_object[1]) * float(half_object[1]) +
-                                float(half_object[2]) * float(half_object[2]));
-    // A zero or non-finite vector (no pair above the surface has one) keys the lattice's cell at 0.
-    const bool usable = len > 0 && std::isfinite(len);
+    // As the shaders, in float: h·(1/√(h·h))/a + o. A vector whose squared length lies outside
+    // (10⁻³⁰, 10³⁰), zero or not finite included (no pair above the surface has one), keys cell ⌊o⌋ = 0.
+    const float h[3] = {float(half_object[0]), float(half_object[1]), float(half_object[2])};
+    const float len2 = h[0] * h[0] + h[1] * h[1] + h[2] * h[2];
+    const bool usable = len2 > 1e-30f && len2 < 1e30f;
+    const float inverse = usable ? 1.0f / std::sqrt(len2) : 0.0f;
     for (int i = 0; i < 3; ++i) {
         const float offset = float(((hash32(cell_hash ^ kDirectionHashOffsets[i]) >> 8) + 0.5) * (1.0 / 16777216.0));
-        d[i] = int32_t(std::floor((usable ? float(half_object[i]) / len / float(side) : 0.0f) + offset));
+        d[i] = int32_t(std::floor((usable ? h[i] * inverse / float(side) : 0.0f) + offset));
     }
 }
 
@@ -80,7 +82,8 @@ double arrival(const DrawUniform& u) { return -std::log1p(-u.value()); }
 
 float arrival_float(const DrawUniform& u) {
     const float x = (float(u.coarse) + float(u.fine)) * (1.0f / 16777216.0f);
-    return x < 1e-3f ? x * (1.0f + x * (0.5f + x / 3.0f)) : -std::log(1.0f - x);
+    if (x < 0.05f) return x * (1.0f + x * (0.5f + x * (1.0f / 3.0f + x * (0.25f + x * (0.2f + x / 6.0f)))));
+    return -std::log(((16777216.0f - float(u.coarse)) - float(u.fine)) * (1.0f / 16777216.0f));
 }
 
 double source_irradiance(double radius, double cos_theta) {
@@ -290,7 +293,7 @@ void LutSampler::shade(const double l[3], const double v[3], const double half_o
     const double scale = footprint / (base_footprint() * std::ldexp(1.0, 2 * k));
     s.count *= scale;
     s.p0 = std::exp(-s.count);
-    for (int c = 0; c < 3; ++c) {
+    for (int c = 0; c < 3 && scale > 0; ++c) {
         s.sparkle[c] /= scale;
         s.var[c] /= scale;
     }

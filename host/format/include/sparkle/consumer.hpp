@@ -47,7 +47,7 @@ struct DrawUniform {
 DrawUniform draw_uniform(uint32_t h);                                           // of any hash h
 DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);  // of cell_hash
 
-// The direction key (docs/lut-format.md §8 step 3). A flake mirrors the sun into the eye only while
+// The direction key (docs/lut-format.md §8 step 4). A flake mirrors the sun into the eye only while
 // the half vector stays within about ρ/2 of its fortunate one (ρ the source's angular radius), so a
 // cell's draw is keyed by the lattice cell of the pixel's object-space half vector h: side
 // a = (3π/8)·ρ, offset per surface cell by o_i = ((hash32(h_cell ⊕ K_i) >> 8) + ½)·2⁻²⁴ so that
@@ -56,6 +56,7 @@ DrawUniform draw_uniform(int32_t x, int32_t y, uint32_t level, uint32_t seed);  
 // two views δ apart share a flake with probability 1 − 2δ/(πr) + … for a fortunate disc of radius
 // r = ρ/2, and a lattice of side a is crossed at the mean rate 1.5/a per unit angle.
 constexpr uint32_t kDirectionHashOffsets[3] = {0xa54ff53aU, 0x510e527fU, 0x9b05688cU};
+constexpr float kDirectionSidePerRadius = 1.1780972f;  // 3π/8, the float the shaders use
 double direction_cell_side(double source_radius);
 void direction_lattice(uint32_t cell_hash, const double half_object[3], double side, int32_t d[3]);
 uint32_t direction_keyed_hash(uint32_t cell_hash, const int32_t d[3]);
@@ -63,8 +64,9 @@ uint32_t direction_keyed_hash(uint32_t cell_hash, const int32_t d[3]);
 // The arrival E = −ln(1 − u) ~ Exp(1) of a uniform u: the pixel holds a sparkle iff E < N, and
 // u = 1 − e^{−E} picks its brightness (docs/lut-format.md §8 step 6).
 double arrival(const DrawUniform& u);
-// The same in the shaders' float arithmetic (spk_arrival): u = (coarse + fine)·2⁻²⁴ in float,
-// u·(1 + u·(½ + u/3)) below 10⁻³, else −ln(1 − u).
+// The same in the shaders' float arithmetic (spk_arrival): u = (coarse + fine)·2⁻²⁴ in float, the
+// series u + u²/2 + … + u⁶/6 below 0.05, else −ln(((2²⁴ − coarse) − fine)·2⁻²⁴) (1 − u without
+// rounding u to 1 first: never −ln 0).
 float arrival_float(const DrawUniform& u);
 
 // The irradiance per unit radiance of a uniform disk (spherical cap) source of angular radius
