@@ -63,16 +63,6 @@ std::string glslang(const std::string& extra) {
            shell_quote(shader_path());
 }
 
-// An integer literal of the GLSL harness: decimal or hex, optional u suffix, or "a - b".
-int64_t parse_glsl_int(std::string text) {
-    text = std::regex_replace(text, std::regex("^\\s+|\\s+$"), "");
-    size_t minus = text.find(" - ");
-    if (minus != std::string::npos)
-        return parse_glsl_int(text.substr(0, minus)) - parse_glsl_int(text.substr(minus + 3));
-    if (!text.empty() && (text.back() == 'u' || text.back() == 'U')) text.pop_back();
-    return std::stoll(text, nullptr, 0);
-}
-
 }  // namespace
 
 TEST(Glsl, CompilesAsFragmentShader) {
@@ -167,11 +157,11 @@ TEST(Glsl, KnownAnswersOfTheConsumer) {
         int bit = std::stoi(m[1]);
         ASSERT_LT(bit, 8);
         const KnownAnswer& k = kKnownAnswers[bit];
-        EXPECT_EQ(parse_glsl_int(m[2]), int64_t(k.x)) << "GLSL row " << bit;
-        EXPECT_EQ(parse_glsl_int(m[3]), int64_t(k.y)) << "GLSL row " << bit;
-        EXPECT_EQ(parse_glsl_int(m[4]), int64_t(k.level)) << "GLSL row " << bit;
-        EXPECT_EQ(parse_glsl_int(m[5]), int64_t(k.seed)) << "GLSL row " << bit;
-        EXPECT_EQ(parse_glsl_int(m[6]), int64_t(k.hash >> 8)) << "GLSL row " << bit;
+        EXPECT_EQ(test::parse_shader_int(m[2]), int64_t(k.x)) << "GLSL row " << bit;
+        EXPECT_EQ(test::parse_shader_int(m[3]), int64_t(k.y)) << "GLSL row " << bit;
+        EXPECT_EQ(test::parse_shader_int(m[4]), int64_t(k.level)) << "GLSL row " << bit;
+        EXPECT_EQ(test::parse_shader_int(m[5]), int64_t(k.seed)) << "GLSL row " << bit;
+        EXPECT_EQ(test::parse_shader_int(m[6]), int64_t(k.hash >> 8)) << "GLSL row " << bit;
         ++rows;
     }
     EXPECT_EQ(rows, 8) << "the GLSL harness should hold the 8 known answers";

@@ -66,15 +66,6 @@ std::string glslang(const std::string& extra) {
            shell_quote(shader_path());
 }
 
-// An integer literal of a harness: decimal or hex, optional u suffix, or "a - b".
-int64_t parse_int(std::string text) {
-    text = std::regex_replace(text, std::regex("^\\s+|\\s+$"), "");
-    size_t minus = text.find(" - ");
-    if (minus != std::string::npos) return parse_int(text.substr(0, minus)) - parse_int(text.substr(minus + 3));
-    if (!text.empty() && (text.back() == 'u' || text.back() == 'U')) text.pop_back();
-    return std::stoll(text, nullptr, 0);
-}
-
 // The shift / multiply sequence of spk_hash32 in a shader source.
 std::vector<std::string> hash_steps(const std::string& source) {
     std::regex body("uint spk_hash32\\(uint x\\) \\{([^}]*)\\}");
@@ -94,7 +85,7 @@ std::vector<std::vector<int64_t>> known_rows(const std::string& source) {
     std::vector<std::vector<int64_t>> rows;
     for (auto it = std::sregex_iterator(source.begin(), source.end(), row); it != std::sregex_iterator(); ++it) {
         std::vector<int64_t> r;
-        for (int i = 1; i <= 6; ++i) r.push_back(parse_int((*it)[i]));
+        for (int i = 1; i <= 6; ++i) r.push_back(test::parse_shader_int((*it)[i]));
         rows.push_back(r);
     }
     return rows;
