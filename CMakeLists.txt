@@ -95,7 +95,7 @@ function(sparkle_layer name)
 endfunction()
 
 sparkle_layer(format
-  SOURCES host/format/src/config.cpp host/format/src/lut_io.cpp host/format/src/consumer.cpp
+  SOURCES host/format/src/bulk_memory.cpp host/format/src/config.cpp host/format/src/lut_io.cpp host/format/src/consumer.cpp
           host/format/src/export.cpp host/format/src/image_io.cpp
   INCLUDE ${PROJECT_SOURCE_DIR}/host/format/include
   PUBLIC OpenEXR::OpenEXR

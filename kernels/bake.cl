@@ -3,17 +3,17 @@
  * the moments are computed once at level 0 and scaled (spk_level_statistics in sparkle_model.h,
  * which the host prepends to this file, defining SPARKLE_REAL_DOUBLE for fp64 when asked).
  * Output is planar per chunk: channel c of level L of the chunk's texel g is
- * out[(L * SPK_CHANNELS + c) * count + g], always float. */
+ * out[(L * SPK_CHANNELS + c) * SPK_PLANE_STRIDE(count) + g], always float. */
 
 __kernel void bake_texels(const SparkleParams params, __global const float* shape, __global float* out,
                           const int first_texel, const int count) {
-    int g = (int)get_global_id(0);
+    int g = (int)get_global_id(0), stride = SPK_PLANE_STRIDE(count);
     if (g >= count) return;
     real base[SPK_CH_QUANTILE], depth[3], values[SPK_CHANNELS], light;
     int source = spk_angular_moments(&params, first_texel + g, base, depth, &light);
     for (int level = 0; level < params.levels; ++level) {
         spk_level_statistics(&params, shape, base, depth, source, level, light, values);
-        for (int c = 0; c < SPK_CHANNELS; ++c) out[(level * SPK_CHANNELS + c) * count + g] = (float)values[c];
+        for (int c = 0; c < SPK_CHANNELS; ++c) out[(level * SPK_CHANNELS + c) * stride + g] = (float)values[c];
     }
 }
 

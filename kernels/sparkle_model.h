@@ -30,6 +30,14 @@
 #define SPK_GLOBAL
 #endif
 
+/* The bake's chunk output is planar, plane (level·SPK_CHANNELS + channel) of a chunk of `count`
+ * texels at plane·SPK_PLANE_STRIDE(count) floats: a whole number of 4 kiB pages plus one 64-byte
+ * cache line, so that the planes a work-item writes start in different cache sets. A CPU device
+ * that runs a work-group's work-items one after the other (PoCL) writes one value into each of the
+ * texel's planes in turn; at a stride of a power of two (a 16384-texel chunk: 64 kiB) those
+ * stores all fall into one set of the L1 cache and evict each other. */
+#define SPK_PLANE_STRIDE(count) ((((count) + 1023) / 1024) * 1024 + 16)
+
 /* Layout of one texel's statistics (planar channels of the LUT, docs/lut-format.md). */
 #define SPK_QUANTILES 20
 #define SPK_CH_N 0

@@ -138,11 +138,10 @@ struct Worker {
     size_t slot = 0;  // index on the rate board
     cl::Context context;
     cl::CommandQueue queue;     // kernels, in order
-    cl::CommandQueue transfer;  // read-backs, each waiting for its kernel: overlaps the next kernel
+    cl::CommandQueue transfer;  // maps for reading, each waiting for its kernel: overlaps the next kernel
     cl::Kernel kernel;
     cl::Buffer shape;
-    cl::Buffer output[2];    // double buffering: one chunk computes while the other is read back
-    FloatBuffer staging[2];  // their host copies, reused from chunk to chunk
+    cl::Buffer output[2];  // double buffering: one chunk computes while the other is read from its map
     size_t group_size = kGranule;
     size_t max_chunk = kMaxChunk;
     bool fixed_launch_width = false;  // launch max_chunk work-items whatever the chunk (PoCL)
@@ -282,7 +281,8 @@ void prepare_worker(Worker& w, std::string source, bool double_precision, int le
         size_t limit = w.kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(w.info.device);
         while (w.group_size > 1 && w.group_size > limit) w.group_size /= 2;
         for (auto& b : w.output)
-            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY, w.max_chunk * levels * kChannelCount * sizeof(float));
+            b = cl::Buffer(w.context, CL_MEM_WRITE_ONLY,
+                           size_t(SPK_PLANE_STRIDE(w.max_chunk)) * levels * kChannelCount * sizeof(float));
         w.ready = true;
     } catch (const cl::Error& e) {
         w.report.error = "setup failed: " + describe(e);
@@ -293,10 +293,14 @@ struct InFlight {
     Chunk chunk;
     int buffer = 0;
     cl::Event read_done;
+    float* mapped = nullptr;  // the chunk's results, mapped for reading once read_done completes
 };
 
 // Keeps two chunks in flight per device: while the device computes chunk B, chunk A's results
-// are read back (on the transfer queue) and scattered into the planar LUT on the host.
+// are mapped (on the transfer queue) and scattered from the map into the planar LUT on the host,
+// then unmapped on the kernels' queue, so that the buffer's next kernel runs after it. A map, not
+// a read into a host copy: on a CPU device (PoCL) the map is the buffer's own memory and the
+// chunk is copied once instead of twice; on a GPU it is the driver's read-back.
 // `total` is the number of angular texels (the work units); the LUT has `levels` times as many.
 template <class Params>
 void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rates, FloatBuffer& data, size_t total,
@@ -335,14 +339,13 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 cl::Event kernel_done;
                 w.queue.enqueueNDRangeKernel(w.kernel, cl::NullRange, cl::NDRange(global), cl::NDRange(w.group_size),
                                              nullptr, &kernel_done);
-                FloatBuffer& staging = w.staging[f.buffer];
-                staging.resize(std::max(staging.size(), c.count * levels * kChannelCount));
-                // On the transfer queue: the next chunk's kernel does not wait for this read. A
-                // buffer is only reused once the host has waited for its previous read.
+                // On the transfer queue: the next chunk's kernel does not wait for this map. A
+                // buffer is only reused once the host has unmapped it (on the kernels' queue).
                 std::vector<cl::Event> after_kernel{kernel_done};
-                w.transfer.enqueueReadBuffer(w.output[f.buffer], CL_FALSE, 0,
-                                             c.count * levels * kChannelCount * sizeof(float), staging.data(),
-                                             &after_kernel, &f.read_done);
+                f.mapped = static_cast<float*>(w.transfer.enqueueMapBuffer(
+                    w.output[f.buffer], CL_FALSE, CL_MAP_READ, 0,
+                    size_t(SPK_PLANE_STRIDE(c.count)) * levels * kChannelCount * sizeof(float),
+                    &after_kernel, &f.read_done));
                 w.queue.flush();
                 w.transfer.flush();
             }
@@ -356,10 +359,13 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
             const Chunk c = f.chunk;
             for (int level = 0; level < levels; ++level)
                 for (int ch = 0; ch < kChannelCount; ++ch) {
-                    auto src = w.staging[f.buffer].begin() + (size_t(level) * kChannelCount + ch) * c.count;
-                    std::copy(src, src + c.count, data.begin() + ch * texel_total + level * total + c.first);
-                    w.non_finite += count_non_finite(&*src, c.count);
+                    const float* src = f.mapped + (size_t(level) * kChannelCount + ch) * SPK_PLANE_STRIDE(c.count);
+                    w.non_finite += copy_counting_non_finite(
+                        src, c.count, data.data() + ch * texel_total + level * total + c.first);
                 }
+            w.queue.enqueueUnmapMemObject(w.output[f.buffer], f.mapped);
+            f.mapped = nullptr;
+            w.queue.flush();
             w.report.texels += c.count * levels;
             w.report.chunks += 1;
             w.report.busy_seconds = seconds_since(started);
@@ -376,8 +382,10 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
         w.report.error = describe(e);
         rates.set(w.slot, 0);
         try {
-            w.queue.finish();  // nothing may still write into the staging buffers
-            w.transfer.finish();
+            w.transfer.finish();  // every map done (or failed) before its buffer is unmapped
+            for (auto& f : flight)
+                if (f.mapped) w.queue.enqueueUnmapMemObject(w.output[f.buffer], f.mapped);
+            w.queue.finish();
         } catch (const cl::Error&) {
         }
         give_back_all();
@@ -407,7 +415,7 @@ std::string gib(double bytes) {
 }
 
 // Before anything large is allocated: the memory the bake needs (the LUT, each device's two
-// chunk buffers and their host copies, OpenEXR's write buffers, a margin for the setup and the
+// chunk buffers and their maps, OpenEXR's write buffers, a margin for the setup and the
 // OpenCL driver) against what this process may still use: the room left under RLIMIT_AS and
 // RLIMIT_DATA (their soft limits, less what is mapped now) and MemAvailable.
 void check_memory(const BakeConfig& c, const std::vector<Worker>& workers) {
@@ -548,6 +556,7 @@ std::vector<Worker> plan_workers(const BakeConfig& config, const BakeOptions& op
         // device's largest allocation.
         size_t bytes_per_unit = size_t(request.levels) * kChannelCount * sizeof(float);
         size_t memory_cap = std::min<uint64_t>(64u << 20, selected[i].max_allocation / 4) / bytes_per_unit;
+        memory_cap = memory_cap > 1040 ? memory_cap - 1040 : 0;  // room for SPK_PLANE_STRIDE's padding
         cap = std::min(cap, std::max(kGranule, memory_cap / kGranule * kGranule));
         workers[i].max_chunk = std::min(cap, (request.total + kGranule - 1) / kGranule * kGranule);
         workers[i].fixed_launch_width = pocl;

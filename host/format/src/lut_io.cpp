@@ -596,6 +596,17 @@ size_t count_non_finite(const float* values, size_t count) {
     return found;
 }
 
+size_t copy_counting_non_finite(const float* from, size_t count, float* to) {
+    size_t found = 0;
+    for (size_t i = 0; i < count; ++i) {
+        uint32_t bits;
+        std::memcpy(&bits, from + i, 4);
+        std::memcpy(to + i, &bits, 4);
+        found += (bits & 0x7f800000u) == 0x7f800000u;
+    }
+    return found;
+}
+
 NonFiniteValues find_non_finite(const Lut& lut) {
     NonFiniteValues found;
     const size_t n = lut.data.size(), plane = lut.texel_count();

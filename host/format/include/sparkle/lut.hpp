@@ -20,6 +20,14 @@ namespace sparkle {
 // ranges cut to the scene's angles (sparkleThetaHMax, sparkleThetaDAirMax)
 constexpr int kLutFormatVersion = 5;
 
+// Memory for a bulk buffer of `bytes`: above a few MiB aligned to 2 MiB and marked for the kernel's
+// transparent huge pages (MADV_HUGEPAGE), so that its first touch takes one page fault per 2 MiB
+// instead of one per 4 kiB (a default-grid heavy bake spent a fifth of its CPU time in the 4 kiB
+// faults of its LUT); smaller ones from operator new. Throws std::bad_alloc. free_bulk takes the
+// same byte count.
+void* allocate_bulk(std::size_t bytes);
+void free_bulk(void* p, std::size_t bytes) noexcept;
+
 // An allocator whose resize leaves floats uninitialised: a bake writes every value, and zero-filling
 // gigabytes on one thread first would serialise what the devices then do in parallel.
 template <class T>
@@ -39,6 +47,8 @@ struct UninitialisedAllocator : std::allocator<T> {
     void construct(U* p, Args&&... args) {
         ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
     }
+    T* allocate(std::size_t n) { return static_cast<T*>(allocate_bulk(n * sizeof(T))); }
+    void deallocate(T* p, std::size_t n) noexcept { free_bulk(p, n * sizeof(T)); }
 };
 using FloatBuffer = std::vector<float, UninitialisedAllocator<float>>;
 
@@ -129,6 +139,8 @@ struct NonFiniteValues {
 };
 NonFiniteValues find_non_finite(const Lut& lut);
 size_t count_non_finite(const float* values, size_t count);  // the scan's kernel, one thread
+// The same scan while copying `count` floats to `to` (one pass over them, not two).
+size_t copy_counting_non_finite(const float* from, size_t count, float* to);
 
 // "level L, phi_d K, theta_d J, theta_h I" of a flattened texel index.
 std::string describe_texel(const Lut& lut, size_t texel);
