@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 /* bake.cl — one work-item per angular texel (k·res_d + j)·res_h + i of a chunk, for every level:
- * the moments are computed once at level 0 and scaled (spk_level_statistics in sparkle_model.h,
+ * the moments are computed once at level 0 and scaled (spk_level_statistics_shared in sparkle_model.h,
  * which the host prepends to this file, defining SPARKLE_REAL_DOUBLE for fp64 when asked).
  * Output is planar per chunk: channel c of level L of the chunk's texel g is
  * out[(L * SPK_CHANNELS + c) * SPK_PLANE_STRIDE(count) + g], always float. */
@@ -11,8 +11,9 @@ __kernel void bake_texels(const SparkleParams params, __global const float* shap
     if (g >= count) return;
     real base[SPK_CH_QUANTILE], depth[3], values[SPK_CHANNELS], light;
     int source = spk_angular_moments(&params, first_texel + g, base, depth, &light);
+    SparkleSumShared shared = spk_level_shared(&params, depth);
     for (int level = 0; level < params.levels; ++level) {
-        spk_level_statistics(&params, shape, base, depth, source, level, light, values);
+        spk_level_statistics_shared(&params, shape, base, source, level, light, &shared, values);
         for (int c = 0; c < SPK_CHANNELS; ++c) out[(level * SPK_CHANNELS + c) * stride + g] = (float)values[c];
     }
 }

@@ -761,6 +761,18 @@ SPK_FN real spk_sparkle_moment(const SparkleParams* P, int k, real depth) {
     return P->size_moment[k] * gk;
 }
 
+/* E[Y²], E[Y³], E[Y⁴] at once: under shared occluders one evaluation of the visible law instead
+ * of one per moment; each the value spk_sparkle_moment gives. */
+SPK_FN void spk_sparkle_moments(const SparkleParams* P, real depth, real* moment) {
+    int k;
+    if (P->visible_fraction) {
+        real hidden;
+        spk_visible_law(P, depth, &hidden, moment);
+        return;
+    }
+    for (k = 2; k <= 4; ++k) moment[k - 2] = spk_sparkle_moment(P, k, depth);
+}
+
 /* The probability levels of the stored quantiles (docs/lut-format.md §5; quantile_levels() on the
  * host, which a test holds them to) and the standard normal quantiles of those doubles, the
  * doubles nearest them (40-digit arithmetic). Constants of the format, not parameters: the parameter block
@@ -804,23 +816,25 @@ SPK_FN void spk_scale_to_conditional_mean(real count, real* q) {
 
 /* Quantiles of X = Σ_{k≤K} Y_k given K ≥ 1, in units of the mean sparkle, by the central limit:
  * X ≈ Normal(N, N E[Y²]); its error is the skewness term of Cornish–Fisher, ~ γ₁(z² − 1)/6. */
-SPK_FN void spk_sum_gaussian(const SparkleParams* P, real count, real depth, real* q) {
+SPK_FN void spk_sum_gaussian_of(real count, real m2, real* q) {
     int i;
-    real sigma = sqrt(count * spk_sparkle_moment(P, 2, depth));
+    real sigma = sqrt(count * m2);
     for (i = 0; i < SPK_QUANTILES; ++i) q[i] = fmax(count + sigma * spk_quantile_z(i), RL(0.0));
     spk_scale_to_conditional_mean(count, q);
+}
+SPK_FN void spk_sum_gaussian(const SparkleParams* P, real count, real depth, real* q) {
+    spk_sum_gaussian_of(count, spk_sparkle_moment(P, 2, depth), q);
 }
 
 /* Skew- and kurtosis-corrected: Cornish–Fisher from the compound-Poisson cumulants κ_j = N E[Y^j]
  * (standardised: γ₁ = κ₃/κ₂^{3/2}, γ₂ = κ₄/κ₂²); its error falls as 1/N. */
-SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real depth, real* q) {
+SPK_FN void spk_sum_cornish_fisher_of(real count, const real* moment, real* q) {
     int i;
     if (!(count > RL(0.0))) { /* no cumulants to expand (the bake serves N = 0 from the table) */
         for (i = 0; i < SPK_QUANTILES; ++i) q[i] = RL(0.0);
         return;
     }
-    real m2 = spk_sparkle_moment(P, 2, depth), m3 = spk_sparkle_moment(P, 3, depth);
-    real m4 = spk_sparkle_moment(P, 4, depth);
+    real m2 = moment[0], m3 = moment[1], m4 = moment[2];
     real sigma = sqrt(count * m2);
     real skew = m3 / (m2 * sqrt(m2 * count)), kurt = m4 / (m2 * m2 * count);
     for (i = 0; i < SPK_QUANTILES; ++i) {
@@ -830,6 +844,11 @@ SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real dept
         q[i] = fmax(count + sigma * w, RL(0.0));
     }
     spk_scale_to_conditional_mean(count, q);
+}
+SPK_FN void spk_sum_cornish_fisher(const SparkleParams* P, real count, real depth, real* q) {
+    real moment[3] = {RL(0.0), RL(0.0), RL(0.0)};
+    if (count > RL(0.0)) spk_sparkle_moments(P, depth, moment);
+    spk_sum_cornish_fisher_of(count, moment, q);
 }
 
 /* Bilinear lookup in (ln N, coordinate) of a table of quantiles divided by their sampled mean,
@@ -879,21 +898,60 @@ SPK_FN void spk_sum_exact_table(const SparkleParams* P, SPK_GLOBAL const float* 
 /* The cheapest law that meets the bake's tolerance at this N (the table's build measured each
  * against the exact law: shape_table.cpp): the Gaussian from gaussian_switch_count, Cornish–Fisher
  * above the table's last row, the exact table below it. */
-SPK_FN int spk_sum_method(const SparkleParams* P, real count) {
-    real n_max = exp(P->shape_log_n_min + P->shape_log_n_step * (real)(P->shape_n_count - 1));
+SPK_FN real spk_sum_table_n_max(const SparkleParams* P) {
+    return exp(P->shape_log_n_min + P->shape_log_n_step * (real)(P->shape_n_count - 1));
+}
+SPK_FN int spk_sum_method_given(const SparkleParams* P, real n_max, real count) {
     if (count >= P->gaussian_switch_count) return SPK_SUM_GAUSSIAN;
     if (count > n_max) return SPK_SUM_CORNISH_FISHER;
     return SPK_SUM_EXACT_TABLE;
 }
+SPK_FN int spk_sum_method(const SparkleParams* P, real count) {
+    return spk_sum_method_given(P, spk_sum_table_n_max(P), count);
+}
 
-/* Quantiles of the texel's sum given K ≥ 1 by the law spk_sum_method chooses; returns its code. */
+/* What a texel's levels share in their sums' laws (the footprint scales N alone): the shape
+ * coordinate, the table's last N and, once a level's law needs them, the sparkle's moments at that
+ * coordinate, computed once for all the levels instead of once for each. */
+typedef struct {
+    real depth;      /* the shape coordinate */
+    real n_max;      /* N of the exact table's last row */
+    real moment[3];  /* E[Y²], E[Y³], E[Y⁴]: the first `moments` of them computed */
+    int moments;
+} SparkleSumShared;
+SPK_FN SparkleSumShared spk_sum_shared(const SparkleParams* P, real depth) {
+    SparkleSumShared s;
+    s.depth = depth;
+    s.n_max = spk_sum_table_n_max(P);
+    s.moment[0] = s.moment[1] = s.moment[2] = RL(0.0);
+    s.moments = 0;
+    return s;
+}
+
+/* Quantiles of the sum given K ≥ 1 at count N by the law spk_sum_method chooses; returns its code. */
+SPK_FN int spk_sum_quantiles_shared(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
+                                    SparkleSumShared* s, real* q) {
+    int method = spk_sum_method_given(P, s->n_max, count);
+    if (method == SPK_SUM_EXACT_TABLE) {
+        spk_sum_exact_table(P, shape, count, s->depth, q);
+        return method;
+    }
+    /* the Gaussian needs E[Y²] alone, which independent flakes give cheaper than all three */
+    if (method == SPK_SUM_GAUSSIAN && s->moments == 0 && !P->visible_fraction) {
+        s->moment[0] = spk_sparkle_moment(P, 2, s->depth);
+        s->moments = 1;
+    } else if (method == SPK_SUM_CORNISH_FISHER ? s->moments < 3 : s->moments == 0) {
+        spk_sparkle_moments(P, s->depth, s->moment);
+        s->moments = 3;
+    }
+    if (method == SPK_SUM_GAUSSIAN) spk_sum_gaussian_of(count, s->moment[0], q);
+    else spk_sum_cornish_fisher_of(count, s->moment, q);
+    return method;
+}
 SPK_FN int spk_sum_quantiles(const SparkleParams* P, SPK_GLOBAL const float* shape, real count,
                              real depth, real* q) {
-    int method = spk_sum_method(P, count);
-    if (method == SPK_SUM_GAUSSIAN) spk_sum_gaussian(P, count, depth, q);
-    else if (method == SPK_SUM_CORNISH_FISHER) spk_sum_cornish_fisher(P, count, depth, q);
-    else spk_sum_exact_table(P, shape, count, depth, q);
-    return method;
+    SparkleSumShared s = spk_sum_shared(P, depth);
+    return spk_sum_quantiles_shared(P, shape, count, &s, q);
 }
 
 /* The small-source formula's relative error at one (light, view) pair, from the curvature of the
@@ -1036,11 +1094,18 @@ SPK_FN int spk_angular_moments(const SparkleParams* P, int a, real* base, real* 
     return 0;
 }
 
+/* What a texel's levels share, from its optical depths: the luminance-weighted depth shapes the sum. */
+SPK_FN SparkleSumShared spk_level_shared(const SparkleParams* P, const real* depth) {
+    return spk_sum_shared(P, P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
+                                 P->luminance_weight[2] * depth[2]);
+}
+
 /* Level `level` from the level-0 moments: the footprint is ×4^level, so N ×4^level, <L₁> and the
  * variance (N <L₁>²) ÷4^level, <L> and the optical depth unchanged; then the sum's quantiles, at the
- * texel's own N = N̂·`light` (1 for physical moments), as P0 = e^{−N}. */
-SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float* shape, const real* base,
-                                 const real* depth, int source, int level, real light, real* out) {
+ * texel's own N = N̂·`light` (1 for physical moments), as P0 = e^{−N}. A bake computes `shared`
+ * once per texel (spk_level_shared) for all its levels; spk_level_statistics, for one level. */
+SPK_FN void spk_level_statistics_shared(const SparkleParams* P, SPK_GLOBAL const float* shape, const real* base,
+                                        int source, int level, real light, SparkleSumShared* shared, real* out) {
     int c, lv;
     real scale = RL(1.0);
     for (lv = 0; lv < level; ++lv) scale *= RL(4.0);
@@ -1052,11 +1117,14 @@ SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float*
         out[SPK_CH_SPARKLE + c] = base[SPK_CH_SPARKLE + c] / scale;
         out[SPK_CH_VAR + c] = base[SPK_CH_VAR + c] / scale;
     }
-    real shaping_depth = P->luminance_weight[0] * depth[0] + P->luminance_weight[1] * depth[1] +
-                         P->luminance_weight[2] * depth[2];
-    out[SPK_CH_METHOD] = (real)spk_sum_quantiles(P, shape, count, shaping_depth, out + SPK_CH_QUANTILE);
+    out[SPK_CH_METHOD] = (real)spk_sum_quantiles_shared(P, shape, count, shared, out + SPK_CH_QUANTILE);
     out[SPK_CH_SOURCE] = (real)source;
-    out[SPK_CH_SHAPE] = shaping_depth;
+    out[SPK_CH_SHAPE] = shared->depth;
+}
+SPK_FN void spk_level_statistics(const SparkleParams* P, SPK_GLOBAL const float* shape, const real* base,
+                                 const real* depth, int source, int level, real light, real* out) {
+    SparkleSumShared shared = spk_level_shared(P, depth);
+    spk_level_statistics_shared(P, shape, base, source, level, light, &shared, out);
 }
 
 /* All statistics of one texel, the flattened index t = level·(res_φ·res_d·res_h) + angular index. */
