@@ -38,31 +38,32 @@ double seconds_since(Clock::time_point t) { return std::chrono::duration<double>
 // The bake's per-texel work as the kernel bake_texels does it (kernels/bake.cl): the angular
 // moments once, then every level, into the LUT's planar layout data[channel·texels + texel],
 // texel = level·per_level + angular index.
-template <class Params, class Real, class Angular, class Level>
-void bake_on_host(const BakeSetup& s, const Params& p, std::vector<float>& data, Angular angular, Level level) {
+template <class Params, class Real, class Angular, class Shared, class Level>
+void bake_on_host(const BakeSetup& s, const Params& p, float* out, Angular angular, Shared shared_of, Level level) {
     const size_t per_level = s.texels_per_level, texels = s.texel_count;
     const int levels = s.config.levels;
-    float* out = data.data();
     const float* shape = s.shape.values.data();
 #pragma omp parallel for schedule(dynamic, 256)
     for (size_t a = 0; a < per_level; ++a) {
         Real base[SPK_CH_QUANTILE], depth[3], light, values[SPK_CHANNELS];
         const int source = angular(&p, int(a), base, depth, &light);
+        auto shared = shared_of(&p, depth);
         for (int lv = 0; lv < levels; ++lv) {
-            level(&p, shape, base, depth, source, lv, light, values);
+            level(&p, shape, base, source, lv, light, &shared, values);
             for (int c = 0; c < SPK_CHANNELS; ++c)
                 out[size_t(c) * texels + size_t(lv) * per_level + a] = float(values[c]);
         }
     }
 }
 
-void bake_float(const BakeSetup& s, std::vector<float>& data) {
+void bake_float(const BakeSetup& s, float* data) {
     bake_on_host<ref_float::SparkleParams, float>(s, s.params_float, data, ref_float::spk_angular_moments,
-                                                  ref_float::spk_level_statistics);
+                                                  ref_float::spk_level_shared, ref_float::spk_level_statistics_shared);
 }
-void bake_double(const BakeSetup& s, std::vector<float>& data) {
+void bake_double(const BakeSetup& s, float* data) {
     bake_on_host<ref_double::SparkleParams, double>(s, s.params_double, data, ref_double::spk_angular_moments,
-                                                    ref_double::spk_level_statistics);
+                                                    ref_double::spk_level_shared,
+                                                    ref_double::spk_level_statistics_shared);
 }
 
 // Operations per texel of the float model, counted on the default grid's every texel.
@@ -84,8 +85,10 @@ flop_count::Tally count_operations(const BakeConfig& grid, double& texels) {
     flop_count::Counted base[SPK_CH_QUANTILE], depth[3], light, values[SPK_CHANNELS];
     for (size_t a = 0; a < s.texels_per_level; ++a) {
         const int source = flop_count::spk_angular_moments(&p, int(a), base, depth, &light);
+        flop_count::SparkleSumShared shared = flop_count::spk_level_shared(&p, depth);
         for (int lv = 0; lv < c.levels; ++lv)
-            flop_count::spk_level_statistics(&p, s.shape.values.data(), base, depth, source, lv, light, values);
+            flop_count::spk_level_statistics_shared(&p, s.shape.values.data(), base, source, lv, light, &shared,
+                                                    values);
     }
     texels = double(s.texel_count);
     return flop_count::tally;
@@ -157,7 +160,7 @@ int main(int argc, char** argv) {
     const double texels = double(setup.texel_count);
     bake(BakeConfig{});  // warm: the kernels built, the caches read
 
-    std::vector<double> t_cl, t_float, t_double;
+    std::vector<double> t_cl, t_float, t_double, t_fresh;
     std::vector<float> host(setup.texel_count * kChannelCount);
     double max_rel_float = 0, max_rel_double = 0, codes_float = 0, codes_double = 0;
     for (int r = 0; r < rounds; ++r) {
@@ -165,8 +168,15 @@ int main(int argc, char** argv) {
         Lut lut = bake(c, {}, &report);
         t_cl.push_back(report.compute_seconds);
         auto t0 = Clock::now();
-        bake_float(setup, host);
+        bake_float(setup, host.data());
         t_float.push_back(seconds_since(t0));
+        {
+            // As the bake does: into a LUT allocated for it (its pages touched first here).
+            t0 = Clock::now();
+            FloatBuffer fresh(setup.texel_count * kChannelCount);
+            bake_float(setup, fresh.data());
+            t_fresh.push_back(seconds_since(t0));
+        }
         // Per channel, the largest difference as a fraction of the channel's largest magnitude,
         // over the texels whose law of the sum and source treatment agree; those codes (which flip
         // where float and double fall on two sides of a switch) as the share of texels that differ.
@@ -194,7 +204,7 @@ int main(int argc, char** argv) {
         };
         if (r == 0) compare(max_rel_float, codes_float);
         t0 = Clock::now();
-        bake_double(setup, host);
+        bake_double(setup, host.data());
         t_double.push_back(seconds_since(t0));
         if (r == 0) compare(max_rel_double, codes_double);
     }
@@ -206,7 +216,7 @@ int main(int argc, char** argv) {
     const double peak = fma_peak_flops(), bandwidth = write_bandwidth();
     const double bytes_per_texel = double(kChannelCount) * sizeof(float);
 
-    const Spread cl = spread(t_cl), fl = spread(t_float), db = spread(t_double);
+    const Spread cl = spread(t_cl), fl = spread(t_float), db = spread(t_double), fr = spread(t_fresh);
     std::printf("Grid %d x %d x %d x %d = %.0f texels, %d alternating rounds, %d OpenMP threads.\n\n", c.theta_h_res,
                 c.theta_d_res, c.phi_d_res, c.levels, texels, rounds, omp_get_max_threads());
     std::printf("| bake | median s | min – max s | texels/s | OpenCL ÷ this |\n|---|---|---|---|---|\n");
@@ -215,10 +225,14 @@ int main(int argc, char** argv) {
                     s.median / cl.median);
     };
     row("OpenCL (every device of OCL_ICD_VENDORS; PoCL unless set), float: the kernels' compute time", cl);
-    row("C++ port, OpenMP, float", fl);
+    row("C++ port, OpenMP, float, into a buffer it reuses (its pages touched before)", fl);
+    row("C++ port, OpenMP, float, into a LUT allocated for it, as the OpenCL bake's", fr);
     row("C++ port, OpenMP, double", db);
     std::printf("\nOpenCL ÷ best CPU baseline, as a speed: **%.2f×** (the baseline %s).\n",
-                std::min(fl.median, db.median) / cl.median, fl.median <= db.median ? "in float" : "in double");
+                std::min(fl.median, db.median) / cl.median,
+                fl.median <= db.median ? "in float, into a reused buffer" : "in double");
+    std::printf("OpenCL ÷ the float port writing a new LUT, the same work as the bake's: **%.2f×**.\n",
+                fr.median / cl.median);
     std::printf("The port against the OpenCL LUT: largest difference in any channel, as a fraction of that "
                 "channel's largest value, %.3g (float), %.3g (double; the kernels compute in float), over the "
                 "texels whose law of the sum and source treatment agree; texels where they differ: %.2g (float), "
@@ -242,7 +256,8 @@ int main(int argc, char** argv) {
                     rate * bytes_per_texel * 1e-9, 100 * rate * bytes_per_texel / bandwidth);
     };
     share("OpenCL", cl);
-    share("C++ port, float", fl);
+    share("C++ port, float (reused buffer)", fl);
+    share("C++ port, float (new LUT)", fr);
     share("C++ port, double", db);
     return 0;
 }

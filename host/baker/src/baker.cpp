@@ -18,6 +18,8 @@
 #include <limits>
 #include <deque>
 #include <exception>
+#include <future>
+#include <memory>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -507,12 +509,10 @@ struct Request {
     int levels = 0;
 };
 
-// The one validation, at the library boundary: the configuration (every problem in one
-// BakeError), the devices (some installed, the selection valid) and the kernel source. Hands on
-// the selected devices, the source and the shape of the work.
+// The validation at the library boundary after the configuration's (bake_given_grid: every
+// problem in one InvalidConfigError): the devices (some installed, the selection valid) and the
+// kernel source. Hands on the selected devices, the source and the shape of the work.
 Request validate_request(const BakeConfig& config, const BakeOptions& options) {
-    auto errors = validate(config);
-    if (!errors.empty()) throw InvalidConfigError(errors);
     auto devices = list_devices();
     if (devices.empty())
         throw BakeError("no OpenCL platform found: install an OpenCL driver (for the CPU: the "
@@ -565,12 +565,30 @@ std::vector<Worker> plan_workers(const BakeConfig& config, const BakeOptions& op
     return workers;
 }
 
-// The devices build their programs on their threads while this thread computes the shape table
-// (`setup`; its failure is rethrown once the builds are done), then each ready device gets the
-// shape buffer. A device that cannot run is left out with a warning. Fills report.setup_seconds
-// and build_seconds; hands on the setup and how many devices are ready (their rate-board slots
-// are 0 to that count).
-size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig& config, const BakeOptions& options,
+// The shape and light tables (prepare_bake: a cache read when warm, seconds for a new paint),
+// started on a thread of their own before OpenCL starts, so that they are made while the drivers
+// load (PoCL: 30-40 ms) and the devices build their programs.
+struct PendingSetup {
+    std::future<BakeSetup> setup;
+    double seconds = 0;  // its own duration, written by its thread before the future is ready
+};
+std::unique_ptr<PendingSetup> start_setup(const BakeConfig& config) {
+    auto pending = std::make_unique<PendingSetup>();
+    PendingSetup* p = pending.get();
+    p->setup = std::async(std::launch::async, [p, config] {
+        const auto t0 = Clock::now();
+        BakeSetup s = prepare_bake(config);
+        p->seconds = seconds_since(t0);
+        return s;
+    });
+    return pending;
+}
+
+// The devices build their programs on their threads while the setup is made (its failure is
+// rethrown once the builds are done), then each ready device gets the shape buffer. A device
+// that cannot run is left out with a warning. Fills report.setup_seconds and build_seconds;
+// hands on the setup and how many devices are ready (their rate-board slots are 0 to that count).
+size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, PendingSetup& pending, const BakeOptions& options,
                const Request& request, BakeReport& report) {
     auto t1 = Clock::now();
     {
@@ -583,15 +601,13 @@ size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig&
             threads.emplace_back(prepare_worker, std::ref(w), request.source, request.double_precision, request.levels,
                                  w.info.index == options.fail_build_device);
         }
-        // The shape table is computed on this thread while the devices build their programs.
-        auto t_setup = Clock::now();
         std::exception_ptr setup_failure;
         try {
-            setup = prepare_bake(config);
+            setup = pending.setup.get();
+            report.setup_seconds = pending.seconds;
         } catch (...) {
             setup_failure = std::current_exception();
         }
-        report.setup_seconds = seconds_since(t_setup);
         for (auto& t : threads) t.join();
         if (setup_failure) std::rethrow_exception(setup_failure);
     }
@@ -754,10 +770,14 @@ void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool co
 // The phases in turn; each says above what it does and what it hands on.
 Lut bake_given_grid(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
     BakeReport report;
+    auto errors = validate(config);
+    if (!errors.empty()) throw InvalidConfigError(errors);
+    // A request refused below waits for the setup to finish before its error reaches the caller.
+    const std::unique_ptr<PendingSetup> pending = start_setup(config);
     const Request request = validate_request(config, options);
     std::vector<Worker> workers = plan_workers(config, options, request);
     BakeSetup setup;
-    const size_t ready = prepare(workers, setup, config, options, request, report);
+    const size_t ready = prepare(workers, setup, *pending, options, request, report);
     Lut lut;
     describe_laws(lut, config, setup, report);
     const bool complete = compute(lut.data, workers, ready, setup, options, request, report);
