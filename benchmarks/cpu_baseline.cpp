@@ -233,6 +233,17 @@ int main(int argc, char** argv) {
                 fl.median <= db.median ? "in float, into a reused buffer" : "in double");
     std::printf("OpenCL ÷ the float port writing a new LUT, the same work as the bake's: **%.2f×**.\n",
                 fr.median / cl.median);
+    // The machine's speed drifts between rounds (a VM: by tens of percent within minutes); a round's
+    // bakes run back to back, so the ratio within each round is steadier than the ratio of medians.
+    std::vector<double> per_round_reused, per_round_fresh;
+    for (size_t r = 0; r < t_cl.size(); ++r) {
+        per_round_reused.push_back(std::min(t_float[r], t_double[r]) / t_cl[r]);
+        per_round_fresh.push_back(t_fresh[r] / t_cl[r]);
+    }
+    const Spread rr = spread(per_round_reused), rf = spread(per_round_fresh);
+    std::printf("Within each round (the same machine state): OpenCL ÷ the faster port into a reused buffer median "
+                "%.2f× (%.2f – %.2f), ÷ the float port into a new LUT median %.2f× (%.2f – %.2f).\n",
+                rr.median, rr.min, rr.max, rf.median, rf.min, rf.max);
     std::printf("The port against the OpenCL LUT: largest difference in any channel, as a fraction of that "
                 "channel's largest value, %.3g (float), %.3g (double; the kernels compute in float), over the "
                 "texels whose law of the sum and source treatment agree; texels where they differ: %.2g (float), "

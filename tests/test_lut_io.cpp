@@ -828,3 +828,37 @@ TEST(LutIo, EveryCompressionCodecRoundTripsBitForBit) {
     EXPECT_FALSE(fs::exists(dir + "/x.exr"));
     fs::remove_all(dir);
 }
+
+// The bake copies each chunk into the LUT with copy_counting_non_finite: every bit of every float
+// copied (NaN payloads and the sign of zero included), and the NaNs and infinities counted.
+TEST(LutIo, ChunkCopyKeepsEveryBitAndCountsTheNonFinite) {
+    const std::vector<uint32_t> bits = {0x00000000u, 0x80000000u, 0x3f800000u, 0x00000001u, 0x7f7fffffu,
+                                        0x7f800000u, 0xff800000u, 0x7fc00000u, 0xffc00001u, 0x7f800001u};
+    std::vector<float> from(bits.size() * 7), to(from.size() + 2, 42.0f);
+    for (size_t i = 0; i < from.size(); ++i) std::memcpy(&from[i], &bits[i % bits.size()], 4);
+    const size_t found = copy_counting_non_finite(from.data(), from.size(), to.data() + 1);
+    EXPECT_EQ(found, 5u * 7u);  // ±inf, two quiet NaNs, a signalling one: 5 of every 10
+    EXPECT_EQ(found, count_non_finite(from.data(), from.size()));
+    EXPECT_EQ(std::memcmp(from.data(), to.data() + 1, from.size() * 4), 0);
+    EXPECT_EQ(to.front(), 42.0f);  // nothing written outside the range
+    EXPECT_EQ(to.back(), 42.0f);
+}
+
+// The LUT's memory: a large buffer is aligned to 2 MiB (where transparent huge pages can back it)
+// and wholly usable; small ones come from operator new; a FloatBuffer of either size round-trips.
+TEST(LutIo, BulkBuffersAreAlignedForHugePagesAndUsable) {
+    for (size_t bytes : {size_t(1), size_t(4096), size_t(8) << 20, (size_t(9) << 20) + 12}) {
+        auto* p = static_cast<unsigned char*>(allocate_bulk(bytes));
+        ASSERT_NE(p, nullptr);
+        if (bytes >= (size_t(8) << 20)) EXPECT_EQ(reinterpret_cast<uintptr_t>(p) % (size_t(2) << 20), 0u) << bytes;
+        std::memset(p, 0xab, bytes);
+        EXPECT_EQ(p[bytes - 1], 0xab);
+        free_bulk(p, bytes);
+    }
+    FloatBuffer large((size_t(12) << 20) / sizeof(float) + 3);
+    for (size_t i = 0; i < large.size(); i += 4096) large[i] = float(i);
+    large.back() = -1.0f;
+    FloatBuffer copy = large;
+    EXPECT_EQ(copy[4096], 4096.0f);
+    EXPECT_EQ(copy.back(), -1.0f);
+}

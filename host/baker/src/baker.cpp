@@ -344,10 +344,10 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 // On the transfer queue: the next chunk's kernel does not wait for this map. A
                 // buffer is only reused once the host has unmapped it (on the kernels' queue).
                 std::vector<cl::Event> after_kernel{kernel_done};
-                f.mapped = static_cast<float*>(w.transfer.enqueueMapBuffer(
-                    w.output[f.buffer], CL_FALSE, CL_MAP_READ, 0,
-                    size_t(SPK_PLANE_STRIDE(c.count)) * levels * kChannelCount * sizeof(float),
-                    &after_kernel, &f.read_done));
+                f.mapped = static_cast<float*>(w.transfer.enqueueMapBuffer(w.output[f.buffer], CL_FALSE, CL_MAP_READ, 0,
+                                                                           size_t(SPK_PLANE_STRIDE(c.count)) * levels *
+                                                                               kChannelCount * sizeof(float),
+                                                                           &after_kernel, &f.read_done));
                 w.queue.flush();
                 w.transfer.flush();
             }
@@ -362,8 +362,8 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
             for (int level = 0; level < levels; ++level)
                 for (int ch = 0; ch < kChannelCount; ++ch) {
                     const float* src = f.mapped + (size_t(level) * kChannelCount + ch) * SPK_PLANE_STRIDE(c.count);
-                    w.non_finite += copy_counting_non_finite(
-                        src, c.count, data.data() + ch * texel_total + level * total + c.first);
+                    w.non_finite += copy_counting_non_finite(src, c.count,
+                                                             data.data() + ch * texel_total + level * total + c.first);
                 }
             w.queue.enqueueUnmapMemObject(w.output[f.buffer], f.mapped);
             f.mapped = nullptr;
