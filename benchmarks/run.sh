@@ -322,7 +322,7 @@ disturbed() {
 verdict() {
   awk -v v="$1" -v t="$2" -v op="$3" 'BEGIN {
     if (v !~ /^[0-9.]+$/) { print "UNKNOWN (no number)"; exit }
-    ok = op == "<" ? v + 0 < t + 0 : v + 0 >= t + 0; print ok ? "MET" : "NOT MET" }'
+    ok = op == "<" ? v + 0 < t + 0 : (op == "<=" ? v + 0 <= t + 0 : v + 0 >= t + 0); print ok ? "MET" : "NOT MET" }'
 }
 MODEL=$(lscpu | sed -n 's/^Model name:[[:space:]]*//p' | head -1)
 CPUS=$(lscpu | sed -n 's/^CPU(s):[[:space:]]*//p' | head -1)
@@ -361,6 +361,7 @@ $WARM_BREAKDOWN
 \`\`\`
 
 Target: default bake under 1 s with warm caches: **$(verdict "$WARM_MED" 1 "<")** (median $WARM_MED s, max $WARM_MAX s)$(disturbed warm).
+Target of issue 13, the default bake <= 0.1 s warm through the CLI: **$(verdict "$WARM_MED" 0.1 "<=")** (median $WARM_MED s).
 
 ## Library (bench_bake, 5 repetitions, warm kernel cache)
 

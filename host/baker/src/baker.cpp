@@ -18,8 +18,6 @@
 #include <limits>
 #include <deque>
 #include <exception>
-#include <future>
-#include <memory>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -344,10 +342,10 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
                 // On the transfer queue: the next chunk's kernel does not wait for this map. A
                 // buffer is only reused once the host has unmapped it (on the kernels' queue).
                 std::vector<cl::Event> after_kernel{kernel_done};
-                f.mapped = static_cast<float*>(w.transfer.enqueueMapBuffer(w.output[f.buffer], CL_FALSE, CL_MAP_READ, 0,
-                                                                           size_t(SPK_PLANE_STRIDE(c.count)) * levels *
-                                                                               kChannelCount * sizeof(float),
-                                                                           &after_kernel, &f.read_done));
+                // Up to the last plane's end: its padding would be a GPU's transfer for nothing.
+                const size_t floats = size_t(SPK_PLANE_STRIDE(c.count)) * (levels * kChannelCount - 1) + c.count;
+                f.mapped = static_cast<float*>(w.transfer.enqueueMapBuffer(
+                    w.output[f.buffer], CL_FALSE, CL_MAP_READ, 0, floats * sizeof(float), &after_kernel, &f.read_done));
                 w.queue.flush();
                 w.transfer.flush();
             }
@@ -383,10 +381,21 @@ void run_worker(Worker& w, const Params& params, WorkQueue& work, RateBoard& rat
     } catch (const cl::Error& e) {
         w.report.error = describe(e);
         rates.set(w.slot, 0);
+        // Every map done (or failed) before its buffer is unmapped; each unmap tried on its own,
+        // and the kernels' queue finished whatever they did.
         try {
-            w.transfer.finish();  // every map done (or failed) before its buffer is unmapped
-            for (auto& f : flight)
-                if (f.mapped) w.queue.enqueueUnmapMemObject(w.output[f.buffer], f.mapped);
+            w.transfer.finish();
+        } catch (const cl::Error&) {
+        }
+        for (auto& f : flight) {
+            if (!f.mapped) continue;
+            try {
+                w.queue.enqueueUnmapMemObject(w.output[f.buffer], f.mapped);
+            } catch (const cl::Error&) {
+            }
+            f.mapped = nullptr;
+        }
+        try {
             w.queue.finish();
         } catch (const cl::Error&) {
         }
@@ -423,7 +432,10 @@ std::string gib(double bytes) {
 void check_memory(const BakeConfig& c, const std::vector<Worker>& workers) {
     const double lut = double(c.theta_h_res) * c.theta_d_res * c.phi_d_res * c.levels * kChannelCount * sizeof(float);
     double chunks = 0;
-    for (const Worker& w : workers) chunks += 4.0 * w.max_chunk * c.levels * kChannelCount * sizeof(float);
+    for (const Worker& w : workers) {
+        const size_t plane = SPK_PLANE_STRIDE(w.max_chunk);  // whole floats: the division is meant
+        chunks += 4.0 * double(plane) * c.levels * kChannelCount * sizeof(float);
+    }
     // OpenEXR compresses 16-row ZIP blocks on its threads; 256 rows of every channel in flight, twice.
     const double write = 2.0 * 256 * c.theta_h_res * kChannelCount * sizeof(float) *
                          std::max(1u, std::thread::hardware_concurrency());
@@ -509,10 +521,12 @@ struct Request {
     int levels = 0;
 };
 
-// The validation at the library boundary after the configuration's (bake_given_grid: every
-// problem in one InvalidConfigError): the devices (some installed, the selection valid) and the
-// kernel source. Hands on the selected devices, the source and the shape of the work.
+// The one validation, at the library boundary: the configuration (every problem in one
+// BakeError), the devices (some installed, the selection valid) and the kernel source. Hands on
+// the selected devices, the source and the shape of the work.
 Request validate_request(const BakeConfig& config, const BakeOptions& options) {
+    auto errors = validate(config);
+    if (!errors.empty()) throw InvalidConfigError(errors);
     auto devices = list_devices();
     if (devices.empty())
         throw BakeError("no OpenCL platform found: install an OpenCL driver (for the CPU: the "
@@ -565,30 +579,12 @@ std::vector<Worker> plan_workers(const BakeConfig& config, const BakeOptions& op
     return workers;
 }
 
-// The shape and light tables (prepare_bake: a cache read when warm, seconds for a new paint),
-// started on a thread of their own before OpenCL starts, so that they are made while the drivers
-// load (PoCL: 30-40 ms) and the devices build their programs.
-struct PendingSetup {
-    std::future<BakeSetup> setup;
-    double seconds = 0;  // its own duration, written by its thread before the future is ready
-};
-std::unique_ptr<PendingSetup> start_setup(const BakeConfig& config) {
-    auto pending = std::make_unique<PendingSetup>();
-    PendingSetup* p = pending.get();
-    p->setup = std::async(std::launch::async, [p, config] {
-        const auto t0 = Clock::now();
-        BakeSetup s = prepare_bake(config);
-        p->seconds = seconds_since(t0);
-        return s;
-    });
-    return pending;
-}
-
-// The devices build their programs on their threads while the setup is made (its failure is
-// rethrown once the builds are done), then each ready device gets the shape buffer. A device
-// that cannot run is left out with a warning. Fills report.setup_seconds and build_seconds;
-// hands on the setup and how many devices are ready (their rate-board slots are 0 to that count).
-size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, PendingSetup& pending, const BakeOptions& options,
+// The devices build their programs on their threads while this thread computes the shape table
+// (`setup`; its failure is rethrown once the builds are done), then each ready device gets the
+// shape buffer. A device that cannot run is left out with a warning. Fills report.setup_seconds
+// and build_seconds; hands on the setup and how many devices are ready (their rate-board slots
+// are 0 to that count).
+size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, const BakeConfig& config, const BakeOptions& options,
                const Request& request, BakeReport& report) {
     auto t1 = Clock::now();
     {
@@ -601,13 +597,15 @@ size_t prepare(std::vector<Worker>& workers, BakeSetup& setup, PendingSetup& pen
             threads.emplace_back(prepare_worker, std::ref(w), request.source, request.double_precision, request.levels,
                                  w.info.index == options.fail_build_device);
         }
+        // The shape table is computed on this thread while the devices build their programs.
+        auto t_setup = Clock::now();
         std::exception_ptr setup_failure;
         try {
-            setup = pending.setup.get();
-            report.setup_seconds = pending.seconds;
+            setup = prepare_bake(config);
         } catch (...) {
             setup_failure = std::current_exception();
         }
+        report.setup_seconds = seconds_since(t_setup);
         for (auto& t : threads) t.join();
         if (setup_failure) std::rethrow_exception(setup_failure);
     }
@@ -770,14 +768,10 @@ void collect(Lut& lut, const std::vector<Worker>& workers, size_t ready, bool co
 // The phases in turn; each says above what it does and what it hands on.
 Lut bake_given_grid(const BakeConfig& config, const BakeOptions& options, BakeReport* report_out) {
     BakeReport report;
-    auto errors = validate(config);
-    if (!errors.empty()) throw InvalidConfigError(errors);
-    // A request refused below waits for the setup to finish before its error reaches the caller.
-    const std::unique_ptr<PendingSetup> pending = start_setup(config);
     const Request request = validate_request(config, options);
     std::vector<Worker> workers = plan_workers(config, options, request);
     BakeSetup setup;
-    const size_t ready = prepare(workers, setup, *pending, options, request, report);
+    const size_t ready = prepare(workers, setup, config, options, request, report);
     Lut lut;
     describe_laws(lut, config, setup, report);
     const bool complete = compute(lut.data, workers, ready, setup, options, request, report);

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
-// Bulk float buffers (a LUT, a bake's chunk copies) backed by transparent huge pages where the
-// kernel offers them.
+// Bulk float buffers (a LUT, an image) backed by transparent huge pages where the kernel offers
+// them.
 #include <sys/mman.h>
 
 #include <cstdlib>
@@ -18,6 +18,7 @@ constexpr std::size_t kHugeFrom = 4 * kHugePage;
 
 void* allocate_bulk(std::size_t bytes) {
     if (bytes < kHugeFrom) return ::operator new(bytes);
+    if (bytes > std::size_t(-1) - kHugePage) throw std::bad_alloc();
     const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
     void* p = std::aligned_alloc(kHugePage, rounded);
     if (!p) throw std::bad_alloc();
