@@ -916,15 +916,15 @@ SPK_FN int spk_sum_method(const SparkleParams* P, real count) {
 typedef struct {
     real depth;      /* the shape coordinate */
     real n_max;      /* N of the exact table's last row */
-    real moment[3];  /* E[Y²], E[Y³], E[Y⁴]: the first `moments` of them computed */
-    int moments;
+    real moment[3];  /* E[Y²], E[Y³], E[Y⁴], once have_moments */
+    int have_moments;
 } SparkleSumShared;
 SPK_FN SparkleSumShared spk_sum_shared(const SparkleParams* P, real depth) {
     SparkleSumShared s;
     s.depth = depth;
     s.n_max = spk_sum_table_n_max(P);
     s.moment[0] = s.moment[1] = s.moment[2] = RL(0.0);
-    s.moments = 0;
+    s.have_moments = 0;
     return s;
 }
 
@@ -936,13 +936,9 @@ SPK_FN int spk_sum_quantiles_shared(const SparkleParams* P, SPK_GLOBAL const flo
         spk_sum_exact_table(P, shape, count, s->depth, q);
         return method;
     }
-    /* the Gaussian needs E[Y²] alone, which independent flakes give cheaper than all three */
-    if (method == SPK_SUM_GAUSSIAN && s->moments == 0 && !P->visible_fraction) {
-        s->moment[0] = spk_sparkle_moment(P, 2, s->depth);
-        s->moments = 1;
-    } else if (method == SPK_SUM_CORNISH_FISHER ? s->moments < 3 : s->moments == 0) {
+    if (!s->have_moments) {
         spk_sparkle_moments(P, s->depth, s->moment);
-        s->moments = 3;
+        s->have_moments = 1;
     }
     if (method == SPK_SUM_GAUSSIAN) spk_sum_gaussian_of(count, s->moment[0], q);
     else spk_sum_cornish_fisher_of(count, s->moment, q);

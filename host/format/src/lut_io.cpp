@@ -586,12 +586,14 @@ const std::vector<std::string>& channel_names() {
 }
 
 // Non-finite floats have every exponent bit set: counted with integer operations, which vectorise.
+inline bool non_finite_bits(uint32_t bits) { return (bits & 0x7f800000u) == 0x7f800000u; }
+
 size_t count_non_finite(const float* values, size_t count) {
     size_t found = 0;
     for (size_t i = 0; i < count; ++i) {
         uint32_t bits;
         std::memcpy(&bits, values + i, 4);
-        found += (bits & 0x7f800000u) == 0x7f800000u;
+        found += non_finite_bits(bits);
     }
     return found;
 }
@@ -602,7 +604,7 @@ size_t copy_counting_non_finite(const float* from, size_t count, float* to) {
         uint32_t bits;
         std::memcpy(&bits, from + i, 4);
         std::memcpy(to + i, &bits, 4);
-        found += (bits & 0x7f800000u) == 0x7f800000u;
+        found += non_finite_bits(bits);
     }
     return found;
 }

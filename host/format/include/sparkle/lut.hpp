@@ -20,11 +20,10 @@ namespace sparkle {
 // ranges cut to the scene's angles (sparkleThetaHMax, sparkleThetaDAirMax)
 constexpr int kLutFormatVersion = 5;
 
-// Memory for a bulk buffer of `bytes`: above a few MiB aligned to 2 MiB and marked for the kernel's
+// Memory for a bulk buffer of `bytes`: from 8 MiB aligned to 2 MiB and marked for the kernel's
 // transparent huge pages (MADV_HUGEPAGE), so that its first touch takes one page fault per 2 MiB
-// instead of one per 4 kiB (a default-grid heavy bake spent a fifth of its CPU time in the 4 kiB
-// faults of its LUT); smaller ones from operator new. Throws std::bad_alloc. free_bulk takes the
-// same byte count.
+// instead of one per 4 kiB; smaller ones from operator new. Throws std::bad_alloc. free_bulk takes
+// the same byte count.
 void* allocate_bulk(std::size_t bytes);
 void free_bulk(void* p, std::size_t bytes) noexcept;
 
